@@ -1,0 +1,28 @@
+//! One error enum per subsystem. Every message names the argument at fault.
+
+use thiserror::Error;
+
+/// Errors of the LSSVR compensator (fit, predict, sliding window, persistence).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LssvrError {
+    /// A user-supplied argument has the wrong shape, sign or value.
+    #[error("{arg}: {reason}")]
+    InvalidArgument { arg: &'static str, reason: String },
+    /// predict/jacobian/... called before any data was seen.
+    #[error("this model is not fitted yet: call fit() (or update()) first")]
+    NotFitted,
+    /// A saved model could not be read back.
+    #[error("not a saved etmpc model: {0}")]
+    Format(String),
+    /// The linear algebra failed although the input was valid (should not happen: K + I/c is SPD).
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}
+
+impl LssvrError {
+    pub(crate) fn invalid(arg: &'static str, reason: impl Into<String>) -> Self {
+        Self::InvalidArgument { arg, reason: reason.into() }
+    }
+}
+
+pub type Result<T, E = LssvrError> = std::result::Result<T, E>;

@@ -1,0 +1,13 @@
+//! etmpc: learning-aided event-triggered model predictive control.
+//!
+//! The pure Rust core. Python bindings live behind the `python` feature in
+//! [`python`] and contain no numerical logic.
+
+pub mod error;
+pub mod lssvr;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use error::LssvrError;
+pub use lssvr::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};

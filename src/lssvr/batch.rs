@@ -1,0 +1,220 @@
+//! The batch model: fit once on (X, Y), predict, differentiate, leave-one-out, persist.
+
+use serde::{Deserialize, Serialize};
+
+use super::data::{check_finite, check_positive, Rows};
+use super::dual::{self, Dual};
+use super::expansion::{Expansion, InputScaling};
+use super::kernel::Kernel;
+use crate::error::{LssvrError, Result};
+
+/// Hyper-parameters of a batch LSSVR.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LssvrParams {
+    pub kernel: Kernel,
+    /// Weight of the squared errors (the paper's c); larger fits the data more closely.
+    pub c: f64,
+    /// Standardise each input feature to zero mean and unit variance before the kernel.
+    pub standardize: bool,
+}
+
+impl Default for LssvrParams {
+    fn default() -> Self {
+        Self { kernel: Kernel::Rbf { gamma: 0.5 }, c: 1e3, standardize: true }
+    }
+}
+
+impl LssvrParams {
+    pub fn new(kernel: Kernel, c: f64, standardize: bool) -> Result<Self> {
+        let p = Self { kernel, c, standardize };
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.kernel.validate()?;
+        check_positive("c", self.c)
+    }
+}
+
+/// Checks (X, Y) for a fit: non-empty, matching rows, finite.
+pub(crate) fn check_training_data(x: Rows<'_>, y: Rows<'_>) -> Result<()> {
+    if x.nrows() == 0 {
+        return Err(LssvrError::invalid("X", "is empty: at least one sample is needed"));
+    }
+    if x.ncols() == 0 {
+        return Err(LssvrError::invalid("X", "has no features (0 columns)"));
+    }
+    if y.ncols() == 0 {
+        return Err(LssvrError::invalid("Y", "has no outputs (0 columns)"));
+    }
+    if y.nrows() != x.nrows() {
+        return Err(LssvrError::invalid(
+            "Y",
+            format!("has {} rows but X has {}: one target row per sample", y.nrows(), x.nrows()),
+        ));
+    }
+    check_finite("X", x.as_slice(), x.ncols())?;
+    check_finite("Y", y.as_slice(), y.ncols())
+}
+
+/// A fitted least-squares SVR with one shared Cholesky factor for all outputs.
+#[derive(Clone, Debug)]
+pub struct Lssvr {
+    params: LssvrParams,
+    scaling: InputScaling,
+    n_outputs: usize,
+    /// Scaled inputs, row-major `l × d`.
+    centers: Vec<f64>,
+    /// Targets as given, row-major `l × m`.
+    targets: Vec<f64>,
+    /// Cholesky factor of K + I/c (lower triangle, column-major `l × l`).
+    factor: Vec<f64>,
+    dual: Dual,
+}
+
+impl Lssvr {
+    /// Fits the model: X is `l × d` (one sample per row), Y is `l × m`.
+    pub fn fit(params: LssvrParams, x: Rows<'_>, y: Rows<'_>) -> Result<Self> {
+        params.validate()?;
+        check_training_data(x, y)?;
+        let scaling = if params.standardize {
+            InputScaling::standardizing(x)
+        } else {
+            InputScaling::identity(x.ncols())
+        };
+        let centers = scaling.apply_rows(x);
+        Self::from_parts(params, scaling, centers, y.as_slice().to_vec(), y.ncols())
+    }
+
+    fn from_parts(
+        params: LssvrParams,
+        scaling: InputScaling,
+        centers: Vec<f64>,
+        targets: Vec<f64>,
+        n_outputs: usize,
+    ) -> Result<Self> {
+        let (d, n) = (scaling.scale.len(), targets.len() / n_outputs);
+        let mut factor = vec![0.0; n * n];
+        dual::fill_gram(params.kernel, &centers, d, params.c, &mut factor, n);
+        dual::factor_in_place(dual::view_mut(&mut factor, n, n))?;
+        let dual = dual::solve_dual(dual::view(&factor, n, n), &targets, n_outputs);
+        Ok(Self { params, scaling, n_outputs, centers, targets, factor, dual })
+    }
+
+    pub fn expansion(&self) -> Expansion<'_> {
+        Expansion {
+            kernel: self.params.kernel,
+            scaling: &self.scaling,
+            centers: &self.centers,
+            alpha: &self.dual.alpha,
+            bias: &self.dual.bias,
+        }
+    }
+
+    pub fn params(&self) -> &LssvrParams {
+        &self.params
+    }
+    pub fn scaling(&self) -> &InputScaling {
+        &self.scaling
+    }
+    pub fn n_samples(&self) -> usize {
+        self.targets.len() / self.n_outputs
+    }
+    pub fn n_features(&self) -> usize {
+        self.scaling.scale.len()
+    }
+    pub fn n_outputs(&self) -> usize {
+        self.n_outputs
+    }
+    /// Dual coefficients, row-major `l × m`.
+    pub fn alpha(&self) -> &[f64] {
+        &self.dual.alpha
+    }
+    pub fn bias(&self) -> &[f64] {
+        &self.dual.bias
+    }
+
+    pub fn predict(&self, x: Rows<'_>) -> Result<Vec<f64>> {
+        self.expansion().predict(x)
+    }
+    pub fn predict_one(&self, z: &[f64]) -> Result<Vec<f64>> {
+        self.expansion().predict_one(z)
+    }
+    pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
+        self.expansion().jacobian(z)
+    }
+    pub fn lipschitz_bound(&self) -> f64 {
+        self.expansion().lipschitz_bound()
+    }
+
+    /// Closed-form leave-one-out residuals, row-major `l × m`.
+    pub fn loo_residuals(&self) -> Result<Vec<f64>> {
+        let n = self.n_samples();
+        dual::loo_residuals(dual::view(&self.factor, n, n), &self.dual)
+    }
+
+    /// A portable JSON document; every float round-trips exactly.
+    pub fn to_json(&self) -> String {
+        let saved = SavedLssvr {
+            format: FORMAT.into(),
+            version: VERSION,
+            params: self.params,
+            scaling: self.scaling.clone(),
+            n_outputs: self.n_outputs,
+            centers: self.centers.clone(),
+            targets: self.targets.clone(),
+            alpha: self.dual.alpha.clone(),
+            bias: self.dual.bias.clone(),
+        };
+        serde_json::to_string(&saved).expect("serialising plain numbers cannot fail")
+    }
+
+    /// Reads a document written by [`Lssvr::to_json`], restoring α and b exactly.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let s: SavedLssvr =
+            serde_json::from_str(text).map_err(|e| LssvrError::Format(format!("unreadable ({e})")))?;
+        if s.format != FORMAT {
+            return Err(LssvrError::Format(format!("format is {:?}, expected {FORMAT:?}", s.format)));
+        }
+        if s.version != VERSION {
+            return Err(LssvrError::Format(format!("version {} is not supported (expected {VERSION})", s.version)));
+        }
+        s.params.validate().map_err(|e| LssvrError::Format(format!("bad parameters ({e})")))?;
+        let d = s.scaling.scale.len();
+        let m = s.n_outputs;
+        let n = s.targets.len() / m.max(1);
+        let consistent = d > 0
+            && m > 0
+            && n > 0
+            && s.scaling.shift.len() == d
+            && s.scaling.scale.iter().all(|v| v.is_finite() && *v > 0.0)
+            && s.targets.len() == n * m
+            && s.centers.len() == n * d
+            && s.alpha.len() == n * m
+            && s.bias.len() == m;
+        if !consistent {
+            return Err(LssvrError::Format("array sizes do not agree with each other".into()));
+        }
+        let mut model = Self::from_parts(s.params, s.scaling, s.centers, s.targets, m)?;
+        model.dual.alpha = s.alpha;
+        model.dual.bias = s.bias;
+        Ok(model)
+    }
+}
+
+const FORMAT: &str = "etmpc.lssvr";
+const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct SavedLssvr {
+    format: String,
+    version: u32,
+    params: LssvrParams,
+    scaling: InputScaling,
+    n_outputs: usize,
+    centers: Vec<f64>,
+    targets: Vec<f64>,
+    alpha: Vec<f64>,
+    bias: Vec<f64>,
+}

@@ -1,0 +1,61 @@
+//! Borrowed row-major matrices from the caller and their validation.
+
+use crate::error::{LssvrError, Result};
+
+/// A borrowed row-major `nrows × ncols` matrix (one sample per row).
+#[derive(Clone, Copy, Debug)]
+pub struct Rows<'a> {
+    data: &'a [f64],
+    nrows: usize,
+    ncols: usize,
+}
+
+impl<'a> Rows<'a> {
+    /// Wraps `data`; `arg` names the argument in errors.
+    pub fn new(arg: &'static str, data: &'a [f64], nrows: usize, ncols: usize) -> Result<Self> {
+        if nrows.checked_mul(ncols) != Some(data.len()) {
+            return Err(LssvrError::invalid(
+                arg,
+                format!("expected {nrows}×{ncols} = {} values, got {}", nrows * ncols, data.len()),
+            ));
+        }
+        Ok(Self { data, nrows, ncols })
+    }
+
+    pub fn nrows(&self) -> usize {
+        self.nrows
+    }
+    pub fn ncols(&self) -> usize {
+        self.ncols
+    }
+    pub fn as_slice(&self) -> &'a [f64] {
+        self.data
+    }
+    pub fn row(&self, i: usize) -> &'a [f64] {
+        &self.data[i * self.ncols..(i + 1) * self.ncols]
+    }
+}
+
+/// Rejects NaN and infinite entries, naming the first offending position.
+pub(crate) fn check_finite(arg: &'static str, data: &[f64], ncols: usize) -> Result<()> {
+    match data.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(p) => Err(LssvrError::invalid(
+            arg,
+            format!(
+                "contains a non-finite value ({}) at row {}, column {}",
+                data[p],
+                p / ncols.max(1),
+                p % ncols.max(1)
+            ),
+        )),
+    }
+}
+
+pub(crate) fn check_positive(arg: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(LssvrError::invalid(arg, format!("must be a finite number > 0, got {value}")))
+    }
+}

@@ -1,0 +1,121 @@
+//! The dual solve shared by the batch and online models: Gram matrix, Cholesky factor of
+//! H = K + I/c, the bias trick and closed-form leave-one-out residuals.
+//!
+//! Matrices are column-major slices with an explicit column stride so that the online model
+//! can keep its factor inside a larger buffer.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{Mat, MatMut, MatRef, Par};
+use rayon::prelude::*;
+
+use super::kernel::{sq_dist, Kernel};
+use crate::error::{LssvrError, Result};
+
+/// Problems smaller than this run single-threaded (threads cost more than they save).
+const PAR_MIN_DIM: usize = 384;
+
+pub(crate) fn par_for(n: usize) -> Par {
+    if n >= PAR_MIN_DIM {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    }
+}
+
+/// Length of the slice that holds an `n × n` column-major view with column stride `cs`.
+fn view_len(n: usize, cs: usize) -> usize {
+    if n == 0 {
+        0
+    } else {
+        (n - 1) * cs + n
+    }
+}
+
+pub(crate) fn view(buf: &[f64], n: usize, cs: usize) -> MatRef<'_, f64> {
+    MatRef::from_column_major_slice_with_stride(&buf[..view_len(n, cs)], n, n, cs)
+}
+
+pub(crate) fn view_mut(buf: &mut [f64], n: usize, cs: usize) -> MatMut<'_, f64> {
+    MatMut::from_column_major_slice_with_stride_mut(&mut buf[..view_len(n, cs)], n, n, cs)
+}
+
+/// Writes the lower triangle of H = K + I/c for `centers` (row-major `n × d`) into `buf`.
+pub(crate) fn fill_gram(kernel: Kernel, centers: &[f64], d: usize, c: f64, buf: &mut [f64], cs: usize) {
+    let n = centers.len() / d.max(1);
+    let fill_col = |(j, col): (usize, &mut [f64])| {
+        let cj = &centers[j * d..(j + 1) * d];
+        col[j] = kernel.eval_sq(0.0) + 1.0 / c;
+        for i in j + 1..n {
+            col[i] = kernel.eval_sq(sq_dist(&centers[i * d..(i + 1) * d], cj));
+        }
+    };
+    let buf = &mut buf[..view_len(n, cs)];
+    if n >= PAR_MIN_DIM {
+        buf.par_chunks_mut(cs).enumerate().for_each(fill_col);
+    } else {
+        buf.chunks_mut(cs).enumerate().for_each(fill_col);
+    }
+}
+
+/// Overwrites the lower triangle of H with its Cholesky factor L.
+pub(crate) fn factor_in_place(h: MatMut<'_, f64>) -> Result<()> {
+    let n = h.nrows();
+    let par = par_for(n);
+    let params = Default::default();
+    let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(n, par, params));
+    llt::factor::cholesky_in_place(h, Default::default(), par, MemStack::new(&mut mem), params)
+        .map(|_| ())
+        .map_err(|e| LssvrError::Numerical(format!("Cholesky factor of K + I/c failed: {e}")))
+}
+
+/// The dual solution for targets `y` (row-major `n × m`) given the factor L of H.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Dual {
+    /// Row-major `n × m`.
+    pub alpha: Vec<f64>,
+    pub bias: Vec<f64>,
+    /// η = H⁻¹ 1, kept for the leave-one-out residuals.
+    pub eta: Vec<f64>,
+}
+
+pub(crate) fn solve_dual(l: MatRef<'_, f64>, y: &[f64], m: usize) -> Dual {
+    let n = l.nrows();
+    let mut rhs = Mat::<f64>::from_fn(n, m + 1, |i, j| if j == 0 { 1.0 } else { y[i * m + j - 1] });
+    llt::solve::solve_in_place(l, rhs.as_mut(), par_for(n), MemStack::new(&mut MemBuffer::new(
+        llt::solve::solve_in_place_scratch::<f64>(n, m + 1, par_for(n)),
+    )));
+    let eta: Vec<f64> = (0..n).map(|i| rhs[(i, 0)]).collect();
+    let s: f64 = eta.iter().sum();
+    let bias: Vec<f64> = (0..m).map(|j| (0..n).map(|i| rhs[(i, j + 1)]).sum::<f64>() / s).collect();
+    let mut alpha = vec![0.0; n * m];
+    for i in 0..n {
+        for j in 0..m {
+            alpha[i * m + j] = rhs[(i, j + 1)] - eta[i] * bias[j];
+        }
+    }
+    Dual { alpha, bias, eta }
+}
+
+/// Leave-one-out residuals yᵢ − ŷᵢ⁽⁻ⁱ⁾ = αᵢ / [M⁻¹]ᵢᵢ of the bordered system M
+/// (Cawley & Talbot, 2004), with [M⁻¹]ᵢᵢ = [H⁻¹]ᵢᵢ − ηᵢ² / 1ᵀη.
+pub(crate) fn loo_residuals(l: MatRef<'_, f64>, dual: &Dual) -> Result<Vec<f64>> {
+    let n = l.nrows();
+    if n < 2 {
+        return Err(LssvrError::invalid("X", "leave-one-out needs at least 2 samples"));
+    }
+    let m = dual.bias.len();
+    let mut linv = Mat::<f64>::identity(n, n);
+    solve_lower_triangular_in_place(l, linv.as_mut(), par_for(n));
+    let s: f64 = dual.eta.iter().sum();
+    let mut out = vec![0.0; n * m];
+    for i in 0..n {
+        let hinv_ii: f64 = (i..n).map(|k| linv[(k, i)] * linv[(k, i)]).sum();
+        let mii = hinv_ii - dual.eta[i] * dual.eta[i] / s;
+        for j in 0..m {
+            out[i * m + j] = dual.alpha[i * m + j] / mii;
+        }
+    }
+    Ok(out)
+}

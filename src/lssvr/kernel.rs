@@ -1,0 +1,88 @@
+//! Radial kernels k(a, b) = φ(‖a − b‖) and the constants the bounds need.
+
+use serde::{Deserialize, Serialize};
+
+use super::data::check_positive;
+use crate::error::{LssvrError, Result};
+
+/// A radial basis function kernel.
+///
+/// * `Rbf`: Gaussian, k = exp(−γ‖a − b‖²).
+/// * `Laplacian`: k = exp(−γ‖a − b‖), the paper's form exp(c₁‖a − b‖/c₂) with γ = −c₁/c₂ > 0.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "name", rename_all = "lowercase")]
+pub enum Kernel {
+    Rbf { gamma: f64 },
+    Laplacian { gamma: f64 },
+}
+
+impl Kernel {
+    /// Builds a kernel from its name (`"rbf"` or `"laplacian"`) and width γ > 0.
+    pub fn new(name: &str, gamma: f64) -> Result<Self> {
+        check_positive("gamma", gamma)?;
+        match name {
+            "rbf" | "gaussian" => Ok(Self::Rbf { gamma }),
+            "laplacian" => Ok(Self::Laplacian { gamma }),
+            other => Err(LssvrError::invalid(
+                "kernel",
+                format!("unknown kernel {other:?}; expected \"rbf\" or \"laplacian\""),
+            )),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Rbf { .. } => "rbf",
+            Self::Laplacian { .. } => "laplacian",
+        }
+    }
+
+    pub fn gamma(&self) -> f64 {
+        match *self {
+            Self::Rbf { gamma } | Self::Laplacian { gamma } => gamma,
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<()> {
+        check_positive("gamma", self.gamma())
+    }
+
+    /// k as a function of the squared distance.
+    #[inline(always)]
+    pub fn eval_sq(&self, sq: f64) -> f64 {
+        match *self {
+            Self::Rbf { gamma } => (-gamma * sq).exp(),
+            Self::Laplacian { gamma } => (-gamma * sq.sqrt()).exp(),
+        }
+    }
+
+    /// The scalar s with ∇_a k(a, b) = s · (a − b), given ‖a − b‖² and k.
+    /// For the Laplacian kernel at a = b (where it has a kink) the zero subgradient is used.
+    #[inline(always)]
+    pub fn grad_coef(&self, sq: f64, k: f64) -> f64 {
+        match *self {
+            Self::Rbf { gamma } => -2.0 * gamma * k,
+            Self::Laplacian { gamma } => {
+                if sq > 0.0 {
+                    -gamma * k / sq.sqrt()
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    /// Global Lipschitz constant of a ↦ k(a, b): max_r |φ'(r)|.
+    /// Gaussian: max 2γ r e^{−γr²} = √(2γ/e) at r = 1/√(2γ); Laplacian: γ at r = 0.
+    pub fn lipschitz(&self) -> f64 {
+        match *self {
+            Self::Rbf { gamma } => (2.0 * gamma / std::f64::consts::E).sqrt(),
+            Self::Laplacian { gamma } => gamma,
+        }
+    }
+}
+
+#[inline(always)]
+pub(crate) fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
