@@ -1,0 +1,328 @@
+"""The LSSVR disturbance compensator g(x, u) of Section V, batch and sliding-window.
+
+Both models are thin Python fronts over the Rust core (`etmpc._core`): the fit, the predictions,
+the Jacobian, the leave-one-out residuals and the window updates all run there.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Sequence
+
+import numpy as np
+
+from . import _core
+from ._arrays import as_matrix, as_point, as_targets
+from ._estimator import RegressorBase
+from .errors import InvalidArgumentError, ModelFormatError, NotFittedError
+
+_FILE_FORMAT = "etmpc.LSSVR"
+
+
+def _squeeze(arr: np.ndarray, single: bool):
+    return arr[..., 0] if single else arr
+
+
+class LSSVR(RegressorBase):
+    """Least-squares support vector regression with a radial kernel and a bias.
+
+    Solves the dual of min ½‖w‖² + c/2 Σ ξᵢ² s.t. yᵢ = ⟨w, φ(xᵢ)⟩ + b + ξᵢ with one Cholesky
+    factor of K + I/c shared by all outputs; g(x) = Σᵢ αᵢ k(x, xᵢ) + b.
+
+    Parameters
+    ----------
+    kernel : {"rbf", "laplacian"}
+        ``"rbf"``: k = exp(−γ‖a − b‖²). ``"laplacian"``: k = exp(−γ‖a − b‖), the paper's form
+        exp(c₁‖a − b‖/c₂) with γ = −c₁/c₂.
+    gamma : float > 0
+        Kernel width γ (in standardised units when ``standardize``).
+    c : float > 0
+        Weight of the squared errors; large c interpolates the data, small c smooths.
+    standardize : bool
+        Scale each input to zero mean and unit variance before the kernel (stored with the model).
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(-2, 2, size=(200, 2))
+    >>> y = np.sin(X[:, 0]) * X[:, 1]
+    >>> m = etmpc.LSSVR(gamma=0.5, c=1e4).fit(X, y)
+    >>> bool(abs(m.predict_one([0.5, 1.0]) - np.sin(0.5)) < 1e-2)
+    True
+    """
+
+    def __init__(self, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
+        self.kernel = kernel
+        self.gamma = gamma
+        self.c = c
+        self.standardize = standardize
+
+    # -- fitting ---------------------------------------------------------------------------
+    def fit(self, X, y) -> "LSSVR":
+        """Fits on X (n_samples, n_features) and y (n_samples,) or (n_samples, n_outputs).
+
+        A failed fit raises and leaves a previous fit in place.
+        """
+        X = as_matrix("X", X)
+        Y, single = as_targets("y", y, X.shape[0])
+        model = _core.LssvrModel.fit(X, Y, str(self.kernel), float(self.gamma), float(self.c), bool(self.standardize))
+        self._set_model(model, single)
+        return self
+
+    def _set_model(self, model, single: bool) -> None:
+        self.model_ = model
+        self.single_output_ = single
+        self.n_features_in_ = model.n_features
+        self.n_samples_ = model.n_samples
+        self.alpha_ = _squeeze(model.alpha, single)
+        self.bias_ = float(model.bias[0]) if single else model.bias
+
+    @classmethod
+    def tune(
+        cls,
+        X,
+        y,
+        gammas: Sequence[float],
+        cs: Sequence[float],
+        kernel: str = "rbf",
+        standardize: bool = True,
+    ) -> "LSSVR":
+        """Fits every (gamma, c) of the grid and returns the one with the least leave-one-out
+        mean squared error, fitted. ``tune_results_`` holds the grid and its LOO errors."""
+        gammas = [float(g) for g in np.atleast_1d(gammas)]
+        cs = [float(c) for c in np.atleast_1d(cs)]
+        if not gammas:
+            raise InvalidArgumentError("gammas: is empty")
+        if not cs:
+            raise InvalidArgumentError("cs: is empty")
+        X = as_matrix("X", X)
+        Y, single = as_targets("y", y, X.shape[0])
+        scores = np.empty((len(gammas), len(cs)))
+        best = None
+        for i, g in enumerate(gammas):
+            for j, c in enumerate(cs):
+                model = _core.LssvrModel.fit(X, Y, str(kernel), g, c, bool(standardize))
+                scores[i, j] = float(np.mean(model.loo_residuals() ** 2))
+                if best is None or scores[i, j] < best[0]:
+                    best = (scores[i, j], g, c, model)
+        _, g, c, model = best
+        est = cls(kernel=kernel, gamma=g, c=c, standardize=standardize)
+        est._set_model(model, single)
+        est.tune_results_ = {"gammas": np.array(gammas), "cs": np.array(cs), "loo_mse": scores}
+        return est
+
+    # -- using the fit ---------------------------------------------------------------------
+    def _fitted(self):
+        try:
+            return self.model_
+        except AttributeError:
+            raise NotFittedError(
+                f"This {type(self).__name__} instance is not fitted yet: call fit() first"
+            ) from None
+
+    def predict(self, X) -> np.ndarray:
+        """g at each row of X: (n,) when fit with 1-D y, else (n, n_outputs)."""
+        model = self._fitted()
+        X = as_matrix("X", X)
+        if X.shape[1] != model.n_features:
+            raise InvalidArgumentError(
+                f"X: has {X.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{model.n_features} features as input"
+            )
+        return _squeeze(model.predict(X), self.single_output_)
+
+    def predict_one(self, x):
+        """g at one point x (n_features,): a float when fit with 1-D y, else (n_outputs,).
+
+        The low-latency path used inside control loops.
+        """
+        model = self._fitted()
+        if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1:
+            x = as_point("x", x)
+        out = model.predict_one(x)
+        return float(out[0]) if self.single_output_ else out
+
+    def jacobian(self, x) -> np.ndarray:
+        """Analytic ∂g/∂x at one point, always (n_outputs, n_features)."""
+        return self._fitted().jacobian(as_point("x", x))
+
+    def loo_residuals(self) -> np.ndarray:
+        """Closed-form leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ) from the same factor (Cawley & Talbot)."""
+        return _squeeze(self._fitted().loo_residuals(), self.single_output_)
+
+    def lipschitz_bound(self) -> float:
+        """An upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b (in original units)."""
+        return self._fitted().lipschitz_bound()
+
+    # -- persistence -----------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Writes a portable JSON file; `LSSVR.load` restores it bit for bit."""
+        model = self._fitted()
+        doc = {
+            "format": _FILE_FORMAT,
+            "single_output": self.single_output_,
+            "model": json.loads(model.to_json()),
+        }
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "LSSVR":
+        """Reads a file written by :meth:`save`."""
+        try:
+            with open(path, encoding="utf-8") as fh:
+                doc = json.load(fh)
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc model ({exc})") from None
+        if not isinstance(doc, dict) or doc.get("format") != _FILE_FORMAT or "model" not in doc:
+            raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc LSSVR model")
+        try:
+            model = _core.LssvrModel.from_json(json.dumps(doc["model"]))
+        except ModelFormatError as exc:
+            raise ModelFormatError(f"path: {os.fspath(path)!r}: {exc}") from None
+        est = cls(kernel=model.kernel, gamma=model.gamma, c=model.c, standardize=model.standardize)
+        est._set_model(model, bool(doc.get("single_output", False)))
+        return est
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        if "model_" in state:
+            state["model_"] = state["model_"].to_json()
+        return state
+
+    def __setstate__(self, state):
+        if isinstance(state.get("model_"), str):
+            state["model_"] = _core.LssvrModel.from_json(state["model_"])
+        self.__dict__.update(state)
+
+
+class OnlineLSSVR:
+    """Sliding-window LSSVR: each :meth:`update` adds a sample and drops the oldest once the
+    window is full, in O(W²) by updating the Cholesky factor (refactoring only when drift is
+    detected, or on :meth:`refit`).
+
+    Inputs are divided by a fixed ``input_scale`` (per feature; default: none) rather than
+    standardised, because a moving standardisation would change every kernel entry at every
+    step. With the default it equals ``LSSVR(standardize=False)`` fit on the current window.
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> w = etmpc.OnlineLSSVR(window=50, gamma=0.5, c=1e4)
+    >>> for t in np.linspace(0, 6, 120):
+    ...     w.update([t], np.sin(t))
+    >>> w.n_samples_
+    50
+    >>> bool(abs(w.predict_one([5.0]) - np.sin(5.0)) < 1e-3)
+    True
+    """
+
+    def __init__(
+        self,
+        window: int = 200,
+        kernel: str = "rbf",
+        gamma: float = 0.5,
+        c: float = 1e3,
+        input_scale=None,
+        drift_tol: float = 1e-9,
+    ):
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)):
+            raise InvalidArgumentError(f"window: must be an integer >= 2, got {window!r}")
+        if window < 2:
+            raise InvalidArgumentError(f"window: must be at least 2, got {window}")
+        scale = None if input_scale is None else [float(v) for v in np.atleast_1d(input_scale)]
+        self._core = _core.OnlineLssvrModel(int(window), str(kernel), float(gamma), float(c), scale, float(drift_tol))
+        self.window, self.kernel, self.gamma, self.c = int(window), kernel, gamma, c
+        self.input_scale, self.drift_tol = input_scale, drift_tol
+        self._single: bool | None = None
+
+    def __repr__(self) -> str:
+        return (
+            f"OnlineLSSVR(window={self.window}, kernel={self.kernel!r}, gamma={self.gamma!r}, c={self.c!r}, "
+            f"n_samples_={self.n_samples_})"
+        )
+
+    def update(self, x, y) -> None:
+        """Adds one sample: x (n_features,), y a scalar or (n_outputs,). A failed update
+        raises and changes nothing."""
+        y_arr = np.asarray(y, dtype=np.float64)
+        single = y_arr.ndim == 0
+        if self._single is not None and single != self._single:
+            raise InvalidArgumentError(
+                f"y: this model was started with {'scalar' if self._single else 'vector'} targets"
+            )
+        self._core.update(as_point("x", x), np.ascontiguousarray(y_arr.reshape(-1)))
+        self._single = single
+
+    def extend(self, X, Y) -> None:
+        """Adds the rows of X (n, n_features) and Y (n,) or (n, n_outputs) in order."""
+        X = as_matrix("X", X)
+        Y_arr = np.asarray(Y, dtype=np.float64)
+        if Y_arr.shape[:1] != (X.shape[0],):
+            raise InvalidArgumentError(f"Y: has shape {Y_arr.shape} but X has {X.shape[0]} rows")
+        for xi, yi in zip(X, Y_arr):
+            self.update(xi, yi)
+
+    def refit(self) -> None:
+        """Refactors K + I/c of the current window from scratch."""
+        self._core.refit()
+
+    def _check_fitted(self):
+        if self._single is None:
+            raise NotFittedError("This OnlineLSSVR has no samples yet: call update() first")
+        return self._core
+
+    def predict(self, X) -> np.ndarray:
+        core = self._check_fitted()
+        X = as_matrix("X", X)
+        return _squeeze(core.predict(X), self._single)
+
+    def predict_one(self, x):
+        core = self._check_fitted()
+        if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1:
+            x = as_point("x", x)
+        out = core.predict_one(x)
+        return float(out[0]) if self._single else out
+
+    def jacobian(self, x) -> np.ndarray:
+        """∂g/∂x at one point, always (n_outputs, n_features)."""
+        return self._check_fitted().jacobian(as_point("x", x))
+
+    def loo_residuals(self) -> np.ndarray:
+        return _squeeze(self._check_fitted().loo_residuals(), self._single)
+
+    def lipschitz_bound(self) -> float:
+        return self._check_fitted().lipschitz_bound()
+
+    @property
+    def alpha_(self) -> np.ndarray:
+        return _squeeze(self._check_fitted().alpha, self._single)
+
+    @property
+    def bias_(self):
+        b = self._check_fitted().bias
+        return float(b[0]) if self._single else b
+
+    @property
+    def n_samples_(self) -> int:
+        return self._core.n_samples
+
+    @property
+    def n_updates_(self) -> int:
+        return self._core.n_updates
+
+    @property
+    def n_refactors_(self) -> int:
+        """Full refactorisations so far (drift detected, or :meth:`refit`)."""
+        return self._core.n_refactors
+
+    @property
+    def window_X_(self) -> np.ndarray:
+        """The inputs in the window, oldest first."""
+        return self._core.window_inputs()
+
+    @property
+    def window_y_(self) -> np.ndarray:
+        return _squeeze(self._core.window_targets(), bool(self._single))
