@@ -9,6 +9,7 @@ from ._core import __version__
 from .errors import (
     EtmpcError,
     InvalidArgumentError,
+    InvalidTypeError,
     ModelFormatError,
     NotFittedError,
     NumericalError,
@@ -22,6 +23,7 @@ __all__ = [
     "errors",
     "EtmpcError",
     "InvalidArgumentError",
+    "InvalidTypeError",
     "ModelFormatError",
     "NotFittedError",
     "NumericalError",

@@ -4,29 +4,49 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from .errors import InvalidArgumentError, InvalidTypeError
+
+
+def to_float(name: str, value) -> np.ndarray:
+    """`value` as a float64 array, or an error naming the argument."""
+    if hasattr(value, "toarray") and hasattr(value, "nnz"):
+        raise InvalidTypeError(f"{name}: sparse input is not supported; convert it with .toarray()")
+    try:
+        arr = np.asarray(value)
+        if np.iscomplexobj(arr):
+            raise InvalidTypeError(f"{name}: Complex data not supported")
+        return arr.astype(np.float64, copy=False)
+    except TypeError as exc:
+        raise InvalidTypeError(f"{name}: cannot be converted to a float array ({exc})") from None
+    except ValueError as exc:
+        raise InvalidArgumentError(f"{name}: cannot be converted to a float array ({exc})") from None
 
 
 def as_float_array(name: str, value, ndim: int, what: str) -> np.ndarray:
     """`value` as a C-contiguous float64 array of exactly `ndim` dimensions."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidArgumentError(f"{name}: cannot be converted to a float array ({exc})") from None
+    arr = to_float(name, value)
     if arr.ndim != ndim:
-        raise InvalidArgumentError(f"{name}: expected a {ndim}-D array {what}, got shape {arr.shape}")
+        raise InvalidArgumentError(
+            f"{name}: expected a {ndim}-D array {what}, got shape {arr.shape}. Reshape your data, "
+            "e.g. with x.reshape(-1, 1) for one feature or x.reshape(1, -1) for one sample"
+        )
     return np.ascontiguousarray(arr)
 
 
 def as_matrix(name: str, value) -> np.ndarray:
     """A 2-D (n_samples, n_features) array."""
     arr = as_float_array(name, value, 2, "(n_samples, n_features)")
+    for axis, what in ((0, "sample"), (1, "feature")):
+        if arr.shape[axis] == 0:
+            raise InvalidArgumentError(
+                f"{name}: found array with 0 {what}(s) (shape={arr.shape}) while a minimum of 1 is required."
+            )
     return arr
 
 
 def as_point(name: str, value, n_features: int | None = None) -> np.ndarray:
     """A 1-D point; a (1, d) row is accepted too."""
-    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, np.ndarray) else value
+    arr = to_float(name, value)
     if arr.ndim == 2 and arr.shape[0] == 1:
         arr = arr[0]
     arr = as_float_array(name, arr, 1, "(n_features,)")
@@ -39,10 +59,7 @@ def as_targets(name: str, value, n_samples: int) -> tuple[np.ndarray, bool]:
     """Targets as a 2-D (n_samples, n_outputs) array, and whether they were given 1-D."""
     if value is None:
         raise InvalidArgumentError(f"{name}: requires y to be passed, but the target y is None")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidArgumentError(f"{name}: cannot be converted to a float array ({exc})") from None
+    arr = to_float(name, value)
     single = arr.ndim == 1
     if single:
         arr = arr.reshape(-1, 1)

@@ -15,6 +15,10 @@ class InvalidArgumentError(EtmpcError, ValueError):
     """An argument has the wrong shape, sign or value (NaN, inf, mismatched lengths, ...)."""
 
 
+class InvalidTypeError(InvalidArgumentError, TypeError):
+    """An argument is of a kind that cannot be used at all (sparse, complex, non-numeric)."""
+
+
 class NotFittedError(EtmpcError, ValueError, AttributeError):
     """A model was used before it was fitted (or before its first update)."""
 
@@ -30,6 +34,7 @@ class NumericalError(EtmpcError, RuntimeError):
 __all__ = [
     "EtmpcError",
     "InvalidArgumentError",
+    "InvalidTypeError",
     "NotFittedError",
     "ModelFormatError",
     "NumericalError",

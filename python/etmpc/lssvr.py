@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix, as_point, as_targets
+from ._arrays import as_matrix, as_point, as_targets, to_float
 from ._estimator import RegressorBase
 from .errors import InvalidArgumentError, ModelFormatError, NotFittedError
 
@@ -128,7 +128,7 @@ class LSSVR(RegressorBase):
         X = as_matrix("X", X)
         if X.shape[1] != model.n_features:
             raise InvalidArgumentError(
-                f"X: has {X.shape[1]} features, but {type(self).__name__} is expecting "
+                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting "
                 f"{model.n_features} features as input"
             )
         return _squeeze(model.predict(X), self.single_output_)
@@ -247,7 +247,7 @@ class OnlineLSSVR:
     def update(self, x, y) -> None:
         """Adds one sample: x (n_features,), y a scalar or (n_outputs,). A failed update
         raises and changes nothing."""
-        y_arr = np.asarray(y, dtype=np.float64)
+        y_arr = to_float("y", y)
         single = y_arr.ndim == 0
         if self._single is not None and single != self._single:
             raise InvalidArgumentError(
@@ -259,7 +259,7 @@ class OnlineLSSVR:
     def extend(self, X, Y) -> None:
         """Adds the rows of X (n, n_features) and Y (n,) or (n, n_outputs) in order."""
         X = as_matrix("X", X)
-        Y_arr = np.asarray(Y, dtype=np.float64)
+        Y_arr = to_float("Y", Y)
         if Y_arr.shape[:1] != (X.shape[0],):
             raise InvalidArgumentError(f"Y: has shape {Y_arr.shape} but X has {X.shape[0]} rows")
         for xi, yi in zip(X, Y_arr):

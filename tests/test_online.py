@@ -1,0 +1,87 @@
+"""The sliding window against fresh batch fits on the same window."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import etmpc
+
+
+def rel_err(a, b):
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+@pytest.mark.parametrize("kernel", ["rbf", "laplacian"])
+def test_window_after_thousands_of_updates_equals_fresh_fit(rng, kernel):
+    W, d, m = 30, 3, 2
+    w = etmpc.OnlineLSSVR(window=W, kernel=kernel, gamma=0.6, c=200.0)
+    X = rng.uniform(-2, 2, size=(3000, d))
+    Y = np.column_stack([np.sin(X[:, 0]) * X[:, 1], np.cos(X[:, 2])]) + 0.01 * rng.normal(size=(3000, m))
+    for x, y in zip(X, Y):
+        w.update(x, y)
+    assert w.n_samples_ == W and w.n_updates_ == 3000
+    fresh = etmpc.LSSVR(kernel=kernel, gamma=0.6, c=200.0, standardize=False).fit(X[-W:], Y[-W:])
+    np.testing.assert_array_equal(w.window_X_, X[-W:])
+    assert rel_err(w.alpha_, fresh.alpha_) <= 1e-9
+    assert rel_err(w.bias_, fresh.bias_) <= 1e-9
+    Xt = rng.uniform(-2, 2, size=(50, d))
+    assert rel_err(w.predict(Xt), fresh.predict(Xt)) <= 1e-9
+    assert rel_err(w.predict_one(Xt[0]), fresh.predict_one(Xt[0])) <= 1e-9
+    assert rel_err(w.jacobian(Xt[0]), fresh.jacobian(Xt[0])) <= 1e-8
+    assert rel_err(w.loo_residuals(), fresh.loo_residuals()) <= 1e-8
+    assert w.lipschitz_bound() == pytest.approx(fresh.lipschitz_bound(), rel=1e-9)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(2, 12), st.integers(1, 60))
+def test_window_equals_fresh_fit_while_filling_and_sliding(seed, W, steps):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-2, 2, size=(steps, 2))
+    y = rng.normal(size=steps)
+    w = etmpc.OnlineLSSVR(window=W, gamma=0.8, c=50.0)
+    for x, yi in zip(X, y):
+        w.update(x, yi)
+    keep = slice(max(0, steps - W), steps)
+    fresh = etmpc.LSSVR(gamma=0.8, c=50.0, standardize=False).fit(X[keep], y[keep])
+    np.testing.assert_allclose(w.alpha_, fresh.alpha_, rtol=1e-9, atol=1e-12)
+    assert w.bias_ == pytest.approx(fresh.bias_, rel=1e-9, abs=1e-12)
+
+
+def test_input_scale_equals_fit_on_scaled_inputs(rng):
+    scale = np.array([10.0, 0.5])
+    w = etmpc.OnlineLSSVR(window=25, gamma=0.7, c=100.0, input_scale=scale)
+    X = rng.uniform(-5, 5, size=(80, 2))
+    y = np.sin(X[:, 0] / 10) + X[:, 1]
+    w.extend(X, y)
+    fresh = etmpc.LSSVR(gamma=0.7, c=100.0, standardize=False).fit(X[-25:] / scale, y[-25:])
+    Xt = rng.uniform(-5, 5, size=(10, 2))
+    np.testing.assert_allclose(w.predict(Xt), fresh.predict(Xt / scale), rtol=1e-9)
+    # chain rule through the scaling
+    np.testing.assert_allclose(w.jacobian(Xt[0]), fresh.jacobian(Xt[0] / scale) / scale, rtol=1e-8)
+    assert w.lipschitz_bound() == pytest.approx(fresh.lipschitz_bound() / scale.min(), rel=1e-9)
+
+
+def test_refit_agrees_with_incremental_factor(rng):
+    w = etmpc.OnlineLSSVR(window=40, gamma=0.5, c=1e3)
+    X = rng.normal(size=(500, 4))
+    Y = rng.normal(size=(500, 3))
+    w.extend(X, Y)
+    before_alpha, before = w.alpha_.copy(), w.n_refactors_
+    w.refit()
+    assert w.n_refactors_ == before + 1
+    np.testing.assert_allclose(w.alpha_, before_alpha, rtol=1e-9, atol=1e-12)
+
+
+def test_drift_is_detected_and_repaired(rng):
+    # An impossible tolerance makes every step look drifted: each update must then refactor
+    # and still give the fresh-fit answer.
+    w = etmpc.OnlineLSSVR(window=10, gamma=0.5, c=100.0, drift_tol=1e-300)
+    X = rng.normal(size=(30, 2))
+    y = rng.normal(size=30)
+    w.extend(X, y)
+    assert w.n_refactors_ >= 20
+    fresh = etmpc.LSSVR(gamma=0.5, c=100.0, standardize=False).fit(X[-10:], y[-10:])
+    np.testing.assert_allclose(w.alpha_, fresh.alpha_, rtol=1e-9, atol=1e-12)
+    quiet = etmpc.OnlineLSSVR(window=10, gamma=0.5, c=100.0)
+    quiet.extend(X, y)
+    assert quiet.n_refactors_ == 0
