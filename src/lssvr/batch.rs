@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::data::{check_finite, check_positive, Rows};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
+use super::simd::Centers;
 use super::kernel::Kernel;
 use crate::error::{LssvrError, Result};
 
@@ -64,7 +65,7 @@ pub struct Lssvr {
     params: LssvrParams,
     scaling: InputScaling,
     n_outputs: usize,
-    /// Scaled inputs, row-major `l × d`.
+    /// Scaled inputs, feature-major `d × l`.
     centers: Vec<f64>,
     /// Targets as given, row-major `l × m`.
     targets: Vec<f64>,
@@ -83,7 +84,7 @@ impl Lssvr {
         } else {
             InputScaling::identity(x.ncols())
         };
-        let centers = scaling.apply_rows(x);
+        let centers = scaling.apply_rows_feature_major(x);
         Self::from_parts(params, scaling, centers, y.as_slice().to_vec(), y.ncols())
     }
 
@@ -96,17 +97,23 @@ impl Lssvr {
     ) -> Result<Self> {
         let (d, n) = (scaling.scale.len(), targets.len() / n_outputs);
         let mut factor = vec![0.0; n * n];
-        dual::fill_gram(params.kernel, &centers, d, params.c, &mut factor, n);
+        let view = Centers { data: &centers, stride: n, start: 0, len: n, dim: d };
+        dual::fill_gram(params.kernel, view, params.c, &mut factor, n);
         dual::factor_in_place(dual::view_mut(&mut factor, n, n))?;
         let dual = dual::solve_dual(dual::view(&factor, n, n), &targets, n_outputs);
         Ok(Self { params, scaling, n_outputs, centers, targets, factor, dual })
+    }
+
+    fn centers(&self) -> Centers<'_> {
+        let n = self.n_samples();
+        Centers { data: &self.centers, stride: n, start: 0, len: n, dim: self.n_features() }
     }
 
     pub fn expansion(&self) -> Expansion<'_> {
         Expansion {
             kernel: self.params.kernel,
             scaling: &self.scaling,
-            centers: &self.centers,
+            centers: self.centers(),
             alpha: &self.dual.alpha,
             bias: &self.dual.bias,
         }
@@ -162,7 +169,7 @@ impl Lssvr {
             params: self.params,
             scaling: self.scaling.clone(),
             n_outputs: self.n_outputs,
-            centers: self.centers.clone(),
+            centers: transpose(&self.centers, self.n_features(), self.n_samples()),
             targets: self.targets.clone(),
             alpha: self.dual.alpha.clone(),
             bias: self.dual.bias.clone(),
@@ -196,11 +203,23 @@ impl Lssvr {
         if !consistent {
             return Err(LssvrError::Format("array sizes do not agree with each other".into()));
         }
-        let mut model = Self::from_parts(s.params, s.scaling, s.centers, s.targets, m)?;
+        let centers = transpose(&s.centers, n, d);
+        let mut model = Self::from_parts(s.params, s.scaling, centers, s.targets, m)?;
         model.dual.alpha = s.alpha;
         model.dual.bias = s.bias;
         Ok(model)
     }
+}
+
+/// Transposes a row-major `rows × cols` matrix.
+fn transpose(v: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; v.len()];
+    for i in 0..rows {
+        for j in 0..cols {
+            out[j * rows + i] = v[i * cols + j];
+        }
+    }
+    out
 }
 
 const FORMAT: &str = "etmpc.lssvr";
@@ -213,6 +232,7 @@ struct SavedLssvr {
     params: LssvrParams,
     scaling: InputScaling,
     n_outputs: usize,
+    /// Scaled inputs, row-major `l × d`.
     centers: Vec<f64>,
     targets: Vec<f64>,
     alpha: Vec<f64>,

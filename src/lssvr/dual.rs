@@ -6,16 +6,18 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
-use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
 use faer::{Mat, MatMut, MatRef, Par};
-use rayon::prelude::*;
 
-use super::kernel::{sq_dist, Kernel};
+use super::kernel::Kernel;
+use super::simd::{self, Centers};
 use crate::error::{LssvrError, Result};
 
-/// Problems smaller than this run single-threaded (threads cost more than they save).
+/// Factorisations smaller than this run single-threaded (threads cost more than they save).
 const PAR_MIN_DIM: usize = 384;
 
+/// Threads for the O(n³) Cholesky factor only: everything else is O(n²) or less and runs faster
+/// on one thread than it gains from two.
 pub(crate) fn par_for(n: usize) -> Par {
     if n >= PAR_MIN_DIM {
         Par::rayon(0)
@@ -41,21 +43,17 @@ pub(crate) fn view_mut(buf: &mut [f64], n: usize, cs: usize) -> MatMut<'_, f64> 
     MatMut::from_column_major_slice_with_stride_mut(&mut buf[..view_len(n, cs)], n, n, cs)
 }
 
-/// Writes the lower triangle of H = K + I/c for `centers` (row-major `n × d`) into `buf`.
-pub(crate) fn fill_gram(kernel: Kernel, centers: &[f64], d: usize, c: f64, buf: &mut [f64], cs: usize) {
-    let n = centers.len() / d.max(1);
-    let fill_col = |(j, col): (usize, &mut [f64])| {
-        let cj = &centers[j * d..(j + 1) * d];
-        col[j] = kernel.eval_sq(0.0) + 1.0 / c;
-        for i in j + 1..n {
-            col[i] = kernel.eval_sq(sq_dist(&centers[i * d..(i + 1) * d], cj));
-        }
-    };
-    let buf = &mut buf[..view_len(n, cs)];
-    if n >= PAR_MIN_DIM {
-        buf.par_chunks_mut(cs).enumerate().for_each(fill_col);
-    } else {
-        buf.chunks_mut(cs).enumerate().for_each(fill_col);
+/// Writes the lower triangle of H = K + I/c for `centers` into `buf` (column stride `cs`).
+pub(crate) fn fill_gram(kernel: Kernel, centers: Centers<'_>, c: f64, buf: &mut [f64], cs: usize) {
+    let n = centers.len;
+    // Sequential on purpose: faer's worker threads keep spinning after a parallel factor and
+    // slow a rayon loop here down tenfold, while one thread already fills 2000² in ~10 ms.
+    for j in 0..n {
+        let col = &mut buf[j * cs + j..j * cs + n];
+        let cj = centers.point(j);
+        simd::sq_dists(&cj, centers.tail(j), col);
+        simd::kernel_in_place(kernel, col);
+        col[0] += 1.0 / c;
     }
 }
 
@@ -83,16 +81,26 @@ pub(crate) struct Dual {
 pub(crate) fn solve_dual(l: MatRef<'_, f64>, y: &[f64], m: usize) -> Dual {
     let n = l.nrows();
     let mut rhs = Mat::<f64>::from_fn(n, m + 1, |i, j| if j == 0 { 1.0 } else { y[i * m + j - 1] });
-    llt::solve::solve_in_place(l, rhs.as_mut(), par_for(n), MemStack::new(&mut MemBuffer::new(
-        llt::solve::solve_in_place_scratch::<f64>(n, m + 1, par_for(n)),
-    )));
-    let eta: Vec<f64> = (0..n).map(|i| rhs[(i, 0)]).collect();
+    solve_lower_triangular_in_place(l, rhs.as_mut(), Par::Seq);
+    finish_dual(l, rhs)
+}
+
+/// Completes the dual solve from the forward solutions Z = L⁻¹ [1 Y] (`n × (m+1)`, overwritten).
+pub(crate) fn finish_dual(l: MatRef<'_, f64>, mut z: Mat<f64>) -> Dual {
+    solve_upper_triangular_in_place(l.transpose(), z.as_mut(), Par::Seq);
+    bias_trick(z)
+}
+
+/// α, b from the columns [η ν] = H⁻¹ [1 Y]: b = 1ᵀν / 1ᵀη, α = ν − η bᵀ.
+pub(crate) fn bias_trick(z: Mat<f64>) -> Dual {
+    let (n, m) = (z.nrows(), z.ncols() - 1);
+    let eta: Vec<f64> = z.col_as_slice(0).to_vec();
     let s: f64 = eta.iter().sum();
-    let bias: Vec<f64> = (0..m).map(|j| (0..n).map(|i| rhs[(i, j + 1)]).sum::<f64>() / s).collect();
+    let bias: Vec<f64> = (0..m).map(|j| z.col_as_slice(j + 1).iter().sum::<f64>() / s).collect();
     let mut alpha = vec![0.0; n * m];
-    for i in 0..n {
-        for j in 0..m {
-            alpha[i * m + j] = rhs[(i, j + 1)] - eta[i] * bias[j];
+    for j in 0..m {
+        for (i, v) in z.col_as_slice(j + 1).iter().enumerate() {
+            alpha[i * m + j] = v - eta[i] * bias[j];
         }
     }
     Dual { alpha, bias, eta }

@@ -1,11 +1,11 @@
 //! g(z) = Σᵢ αᵢ k(s(z), cᵢ) + b over scaled inputs s(z) = (z − shift) / scale:
 //! evaluation, Jacobian and a global Lipschitz bound, shared by the batch and online models.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::data::{check_finite, Rows};
-use super::kernel::{sq_dist, Kernel};
+use super::kernel::Kernel;
+use super::simd::{self, Centers};
 use crate::error::{LssvrError, Result};
 
 /// Affine input map s(z) = (z − shift) / scale, scale > 0 per feature.
@@ -59,11 +59,14 @@ impl InputScaling {
         }
     }
 
-    pub fn apply_rows(&self, x: Rows<'_>) -> Vec<f64> {
-        let d = x.ncols();
-        let mut out = vec![0.0; x.as_slice().len()];
-        for i in 0..x.nrows() {
-            self.apply(x.row(i), &mut out[i * d..(i + 1) * d]);
+    /// Scaled rows of `x`, feature-major (`d × n`: feature k of sample i at `k * n + i`).
+    pub fn apply_rows_feature_major(&self, x: Rows<'_>) -> Vec<f64> {
+        let (n, d) = (x.nrows(), x.ncols());
+        let mut out = vec![0.0; n * d];
+        for i in 0..n {
+            for (k, v) in x.row(i).iter().enumerate() {
+                out[k * n + i] = (v - self.shift[k]) / self.scale[k];
+            }
         }
         out
     }
@@ -78,15 +81,12 @@ impl InputScaling {
 pub struct Expansion<'a> {
     pub kernel: Kernel,
     pub scaling: &'a InputScaling,
-    /// Scaled centers, row-major `l × d`.
-    pub centers: &'a [f64],
+    /// Scaled centers.
+    pub centers: Centers<'a>,
     /// Dual coefficients, row-major `l × m`.
     pub alpha: &'a [f64],
     pub bias: &'a [f64],
 }
-
-/// Below this many points a prediction runs on one thread.
-const PAR_PREDICT_MIN_POINTS: usize = 64;
 
 impl<'a> Expansion<'a> {
     pub fn dim(&self) -> usize {
@@ -96,7 +96,7 @@ impl<'a> Expansion<'a> {
         self.bias.len()
     }
     pub fn n_centers(&self) -> usize {
-        self.centers.len() / self.dim().max(1)
+        self.centers.len
     }
 
     fn check_point(&self, arg: &'static str, z: &[f64]) -> Result<()> {
@@ -109,16 +109,23 @@ impl<'a> Expansion<'a> {
         check_finite(arg, z, z.len())
     }
 
-    /// g(z) into `out` (length m); `scratch` has length d. No validation: the hot path.
+    /// Kernel values k(s(z), cᵢ) into `k` (length l); `zs` receives s(z).
     #[inline]
-    fn eval_unchecked(&self, z: &[f64], scratch: &mut [f64], out: &mut [f64]) {
-        let (d, m) = (self.dim(), self.n_outputs());
-        self.scaling.apply(z, scratch);
+    fn kernel_row(&self, z: &[f64], zs: &mut [f64], k: &mut [f64]) {
+        self.scaling.apply(z, zs);
+        simd::sq_dists(zs, self.centers, k);
+        simd::kernel_in_place(self.kernel, k);
+    }
+
+    /// g(z) into `out` (length m). No validation: the hot path.
+    #[inline]
+    fn eval_unchecked(&self, z: &[f64], zs: &mut [f64], k: &mut [f64], out: &mut [f64]) {
+        let m = self.n_outputs();
+        self.kernel_row(z, zs, k);
         out.copy_from_slice(self.bias);
-        for (c, a) in self.centers.chunks_exact(d).zip(self.alpha.chunks_exact(m)) {
-            let k = self.kernel.eval_sq(sq_dist(scratch, c));
+        for (a, ki) in self.alpha.chunks_exact(m).zip(k.iter()) {
             for (o, ai) in out.iter_mut().zip(a) {
-                *o += ai * k;
+                *o += ai * ki;
             }
         }
     }
@@ -126,9 +133,10 @@ impl<'a> Expansion<'a> {
     /// g at one point (length m).
     pub fn predict_one(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
-        let mut scratch = vec![0.0; self.dim()];
+        let mut zs = vec![0.0; self.dim()];
+        let mut k = vec![0.0; self.n_centers()];
         let mut out = vec![0.0; self.n_outputs()];
-        self.eval_unchecked(z, &mut scratch, &mut out);
+        self.eval_unchecked(z, &mut zs, &mut k, &mut out);
         Ok(out)
     }
 
@@ -141,16 +149,12 @@ impl<'a> Expansion<'a> {
             ));
         }
         check_finite("X", x.as_slice(), x.ncols())?;
-        let (d, m) = (self.dim(), self.n_outputs());
+        let m = self.n_outputs();
         let mut out = vec![0.0; x.nrows() * m];
-        let work = |(i, o): (usize, &mut [f64]), scratch: &mut Vec<f64>| {
-            self.eval_unchecked(x.row(i), scratch, o);
-        };
-        if x.nrows() >= PAR_PREDICT_MIN_POINTS && m > 0 {
-            out.par_chunks_mut(m).enumerate().for_each_init(|| vec![0.0; d], |s, io| work(io, s));
-        } else if m > 0 {
-            let mut s = vec![0.0; d];
-            out.chunks_mut(m).enumerate().for_each(|io| work(io, &mut s));
+        let mut zs = vec![0.0; self.dim()];
+        let mut k = vec![0.0; self.n_centers()];
+        for (i, o) in out.chunks_mut(m.max(1)).enumerate() {
+            self.eval_unchecked(x.row(i), &mut zs, &mut k, o);
         }
         Ok(out)
     }
@@ -158,23 +162,21 @@ impl<'a> Expansion<'a> {
     /// ∂g/∂z at one point, row-major `m × d` (chain rule through the input scaling).
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
-        let (d, m) = (self.dim(), self.n_outputs());
+        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
         let mut zs = vec![0.0; d];
         self.scaling.apply(z, &mut zs);
+        let mut sq = vec![0.0; l];
+        simd::sq_dists(&zs, self.centers, &mut sq);
+        let mut k = sq.clone();
+        simd::kernel_in_place(self.kernel, &mut k);
+        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ)
+        let coef: Vec<f64> = sq.iter().zip(&k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
         let mut jac = vec![0.0; m * d];
-        for (c, a) in self.centers.chunks_exact(d).zip(self.alpha.chunks_exact(m)) {
-            let sq = sq_dist(&zs, c);
-            let s = self.kernel.grad_coef(sq, self.kernel.eval_sq(sq));
-            for (j, aj) in a.iter().enumerate() {
-                let w = aj * s;
-                for k in 0..d {
-                    jac[j * d + k] += w * (zs[k] - c[k]);
-                }
-            }
-        }
         for j in 0..m {
-            for k in 0..d {
-                jac[j * d + k] /= self.scaling.scale[k];
+            let w: Vec<f64> = coef.iter().zip(self.alpha.chunks_exact(m)).map(|(s, a)| s * a[j]).collect();
+            for kf in 0..d {
+                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| wi * (zs[kf] - c)).sum();
+                jac[j * d + kf] = g / self.scaling.scale[kf];
             }
         }
         Ok(jac)

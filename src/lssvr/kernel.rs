@@ -81,8 +81,3 @@ impl Kernel {
         }
     }
 }
-
-#[inline(always)]
-pub(crate) fn sq_dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
-}

@@ -9,10 +9,12 @@ mod data;
 mod dual;
 mod expansion;
 mod kernel;
+mod simd;
 mod window;
 
 pub use batch::{Lssvr, LssvrParams};
 pub use data::Rows;
 pub use expansion::{Expansion, InputScaling};
 pub use kernel::Kernel;
+pub use simd::Centers;
 pub use window::{OnlineLssvr, OnlineParams};

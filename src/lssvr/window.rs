@@ -6,19 +6,23 @@
 //! * Append: the new row is L⁻¹h (one forward solve) and its diagonal the square root of the
 //!   Schur complement, which is ≥ 1/c in exact arithmetic because K ⪰ 0.
 //!
+//! The forward solutions Z = L⁻¹[1 Y] are kept too: the rotations of the rank-one update act
+//! on them as on extra rows of [L₂₂ l₂₁], and an append adds one row, so a step needs one
+//! sweep that updates L and forward-substitutes the new kernel row, plus one backward solve.
+//!
 //! The factor lives in a `cap × cap` buffer (cap = W + slack) and the active block slides
 //! down the diagonal, so dropping the oldest sample moves no memory; the block is moved back
 //! to the origin once every `slack` steps. Drift is checked every step on one row of
 //! H η = 1 (rotating through the window) and triggers a full refactor.
 
-use faer::linalg::cholesky::llt::update::rank_r_update_clobber;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
-use faer::{Col, Mat, Par};
+use faer::{Mat, MatMut, Par};
 
 use super::data::{check_finite, check_positive};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
-use super::kernel::{sq_dist, Kernel};
+use super::kernel::Kernel;
+use super::simd::{self, Centers};
 use crate::error::{LssvrError, Result};
 
 /// Hyper-parameters of the sliding-window model.
@@ -70,12 +74,14 @@ pub struct OnlineLssvr {
     cap: usize,
     off: usize,
     len: usize,
-    /// Scaled inputs, row-major `cap × d`; rows `off..off+len` are live.
+    /// Scaled inputs, feature-major `d × cap`; entries `off..off+len` of each feature are live.
     centers: Vec<f64>,
     /// Targets, row-major `cap × m`.
     targets: Vec<f64>,
     /// Cholesky factor of H for the live rows, column-major `cap × cap`, block at (off, off).
     factor: Vec<f64>,
+    /// Forward solutions L⁻¹[1 Y], column-major `cap × (m+1)`, rows `off..off+len` live.
+    forward: Vec<f64>,
     dual: Dual,
     n_updates: u64,
     n_refactors: u64,
@@ -95,6 +101,7 @@ impl OnlineLssvr {
             centers: Vec::new(),
             targets: Vec::new(),
             factor: Vec::new(),
+            forward: Vec::new(),
             dual: Dual { alpha: Vec::new(), bias: Vec::new(), eta: Vec::new() },
             n_updates: 0,
             n_refactors: 0,
@@ -132,11 +139,11 @@ impl OnlineLssvr {
     /// The window's inputs as given (unscaled), row-major `len × d`, oldest first.
     pub fn window_inputs(&self) -> Vec<f64> {
         let Some(s) = &self.scaling else { return Vec::new() };
-        let d = s.scale.len();
-        let mut out = self.centers[self.off * d..(self.off + self.len) * d].to_vec();
-        for row in out.chunks_exact_mut(d) {
-            for k in 0..d {
-                row[k] = row[k] * s.scale[k] + s.shift[k];
+        let (d, live) = (s.scale.len(), self.live());
+        let mut out = vec![0.0; self.len * d];
+        for k in 0..d {
+            for (i, v) in live.feature(k).iter().enumerate() {
+                out[i * d + k] = v * s.scale[k] + s.shift[k];
             }
         }
         out
@@ -146,13 +153,16 @@ impl OnlineLssvr {
         &self.targets[self.off * self.n_outputs..(self.off + self.len) * self.n_outputs]
     }
 
+    fn live(&self) -> Centers<'_> {
+        Centers { data: &self.centers, stride: self.cap, start: self.off, len: self.len, dim: self.dim() }
+    }
+
     pub fn expansion(&self) -> Result<Expansion<'_>> {
         let scaling = self.scaling.as_ref().filter(|_| self.len > 0).ok_or(LssvrError::NotFitted)?;
-        let d = scaling.scale.len();
         Ok(Expansion {
             kernel: self.params.kernel,
             scaling,
-            centers: &self.centers[self.off * d..(self.off + self.len) * d],
+            centers: self.live(),
             alpha: &self.dual.alpha,
             bias: &self.dual.bias,
         })
@@ -169,19 +179,31 @@ impl OnlineLssvr {
         let mut z = vec![0.0; x.len()];
         scaling.apply(x, &mut z);
 
-        let mut factor_ok = true;
-        if self.len == self.params.window {
-            factor_ok = self.drop_oldest();
-        }
+        let full = self.len == self.params.window;
+        // Kernel row of the new sample against the samples that stay.
+        let stay = self.live().tail(usize::from(full));
+        let mut h = vec![0.0; stay.len];
+        simd::sq_dists(&z, stay, &mut h);
+        simd::kernel_in_place(self.params.kernel, &mut h);
+
+        let mut factor_ok = if full {
+            self.drop_oldest_and_substitute(&mut h)
+        } else {
+            if self.len > 0 {
+                let l = dual::view(&self.factor[self.base()..], self.len, self.cap);
+                solve_lower_triangular_in_place(l, MatMut::from_column_major_slice_mut(&mut h, self.len, 1), Par::Seq);
+            }
+            true
+        };
         if self.off + self.len == self.cap {
             self.compact();
         }
-        factor_ok &= self.append(&z, y);
+        factor_ok &= self.append(&z, y, &h);
         self.n_updates += 1;
         if !factor_ok {
             return self.refactor();
         }
-        self.dual = self.solve();
+        self.dual = self.finish();
         if self.drifted() {
             self.refactor()?;
         }
@@ -236,6 +258,7 @@ impl OnlineLssvr {
         self.centers = vec![0.0; self.cap * d];
         self.targets = vec![0.0; self.cap * m];
         self.factor = vec![0.0; self.cap * self.cap];
+        self.forward = vec![0.0; self.cap * (m + 1)];
     }
 
     fn dim(&self) -> usize {
@@ -246,14 +269,14 @@ impl OnlineLssvr {
         self.off * self.cap + self.off
     }
 
-    /// False when the update failed numerically (the caller then refactors).
-    fn drop_oldest(&mut self) -> bool {
-        let (n, cs, base) = (self.len, self.cap, self.base());
-        let buf = &mut self.factor[base..];
-        let mut w = Mat::<f64>::from_fn(n - 1, 1, |i, _| buf[1 + i]);
-        let mut one = Col::<f64>::from_fn(1, |_| 1.0);
-        let l22 = dual::view_mut(&mut buf[cs + 1..], n - 1, cs);
-        let ok = rank_r_update_clobber(l22, w.as_mut(), one.as_diagonal_mut()).is_ok();
+    /// Drops the oldest sample (rank-one update of L₂₂ by l₂₁, rotating the forward solutions
+    /// alongside) fused with the forward substitution of `h` by the new factor. False when the
+    /// update met a non-positive pivot (the caller then refactors).
+    fn drop_oldest_and_substitute(&mut self, h: &mut [f64]) -> bool {
+        let (n, cs, off, base) = (self.len - 1, self.cap, self.off, self.base());
+        let mut fwd: Vec<&mut [f64]> =
+            self.forward.chunks_mut(cs).map(|col| &mut col[off..off + n + 1]).collect();
+        let ok = simd::drop_first_and_substitute(&mut self.factor[base..], cs, n, &mut fwd, h);
         self.off += 1;
         self.len -= 1;
         ok
@@ -268,66 +291,82 @@ impl OnlineLssvr {
             let src = (off + j) * cs + off + j;
             self.factor.copy_within(src..src + (n - j), j * cs + j);
         }
-        self.centers.copy_within(off * d..(off + n) * d, 0);
+        for j in 0..=m {
+            self.forward.copy_within(j * cs + off..j * cs + off + n, j * cs);
+        }
+        for k in 0..d {
+            self.centers.copy_within(k * cs + off..k * cs + off + n, k * cs);
+        }
         self.targets.copy_within(off * m..(off + n) * m, 0);
         self.off = 0;
     }
 
-    /// Writes the sample and the factor's new row; false when the Schur complement says the
-    /// factor has drifted (the sample is stored, and the caller refactors).
-    fn append(&mut self, z: &[f64], y: &[f64]) -> bool {
+    /// Writes the sample, the factor's new row `l` (= L⁻¹h) and the new row of Z; false when the
+    /// Schur complement (≥ 1/c in exact arithmetic) says the factor has drifted.
+    fn append(&mut self, z: &[f64], y: &[f64], l: &[f64]) -> bool {
         let (n, cs, base, d, m) = (self.len, self.cap, self.base(), self.dim(), self.n_outputs);
-        let kernel = self.params.kernel;
         let row = self.off + n;
-        let live = &self.centers[self.off * d..row * d];
-        let mut l = Mat::<f64>::from_fn(n, 1, |i, _| kernel.eval_sq(sq_dist(z, &live[i * d..(i + 1) * d])));
-        if n > 0 {
-            solve_lower_triangular_in_place(dual::view(&self.factor[base..], n, cs), l.as_mut(), Par::Seq);
-        }
-        let schur = kernel.eval_sq(0.0) + 1.0 / self.params.c - (0..n).map(|i| l[(i, 0)] * l[(i, 0)]).sum::<f64>();
+        let schur = self.params.kernel.eval_sq(0.0) + 1.0 / self.params.c - l.iter().map(|v| v * v).sum::<f64>();
         let ok = schur > 0.5 / self.params.c;
+        let diag = schur.max(f64::MIN_POSITIVE).sqrt();
         let buf = &mut self.factor[base..];
-        for j in 0..n {
-            buf[j * cs + n] = l[(j, 0)];
+        for (j, v) in l.iter().enumerate() {
+            buf[j * cs + n] = *v;
         }
-        buf[n * cs + n] = schur.max(0.0).sqrt();
-        self.centers[row * d..(row + 1) * d].copy_from_slice(z);
+        buf[n * cs + n] = diag;
+        for j in 0..=m {
+            let rhs = if j == 0 { 1.0 } else { y[j - 1] };
+            let dot = simd::dot(l, &self.forward[j * cs + self.off..j * cs + row]);
+            self.forward[j * cs + row] = (rhs - dot) / diag;
+        }
+        for (k, v) in z.iter().enumerate().take(d) {
+            self.centers[k * cs + row] = *v;
+        }
         self.targets[row * m..(row + 1) * m].copy_from_slice(y);
         self.len += 1;
         ok
     }
 
-    fn solve(&self) -> Dual {
-        dual::solve_dual(dual::view(&self.factor[self.base()..], self.len, self.cap), self.window_targets(), self.n_outputs)
+    /// α, b and η from the kept forward solutions (one backward solve).
+    fn finish(&self) -> Dual {
+        let (n, cs, m1) = (self.len, self.cap, self.n_outputs + 1);
+        let mut x = vec![0.0; n * m1];
+        for j in 0..m1 {
+            for (i, v) in self.forward[j * cs + self.off..j * cs + self.off + n].iter().enumerate() {
+                x[i * m1 + j] = *v;
+            }
+        }
+        simd::backward_interleaved(&self.factor[self.base()..], cs, n, &mut x, m1);
+        dual::bias_trick(Mat::<f64>::from_fn(n, m1, |i, j| x[i * m1 + j]))
     }
 
     /// Checks one row r of H η = 1, r rotating with the update count.
     fn drifted(&self) -> bool {
-        let (n, d) = (self.len, self.dim());
+        let n = self.len;
         let r = (self.n_updates % n as u64) as usize;
-        let live = &self.centers[self.off * d..(self.off + n) * d];
-        let zr = &live[r * d..(r + 1) * d];
-        let (mut hr_eta, mut scale) = (0.0, 0.0);
-        for i in 0..n {
-            let mut h = self.params.kernel.eval_sq(sq_dist(zr, &live[i * d..(i + 1) * d]));
-            if i == r {
-                h += 1.0 / self.params.c;
-            }
-            hr_eta += h * self.dual.eta[i];
-            scale += (h * self.dual.eta[i]).abs();
-        }
+        let live = self.live();
+        let mut h = vec![0.0; n];
+        simd::sq_dists(&live.point(r), live, &mut h);
+        simd::kernel_in_place(self.params.kernel, &mut h);
+        h[r] += 1.0 / self.params.c;
+        let hr_eta = simd::dot(&h, &self.dual.eta);
+        let scale: f64 = h.iter().zip(&self.dual.eta).map(|(a, b)| (a * b).abs()).sum();
         !((hr_eta - 1.0).abs() <= self.params.drift_tol * scale)
     }
 
     fn refactor(&mut self) -> Result<()> {
         self.compact();
-        let (n, cs, d) = (self.len, self.cap, self.dim());
-        let centers = &self.centers[..n * d];
-        dual::fill_gram(self.params.kernel, centers, d, self.params.c, &mut self.factor, cs);
+        let (n, cs, m) = (self.len, self.cap, self.n_outputs);
+        let live = Centers { data: &self.centers, stride: cs, start: 0, len: n, dim: self.dim() };
+        dual::fill_gram(self.params.kernel, live, self.params.c, &mut self.factor, cs);
         dual::factor_in_place(dual::view_mut(&mut self.factor, n, cs))?;
-        self.dual = self.solve();
+        let mut z = Mat::<f64>::from_fn(n, m + 1, |i, j| if j == 0 { 1.0 } else { self.targets[i * m + j - 1] });
+        solve_lower_triangular_in_place(dual::view(&self.factor, n, cs), z.as_mut(), dual::par_for(n));
+        for j in 0..=m {
+            self.forward[j * cs..j * cs + n].copy_from_slice(z.col_as_slice(j));
+        }
+        self.dual = self.finish();
         self.n_refactors += 1;
         Ok(())
     }
 }
-

@@ -1,0 +1,191 @@
+//! The O(l) and O(l²) inner loops, compiled for several instruction sets and picked at run
+//! time (`multiversion`), so a generic wheel still uses AVX2/AVX-512 where the CPU has them.
+
+use multiversion::multiversion;
+use multiversion::target::selected_target;
+use wide::f64x4;
+
+use super::kernel::Kernel;
+
+/// Feature-major ("structure of arrays") centers: feature k of center i is
+/// `data[k * stride + start + i]`, so distance loops run over contiguous memory.
+#[derive(Clone, Copy, Debug)]
+pub struct Centers<'a> {
+    pub data: &'a [f64],
+    pub stride: usize,
+    pub start: usize,
+    pub len: usize,
+    pub dim: usize,
+}
+
+impl<'a> Centers<'a> {
+    #[inline]
+    pub fn feature(&self, k: usize) -> &'a [f64] {
+        let s = k * self.stride + self.start;
+        &self.data[s..s + self.len]
+    }
+
+    /// The centers `from..len` as a view of their own.
+    pub fn tail(&self, from: usize) -> Self {
+        Self { start: self.start + from, len: self.len - from, ..*self }
+    }
+
+    pub fn point(&self, i: usize) -> Vec<f64> {
+        (0..self.dim).map(|k| self.data[k * self.stride + self.start + i]).collect()
+    }
+}
+
+/// out[i] = ‖z − cᵢ‖² for every center.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn sq_dists<'a>(z: &[f64], centers: Centers<'a>, out: &mut [f64]) {
+    let out = &mut out[..centers.len];
+    out.fill(0.0);
+    for (k, zk) in z.iter().enumerate() {
+        for (o, c) in out.iter_mut().zip(centers.feature(k)) {
+            let t = zk - c;
+            *o += t * t;
+        }
+    }
+}
+
+/// Replaces squared distances by kernel values, four lanes at a time.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn kernel_in_place(kernel: Kernel, buf: &mut [f64]) {
+    let (neg_gamma, laplacian) = match kernel {
+        Kernel::Rbf { gamma } => (-gamma, false),
+        Kernel::Laplacian { gamma } => (-gamma, true),
+    };
+    let g = f64x4::splat(neg_gamma);
+    let mut chunks = buf.chunks_exact_mut(4);
+    for c in &mut chunks {
+        let mut v = f64x4::from(<[f64; 4]>::try_from(&*c).expect("chunk of 4"));
+        if laplacian {
+            v = v.sqrt();
+        }
+        c.copy_from_slice(&(v * g).exp().to_array());
+    }
+    for v in chunks.into_remainder() {
+        *v = kernel.eval_sq(*v);
+    }
+}
+
+/// Drops the first row and column of the Cholesky factor L (`n+1` square, column stride `cs`,
+/// starting at `factor[0]`): L₂₂ ← chol(L₂₂L₂₂ᵀ + l₂₁l₂₁ᵀ) by Givens rotations, applied also to
+/// the forward solutions (`fwd[j][0..=n]`, whose first entries are the dropped ones), fused with
+/// the forward substitution h ← L₂₂⁻¹h by the new factor. False on a non-positive pivot.
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn drop_first_and_substitute(factor: &mut [f64], cs: usize, n: usize, fwd: &mut [&mut [f64]], h: &mut [f64]) -> bool {
+    let mut w: Vec<f64> = factor[1..1 + n].to_vec();
+    let mut w_fwd: Vec<f64> = fwd.iter().map(|f| f[0]).collect();
+    let l22 = &mut factor[cs + 1..];
+    for k in 0..n {
+        let col = &mut l22[k * cs + k..k * cs + n];
+        let (a, b) = (col[0], w[k]);
+        let r = (a * a + b * b).sqrt();
+        if !(a > 0.0 && r.is_finite()) {
+            return false;
+        }
+        let (c, s) = (r / a, b / a);
+        let inv_c = 1.0 / c;
+        col[0] = r;
+        let xk = h[k] / r;
+        h[k] = xk;
+        if selected_target!().supports_feature_str("fma") {
+            for ((li, wi), hi) in col[1..].iter_mut().zip(&mut w[k + 1..]).zip(&mut h[k + 1..]) {
+                let nl = s.mul_add(*wi, *li) * inv_c;
+                *wi = c.mul_add(*wi, -s * nl);
+                *li = nl;
+                *hi = (-xk).mul_add(nl, *hi);
+            }
+        } else {
+            for ((li, wi), hi) in col[1..].iter_mut().zip(&mut w[k + 1..]).zip(&mut h[k + 1..]) {
+                let nl = (*li + s * *wi) * inv_c;
+                *wi = c * *wi - s * nl;
+                *li = nl;
+                *hi -= xk * nl;
+            }
+        }
+        for (f, we) in fwd.iter_mut().zip(w_fwd.iter_mut()) {
+            let zk = &mut f[1 + k];
+            let nz = (*zk + s * *we) * inv_c;
+            *we = c * *we - s * nz;
+            *zk = nz;
+        }
+    }
+    true
+}
+
+/// Solves Lᵀ X = X in place for `M` right-hand sides stored interleaved (row-major `n × M`),
+/// reading each column of L (`n` square, column stride `cs`) once.
+#[inline(always)]
+fn backward_m<const M: usize, const FMA: bool>(factor: &[f64], cs: usize, n: usize, x: &mut [f64]) {
+    for k in (0..n).rev() {
+        let col = &factor[k * cs + k..k * cs + n];
+        let (head, tail) = x[k * M..].split_at_mut(M);
+        let mut acc = [[0.0f64; M]; 4];
+        let (cc, xc) = (col[1..].chunks_exact(4), tail.chunks_exact(4 * M));
+        let (cr, xr) = (cc.remainder(), xc.remainder());
+        for (l4, x4) in cc.zip(xc) {
+            for u in 0..4 {
+                for j in 0..M {
+                    acc[u][j] = if FMA { l4[u].mul_add(x4[u * M + j], acc[u][j]) } else { acc[u][j] + l4[u] * x4[u * M + j] };
+                }
+            }
+        }
+        for (i, l) in cr.iter().enumerate() {
+            for j in 0..M {
+                acc[0][j] += l * xr[i * M + j];
+            }
+        }
+        for j in 0..M {
+            head[j] = (head[j] - (acc[0][j] + acc[1][j] + acc[2][j] + acc[3][j])) / col[0];
+        }
+    }
+}
+
+/// Lᵀ X = X for `m` interleaved right-hand sides (see [`backward_m`]).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn backward_interleaved(factor: &[f64], cs: usize, n: usize, x: &mut [f64], m: usize) {
+    if selected_target!().supports_feature_str("fma") {
+        backward_dispatch::<true>(factor, cs, n, x, m)
+    } else {
+        backward_dispatch::<false>(factor, cs, n, x, m)
+    }
+}
+
+#[inline(always)]
+fn backward_dispatch<const FMA: bool>(factor: &[f64], cs: usize, n: usize, x: &mut [f64], m: usize) {
+    match m {
+        1 => backward_m::<1, FMA>(factor, cs, n, x),
+        2 => backward_m::<2, FMA>(factor, cs, n, x),
+        3 => backward_m::<3, FMA>(factor, cs, n, x),
+        4 => backward_m::<4, FMA>(factor, cs, n, x),
+        5 => backward_m::<5, FMA>(factor, cs, n, x),
+        _ => {
+            // Wide outputs: one right-hand side at a time.
+            for j in 0..m {
+                let mut xj: Vec<f64> = (0..n).map(|i| x[i * m + j]).collect();
+                backward_m::<1, FMA>(factor, cs, n, &mut xj);
+                for (i, v) in xj.iter().enumerate() {
+                    x[i * m + j] = *v;
+                }
+            }
+        }
+    }
+}
+
+/// Dot product with eight independent accumulators (so that it vectorises).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ac.remainder().iter().zip(bc.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ac.zip(bc) {
+        for t in 0..8 {
+            acc[t] += x[t] * y[t];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
