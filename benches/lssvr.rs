@@ -1,1 +1,91 @@
-fn main(){}
+//! Learning throughput of the LSSVR core: fit, predict and sliding-window update at
+//! l ∈ {100, 500, 2000}, d = 5 inputs, m = 3 outputs.
+
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
+use etmpc::lssvr::Rows;
+use etmpc::{Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use std::hint::black_box;
+
+const D: usize = 5;
+const M: usize = 3;
+const SIZES: [usize; 3] = [100, 500, 2000];
+
+fn data(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let x = (0..n * D).map(|_| rng.random_range(-2.0..2.0)).collect();
+    let y = (0..n * M).map(|_| rng.random_range(-1.0..1.0)).collect();
+    (x, y)
+}
+
+fn params() -> LssvrParams {
+    LssvrParams { standardize: false, ..Default::default() }
+}
+
+fn fit(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fit");
+    for &n in &SIZES {
+        let (x, y) = data(n, 1);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            b.iter(|| Lssvr::fit(params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap()).unwrap())
+        });
+    }
+    g.finish();
+}
+
+fn predict(c: &mut Criterion) {
+    let mut g = c.benchmark_group("predict_one");
+    for &n in &SIZES {
+        let (x, y) = data(n, 2);
+        let model = Lssvr::fit(params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap()).unwrap();
+        let z = [0.1, -0.3, 0.5, 0.7, -1.1];
+        g.throughput(Throughput::Elements(1));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| b.iter(|| model.predict_one(black_box(&z)).unwrap()));
+    }
+    g.finish();
+    let mut g = c.benchmark_group("predict_batch_1000");
+    for &n in &SIZES {
+        let (x, y) = data(n, 3);
+        let model = Lssvr::fit(params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap()).unwrap();
+        let (q, _) = data(1000, 4);
+        g.throughput(Throughput::Elements(1000));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| model.predict(Rows::new("X", &q, 1000, D).unwrap()).unwrap())
+        });
+    }
+    g.finish();
+}
+
+fn update(c: &mut Criterion) {
+    let mut g = c.benchmark_group("window_update");
+    for &w in &SIZES {
+        let (x, y) = data(w + 10_000, 5);
+        let mut model = OnlineLssvr::new(OnlineParams { window: w, ..Default::default() }).unwrap();
+        for i in 0..w {
+            model.update(&x[i * D..(i + 1) * D], &y[i * M..(i + 1) * M]).unwrap();
+        }
+        let mut i = w;
+        g.throughput(Throughput::Elements(1));
+        g.bench_with_input(BenchmarkId::from_parameter(w), &w, |b, _| {
+            b.iter_batched(
+                || {
+                    i = if i + 1 >= w + 10_000 { w } else { i + 1 };
+                    i
+                },
+                |i| model.update(&x[i * D..(i + 1) * D], &y[i * M..(i + 1) * M]).unwrap(),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).warm_up_time(std::time::Duration::from_millis(500))
+        .measurement_time(std::time::Duration::from_secs(2));
+    targets = fit, predict, update
+}
+criterion_main!(benches);

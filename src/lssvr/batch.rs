@@ -114,7 +114,7 @@ impl Lssvr {
             kernel: self.params.kernel,
             scaling: &self.scaling,
             centers: self.centers(),
-            alpha: &self.dual.alpha,
+            alpha_t: &self.dual.alpha_t,
             bias: &self.dual.bias,
         }
     }
@@ -169,7 +169,7 @@ impl Lssvr {
             params: self.params,
             scaling: self.scaling.clone(),
             n_outputs: self.n_outputs,
-            centers: transpose(&self.centers, self.n_features(), self.n_samples()),
+            centers: dual::transpose(&self.centers, self.n_features(), self.n_samples()),
             targets: self.targets.clone(),
             alpha: self.dual.alpha.clone(),
             bias: self.dual.bias.clone(),
@@ -203,23 +203,13 @@ impl Lssvr {
         if !consistent {
             return Err(LssvrError::Format("array sizes do not agree with each other".into()));
         }
-        let centers = transpose(&s.centers, n, d);
+        let centers = dual::transpose(&s.centers, n, d);
         let mut model = Self::from_parts(s.params, s.scaling, centers, s.targets, m)?;
+        model.dual.alpha_t = dual::transpose(&s.alpha, n, m);
         model.dual.alpha = s.alpha;
         model.dual.bias = s.bias;
         Ok(model)
     }
-}
-
-/// Transposes a row-major `rows × cols` matrix.
-fn transpose(v: &[f64], rows: usize, cols: usize) -> Vec<f64> {
-    let mut out = vec![0.0; v.len()];
-    for i in 0..rows {
-        for j in 0..cols {
-            out[j * rows + i] = v[i * cols + j];
-        }
-    }
-    out
 }
 
 const FORMAT: &str = "etmpc.lssvr";

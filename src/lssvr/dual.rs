@@ -73,6 +73,8 @@ pub(crate) fn factor_in_place(h: MatMut<'_, f64>) -> Result<()> {
 pub(crate) struct Dual {
     /// Row-major `n × m`.
     pub alpha: Vec<f64>,
+    /// The same coefficients output-major (`m × n`), for the prediction loops.
+    pub alpha_t: Vec<f64>,
     pub bias: Vec<f64>,
     /// η = H⁻¹ 1, kept for the leave-one-out residuals.
     pub eta: Vec<f64>,
@@ -97,13 +99,13 @@ pub(crate) fn bias_trick(z: Mat<f64>) -> Dual {
     let eta: Vec<f64> = z.col_as_slice(0).to_vec();
     let s: f64 = eta.iter().sum();
     let bias: Vec<f64> = (0..m).map(|j| z.col_as_slice(j + 1).iter().sum::<f64>() / s).collect();
-    let mut alpha = vec![0.0; n * m];
+    let mut alpha_t = vec![0.0; n * m];
     for j in 0..m {
         for (i, v) in z.col_as_slice(j + 1).iter().enumerate() {
-            alpha[i * m + j] = v - eta[i] * bias[j];
+            alpha_t[j * n + i] = v - eta[i] * bias[j];
         }
     }
-    Dual { alpha, bias, eta }
+    Dual { alpha: transpose(&alpha_t, m, n), alpha_t, bias, eta }
 }
 
 /// Leave-one-out residuals yᵢ − ŷᵢ⁽⁻ⁱ⁾ = αᵢ / [M⁻¹]ᵢᵢ of the bordered system M
@@ -126,4 +128,15 @@ pub(crate) fn loo_residuals(l: MatRef<'_, f64>, dual: &Dual) -> Result<Vec<f64>>
         }
     }
     Ok(out)
+}
+
+/// Transposes a row-major `rows × cols` matrix.
+pub(crate) fn transpose(v: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; v.len()];
+    for i in 0..rows {
+        for j in 0..cols {
+            out[j * rows + i] = v[i * cols + j];
+        }
+    }
+    out
 }

@@ -83,8 +83,8 @@ pub struct Expansion<'a> {
     pub scaling: &'a InputScaling,
     /// Scaled centers.
     pub centers: Centers<'a>,
-    /// Dual coefficients, row-major `l × m`.
-    pub alpha: &'a [f64],
+    /// Dual coefficients, output-major `m × l`.
+    pub alpha_t: &'a [f64],
     pub bias: &'a [f64],
 }
 
@@ -120,13 +120,9 @@ impl<'a> Expansion<'a> {
     /// g(z) into `out` (length m). No validation: the hot path.
     #[inline]
     fn eval_unchecked(&self, z: &[f64], zs: &mut [f64], k: &mut [f64], out: &mut [f64]) {
-        let m = self.n_outputs();
         self.kernel_row(z, zs, k);
-        out.copy_from_slice(self.bias);
-        for (a, ki) in self.alpha.chunks_exact(m).zip(k.iter()) {
-            for (o, ai) in out.iter_mut().zip(a) {
-                *o += ai * ki;
-            }
+        for ((o, b), a) in out.iter_mut().zip(self.bias).zip(self.alpha_t.chunks_exact(k.len().max(1))) {
+            *o = b + simd::dot(a, k);
         }
     }
 
@@ -173,7 +169,7 @@ impl<'a> Expansion<'a> {
         let coef: Vec<f64> = sq.iter().zip(&k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
         let mut jac = vec![0.0; m * d];
         for j in 0..m {
-            let w: Vec<f64> = coef.iter().zip(self.alpha.chunks_exact(m)).map(|(s, a)| s * a[j]).collect();
+            let w: Vec<f64> = coef.iter().zip(&self.alpha_t[j * l..(j + 1) * l]).map(|(s, a)| s * a).collect();
             for kf in 0..d {
                 let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| wi * (zs[kf] - c)).sum();
                 jac[j * d + kf] = g / self.scaling.scale[kf];
@@ -185,14 +181,13 @@ impl<'a> Expansion<'a> {
     /// An upper bound on ‖g(a) − g(b)‖₂ / ‖a − b‖₂ over all a ≠ b:
     /// |gⱼ(a) − gⱼ(b)| ≤ Σᵢ|αᵢⱼ| L_k ‖s(a) − s(b)‖ and ‖s(a) − s(b)‖ ≤ ‖a − b‖ / minₖ scaleₖ.
     pub fn lipschitz_bound(&self) -> f64 {
-        let m = self.n_outputs();
-        let mut abs_sums = vec![0.0; m];
-        for a in self.alpha.chunks_exact(m.max(1)) {
-            for (s, v) in abs_sums.iter_mut().zip(a) {
-                *s += v.abs();
-            }
-        }
-        let norm = abs_sums.iter().map(|s| s * s).sum::<f64>().sqrt();
+        let l = self.n_centers().max(1);
+        let norm = self
+            .alpha_t
+            .chunks_exact(l)
+            .map(|a| a.iter().map(|v| v.abs()).sum::<f64>().powi(2))
+            .sum::<f64>()
+            .sqrt();
         self.kernel.lipschitz() * norm / self.scaling.min_scale()
     }
 }

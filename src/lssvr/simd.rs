@@ -3,7 +3,6 @@
 
 use multiversion::multiversion;
 use multiversion::target::selected_target;
-use wide::f64x4;
 
 use super::kernel::Kernel;
 
@@ -48,24 +47,72 @@ pub fn sq_dists<'a>(z: &[f64], centers: Centers<'a>, out: &mut [f64]) {
     }
 }
 
-/// Replaces squared distances by kernel values, four lanes at a time.
+/// Replaces squared distances by kernel values.
 #[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
 pub fn kernel_in_place(kernel: Kernel, buf: &mut [f64]) {
-    let (neg_gamma, laplacian) = match kernel {
-        Kernel::Rbf { gamma } => (-gamma, false),
-        Kernel::Laplacian { gamma } => (-gamma, true),
-    };
-    let g = f64x4::splat(neg_gamma);
-    let mut chunks = buf.chunks_exact_mut(4);
-    for c in &mut chunks {
-        let mut v = f64x4::from(<[f64; 4]>::try_from(&*c).expect("chunk of 4"));
-        if laplacian {
-            v = v.sqrt();
-        }
-        c.copy_from_slice(&(v * g).exp().to_array());
+    if selected_target!().supports_feature_str("fma") {
+        kernel_loop::<true>(kernel, buf)
+    } else {
+        kernel_loop::<false>(kernel, buf)
     }
-    for v in chunks.into_remainder() {
-        *v = kernel.eval_sq(*v);
+}
+
+#[inline(always)]
+fn kernel_loop<const FMA: bool>(kernel: Kernel, buf: &mut [f64]) {
+    match kernel {
+        Kernel::Rbf { gamma } => buf.iter_mut().for_each(|v| *v = exp_nonpositive::<FMA>(-gamma * *v)),
+        Kernel::Laplacian { gamma } => buf.iter_mut().for_each(|v| *v = exp_nonpositive::<FMA>(-gamma * v.sqrt())),
+    }
+}
+
+/// a·b + c, fused where the target has FMA (a software fma would be far slower).
+#[inline(always)]
+fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
+    if FMA {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+/// eˣ for x ≤ 0, written so that the loop above vectorises (libm's exp is a scalar call, and
+/// `wide`'s picks its instruction set at compile time, which a generic wheel pins to SSE2).
+/// Cody–Waite reduction x = n ln2 + r, |r| ≤ ln2/2, then the degree-13 Taylor polynomial of eʳ
+/// (truncation error < 1e-17 relative), scaled by 2ⁿ through the exponent bits.
+#[inline(always)]
+fn exp_nonpositive<const FMA: bool>(x: f64) -> f64 {
+    const LN2_HI: f64 = 0.693_145_751_953_125;
+    const LN2_LO: f64 = 1.428_606_820_309_417_232_1e-6;
+    // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let xc = x.max(-708.0);
+    let t = xc * std::f64::consts::LOG2_E + SHIFT;
+    let n = t - SHIFT;
+    let r = madd::<FMA>(n, -LN2_LO, madd::<FMA>(n, -LN2_HI, xc));
+    let mut p: f64 = 1.0 / 6_227_020_800.0;
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = madd::<FMA>(p, r, c);
+    }
+    let bits = t.to_bits().wrapping_sub(SHIFT.to_bits()).wrapping_add(1023) << 52;
+    let v = p * f64::from_bits(bits);
+    if x < -708.0 {
+        0.0
+    } else {
+        v
     }
 }
 
@@ -188,4 +235,28 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     acc.iter().sum::<f64>() + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_matches_libm_to_a_few_ulp() {
+        let mut worst = 0.0f64;
+        for i in 0..200_000 {
+            let x = -(i as f64) * 0.003_7 - 1e-9 * (i % 7) as f64;
+            let (a, b) = (exp_nonpositive::<true>(x), x.exp());
+            let c = exp_nonpositive::<false>(x);
+            if b > f64::MIN_POSITIVE * 1e3 {
+                worst = worst.max(((c - b) / b).abs());
+            }
+            if b > f64::MIN_POSITIVE * 1e3 {
+                worst = worst.max(((a - b) / b).abs());
+            }
+        }
+        assert!(worst < 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert_eq!(exp_nonpositive::<true>(0.0), 1.0);
+        assert_eq!(exp_nonpositive::<false>(-1e6), 0.0);
+    }
 }

@@ -102,7 +102,7 @@ impl OnlineLssvr {
             targets: Vec::new(),
             factor: Vec::new(),
             forward: Vec::new(),
-            dual: Dual { alpha: Vec::new(), bias: Vec::new(), eta: Vec::new() },
+            dual: Dual { alpha: Vec::new(), alpha_t: Vec::new(), bias: Vec::new(), eta: Vec::new() },
             n_updates: 0,
             n_refactors: 0,
         })
@@ -163,7 +163,7 @@ impl OnlineLssvr {
             kernel: self.params.kernel,
             scaling,
             centers: self.live(),
-            alpha: &self.dual.alpha,
+            alpha_t: &self.dual.alpha_t,
             bias: &self.dual.bias,
         })
     }
