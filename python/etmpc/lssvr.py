@@ -78,6 +78,8 @@ class LSSVR(RegressorBase):
         self.n_samples_ = model.n_samples
         self.alpha_ = _squeeze(model.alpha, single)
         self.bias_ = float(model.bias[0]) if single else model.bias
+        self.input_mean_ = model.input_shift
+        self.input_scale_ = model.input_scale
 
     @classmethod
     def tune(
