@@ -26,3 +26,17 @@ impl LssvrError {
 }
 
 pub type Result<T, E = LssvrError> = std::result::Result<T, E>;
+
+/// Errors of the bounds and trigger computations.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum BoundsError {
+    /// A user-supplied argument has the wrong shape, sign or value.
+    #[error("{arg}: {reason}")]
+    InvalidArgument { arg: &'static str, reason: String },
+}
+
+impl BoundsError {
+    pub(crate) fn invalid(arg: &'static str, reason: impl Into<String>) -> Self {
+        Self::InvalidArgument { arg, reason: reason.into() }
+    }
+}

@@ -3,11 +3,13 @@
 //! The pure Rust core. Python bindings live behind the `python` feature in
 //! [`python`] and contain no numerical logic.
 
+pub mod bounds;
 pub mod error;
 pub mod lssvr;
+pub mod systems;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use error::LssvrError;
+pub use error::{BoundsError, LssvrError};
 pub use lssvr::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};

@@ -1,11 +1,17 @@
 """etmpc: learning-aided event-triggered model predictive control.
 
-The compensator g of x⁺ = f(x, u) + d(x, u): :class:`LSSVR` (batch) and :class:`OnlineLSSVR`
-(sliding window), both computed by the Rust core.
+* The compensator g of x⁺ = f(x, u) + d(x, u): :class:`LSSVR` (batch) and :class:`OnlineLSSVR`
+  (sliding window).
+* The bounds and trigger rules of Sections III–IV: :mod:`etmpc.bounds`, :class:`Constants`,
+  :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`.
+* Systems: :class:`Unicycle`, :class:`LinearSystem`.
+
+All numerics run in the Rust core (``etmpc._core``).
 """
 
-from . import errors
-from ._core import __version__
+from . import bounds, errors
+from ._core import LinearSystem, Unicycle, __version__
+from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger
 from .errors import (
     EtmpcError,
     InvalidArgumentError,
@@ -18,6 +24,14 @@ from .lssvr import LSSVR, OnlineLSSVR
 
 __all__ = [
     "__version__",
+    "bounds",
+    "Constants",
+    "Decision",
+    "PaperTrigger",
+    "MeasuredErrorTrigger",
+    "PeriodicTrigger",
+    "Unicycle",
+    "LinearSystem",
     "LSSVR",
     "OnlineLSSVR",
     "errors",

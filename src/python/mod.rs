@@ -1,21 +1,23 @@
 //! pyo3 bindings: convert arrays, release the GIL, map errors. No numerical logic here.
 
+mod bounds;
+mod lssvr;
+mod systems;
+
 use std::borrow::Cow;
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
-use crate::error::LssvrError;
-use crate::lssvr::Rows;
-use crate::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+use crate::error::{BoundsError, LssvrError};
 
 pyo3::import_exception!(etmpc.errors, InvalidArgumentError);
 pyo3::import_exception!(etmpc.errors, NotFittedError);
 pyo3::import_exception!(etmpc.errors, ModelFormatError);
 pyo3::import_exception!(etmpc.errors, NumericalError);
 
-fn to_py(e: LssvrError) -> PyErr {
+pub(crate) fn to_py(e: LssvrError) -> PyErr {
     let msg = e.to_string();
     match e {
         LssvrError::InvalidArgument { .. } => InvalidArgumentError::new_err(msg),
@@ -26,247 +28,38 @@ fn to_py(e: LssvrError) -> PyErr {
 }
 
 /// The array's values in row-major order, borrowed when already C-contiguous.
-fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
+pub(crate) fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
     match a.as_slice() {
         Ok(s) => Cow::Borrowed(s),
         Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
     }
 }
 
-fn values1<'a>(a: &'a PyReadonlyArray1<'_, f64>) -> Cow<'a, [f64]> {
+pub(crate) fn values1<'a>(a: &'a PyReadonlyArray1<'_, f64>) -> Cow<'a, [f64]> {
     match a.as_slice() {
         Ok(s) => Cow::Borrowed(s),
         Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
     }
 }
 
-fn matrix<'py>(py: Python<'py>, v: Vec<f64>, nrows: usize, ncols: usize) -> Bound<'py, PyArray2<f64>> {
+pub(crate) fn matrix<'py>(py: Python<'py>, v: Vec<f64>, nrows: usize, ncols: usize) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_vec((nrows, ncols), v).expect("core returns nrows × ncols values").into_pyarray(py)
 }
 
-fn shape2(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize) {
+pub(crate) fn shape2(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize) {
     let s = a.shape();
     (s[0], s[1])
 }
 
-/// A fitted batch LSSVR (the Python class `etmpc.LSSVR` wraps it).
-#[pyclass(module = "etmpc._core", name = "LssvrModel", frozen)]
-struct PyLssvr {
-    inner: Lssvr,
-}
-
-#[pymethods]
-impl PyLssvr {
-    #[staticmethod]
-    #[pyo3(signature = (x, y, kernel, gamma, c, standardize))]
-    fn fit(
-        py: Python<'_>,
-        x: PyReadonlyArray2<'_, f64>,
-        y: PyReadonlyArray2<'_, f64>,
-        kernel: &str,
-        gamma: f64,
-        c: f64,
-        standardize: bool,
-    ) -> PyResult<Self> {
-        let params = LssvrParams::new(Kernel::new(kernel, gamma).map_err(to_py)?, c, standardize).map_err(to_py)?;
-        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
-        let (xv, yv) = (values2(&x), values2(&y));
-        let inner = py
-            .detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))
-            .map_err(to_py)?;
-        Ok(Self { inner })
-    }
-
-    fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, d) = shape2(&x);
-        let xv = values2(&x);
-        let out = py.detach(|| self.inner.predict(Rows::new("X", &xv, n, d)?)).map_err(to_py)?;
-        Ok(matrix(py, out, n, self.inner.n_outputs()))
-    }
-
-    fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(self.inner.predict_one(&values1(&x)).map_err(to_py)?.into_pyarray(py))
-    }
-
-    fn jacobian<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let jac = self.inner.jacobian(&values1(&x)).map_err(to_py)?;
-        Ok(matrix(py, jac, self.inner.n_outputs(), self.inner.n_features()))
-    }
-
-    fn loo_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let r = py.detach(|| self.inner.loo_residuals()).map_err(to_py)?;
-        Ok(matrix(py, r, self.inner.n_samples(), self.inner.n_outputs()))
-    }
-
-    fn lipschitz_bound(&self) -> f64 {
-        self.inner.lipschitz_bound()
-    }
-
-    #[getter]
-    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix(py, self.inner.alpha().to_vec(), self.inner.n_samples(), self.inner.n_outputs())
-    }
-    #[getter]
-    fn bias<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.bias().to_vec().into_pyarray(py)
-    }
-    #[getter]
-    fn n_samples(&self) -> usize {
-        self.inner.n_samples()
-    }
-    #[getter]
-    fn n_features(&self) -> usize {
-        self.inner.n_features()
-    }
-    #[getter]
-    fn n_outputs(&self) -> usize {
-        self.inner.n_outputs()
-    }
-    #[getter]
-    fn input_shift<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.scaling().shift.clone().into_pyarray(py)
-    }
-    #[getter]
-    fn input_scale<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.scaling().scale.clone().into_pyarray(py)
-    }
-    #[getter]
-    fn kernel(&self) -> &'static str {
-        self.inner.params().kernel.name()
-    }
-    #[getter]
-    fn gamma(&self) -> f64 {
-        self.inner.params().kernel.gamma()
-    }
-    #[getter]
-    fn c(&self) -> f64 {
-        self.inner.params().c
-    }
-    #[getter]
-    fn standardize(&self) -> bool {
-        self.inner.params().standardize
-    }
-
-    fn to_json(&self) -> String {
-        self.inner.to_json()
-    }
-
-    #[staticmethod]
-    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
-        let inner = py.detach(|| Lssvr::from_json(text)).map_err(to_py)?;
-        Ok(Self { inner })
-    }
-}
-
-/// The sliding-window LSSVR (the Python class `etmpc.OnlineLSSVR` wraps it).
-#[pyclass(module = "etmpc._core", name = "OnlineLssvrModel")]
-struct PyOnline {
-    inner: OnlineLssvr,
-}
-
-impl PyOnline {
-    fn expansion(&self) -> PyResult<crate::lssvr::Expansion<'_>> {
-        self.inner.expansion().map_err(to_py)
-    }
-}
-
-#[pymethods]
-impl PyOnline {
-    #[new]
-    #[pyo3(signature = (window, kernel, gamma, c, input_scale=None, drift_tol=1e-9))]
-    fn new(
-        window: usize,
-        kernel: &str,
-        gamma: f64,
-        c: f64,
-        input_scale: Option<Vec<f64>>,
-        drift_tol: f64,
-    ) -> PyResult<Self> {
-        let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
-        let inner = OnlineLssvr::new(OnlineParams { kernel, c, window, input_scale, drift_tol }).map_err(to_py)?;
-        Ok(Self { inner })
-    }
-
-    fn update(&mut self, py: Python<'_>, x: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        let (xv, yv) = (values1(&x), values1(&y));
-        let inner = &mut self.inner;
-        py.detach(|| inner.update(&xv, &yv)).map_err(to_py)
-    }
-
-    fn refit(&mut self, py: Python<'_>) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.refit()).map_err(to_py)
-    }
-
-    fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, d) = shape2(&x);
-        let xv = values2(&x);
-        let e = self.expansion()?;
-        let out = py.detach(|| e.predict(Rows::new("X", &xv, n, d)?)).map_err(to_py)?;
-        Ok(matrix(py, out, n, self.inner.n_outputs()))
-    }
-
-    fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(self.expansion()?.predict_one(&values1(&x)).map_err(to_py)?.into_pyarray(py))
-    }
-
-    fn jacobian<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let e = self.expansion()?;
-        let jac = e.jacobian(&values1(&x)).map_err(to_py)?;
-        Ok(matrix(py, jac, e.n_outputs(), e.dim()))
-    }
-
-    fn loo_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let r = py.detach(|| self.inner.loo_residuals()).map_err(to_py)?;
-        Ok(matrix(py, r, self.inner.n_samples(), self.inner.n_outputs()))
-    }
-
-    fn lipschitz_bound(&self) -> PyResult<f64> {
-        Ok(self.expansion()?.lipschitz_bound())
-    }
-
-    fn window_inputs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let d = self.inner.n_features().unwrap_or(0);
-        matrix(py, self.inner.window_inputs(), self.inner.n_samples(), d)
-    }
-    fn window_targets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix(py, self.inner.window_targets().to_vec(), self.inner.n_samples(), self.inner.n_outputs())
-    }
-
-    #[getter]
-    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix(py, self.inner.alpha().to_vec(), self.inner.n_samples(), self.inner.n_outputs())
-    }
-    #[getter]
-    fn bias<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.bias().to_vec().into_pyarray(py)
-    }
-    #[getter]
-    fn n_samples(&self) -> usize {
-        self.inner.n_samples()
-    }
-    #[getter]
-    fn n_features(&self) -> Option<usize> {
-        self.inner.n_features()
-    }
-    #[getter]
-    fn n_outputs(&self) -> usize {
-        self.inner.n_outputs()
-    }
-    #[getter]
-    fn n_updates(&self) -> u64 {
-        self.inner.n_updates()
-    }
-    #[getter]
-    fn n_refactors(&self) -> u64 {
-        self.inner.n_refactors()
-    }
+pub(crate) fn bounds_err(e: BoundsError) -> PyErr {
+    InvalidArgumentError::new_err(e.to_string())
 }
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add_class::<PyLssvr>()?;
-    m.add_class::<PyOnline>()?;
+    lssvr::register(m)?;
+    bounds::register(m)?;
+    systems::register(m)?;
     Ok(())
 }
