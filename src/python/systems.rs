@@ -1,6 +1,6 @@
 //! Bindings of the built-in systems.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use super::{bounds_err, matrix, shape2, values1, values2, InvalidArgumentError};
@@ -74,11 +74,11 @@ impl PyUnicycle {
         2
     }
     /// x⁺ = f(x, u).
-    fn f<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn f<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         step(py, &self.inner, &values1(&x), &values1(&u))
     }
     /// (∂f/∂x, ∂f/∂u) at (x, u).
-    fn jacobians<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray1<'py, f64>) -> PyResult<Jacobians<'py>> {
+    fn jacobians<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Jacobians<'py>> {
         jacobians(py, &self.inner, &values1(&x), &values1(&u))
     }
     fn __repr__(&self) -> String {
@@ -125,10 +125,10 @@ impl PyLinearSystem {
     fn b_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         matrix(py, self.b.clone(), self.inner.nx(), self.inner.nu())
     }
-    fn f<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn f<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         step(py, &self.inner, &values1(&x), &values1(&u))
     }
-    fn jacobians<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>, u: PyReadonlyArray1<'py, f64>) -> PyResult<Jacobians<'py>> {
+    fn jacobians<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Jacobians<'py>> {
         jacobians(py, &self.inner, &values1(&x), &values1(&u))
     }
 }
