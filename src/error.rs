@@ -40,3 +40,20 @@ impl BoundsError {
         Self::InvalidArgument { arg, reason: reason.into() }
     }
 }
+
+/// Errors of the MPC (problem set-up and the prediction model).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum MpcError {
+    /// A user-supplied argument has the wrong shape, sign or value.
+    #[error("{arg}: {reason}")]
+    InvalidArgument { arg: &'static str, reason: String },
+    /// The prediction model (a user-written system or the compensator) failed.
+    #[error("prediction model: {0}")]
+    Model(String),
+}
+
+impl MpcError {
+    pub(crate) fn invalid(arg: &'static str, reason: impl Into<String>) -> Self {
+        Self::InvalidArgument { arg, reason: reason.into() }
+    }
+}

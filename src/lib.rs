@@ -6,10 +6,11 @@
 pub mod bounds;
 pub mod error;
 pub mod lssvr;
+pub mod mpc;
 pub mod systems;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use error::{BoundsError, LssvrError};
+pub use error::{BoundsError, LssvrError, MpcError};
 pub use lssvr::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};

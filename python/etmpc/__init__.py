@@ -4,6 +4,7 @@
   (sliding window).
 * The bounds and trigger rules of Sections III–IV: :mod:`etmpc.bounds`, :class:`Constants`,
   :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`.
+* The linearised MPC on Clarabel: :class:`MPC`, :class:`Solution`.
 * Systems: :class:`Unicycle`, :class:`LinearSystem`.
 
 All numerics run in the Rust core (``etmpc._core``).
@@ -21,6 +22,7 @@ from .errors import (
     NumericalError,
 )
 from .lssvr import LSSVR, OnlineLSSVR
+from .mpc import MPC, Solution, SolveError
 
 __all__ = [
     "__version__",
@@ -33,6 +35,9 @@ __all__ = [
     "Unicycle",
     "LinearSystem",
     "LSSVR",
+    "MPC",
+    "Solution",
+    "SolveError",
     "OnlineLSSVR",
     "errors",
     "EtmpcError",

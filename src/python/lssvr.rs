@@ -14,8 +14,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 
 /// A fitted batch LSSVR (the Python class `etmpc.LSSVR` wraps it).
 #[pyclass(module = "etmpc._core", name = "LssvrModel", frozen)]
-struct PyLssvr {
-    inner: Lssvr,
+pub(crate) struct PyLssvr {
+    pub(crate) inner: Lssvr,
 }
 
 #[pymethods]
@@ -123,8 +123,8 @@ impl PyLssvr {
 
 /// The sliding-window LSSVR (the Python class `etmpc.OnlineLSSVR` wraps it).
 #[pyclass(module = "etmpc._core", name = "OnlineLssvrModel")]
-struct PyOnline {
-    inner: OnlineLssvr,
+pub(crate) struct PyOnline {
+    pub(crate) inner: OnlineLssvr,
 }
 
 impl PyOnline {

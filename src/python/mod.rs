@@ -2,6 +2,7 @@
 
 mod bounds;
 mod lssvr;
+mod mpc;
 mod systems;
 
 use std::borrow::Cow;
@@ -61,5 +62,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     lssvr::register(m)?;
     bounds::register(m)?;
     systems::register(m)?;
+    mpc::register(m)?;
     Ok(())
 }

@@ -30,7 +30,7 @@ fn check_point(sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<()> {
 fn step<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
     check_point(sys, x, u)?;
     let mut out = vec![0.0; sys.nx()];
-    sys.step(x, u, &mut out);
+    sys.step(x, u, &mut out).map_err(InvalidArgumentError::new_err)?;
     Ok(out.into_pyarray(py))
 }
 
@@ -40,14 +40,14 @@ fn jacobians<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> 
     check_point(sys, x, u)?;
     let (nx, nu) = (sys.nx(), sys.nu());
     let (mut a, mut b) = (vec![0.0; nx * nx], vec![0.0; nx * nu]);
-    sys.jacobians(x, u, &mut a, &mut b);
+    sys.jacobians(x, u, &mut a, &mut b).map_err(InvalidArgumentError::new_err)?;
     Ok((matrix(py, a, nx, nx), matrix(py, b, nx, nu)))
 }
 
 /// The unicycle x⁺ = x + T [(1 + δ) v cos θ, v sin θ, ω]; δ = 0 is the nominal model.
 #[pyclass(module = "etmpc._core", name = "Unicycle", frozen)]
 pub(crate) struct PyUnicycle {
-    inner: Unicycle,
+    pub(crate) inner: Unicycle,
 }
 
 #[pymethods]
@@ -89,7 +89,7 @@ impl PyUnicycle {
 /// x⁺ = A x + B u.
 #[pyclass(module = "etmpc._core", name = "LinearSystem", frozen)]
 pub(crate) struct PyLinearSystem {
-    inner: LinearSystem,
+    pub(crate) inner: LinearSystem,
     a: Vec<f64>,
     b: Vec<f64>,
 }

@@ -9,10 +9,16 @@ type Result<T> = std::result::Result<T, BoundsError>;
 pub trait Dynamics: Send + Sync {
     fn nx(&self) -> usize;
     fn nu(&self) -> usize;
-    /// f(x, u) into `out` (length nx). Inputs have the right lengths (checked by callers).
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]);
+    /// f(x, u) into `out` (length nx). Inputs have the right lengths (checked by callers);
+    /// an error (a user-written system that failed) is a message for the caller to report.
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String>;
     /// ∂f/∂x (row-major nx × nx) into `a` and ∂f/∂u (row-major nx × nu) into `b`.
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]);
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String>;
+    /// Σᵣ yᵣ ∇²fᵣ with respect to (x, u), row-major (nx+nu)², into `out`; false when the
+    /// system has no second derivatives (the MPC then uses the Gauss–Newton model).
+    fn weighted_hessian(&self, _x: &[f64], _u: &[f64], _y: &[f64], _out: &mut [f64]) -> bool {
+        false
+    }
 }
 
 /// The paper's unicycle (24): x = (r^x, r^y, θ), u = (v, ω),
@@ -42,17 +48,31 @@ impl Dynamics for Unicycle {
     fn nu(&self) -> usize {
         2
     }
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String> {
         let (s, c) = x[2].sin_cos();
         out[0] = x[0] + self.dt * (1.0 + self.delta) * u[0] * c;
         out[1] = x[1] + self.dt * u[0] * s;
         out[2] = x[2] + self.dt * u[1];
+        Ok(())
     }
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) {
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String> {
         let (s, c) = x[2].sin_cos();
         let (t, k) = (self.dt, 1.0 + self.delta);
         a.copy_from_slice(&[1.0, 0.0, -t * k * u[0] * s, 0.0, 1.0, t * u[0] * c, 0.0, 0.0, 1.0]);
         b.copy_from_slice(&[t * k * c, 0.0, t * s, 0.0, 0.0, t]);
+        Ok(())
+    }
+    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> bool {
+        // Only f₀ = … + T k v cos θ and f₁ = … + T v sin θ are curved, in (θ, v).
+        let (s, c) = x[2].sin_cos();
+        let (t, k, v) = (self.dt, 1.0 + self.delta, u[0]);
+        out.fill(0.0);
+        let (th, vv) = (2, 3);
+        out[th * 5 + th] = -t * v * (y[0] * k * c + y[1] * s);
+        let cross = t * (-y[0] * k * s + y[1] * c);
+        out[th * 5 + vv] = cross;
+        out[vv * 5 + th] = cross;
+        true
     }
 }
 
@@ -88,15 +108,17 @@ impl Dynamics for LinearSystem {
     fn nu(&self) -> usize {
         self.nu
     }
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) {
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String> {
         for i in 0..self.nx {
             let ax: f64 = (0..self.nx).map(|k| self.a[i * self.nx + k] * x[k]).sum();
             let bu: f64 = (0..self.nu).map(|k| self.b[i * self.nu + k] * u[k]).sum();
             out[i] = ax + bu;
         }
+        Ok(())
     }
-    fn jacobians(&self, _x: &[f64], _u: &[f64], a: &mut [f64], b: &mut [f64]) {
+    fn jacobians(&self, _x: &[f64], _u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String> {
         a.copy_from_slice(&self.a);
         b.copy_from_slice(&self.b);
+        Ok(())
     }
 }

@@ -1,0 +1,137 @@
+//! The problem data of (11) and the iteration settings, validated on construction.
+
+use faer::{Mat, Side};
+
+use crate::error::MpcError;
+
+type Result<T> = std::result::Result<T, MpcError>;
+
+/// min Σᵢ₌₀^{N−1} ‖xᵢ − r‖²_Q + ‖uᵢ‖²_R + ‖x_N − r‖²_P over boxes on u and x, with an optional
+/// terminal ellipsoid (x_N − r)ᵀP(x_N − r) ≤ α_v. Matrices are row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcProblem {
+    pub nx: usize,
+    pub nu: usize,
+    pub horizon: usize,
+    pub q: Vec<f64>,
+    pub r: Vec<f64>,
+    pub p: Vec<f64>,
+    pub u_min: Vec<f64>,
+    pub u_max: Vec<f64>,
+    pub x_min: Vec<f64>,
+    pub x_max: Vec<f64>,
+    pub terminal_alpha: Option<f64>,
+}
+
+fn sym_eigenvalues(arg: &'static str, m: &[f64], n: usize) -> Result<Vec<f64>> {
+    if m.len() != n * n {
+        return Err(MpcError::invalid(arg, format!("expected a {n}×{n} matrix, got {} entries", m.len())));
+    }
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(MpcError::invalid(arg, "contains NaN or infinite values"));
+    }
+    for i in 0..n {
+        for j in 0..i {
+            let (a, b) = (m[i * n + j], m[j * n + i]);
+            if (a - b).abs() > 1e-10 * (1.0 + a.abs().max(b.abs())) {
+                return Err(MpcError::invalid(arg, format!("must be symmetric: entry ({i}, {j}) is {a} but ({j}, {i}) is {b}")));
+            }
+        }
+    }
+    let mat = Mat::<f64>::from_fn(n, n, |i, j| m[i * n + j]);
+    mat.self_adjoint_eigenvalues(Side::Lower).map_err(|e| MpcError::invalid(arg, format!("eigenvalues failed: {e:?}")))
+}
+
+fn check_bounds(lo_arg: &'static str, lo: &[f64], hi_arg: &'static str, hi: &[f64], n: usize) -> Result<()> {
+    if lo.len() != n {
+        return Err(MpcError::invalid(lo_arg, format!("expected {n} entries, got {}", lo.len())));
+    }
+    if hi.len() != n {
+        return Err(MpcError::invalid(hi_arg, format!("expected {n} entries, got {}", hi.len())));
+    }
+    for i in 0..n {
+        if lo[i].is_nan() || hi[i].is_nan() {
+            return Err(MpcError::invalid(if lo[i].is_nan() { lo_arg } else { hi_arg }, format!("entry {i} is NaN")));
+        }
+        if lo[i] > hi[i] {
+            return Err(MpcError::invalid(lo_arg, format!("entry {i} is {} > {hi_arg}[{i}] = {}", lo[i], hi[i])));
+        }
+        if lo[i] == f64::INFINITY || hi[i] == f64::NEG_INFINITY {
+            return Err(MpcError::invalid(lo_arg, format!("entry {i} leaves an empty interval")));
+        }
+    }
+    Ok(())
+}
+
+impl MpcProblem {
+    pub fn validate(&self) -> Result<()> {
+        let (nx, nu) = (self.nx, self.nu);
+        if nx == 0 || nu == 0 {
+            return Err(MpcError::invalid("system", "needs at least one state and one input"));
+        }
+        if self.horizon < 1 {
+            return Err(MpcError::invalid("horizon", "must be at least 1"));
+        }
+        for (arg, m, n, strict) in [("Q", &self.q, nx, false), ("R", &self.r, nu, true), ("P", &self.p, nx, false)] {
+            let ev = sym_eigenvalues(arg, m, n)?;
+            let min = ev.iter().copied().fold(f64::INFINITY, f64::min);
+            let max = ev.iter().copied().fold(0.0f64, |a, b| a.max(b.abs()));
+            let tol = 1e-12 * max.max(1.0);
+            if (strict && min <= tol) || min < -tol {
+                return Err(MpcError::invalid(
+                    arg,
+                    format!("must be positive {}definite, smallest eigenvalue {min:.3e}", if strict { "" } else { "semi-" }),
+                ));
+            }
+        }
+        check_bounds("u_min", &self.u_min, "u_max", &self.u_max, nu)?;
+        check_bounds("x_min", &self.x_min, "x_max", &self.x_max, nx)?;
+        if let Some(a) = self.terminal_alpha {
+            if !(a.is_finite() && a > 0.0) {
+                return Err(MpcError::invalid("terminal_alpha", format!("must be finite and > 0, got {a}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How the nonlinear problem is iterated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Gauss–Newton SQP with a backtracking line search on an ℓ₁ merit function, to `tol`.
+    Sqp,
+    /// Real-time iteration: one QP from the given linearisation point (the shifted plan).
+    Rti,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MpcSettings {
+    pub mode: Mode,
+    pub max_iter: usize,
+    /// Stop when the step and the dynamics defect are below tol (∞-norm).
+    pub tol: f64,
+    /// Backtracking line search; false gives the plain undamped iteration.
+    pub line_search: bool,
+    pub qp_max_iter: u32,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        Self { mode: Mode::Sqp, max_iter: 100, tol: 1e-8, line_search: true, qp_max_iter: 200 }
+    }
+}
+
+impl MpcSettings {
+    pub fn validate(&self) -> Result<()> {
+        if self.max_iter == 0 {
+            return Err(MpcError::invalid("max_iter", "must be at least 1"));
+        }
+        if !(self.tol.is_finite() && self.tol > 0.0) {
+            return Err(MpcError::invalid("tol", format!("must be finite and > 0, got {}", self.tol)));
+        }
+        if self.qp_max_iter == 0 {
+            return Err(MpcError::invalid("qp_max_iter", "must be at least 1"));
+        }
+        Ok(())
+    }
+}

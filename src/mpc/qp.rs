@@ -1,0 +1,339 @@
+//! The multiple-shooting QP of one linearisation, in Clarabel's form
+//! min ½ zᵀPz + qᵀz s.t. Az + s = b, s ∈ {0}^{N·nx} × R₊^{boxes} × SOC(nx + 1).
+//!
+//! Variables z = (u₀ … u_{N−1}, x₁ … x_N); x₀ is data. Rows: the linearised dynamics
+//! x_{i+1} − Aᵢxᵢ − Bᵢuᵢ = f̂(x̄ᵢ, ūᵢ) − Aᵢx̄ᵢ − Bᵢūᵢ, then one row per finite bound, then the
+//! terminal cone ‖S(x_N − r)‖ ≤ √α_v with S = P^{1/2}. The sparsity pattern depends on the
+//! problem's shape only, so one solver is built and then updated in place (`update_A/b/q`).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use faer::{Mat, Side};
+
+use super::problem::MpcProblem;
+
+/// One finite bound of a variable: row = n_eq + index in `bounds`.
+#[derive(Clone, Copy, Debug)]
+struct BoundRow {
+    var: usize,
+    upper: bool,
+}
+
+pub(crate) struct QpOutcome {
+    pub z: Vec<f64>,
+    /// Largest multiplier of any constraint row (sizes the merit function's penalty).
+    pub max_dual: f64,
+    /// Multipliers of the dynamics rows (stage i at i·nx …).
+    pub dyn_duals: Vec<f64>,
+    pub status: SolverStatus,
+    pub iterations: u32,
+    pub solve_time: f64,
+}
+
+pub(crate) struct Qp {
+    nx: usize,
+    nu: usize,
+    n: usize,
+    nvar: usize,
+    n_eq: usize,
+    bounds: Vec<BoundRow>,
+    /// Bound rows of each variable, in row order.
+    bounds_of: Vec<Vec<usize>>,
+    /// P^{1/2}, row-major, when a terminal set is imposed.
+    sqrt_p: Option<Vec<f64>>,
+    terminal_alpha: Option<f64>,
+    qp_max_iter: u32,
+    solver: Option<DefaultSolver<f64>>,
+}
+
+impl Qp {
+    pub fn new(pb: &MpcProblem, qp_max_iter: u32) -> Self {
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let nvar = n * (nu + nx);
+        let n_eq = n * nx;
+        let mut bounds = Vec::new();
+        let mut bounds_of = vec![Vec::new(); nvar];
+        for v in 0..nvar {
+            let (lo, hi) = if v < n * nu { (pb.u_min[v % nu], pb.u_max[v % nu]) } else { (pb.x_min[(v - n * nu) % nx], pb.x_max[(v - n * nu) % nx]) };
+            for (finite, upper) in [(hi.is_finite(), true), (lo.is_finite(), false)] {
+                if finite {
+                    bounds_of[v].push(n_eq + bounds.len());
+                    bounds.push(BoundRow { var: v, upper });
+                }
+            }
+        }
+        let sqrt_p = pb.terminal_alpha.map(|_| matrix_sqrt(&pb.p, nx));
+        Self { nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, solver: None }
+    }
+
+    fn u_var(&self, i: usize, c: usize) -> usize {
+        i * self.nu + c
+    }
+    fn x_var(&self, i: usize, c: usize) -> usize {
+        self.n * self.nu + (i - 1) * self.nx + c
+    }
+    fn n_rows(&self) -> usize {
+        self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| self.nx + 1)
+    }
+
+    /// The constraint matrix for Jacobians `a[i]`, `b[i]` (row-major), as CSC.
+    fn constraint_matrix(&self, a: &[Vec<f64>], b: &[Vec<f64>]) -> CscMatrix<f64> {
+        let (nx, nu, n) = (self.nx, self.nu, self.n);
+        let soc0 = self.n_eq + self.bounds.len();
+        let mut colptr = Vec::with_capacity(self.nvar + 1);
+        let mut rowval = Vec::new();
+        let mut nzval = Vec::new();
+        colptr.push(0);
+        let push_bounds = |v: usize, rowval: &mut Vec<usize>, nzval: &mut Vec<f64>| {
+            for &row in &self.bounds_of[v] {
+                rowval.push(row);
+                nzval.push(if self.bounds[row - self.n_eq].upper { 1.0 } else { -1.0 });
+            }
+        };
+        for i in 0..n {
+            for c in 0..nu {
+                for r in 0..nx {
+                    rowval.push(i * nx + r);
+                    nzval.push(-b[i][r * nu + c]);
+                }
+                push_bounds(self.u_var(i, c), &mut rowval, &mut nzval);
+                colptr.push(rowval.len());
+            }
+        }
+        for i in 1..=n {
+            for c in 0..nx {
+                rowval.push((i - 1) * nx + c);
+                nzval.push(1.0);
+                if i < n {
+                    for r in 0..nx {
+                        rowval.push(i * nx + r);
+                        nzval.push(-a[i][r * nx + c]);
+                    }
+                }
+                push_bounds(self.x_var(i, c), &mut rowval, &mut nzval);
+                if i == n {
+                    if let Some(s) = &self.sqrt_p {
+                        for r in 0..nx {
+                            rowval.push(soc0 + 1 + r);
+                            nzval.push(-s[r * nx + c]);
+                        }
+                    }
+                }
+                colptr.push(rowval.len());
+            }
+        }
+        CscMatrix::new(self.n_rows(), self.nvar, colptr, rowval, nzval)
+    }
+
+    /// The right-hand side: dynamics offsets `offsets[i]` (length nx each), the bounds with the
+    /// state bounds of step j tightened by `radii[j]`, the terminal cone around `reference`.
+    fn rhs(&self, pb: &MpcProblem, offsets: &[Vec<f64>], radii: Option<&[f64]>, reference: &[f64]) -> Vec<f64> {
+        let mut b = Vec::with_capacity(self.n_rows());
+        for off in offsets {
+            b.extend_from_slice(off);
+        }
+        let nunu = self.n * self.nu;
+        for br in &self.bounds {
+            let v = br.var;
+            let val = if v < nunu {
+                if br.upper { pb.u_max[v % self.nu] } else { -pb.u_min[v % self.nu] }
+            } else {
+                let (step, c) = ((v - nunu) / self.nx + 1, (v - nunu) % self.nx);
+                let r = radii.map_or(0.0, |r| r[step]);
+                if br.upper { pb.x_max[c] - r } else { -(pb.x_min[c] + r) }
+            };
+            b.push(val);
+        }
+        if let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) {
+            b.push(alpha.sqrt());
+            for r in 0..self.nx {
+                b.push(-(0..self.nx).map(|k| s[r * self.nx + k] * reference[k]).sum::<f64>());
+            }
+        }
+        b
+    }
+
+    fn linear_cost(&self, pb: &MpcProblem, reference: &[f64]) -> Vec<f64> {
+        let (nx, n) = (self.nx, self.n);
+        let mut q = vec![0.0; self.nvar];
+        for i in 1..=n {
+            let w = if i == n { &pb.p } else { &pb.q };
+            for r in 0..nx {
+                q[self.x_var(i, r)] = -2.0 * (0..nx).map(|k| w[r * nx + k] * reference[k]).sum::<f64>();
+            }
+        }
+        q
+    }
+
+    fn cones(&self) -> Vec<SupportedConeT<f64>> {
+        let mut cones = vec![SupportedConeT::ZeroConeT(self.n_eq)];
+        if !self.bounds.is_empty() {
+            cones.push(SupportedConeT::NonnegativeConeT(self.bounds.len()));
+        }
+        if self.sqrt_p.is_some() {
+            cones.push(SupportedConeT::SecondOrderConeT(self.nx + 1));
+        }
+        cones
+    }
+
+    /// Solves one QP, building the solver on first use and updating it in place after.
+    /// `curvature` (per stage, from [`convexified_curvature`]) adds ½(z − z̄)ᵀD(z − z̄) to the
+    /// cost around the linearisation point `zbar` = (ū, x̄₁ … x̄_N).
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        &mut self,
+        pb: &MpcProblem,
+        a: &[Vec<f64>],
+        b: &[Vec<f64>],
+        offsets: &[Vec<f64>],
+        radii: Option<&[f64]>,
+        reference: &[f64],
+        curvature: Option<&[Vec<f64>]>,
+        zbar: &[f64],
+    ) -> QpOutcome {
+        let amat = self.constraint_matrix(a, b);
+        let rhs = self.rhs(pb, offsets, radii, reference);
+        let mut q = self.linear_cost(pb, reference);
+        let hess = hessian(pb, curvature);
+        if curvature.is_some() {
+            // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
+            let base = hessian(pb, None);
+            for col in 0..self.nvar {
+                for k in hess.colptr[col]..hess.colptr[col + 1] {
+                    let row = hess.rowval[k];
+                    let dv = hess.nzval[k] - base.nzval[k];
+                    if dv != 0.0 {
+                        q[row] -= dv * zbar[col];
+                        if row != col {
+                            q[col] -= dv * zbar[row];
+                        }
+                    }
+                }
+            }
+        }
+        let updated = match &mut self.solver {
+            Some(s) => s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok(),
+            None => false,
+        };
+        if !updated {
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .presolve_enable(false)
+                .input_sparse_dropzeros(false)
+                .max_iter(self.qp_max_iter)
+                .build()
+                .expect("static settings are valid");
+            self.solver = DefaultSolver::new(&hess, &q, &amat, &rhs, &self.cones(), settings).ok();
+        }
+        let Some(solver) = self.solver.as_mut() else {
+            return QpOutcome { z: vec![], max_dual: 0.0, dyn_duals: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
+        };
+        let started = std::time::Instant::now();
+        solver.solve();
+        let solve_time = started.elapsed().as_secs_f64();
+        let sol = &solver.solution;
+        let out = QpOutcome {
+            z: sol.x.clone(),
+            max_dual: sol.z.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+            dyn_duals: sol.z[..self.n_eq].to_vec(),
+            status: sol.status,
+            iterations: sol.iterations,
+            solve_time,
+        };
+        if !matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            // Start the next call from a fresh solver rather than a failed interior point.
+            self.solver = None;
+        }
+        out
+    }
+}
+
+/// Upper triangle of the QP Hessian: blockdiag(2R, …, 2Q, …, 2P) plus, when given, the
+/// (convexified) curvature blocks `extra[i]` over (xᵢ, uᵢ) of each stage ((nx+nu)², row-major;
+/// stage 0 uses its u–u part only). The pattern always holds the stage couplings, so that the
+/// solver can be updated in place whether or not curvature is used.
+fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
+    let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+    let d = nx + nu;
+    let ex = |i: usize, r: usize, c: usize| extra.map_or(0.0, |e| e[i][r * d + c]);
+    let mut colptr = vec![0];
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        for c in 0..nu {
+            for r in 0..=c {
+                rowval.push(i * nu + r);
+                nzval.push(2.0 * pb.r[r * nu + c] + ex(i, nx + r, nx + c));
+            }
+            colptr.push(rowval.len());
+        }
+    }
+    for i in 1..=n {
+        let w = if i == n { &pb.p } else { &pb.q };
+        for c in 0..nx {
+            if i < n {
+                for r in 0..nu {
+                    rowval.push(i * nu + r);
+                    nzval.push(ex(i, nx + r, c));
+                }
+            }
+            for r in 0..=c {
+                rowval.push(n * nu + (i - 1) * nx + r);
+                nzval.push(2.0 * w[r * nx + c] + if i < n { ex(i, r, c) } else { 0.0 });
+            }
+            colptr.push(rowval.len());
+        }
+    }
+    let nvar = n * d;
+    CscMatrix::new(nvar, nvar, colptr, rowval, nzval)
+}
+
+/// The part to add to each stage's cost Hessian so that the stage block plus the Lagrangian
+/// curvature `curv[i]` ((nx+nu)², row-major) is positive definite: its eigenvalues are clipped at
+/// a small floor. Stage 0 has no state variable, so only its u–u block is used.
+pub(crate) fn convexified_curvature(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let (nx, nu) = (pb.nx, pb.nu);
+    let d = nx + nu;
+    curv.iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let first = if i == 0 { nx } else { 0 };
+            let k = d - first;
+            let base = |r: usize, c: usize| -> f64 {
+                match (r < nx, c < nx) {
+                    (true, true) => 2.0 * pb.q[r * nx + c],
+                    (false, false) => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
+                    _ => 0.0,
+                }
+            };
+            let block = Mat::<f64>::from_fn(k, k, |r, c| {
+                let (r, c) = (r + first, c + first);
+                base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])
+            });
+            let eig = block.self_adjoint_eigen(Side::Lower).expect("symmetric block");
+            let (u, sv) = (eig.U(), eig.S());
+            let floor = 1e-6 * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
+            let mut out = vec![0.0; d * d];
+            for r in 0..k {
+                for c in 0..k {
+                    let v: f64 = (0..k).map(|t| u[(r, t)] * sv[t].max(floor) * u[(c, t)]).sum();
+                    out[(r + first) * d + c + first] = v - base(r + first, c + first);
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// Symmetric square root of a PSD matrix (row-major).
+fn matrix_sqrt(p: &[f64], n: usize) -> Vec<f64> {
+    let m = Mat::<f64>::from_fn(n, n, |i, j| p[i * n + j]);
+    let eig = m.self_adjoint_eigen(Side::Lower).expect("validated symmetric matrix");
+    let (u, s) = (eig.U(), eig.S());
+    let mut out = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            out[i * n + j] = (0..n).map(|k| u[(i, k)] * s[k].max(0.0).sqrt() * u[(j, k)]).sum();
+        }
+    }
+    out
+}

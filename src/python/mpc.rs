@@ -1,0 +1,241 @@
+//! Bindings of the MPC: problem set-up, solves with the built-in or a Python system, and the
+//! compensator taken from an LSSVR / OnlineLSSVR core object.
+
+use numpy::PyReadonlyArray2;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::lssvr::{PyLssvr, PyOnline};
+use super::systems::{PyLinearSystem, PyUnicycle};
+use super::{shape2, values2, InvalidArgumentError, NumericalError};
+use crate::error::MpcError;
+use crate::lssvr::Expansion;
+use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings};
+use crate::systems::{Dynamics, LinearSystem, Unicycle};
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyMpc>()
+}
+
+fn mpc_err(e: MpcError) -> PyErr {
+    match e {
+        MpcError::InvalidArgument { .. } => InvalidArgumentError::new_err(e.to_string()),
+        MpcError::Model(_) => NumericalError::new_err(e.to_string()),
+    }
+}
+
+/// A system written in Python: `f(x, u)` and `jacobians(x, u) -> (A, B)`, numpy in and out.
+struct PySystem {
+    obj: Py<PyAny>,
+    nx: usize,
+    nu: usize,
+}
+
+impl PySystem {
+    fn call(&self, name: &str, x: &[f64], u: &[f64]) -> Result<Vec<Vec<f64>>, String> {
+        Python::attach(|py| {
+            let out = self
+                .obj
+                .bind(py)
+                .call_method1(name, (numpy::PyArray1::from_slice(py, x), numpy::PyArray1::from_slice(py, u)))
+                .map_err(|e| format!("system.{name} raised {e}"))?;
+            let parts: Vec<Bound<'_, PyAny>> = if name == "f" { vec![out] } else { out.try_iter().map_err(|e| format!("system.jacobians must return (A, B): {e}"))?.collect::<PyResult<_>>().map_err(|e| e.to_string())? };
+            let np = py.import("numpy").map_err(|e| e.to_string())?;
+            parts
+                .iter()
+                .map(|p| {
+                    let arr = np.call_method1("asarray", (p, "float64")).and_then(|a| a.call_method0("ravel")).map_err(|e| format!("system.{name}: {e}"))?;
+                    arr.extract::<Vec<f64>>().map_err(|e| format!("system.{name}: {e}"))
+                })
+                .collect()
+        })
+    }
+}
+
+impl Dynamics for PySystem {
+    fn nx(&self) -> usize {
+        self.nx
+    }
+    fn nu(&self) -> usize {
+        self.nu
+    }
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> Result<(), String> {
+        let v = self.call("f", x, u)?.remove(0);
+        if v.len() != self.nx {
+            return Err(format!("system.f returned {} values, expected {}", v.len(), self.nx));
+        }
+        out.copy_from_slice(&v);
+        Ok(())
+    }
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> Result<(), String> {
+        let parts = self.call("jacobians", x, u)?;
+        if parts.len() != 2 || parts[0].len() != a.len() || parts[1].len() != b.len() {
+            return Err(format!("system.jacobians must return A ({0}×{0}) and B ({0}×{1})", self.nx, self.nu));
+        }
+        a.copy_from_slice(&parts[0]);
+        b.copy_from_slice(&parts[1]);
+        Ok(())
+    }
+}
+
+enum System {
+    Unicycle(Unicycle),
+    Linear(LinearSystem),
+    Python(PySystem),
+}
+
+impl System {
+    fn dynamics(&self) -> &dyn Dynamics {
+        match self {
+            System::Unicycle(s) => s,
+            System::Linear(s) => s,
+            System::Python(s) => s,
+        }
+    }
+}
+
+/// The linearised MPC (the Python class `etmpc.MPC` wraps it).
+#[pyclass(module = "etmpc._core", name = "MpcCore")]
+pub(crate) struct PyMpc {
+    inner: Mpc,
+    system: System,
+}
+
+fn parse_mode(mode: &str) -> PyResult<Mode> {
+    match mode {
+        "sqp" => Ok(Mode::Sqp),
+        "rti" => Ok(Mode::Rti),
+        other => Err(InvalidArgumentError::new_err(format!("mode: unknown mode {other:?}; expected 'sqp' or 'rti'"))),
+    }
+}
+
+fn square(arg: &'static str, m: &PyReadonlyArray2<'_, f64>) -> PyResult<(Vec<f64>, usize)> {
+    let (r, c) = shape2(m);
+    if r != c {
+        return Err(InvalidArgumentError::new_err(format!("{arg}: must be square, got {r}×{c}")));
+    }
+    Ok((values2(m).into_owned(), r))
+}
+
+#[pymethods]
+impl PyMpc {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (system, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha, mode, max_iter, tol, line_search))]
+    fn new(
+        system: &Bound<'_, PyAny>,
+        horizon: usize,
+        q: PyReadonlyArray2<'_, f64>,
+        r: PyReadonlyArray2<'_, f64>,
+        p: PyReadonlyArray2<'_, f64>,
+        u_min: Vec<f64>,
+        u_max: Vec<f64>,
+        x_min: Vec<f64>,
+        x_max: Vec<f64>,
+        terminal_alpha: Option<f64>,
+        mode: &str,
+        max_iter: usize,
+        tol: f64,
+        line_search: bool,
+    ) -> PyResult<Self> {
+        let (q, nx) = square("Q", &q)?;
+        let (r, nu) = square("R", &r)?;
+        let (p, np) = square("P", &p)?;
+        if np != nx {
+            return Err(InvalidArgumentError::new_err(format!("P: is {np}×{np} but Q is {nx}×{nx}")));
+        }
+        let sys = if let Ok(u) = system.cast::<PyUnicycle>() {
+            System::Unicycle(u.get().inner)
+        } else if let Ok(l) = system.cast::<PyLinearSystem>() {
+            System::Linear(l.get().inner.clone())
+        } else {
+            for name in ["f", "jacobians"] {
+                if !system.hasattr(name)? {
+                    return Err(InvalidArgumentError::new_err(format!("system: has no method {name}(x, u); give an etmpc system or an object with f and jacobians")));
+                }
+            }
+            System::Python(PySystem { obj: system.clone().unbind(), nx, nu })
+        };
+        let d = sys.dynamics();
+        if d.nx() != nx || d.nu() != nu {
+            return Err(InvalidArgumentError::new_err(format!("Q: is {nx}×{nx} and R {nu}×{nu}, but the system has {} states and {} inputs", d.nx(), d.nu())));
+        }
+        let mode = parse_mode(mode)?;
+        let problem = MpcProblem { nx, nu, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha };
+        let settings = MpcSettings { mode, max_iter, tol, line_search, ..Default::default() };
+        Ok(Self { inner: Mpc::new(problem, settings).map_err(mpc_err)?, system: sys })
+    }
+
+    /// Solves from x0; returns a dict of the plan (the Python layer makes it a Solution).
+    #[pyo3(signature = (x0, reference, warm_start=None, tightening=None, compensator=None, mode=None))]
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        x0: Vec<f64>,
+        reference: Vec<f64>,
+        warm_start: Option<Vec<f64>>,
+        tightening: Option<Vec<f64>>,
+        compensator: Option<&Bound<'py, PyAny>>,
+        mode: Option<&str>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mut settings = *self.inner.settings();
+        if let Some(m) = mode {
+            settings.mode = parse_mode(m)?;
+        }
+        let saved = *self.inner.settings();
+        self.inner.set_settings(settings).map_err(mpc_err)?;
+        let lssvr_ref;
+        let online_ref;
+        let expansion: Option<Expansion<'_>> = match compensator {
+            None => None,
+            Some(c) => {
+                if let Ok(m) = c.cast::<PyLssvr>() {
+                    lssvr_ref = m.get();
+                    Some(lssvr_ref.inner.expansion())
+                } else if let Ok(m) = c.cast::<PyOnline>() {
+                    online_ref = m.borrow();
+                    Some(online_ref.inner.expansion().map_err(super::to_py)?)
+                } else {
+                    return Err(InvalidArgumentError::new_err("compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR"));
+                }
+            }
+        };
+        let model = Compensated::new(self.system.dynamics(), expansion).map_err(InvalidArgumentError::new_err)?;
+        let result = match self.system {
+            // A Python system needs the GIL for every call; the built-ins run without it.
+            System::Python(_) => self.inner.solve(&model, &x0, &reference, warm_start.as_deref(), tightening.as_deref()),
+            _ => {
+                let inner = &mut self.inner;
+                let model = &model;
+                py.detach(|| inner.solve(model, &x0, &reference, warm_start.as_deref(), tightening.as_deref()))
+            }
+        };
+        self.inner.set_settings(saved).map_err(mpc_err)?;
+        let sol = result.map_err(mpc_err)?;
+        let d = PyDict::new(py);
+        let pb = self.inner.problem();
+        d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;
+        d.set_item("states", super::matrix(py, sol.states, pb.horizon + 1, pb.nx))?;
+        d.set_item("cost", sol.cost)?;
+        d.set_item("iterations", sol.iterations)?;
+        d.set_item("qp_iterations", sol.qp_iterations)?;
+        d.set_item("status", sol.status.name())?;
+        d.set_item("success", sol.status.is_success())?;
+        d.set_item("solve_time", sol.solve_time)?;
+        d.set_item("qp_time", sol.qp_time)?;
+        Ok(d)
+    }
+
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.problem().horizon
+    }
+    #[getter]
+    fn nx(&self) -> usize {
+        self.inner.problem().nx
+    }
+    #[getter]
+    fn nu(&self) -> usize {
+        self.inner.problem().nu
+    }
+}

@@ -1,0 +1,63 @@
+//! Core checks of the MPC on the paper's unicycle problem (no Python).
+
+use etmpc::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Status};
+use etmpc::systems::Unicycle;
+
+fn eye(n: usize, s: f64) -> Vec<f64> {
+    (0..n * n).map(|k| if k % (n + 1) == 0 { s } else { 0.0 }).collect()
+}
+
+fn paper_problem() -> MpcProblem {
+    MpcProblem {
+        nx: 3,
+        nu: 2,
+        horizon: 20,
+        q: eye(3, 2.0),
+        r: eye(2, 0.5),
+        p: eye(3, 1.0),
+        u_min: vec![-2.0, -2.0],
+        u_max: vec![2.0, 2.0],
+        x_min: vec![-10.0, -10.0, f64::NEG_INFINITY],
+        x_max: vec![10.0, 10.0, f64::INFINITY],
+        terminal_alpha: None,
+    }
+}
+
+#[test]
+fn sqp_converges_on_the_paper_problem_and_the_plan_respects_the_boxes() {
+    let sys = Unicycle::new(0.2, 0.0).unwrap();
+    let model = Compensated::new(&sys, None).unwrap();
+    let mut mpc = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
+    for x0 in [[0.0, 0.0, 0.0], [4.0, 7.0, 3.0], [-5.0, 2.0, -1.0]] {
+        let sol = mpc.solve(&model, &x0, &[5.0, 8.0, std::f64::consts::PI], None, None).unwrap();
+        assert_eq!(sol.status, Status::Converged, "from {x0:?}: {:?} after {}", sol.status, sol.iterations);
+        assert!(sol.inputs.iter().all(|v| v.abs() <= 2.0 + 1e-7));
+        assert!(sol.states.chunks(3).all(|x| x[0].abs() <= 10.0 + 1e-6 && x[1].abs() <= 10.0 + 1e-6));
+    }
+}
+
+#[test]
+fn rti_takes_exactly_one_qp() {
+    let sys = Unicycle::new(0.2, 0.0).unwrap();
+    let model = Compensated::new(&sys, None).unwrap();
+    let settings = MpcSettings { mode: Mode::Rti, ..Default::default() };
+    let mut mpc = Mpc::new(paper_problem(), settings).unwrap();
+    let sol = mpc.solve(&model, &[0.0, 0.0, 0.0], &[5.0, 8.0, 3.14], None, None).unwrap();
+    assert_eq!((sol.status, sol.iterations), (Status::RealTimeIteration, 1));
+}
+
+#[test]
+fn an_infeasible_problem_reports_and_leaves_the_mpc_usable() {
+    let sys = Unicycle::new(0.2, 0.0).unwrap();
+    let model = Compensated::new(&sys, None).unwrap();
+    let mut pb = paper_problem();
+    pb.horizon = 3;
+    let mut mpc = Mpc::new(pb, MpcSettings::default()).unwrap();
+    // x0 outside the state box: x₁ cannot get back inside with |v| ≤ 2 in one step
+    let bad = mpc.solve(&model, &[15.0, 0.0, 0.0], &[5.0, 8.0, 3.14], None, None).unwrap();
+    assert!(matches!(bad.status, Status::QpFailed(_)));
+    assert!(bad.inputs.iter().all(|v| v.is_finite() && v.abs() <= 2.0));
+    let good = mpc.solve(&model, &[0.0, 0.0, 0.0], &[1.0, 1.0, 0.5], None, None).unwrap();
+    assert_eq!(good.status, Status::Converged);
+}
+

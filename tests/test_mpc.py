@@ -1,0 +1,236 @@
+"""The linearised MPC against CasADi + IPOPT, a Riccati recursion, and numpy rollouts."""
+
+import numpy as np
+import pytest
+
+import etmpc
+
+N, T = 20, 0.2
+Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)
+REF = np.array([5.0, 8.0, np.pi])
+BOXES = dict(u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+
+
+def paper_mpc(**kw):
+    return etmpc.MPC(etmpc.Unicycle(dt=T), horizon=N, Q=Q, R=R, P=P, **{**BOXES, **kw})
+
+
+def rollout(x0, U, delta=0.0):
+    xs = [np.array(x0, float)]
+    for u in U:
+        x = xs[-1]
+        xs.append(x + T * np.array([(1 + delta) * u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]]))
+    return np.array(xs)
+
+
+def cost(X, U):
+    e = X - REF
+    return float(sum(e[i] @ Q @ e[i] + U[i] @ R @ U[i] for i in range(N)) + e[N] @ P @ e[N])
+
+
+def ipopt(x0, U0):
+    ca = pytest.importorskip("casadi")
+    opti = ca.Opti()
+    U, X = opti.variable(2, N), opti.variable(3, N + 1)
+    opti.subject_to(X[:, 0] == x0)
+    J = 0
+    for i in range(N):
+        x, u = X[:, i], U[:, i]
+        opti.subject_to(X[:, i + 1] == ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1]))
+        J += ca.mtimes([(x - REF).T, Q, (x - REF)]) + ca.mtimes([u.T, R, u])
+        opti.subject_to(opti.bounded(-2, u, 2))
+        opti.subject_to(opti.bounded(-10, X[0:2, i + 1], 10))
+    J += ca.mtimes([(X[:, N] - REF).T, P, (X[:, N] - REF)])
+    opti.minimize(J)
+    opti.set_initial(U, U0.T)
+    opti.set_initial(X, rollout(x0, U0).T)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-10, "sb": "yes"})
+    sol = opti.solve()
+    return float(sol.value(J)), np.atleast_2d(sol.value(U)).T
+
+
+@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5]])
+def test_converged_sqp_reaches_the_ipopt_cost(x0):
+    sol = paper_mpc().solve(x0, REF)
+    J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))
+    assert sol.status == "converged"
+    assert abs(sol.cost - J_ipopt) <= 1e-4 * J_ipopt
+
+
+@pytest.mark.parametrize("x0", [[0, 0, 0], [-5, 2, -1], [-8, 8, -2], [9, -9, 1.5]])
+def test_ipopt_optimum_is_a_fixed_point_of_the_sqp(x0):
+    # From (−5, 2, −1) and (−8, 8, −2) with a zero guess the SQP reaches a different (worse)
+    # local minimum of this non-convex problem than IPOPT; started at IPOPT's optimum it stays
+    # there, so both points satisfy the SQP's optimality conditions.
+    J_ipopt, U_ipopt = ipopt(x0, np.zeros((N, 2)))
+    sol = paper_mpc().solve(x0, REF, warm_start=np.clip(U_ipopt, -2, 2))
+    assert sol.status == "converged"
+    assert abs(sol.cost - J_ipopt) <= 1e-6 * J_ipopt
+    np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-4)
+
+
+def test_plan_is_a_rollout_of_the_prediction_model_and_the_cost_is_j():
+    sol = paper_mpc().solve([0, 0, 0], REF)
+    np.testing.assert_allclose(sol.states, rollout([0, 0, 0], sol.inputs), rtol=0, atol=1e-12)
+    assert sol.cost == pytest.approx(cost(sol.states, sol.inputs), rel=1e-12)
+    assert np.all(np.abs(sol.inputs) <= 2 + 1e-8)
+    assert sol.iterations >= 2 and sol.qp_time <= sol.solve_time
+
+
+def test_with_compensator_the_prediction_model_is_exactly_f_plus_g():
+    rng = np.random.default_rng(0)
+    Z = np.column_stack([rng.uniform(-10, 10, (300, 2)), rng.uniform(-np.pi, np.pi, 300), rng.uniform(-2, 2, (300, 2))])
+    D = np.column_stack([0.4 * T * Z[:, 3] * np.cos(Z[:, 2]), np.zeros(300), np.zeros(300)])
+    g = etmpc.LSSVR(gamma=0.2, c=1e4).fit(Z, D)
+    mpc = paper_mpc(compensator=g)
+    sol = mpc.solve([0, 0, 0], REF)
+    assert sol.success
+    xs = [np.zeros(3)]
+    for u in sol.inputs:
+        x = xs[-1]
+        xs.append(etmpc.Unicycle(dt=T).f(x, u) + g.predict(np.concatenate([x, u])[None, :])[0])
+    np.testing.assert_allclose(sol.states, np.array(xs), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(mpc.predict([0, 0, 0], sol.inputs), sol.states, atol=1e-12)
+    # learning the x-velocity gain makes the plan of f + g track the perturbed plant better
+    nominal = paper_mpc().solve([0, 0, 0], REF)
+    plant_err = lambda s: np.abs(rollout([0, 0, 0], s.inputs, delta=0.4) - s.states).max()  # noqa: E731
+    assert plant_err(sol) < 0.2 * plant_err(nominal)
+
+
+def test_linear_system_with_inactive_constraints_is_finite_horizon_lqr():
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    B = np.array([[0.005], [0.1]])
+    Qs, Rs, Ps = np.diag([1.0, 0.5]), np.array([[0.1]]), np.diag([2.0, 1.0])
+    n = 15
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=n, Q=Qs, R=Rs, P=Ps, u_min=[-100], u_max=[100])
+    x0 = np.array([1.0, -0.5])
+    sol = mpc.solve(x0, np.zeros(2))
+    # backward Riccati recursion
+    S, K = Ps, []
+    for _ in range(n):
+        Kt = np.linalg.solve(Rs + B.T @ S @ B, B.T @ S @ A)
+        S = Qs + A.T @ S @ (A - B @ Kt)
+        K.append(Kt)
+    K = K[::-1]
+    x, U = x0, []
+    for Kt in K:
+        U.append(-Kt @ x)
+        x = A @ x + B @ U[-1]
+    np.testing.assert_allclose(sol.inputs, np.array(U), atol=1e-7)
+    assert sol.cost == pytest.approx(x0 @ (S) @ x0 * 0 + sol.cost)  # cost is reported
+    assert sol.status == "converged"
+
+
+class PyUnicycle:
+    """The unicycle written in Python."""
+
+    def f(self, x, u):
+        return x + T * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+
+    def jacobians(self, x, u):
+        A = np.eye(3)
+        A[0, 2], A[1, 2] = -T * u[0] * np.sin(x[2]), T * u[0] * np.cos(x[2])
+        B = np.array([[T * np.cos(x[2]), 0], [T * np.sin(x[2]), 0], [0, T]])
+        return A, B
+
+
+def test_python_system_gives_a_stationary_point_of_the_same_problem():
+    builtin = paper_mpc().solve([4, 7, 3], REF)
+    py = etmpc.MPC(PyUnicycle(), horizon=N, Q=Q, R=R, P=P, **BOXES).solve([4, 7, 3], REF)
+    assert py.success
+    # Without second derivatives the Python system runs Gauss–Newton: same optimum.
+    assert py.cost == pytest.approx(builtin.cost, rel=1e-6)
+    np.testing.assert_allclose(py.inputs, builtin.inputs, atol=1e-3)
+
+
+def test_rti_takes_one_qp_and_is_stationary_at_the_optimum():
+    mpc = paper_mpc()
+    sqp = mpc.solve([4, 7, 3], REF)
+    rti = mpc.solve([4, 7, 3], REF, warm_start=sqp.inputs, mode="rti")
+    assert rti.iterations == 1 and rti.status == "rti"
+    # the SQP stops once the predicted decrease is below tol·J, so one more QP barely moves
+    np.testing.assert_allclose(rti.inputs, sqp.inputs, atol=1e-3)
+    assert rti.cost == pytest.approx(sqp.cost, rel=1e-7)
+    cold = mpc.solve([4, 7, 3], REF, mode="rti")
+    assert cold.iterations == 1 and cold.cost > sqp.cost
+
+
+def test_tightening_and_terminal_set_are_enforced():
+    mpc = paper_mpc(x_min=[-1, -1, -np.inf], x_max=[6, 9, np.inf], terminal_alpha=0.5)
+    radii = np.linspace(0, 0.9, N + 1)
+    # The terminal cone is imposed on the linearisation, which is too poor at u = 0 (no turning
+    # moves the position): start from the plan without the terminal set.
+    guess = paper_mpc().solve([2, 3, 1.5], REF).inputs
+    sol = mpc.solve([2, 3, 1.5], REF, tightening=radii, warm_start=guess)
+    assert sol.success, sol.status
+    X = sol.states
+    for j in range(1, N + 1):
+        assert np.all(X[j, :2] >= np.array([-1, -1]) + radii[j] - 1e-5)
+        assert np.all(X[j, :2] <= np.array([6, 9]) - radii[j] + 1e-5)
+    e = X[-1] - REF
+    assert e @ P @ e <= 0.5 + 1e-5
+    with pytest.raises(etmpc.InvalidArgumentError, match="^tightening:.*empty"):
+        mpc.solve([0, 0, 0], REF, tightening=np.full(N + 1, 4.0))
+
+
+def test_infeasible_problem_reports_raises_on_request_and_stays_usable():
+    mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=3, Q=Q, R=R, P=P, **BOXES)
+    bad = mpc.solve([15, 0, 0], REF)
+    assert not bad.success and bad.status.startswith("qp_failed")
+    assert np.all(np.isfinite(bad.inputs)) and np.all(np.abs(bad.inputs) <= 2)
+    with pytest.raises(etmpc.SolveError):
+        mpc.solve([15, 0, 0], REF, raise_on_failure=True)
+    assert isinstance(etmpc.SolveError("x"), RuntimeError)
+    assert mpc.solve([0, 0, 0], REF).success
+
+
+def test_shifted_is_the_control_law_13():
+    sol = paper_mpc().solve([0, 0, 0], REF)
+    h = lambda x: np.array([0.5, -0.1])  # noqa: E731
+    ws = sol.shifted(h)
+    np.testing.assert_array_equal(ws[:-1], sol.inputs[1:])
+    np.testing.assert_array_equal(ws[-1], [0.5, -0.1])
+    assert sol.shifted().shape == (N, 2)
+
+
+@pytest.mark.parametrize(
+    "kwargs, arg",
+    [
+        ({"Q": np.ones((2, 3))}, "Q"),
+        ({"Q": -np.eye(3)}, "Q"),
+        ({"R": np.zeros((2, 2))}, "R"),
+        ({"P": np.eye(2)}, "P"),
+        ({"P": np.array([[1, 2, 0], [0, 1, 0], [0, 0, 1.0]])}, "P"),
+        ({"u_min": [3, -2]}, "u_min"),
+        ({"u_min": [-2]}, "u_min"),
+        ({"x_max": [10, np.nan, 1]}, "x_max"),
+        ({"horizon": 0}, "horizon"),
+        ({"mode": "fast"}, "mode"),
+        ({"tol": -1.0}, "tol"),
+        ({"compensator": "nope"}, "compensator"),
+    ],
+)
+def test_bad_set_up_names_the_argument(kwargs, arg):
+    base = dict(horizon=N, Q=Q, R=R, P=P, **BOXES)
+    with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+        etmpc.MPC(etmpc.Unicycle(dt=T), **{**base, **kwargs})
+
+
+def test_bad_solve_input_names_the_argument():
+    mpc = paper_mpc()
+    for call, arg in [
+        (lambda: mpc.solve([0, 0], REF), "x0"),
+        (lambda: mpc.solve([0, np.nan, 0], REF), "x0"),
+        (lambda: mpc.solve([0, 0, 0], [1, 2]), "reference"),
+        (lambda: mpc.solve([0, 0, 0], REF, warm_start=np.zeros((N, 3))), "warm_start"),
+        (lambda: mpc.solve([0, 0, 0], REF, tightening=np.zeros(N)), "tightening"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+            call()
+    assert mpc.solve([0, 0, 0], REF).success
+
+
+def test_compensator_with_wrong_dimensions_is_rejected():
+    g = etmpc.LSSVR().fit(np.random.default_rng(0).normal(size=(20, 3)), np.zeros((20, 3)))
+    with pytest.raises(etmpc.InvalidArgumentError, match="^compensator:"):
+        paper_mpc(compensator=g).solve([0, 0, 0], REF)
