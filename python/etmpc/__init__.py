@@ -23,6 +23,7 @@ from .errors import (
 )
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError
+from .closedloop import EventTriggeredMPC, SimulationResult, simulate, unicycle_terminal_controller
 
 __all__ = [
     "__version__",
@@ -35,6 +36,10 @@ __all__ = [
     "Unicycle",
     "LinearSystem",
     "LSSVR",
+    "EventTriggeredMPC",
+    "SimulationResult",
+    "simulate",
+    "unicycle_terminal_controller",
     "MPC",
     "Solution",
     "SolveError",

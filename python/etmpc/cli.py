@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from dataclasses import asdict
+from pathlib import Path
 
 from . import __version__
 from .errors import EtmpcError
@@ -52,6 +53,39 @@ def _demo(args) -> int:
     return 0
 
 
+def _print_table(summary: dict) -> None:
+    cols = ("triggers", "tracking_cost", "final_error", "input_variation", "solve_time_median_ms")
+    heads = ("triggers", "tracking cost", "final error", "input variation", "median solve [ms]")
+    width = max(len(n) for n in summary["controllers"])
+    print(f"  {'controller':<{width}}  " + "  ".join(f"{h:>17}" for h in heads))
+    for name, row in summary["controllers"].items():
+        cells = [f"{row['triggers']:>17d}"] + [f"{row[c]:>17.4g}" for c in cols[1:]]
+        print(f"  {name:<{width}}  " + "  ".join(cells))
+
+
+def _paper(args) -> int:
+    from . import paper
+
+    summary, results = paper.run_paper(steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    paper.figure(results, out / "figure1.png")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    c = summary["constants"]
+    print(f"Paper experiment (Section VI): unicycle, δ = {summary['setting']['delta']}, {summary['steps']} steps, "
+          f"N = {summary['setting']['horizon']}, T = {summary['setting']['dt']}")
+    print(f"  constants: L_f = {c['lf']:.4f} (exact), L_g = {c['lg']:.4f} (sampled), L_f̂ = {c['lfhat']:.4f}, "
+          f"L_V = {c['lv']:.3f}, L_c = {c['lc']:.3f}, α = {c['alpha']}, w = {c['w']}, σ = {summary['setting']['sigma']}")
+    how = f"calibrated so that standard_etmpc triggers ≈ {c['kappa_target_triggers']}" if c["kappa_calibrated"] else "given"
+    print(f"  κ = {c['kappa']:.4g} ({how}); κ·L_Z_0 = {c['lz'][0]:.4g}, κ·L_Z_(N−1) = {c['lz'][-1]:.4g}; γ = {c['gamma_d']:.4g}")
+    _print_table(summary)
+    print(f"wrote {out / 'figure1.png'} and {out / 'summary.json'} in {summary['wall_seconds']:.2f} s")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="etmpc", description="Learning-aided event-triggered MPC.")
     parser.add_argument("--version", action="version", version=f"etmpc {__version__}")
@@ -63,6 +97,14 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_demo)
+    p = sub.add_parser("paper", help="reproduce the paper's unicycle experiment (Fig. 1) with four controllers")
+    p.add_argument("--out", default="results", help="folder for figure1.png and summary.json (default: results)")
+    p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
+    p.add_argument("--kappa", type=float, default=None, help="scale on the L_Z_j (default: calibrated; 1 = unscaled analysis)")
+    p.add_argument("--sigma", type=float, default=0.5, help="σ of the trigger rules, in (0, 1) (default: 0.5)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--progress", action="store_true", help="show a progress bar per controller")
+    p.set_defaults(func=_paper)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -97,6 +97,13 @@ impl TriggerParams {
         self.lz.len()
     }
 
+    /// Replaces the disturbance bound (ε is re-estimated as the learner improves).
+    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
+        check_nonnegative("bound", bound)?;
+        self.bound = bound;
+        Ok(())
+    }
+
     fn weighted(&self, norm: f64) -> f64 {
         self.alpha * norm.powf(self.w)
     }
@@ -148,6 +155,9 @@ impl PaperTrigger {
     }
     pub fn params(&self) -> &TriggerParams {
         &self.params
+    }
+    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
+        self.params.set_bound(bound)
     }
 
     /// Records a solve at the current step, with x_err = x_s − r*.
@@ -202,6 +212,9 @@ impl MeasuredErrorTrigger {
     }
     pub fn params(&self) -> &TriggerParams {
         &self.params
+    }
+    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
+        self.params.set_bound(bound)
     }
     pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
         let n = norm("x_err", x_err)?;

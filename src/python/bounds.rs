@@ -162,9 +162,14 @@ macro_rules! bound_trigger {
             fn sigma(&self) -> f64 {
                 self.inner.params().sigma
             }
+            /// The disturbance bound (ε or γ); settable, e.g. as ε is re-estimated.
             #[getter]
             fn bound(&self) -> f64 {
                 self.inner.params().bound
+            }
+            #[setter]
+            fn set_bound(&mut self, bound: f64) -> PyResult<()> {
+                self.inner.set_bound(bound).map_err(bounds_err)
             }
         }
     };
