@@ -115,3 +115,21 @@ def test_bad_closed_loop_input():
 
     with pytest.raises(etmpc.NumericalError, match="^plant:"):
         etmpc.simulate(NanPlant(), ctrl, [0, 0, 0], 3, REF)
+
+
+def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
+    from etmpc import sweep
+
+    kappa = 5.7e-5
+    rows1, agg1, _ = sweep.run_sweep([0.0, 0.6], trials=1, steps=25, jobs=1, kappa=kappa, progress=False)
+    rows2, agg2, _ = sweep.run_sweep([0.0, 0.6], trials=1, steps=25, jobs=2, kappa=kappa, progress=False)
+    assert agg1 == agg2 and len(rows1) == 2 * len(paper.CONTROLLERS)
+    sweep.write(rows1, agg1, kappa, tmp_path)
+    lines = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert lines[0].startswith("delta,trial,controller") and len(lines) == 1 + len(rows1)
+    assert json.loads((tmp_path / "sweep.json").read_text())["kappa"] == kappa
+    assert (tmp_path / "sweep.png").stat().st_size > 10_000
+    # without a disturbance the periodic controllers still solve every step
+    assert agg1["periodic_mpc"]["0.0"]["triggers"] == 25
+    with pytest.raises(etmpc.InvalidArgumentError, match="^deltas:"):
+        sweep.run_sweep([], kappa=kappa)

@@ -86,6 +86,30 @@ def _paper(args) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _sweep(args) -> int:
+    from . import sweep
+
+    rows, aggregate, kappa = sweep.run_sweep(args.deltas, trials=args.trials, steps=args.steps, jobs=args.jobs,
+                                             kappa=args.kappa, sigma=args.sigma, seed=args.seed, progress=not args.json)
+    sweep.write(rows, aggregate, kappa, args.out)
+    if args.json:
+        print(json.dumps({"kappa": kappa, "mean_by_delta": aggregate}, indent=2))
+        return 0
+    print(f"sweep over δ = {args.deltas}, {args.trials} random start/goal pairs each, κ = {kappa:.4g}")
+    for name, per in aggregate.items():
+        cells = ", ".join(f"δ={d}: {v['triggers']:.1f} triggers / cost {v['tracking_cost']:.0f}" for d, v in per.items())
+        print(f"  {name:<20} {cells}")
+    print(f"wrote {args.out}/sweep.csv, sweep.json and sweep.png")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="etmpc", description="Learning-aided event-triggered MPC.")
     parser.add_argument("--version", action="version", version=f"etmpc {__version__}")
@@ -105,6 +129,17 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show a progress bar per controller")
     p.set_defaults(func=_paper)
+    p = sub.add_parser("sweep", help="compare the controllers over a grid of δ and random starts/goals")
+    p.add_argument("--deltas", type=_floats, default=[0.0, 0.2, 0.4, 0.6, 0.8], help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)")
+    p.add_argument("--trials", type=_positive_int, default=3, help="random start/goal pairs per δ (default: 3)")
+    p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--kappa", type=float, default=None, help="scale on the L_Z_j (default: the paper's calibration)")
+    p.add_argument("--sigma", type=float, default=0.5, help="σ in (0, 1) (default: 0.5)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--out", default="results/sweep", help="output folder (default: results/sweep)")
+    p.add_argument("--json", action="store_true", help="print the aggregate as JSON (no progress bar)")
+    p.set_defaults(func=_sweep)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
