@@ -114,6 +114,57 @@ def bench_predict_one(rng, n, repeats):
     return {"l": n, "seconds": {"etmpc": t_ours, "sklearn": t_sk}, "sklearn_over_etmpc": t_sk / t_ours}
 
 
+def bench_mpc(repeats):
+    """Cold-start solves of the paper's N = 20 unicycle problem: etmpc's SQP against CasADi +
+    IPOPT on the same nonlinear problem from the same initial guess, both called from Python."""
+    import casadi as ca
+
+    N, T = 20, 0.2
+    Q, R, P, r = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3), np.array([5, 8, np.pi])
+    mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=N, Q=Q, R=R, P=P, u_min=[-2, -2], u_max=[2, 2],
+                    x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    opti = ca.Opti()
+    U, X, x0p = opti.variable(2, N), opti.variable(3, N + 1), opti.parameter(3)
+    opti.subject_to(X[:, 0] == x0p)
+    J = 0
+    for i in range(N):
+        x, u = X[:, i], U[:, i]
+        opti.subject_to(X[:, i + 1] == ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1]))
+        J += ca.mtimes([(x - r).T, Q, (x - r)]) + ca.mtimes([u.T, R, u])
+        opti.subject_to(opti.bounded(-2, u, 2))
+        opti.subject_to(opti.bounded(-10, X[0:2, i + 1], 10))
+    J += ca.mtimes([(X[:, N] - r).T, P, (X[:, N] - r)])
+    opti.minimize(J)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-8})
+
+    def ipopt(x0):
+        xs = [np.array(x0, float)]
+        for _ in range(N):
+            xs.append(xs[-1].copy())
+        opti.set_value(x0p, x0)
+        opti.set_initial(U, np.zeros((2, N)))
+        opti.set_initial(X, np.array(xs).T)
+        sol = opti.solve()
+        return float(sol.value(J)), int(sol.stats()["iter_count"])
+
+    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5]]
+    out = []
+    for x0 in starts:
+        sol = mpc.solve(x0, r)
+        J_ip, it_ip = ipopt(x0)
+        t_ours = median_time(lambda: mpc.solve(x0, r), repeats)
+        time.sleep(PAUSE)
+        t_ip = median_time(lambda: ipopt(x0), repeats)
+        out.append({
+            "x0": x0, "seconds": {"etmpc": t_ours, "casadi_ipopt": t_ip}, "ipopt_over_etmpc": t_ip / t_ours,
+            "cost": {"etmpc": sol.cost, "casadi_ipopt": J_ip}, "cost_rel_diff": (sol.cost - J_ip) / J_ip,
+            "iterations": {"etmpc_sqp": sol.iterations, "ipopt": it_ip},
+            "per_iteration_ms": t_ours / sol.iterations * 1e3, "per_qp_ms": sol.qp_time / sol.iterations * 1e3,
+            "share_outside_clarabel": 1 - sol.qp_time / sol.solve_time,
+        })
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
@@ -143,6 +194,10 @@ def main(argv=None):
         "window_step": [bench_window(rng, w, 40 if args.quick else 200) for w in (500, 2000)],
         "predict_one": [bench_predict_one(rng, n, rep) for n in (500, 2000)],
     }
+    try:
+        result["mpc_cold_start"] = bench_mpc(rep)
+    except ImportError as exc:  # casadi is in the test extras, not a dependency
+        result["mpc_cold_start"] = f"skipped: {exc}"
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

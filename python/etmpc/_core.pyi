@@ -131,3 +131,19 @@ class LinearSystem:
     B: Array
     def f(self, x: npt.ArrayLike, u: npt.ArrayLike) -> Array: ...
     def jacobians(self, x: npt.ArrayLike, u: npt.ArrayLike) -> tuple[Array, Array]: ...
+
+# -- MPC ---------------------------------------------------------------------------------------
+class MpcCore:
+    def __init__(
+        self, system: object, horizon: int, q: Array, r: Array, p: Array, u_min: list[float], u_max: list[float],
+        x_min: list[float], x_max: list[float], terminal_alpha: float | None, mode: str, max_iter: int,
+        tol: float, line_search: bool,
+    ) -> None: ...
+    def solve(
+        self, x0: list[float], reference: list[float], warm_start: list[float] | None = None,
+        tightening: list[float] | None = None, compensator: LssvrModel | OnlineLssvrModel | None = None,
+        mode: str | None = None,
+    ) -> dict: ...
+    horizon: int
+    nx: int
+    nu: int
