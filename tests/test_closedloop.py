@@ -113,7 +113,7 @@ def test_bad_closed_loop_input():
         def f(self, x, u):
             return np.full(3, np.nan)
 
-    with pytest.raises(etmpc.NumericalError, match="^plant:"):
+    with pytest.raises(etmpc.InvalidArgumentError, match="^plant:"):
         etmpc.simulate(NanPlant(), ctrl, [0, 0, 0], 3, REF)
 
 

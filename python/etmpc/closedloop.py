@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InvalidArgumentError, NumericalError
+from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
 
 
@@ -211,7 +211,7 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
         u = np.clip(u, mpc.u_min, mpc.u_max)
         x_next = _plant_step(plant, x, u)
         if not np.all(np.isfinite(x_next)):
-            raise NumericalError(f"plant: returned a non-finite state at step {k}: {x_next}")
+            raise InvalidArgumentError(f"plant: returned a non-finite state at step {k}: {x_next}")
         f_nom = np.asarray(nominal.f(x, u), dtype=float)
         z = np.concatenate([x, u])
         g_k = np.zeros(n) if learner is None or learner.n_samples_ == 0 else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)

@@ -43,6 +43,8 @@ pub(crate) struct Qp {
     sqrt_p: Option<Vec<f64>>,
     terminal_alpha: Option<f64>,
     qp_max_iter: u32,
+    /// The cost Hessian without curvature (values in the shared pattern).
+    base_hessian: CscMatrix<f64>,
     solver: Option<DefaultSolver<f64>>,
 }
 
@@ -63,7 +65,8 @@ impl Qp {
             }
         }
         let sqrt_p = pb.terminal_alpha.map(|_| matrix_sqrt(&pb.p, nx));
-        Self { nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, solver: None }
+        let base_hessian = hessian(pb, None);
+        Self { nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, base_hessian, solver: None }
     }
 
     fn u_var(&self, i: usize, c: usize) -> usize {
@@ -197,7 +200,7 @@ impl Qp {
         let hess = hessian(pb, curvature);
         if curvature.is_some() {
             // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
-            let base = hessian(pb, None);
+            let base = &self.base_hessian;
             for col in 0..self.nvar {
                 for k in hess.colptr[col]..hess.colptr[col + 1] {
                     let row = hess.rowval[k];
