@@ -165,6 +165,56 @@ def bench_mpc(repeats):
     return out
 
 
+def bench_loop():
+    """The paper's 60-step closed loop, time-triggered on the nominal model, plant with δ = 0.4:
+    etmpc's `periodic_mpc` (warm-started SQP) against do-mpc (CasADi + IPOPT), per step."""
+    import warnings
+
+    warnings.simplefilter("ignore")
+    import casadi as ca
+    import do_mpc
+
+    from etmpc import paper
+
+    T, N, r = 0.2, 20, np.array([5.0, 8.0, np.pi])
+    s = paper.Setting()
+    consts = paper.constants_for(s)
+    ours = paper.run_one("periodic_mpc", s, consts)
+    model = do_mpc.model.Model("discrete")
+    x = model.set_variable("_x", "x", shape=(3, 1))
+    u = model.set_variable("_u", "u", shape=(2, 1))
+    model.set_rhs("x", ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1]))
+    model.setup()
+    mpc = do_mpc.controller.MPC(model)
+    mpc.settings.n_horizon, mpc.settings.t_step, mpc.settings.store_full_solution = N, T, False
+    mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"}
+    e = x - r
+    mpc.set_objective(mterm=ca.mtimes(e.T, e), lterm=2 * ca.mtimes(e.T, e) + 0.5 * ca.mtimes(u.T, u))
+    mpc.set_rterm(u=0.0)
+    mpc.bounds["lower", "_u", "u"], mpc.bounds["upper", "_u", "u"] = [-2, -2], [2, 2]
+    mpc.bounds["lower", "_x", "x"], mpc.bounds["upper", "_x", "x"] = [-10, -10, -1e20], [10, 10, 1e20]
+    mpc.setup()
+    plant = etmpc.Unicycle(dt=T, delta=0.4)
+    xk = np.zeros(3)
+    mpc.x0 = xk.reshape(3, 1)
+    mpc.set_initial_guess()
+    times, states = [], [xk]
+    for _ in range(60):
+        t0 = time.perf_counter()
+        uk = mpc.make_step(xk.reshape(3, 1)).ravel()
+        times.append(time.perf_counter() - t0)
+        xk = plant.f(xk, uk)
+        states.append(xk)
+    states = np.array(states)
+    t_ours = float(np.median(ours.solve_times))
+    t_do = float(np.median(times))
+    return {
+        "seconds_per_step_median": {"etmpc_periodic_mpc": t_ours, "do_mpc": t_do},
+        "do_mpc_over_etmpc": t_do / t_ours,
+        "tracking_cost": {"etmpc_periodic_mpc": ours.summary()["tracking_cost"], "do_mpc": float(np.sum((states - r) ** 2))},
+    }
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
@@ -198,6 +248,10 @@ def main(argv=None):
         result["mpc_cold_start"] = bench_mpc(rep)
     except ImportError as exc:  # casadi is in the test extras, not a dependency
         result["mpc_cold_start"] = f"skipped: {exc}"
+    try:
+        result["closed_loop_60_steps"] = bench_loop()
+    except ImportError as exc:  # do-mpc is in the bench extras
+        result["closed_loop_60_steps"] = f"skipped: {exc}"
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
