@@ -154,10 +154,10 @@ impl Mpc {
         let mut status = Status::MaxIterations;
         let mut duals: Option<Vec<f64>> = None;
         for _ in 0..self.settings.max_iter {
-            // The iterate is always a rollout (dynamically feasible), so the multiple-shooting QP
-            // is the Gauss–Newton model of the single-shooting problem: its Hessian JᵀWJ of the
-            // tracking residuals is a good model here, unlike the Lagrangian Gauss–Newton
-            // Hessian of a shooting defect penalty, which ignores large-multiplier curvature.
+            // Multiple shooting: states and inputs are both iterated (the first iterate is a
+            // rollout). The QP Hessian is the cost's plus the dynamics' curvature weighted by the
+            // previous multipliers, where the model has second derivatives; without them the
+            // large multipliers of this problem make the Gauss–Newton model poor.
             let lin = linearise(model, x0, &x, &u, n)?;
             let offsets = offsets(&lin, &x, &u, nx, nu);
             let curvature = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n)).map(|c| convexified_curvature(&pb, &c));
@@ -190,24 +190,29 @@ impl Mpc {
             if self.settings.mode == Mode::Rti || !self.settings.line_search {
                 u.copy_from_slice(u_qp);
                 clamp(&mut u, &pb);
-                x = rollout(model, x0, &u, n)?;
+                x[nx..].copy_from_slice(x_qp);
                 if self.settings.mode == Mode::Rti {
                     status = Status::RealTimeIteration;
                     break;
                 }
             } else {
-                // Backtracking on J + μ·(state-box violation) along the rollout of u + tΔu.
+                // Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation).
                 mu = mu.max(2.0 * out.max_dual + 1.0);
-                let phi0 = cost(&pb, &x, &u, reference) + mu * box_violation(&pb, &x, radii);
-                let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * box_violation(&pb, &x, radii);
-                // The predicted decrease is below the tolerance on J: nothing left to gain.
-                slope_small = slope.abs() <= self.settings.tol * (1.0 + phi0.abs());
+                let defect = |f: &[Vec<f64>], x: &[f64]| -> f64 {
+                    f.iter().enumerate().map(|(i, fi)| (0..nx).map(|c| (x[(i + 1) * nx + c] - fi[c]).abs()).sum::<f64>()).sum()
+                };
+                let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii);
+                let phi0 = cost(&pb, &x, &u, reference) + mu * pen0;
+                let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * pen0;
+                slope_small = slope.abs() <= self.settings.tol * (1.0 + phi0.abs()) && pen0 <= self.settings.tol;
                 let mut t = 1.0;
                 loop {
                     let mut ut: Vec<f64> = u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
                     clamp(&mut ut, &pb);
-                    let xt = rollout(model, x0, &ut, n)?;
-                    let phi = cost(&pb, &xt, &ut, reference) + mu * box_violation(&pb, &xt, radii);
+                    let mut xt = x.clone();
+                    xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
+                    let ft = evaluate(model, &xt, &ut, n)?;
+                    let phi = cost(&pb, &xt, &ut, reference) + mu * (defect(&ft, &xt) + box_violation(&pb, &xt, radii));
                     if phi <= phi0 + 1e-4 * t * slope.min(0.0) || t < 1e-6 {
                         u = ut;
                         x = xt;
@@ -221,6 +226,7 @@ impl Mpc {
                 break;
             }
         }
+        let x = rollout(model, x0, &u, n)?;
         let cost = cost(&pb, &x, &u, reference);
         Ok(Solution { inputs: u, states: x, cost, iterations, qp_iterations, status, solve_time: start.elapsed().as_secs_f64(), qp_time })
     }
