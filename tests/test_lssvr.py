@@ -1,6 +1,5 @@
 """LSSVR against independent computations: dense KKT solves, explicit refits, finite differences."""
 
-import json
 import pickle
 
 import numpy as np

@@ -117,7 +117,8 @@ def test_linear_system_with_inactive_constraints_is_finite_horizon_lqr():
         U.append(-Kt @ x)
         x = A @ x + B @ U[-1]
     np.testing.assert_allclose(sol.inputs, np.array(U), atol=1e-7)
-    assert sol.cost == pytest.approx(x0 @ (S) @ x0 * 0 + sol.cost)  # cost is reported
+    # the optimal cost is the Riccati value function x0ᵀ S₀ x0
+    assert sol.cost == pytest.approx(float(x0 @ S @ x0), rel=1e-8)
     assert sol.status == "converged"
 
 

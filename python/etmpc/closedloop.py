@@ -162,7 +162,7 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
     h = controller._h(ref)
     nominal = mpc.system
     dt = getattr(nominal, "dt", 1.0)
-    n, m, N = mpc.nx, mpc.nu, mpc.horizon
+    n, N = mpc.nx, mpc.horizon
 
     states, inputs = [x.copy()], []
     triggered, rules, sides, preds, errs, eps_hist, times = [], [], [], [x.copy()], [], [], []
