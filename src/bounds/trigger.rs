@@ -139,54 +139,81 @@ impl SinceSolve {
     }
 }
 
-/// The rule exactly as the paper states it: (19) at j = 0 on the measured one-step error,
-/// (20)–(21) with the bound and the measured state norms at 1 ≤ j ≤ N − 1, a forced solve at
-/// j = N.
+/// The bookkeeping both bound-based rules share: validated constants and the state norms
+/// since the last solve.
 #[derive(Clone, Debug)]
-pub struct PaperTrigger {
+struct Tracker {
     params: TriggerParams,
     since: SinceSolve,
 }
 
-impl PaperTrigger {
-    pub fn new(params: TriggerParams) -> Result<Self> {
+impl Tracker {
+    fn new(params: TriggerParams) -> Result<Self> {
         params.validate()?;
         Ok(Self { params, since: SinceSolve::default() })
     }
-    pub fn params(&self) -> &TriggerParams {
-        &self.params
-    }
-    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
-        self.params.set_bound(bound)
-    }
 
-    /// Records a solve at the current step, with x_err = x_s − r*.
-    pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
+    fn solved(&mut self, x_err: &[f64]) -> Result<()> {
         let n = norm("x_err", x_err)?;
         self.since.solved(n);
         Ok(())
     }
 
-    /// Decides at the next step, given x_err = x_t − r* and the measured error
-    /// e = ‖x_t − x̂(t|s)‖ (used by (19) only).
-    pub fn check(&mut self, x_err: &[f64], e: f64) -> Result<Decision> {
+    /// Records this step's state; Err(decision) when the step is forced (no solve yet, or the
+    /// horizon has lapsed), else Ok(j).
+    fn advance(&mut self, x_err: &[f64], e: f64) -> Result<std::result::Result<usize, Decision>> {
         let n = norm("x_err", x_err)?;
         check_nonnegative("e", e)?;
         if !self.since.solved {
-            return Ok(Decision::forced(Rule::Initial, 0));
+            return Ok(Err(Decision::forced(Rule::Initial, 0)));
         }
-        let p = &self.params;
-        let j = self.since.push(p, n);
-        if j >= p.horizon() {
-            return Ok(Decision::forced(Rule::HorizonLapse, j));
+        let j = self.since.push(&self.params, n);
+        if j >= self.params.horizon() {
+            return Ok(Err(Decision::forced(Rule::HorizonLapse, j)));
         }
+        Ok(Ok(j))
+    }
+}
+
+/// The rule exactly as the paper states it: (19) at j = 0 on the measured one-step error,
+/// (20)–(21) with the bound and the measured state norms at 1 ≤ j ≤ N − 1, a forced solve at
+/// j = N.
+#[derive(Clone, Debug)]
+pub struct PaperTrigger {
+    t: Tracker,
+}
+
+impl PaperTrigger {
+    pub fn new(params: TriggerParams) -> Result<Self> {
+        Ok(Self { t: Tracker::new(params)? })
+    }
+    pub fn params(&self) -> &TriggerParams {
+        &self.t.params
+    }
+    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
+        self.t.params.set_bound(bound)
+    }
+
+    /// Records a solve at the current step, with x_err = x_s − r*.
+    pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
+        self.t.solved(x_err)
+    }
+
+    /// Decides at the next step, given x_err = x_t − r* and the measured error
+    /// e = ‖x_t − x̂(t|s)‖ (used by (19) only).
+    pub fn check(&mut self, x_err: &[f64], e: f64) -> Result<Decision> {
+        let j = match self.t.advance(x_err, e)? {
+            Ok(j) => j,
+            Err(forced) => return Ok(forced),
+        };
+        let (p, since) = (&self.t.params, &self.t.since);
         let s = p.sigma;
         if j == 0 {
-            return Ok(Decision::compare(Rule::Eq19, 0, p.lz[0] * e, s * p.weighted(self.since.at_solve)));
+            return Ok(Decision::compare(Rule::Eq19, 0, p.lz[0] * e, s * p.weighted(since.at_solve)));
         }
         let term = |j: usize| p.lz[j] * growth(p.lfhat, j) * p.bound;
-        let d20 = Decision::compare(Rule::Eq20, j, term(j), s * self.since.weighted_sum);
-        let d21 = Decision::compare(Rule::Eq21, j, term(j) - term(j - 1), s * p.weighted(self.since.norms[0]));
+        let d20 = Decision::compare(Rule::Eq20, j, term(j), s * since.weighted_sum);
+        let d21 = Decision::compare(Rule::Eq21, j, term(j) - term(j - 1), s * p.weighted(since.norms[0]));
         Ok(match (d20.solve, d21.solve) {
             (true, _) => d20,
             (false, true) => d21,
@@ -201,38 +228,29 @@ impl PaperTrigger {
 /// It uses no disturbance bound; `bound` is kept for reporting only.
 #[derive(Clone, Debug)]
 pub struct MeasuredErrorTrigger {
-    params: TriggerParams,
-    since: SinceSolve,
+    t: Tracker,
 }
 
 impl MeasuredErrorTrigger {
     pub fn new(params: TriggerParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { params, since: SinceSolve::default() })
+        Ok(Self { t: Tracker::new(params)? })
     }
     pub fn params(&self) -> &TriggerParams {
-        &self.params
+        &self.t.params
     }
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
-        self.params.set_bound(bound)
+        self.t.params.set_bound(bound)
     }
     pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
-        let n = norm("x_err", x_err)?;
-        self.since.solved(n);
-        Ok(())
+        self.t.solved(x_err)
     }
     pub fn check(&mut self, x_err: &[f64], e: f64) -> Result<Decision> {
-        let n = norm("x_err", x_err)?;
-        check_nonnegative("e", e)?;
-        if !self.since.solved {
-            return Ok(Decision::forced(Rule::Initial, 0));
-        }
-        let p = &self.params;
-        let j = self.since.push(p, n);
-        if j >= p.horizon() {
-            return Ok(Decision::forced(Rule::HorizonLapse, j));
-        }
-        Ok(Decision::compare(Rule::MeasuredError, j, p.lz[j] * e, p.sigma * self.since.weighted_sum))
+        let j = match self.t.advance(x_err, e)? {
+            Ok(j) => j,
+            Err(forced) => return Ok(forced),
+        };
+        let p = &self.t.params;
+        Ok(Decision::compare(Rule::MeasuredError, j, p.lz[j] * e, p.sigma * self.t.since.weighted_sum))
     }
 }
 
