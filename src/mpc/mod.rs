@@ -3,6 +3,7 @@
 //! real-time iteration (one QP per call). The QPs are the sparse multiple-shooting form, solved
 //! by Clarabel (`qp`, the only module that imports it).
 
+mod convexify;
 mod model;
 mod problem;
 mod qp;

@@ -10,6 +10,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use faer::{Mat, Side};
 
+
 use super::problem::MpcProblem;
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
@@ -21,8 +22,9 @@ struct BoundRow {
 
 pub(crate) struct QpOutcome {
     pub z: Vec<f64>,
-    /// Largest multiplier of any constraint row (sizes the merit function's penalty).
-    pub max_dual: f64,
+    /// Largest multiplier of the bound and cone rows (with the dynamics multipliers it sizes the
+    /// merit function's penalty).
+    pub max_bound_dual: f64,
     /// Multipliers of the dynamics rows (stage i at i·nx …).
     pub dyn_duals: Vec<f64>,
     pub status: SolverStatus,
@@ -180,8 +182,9 @@ impl Qp {
     }
 
     /// Solves one QP, building the solver on first use and updating it in place after.
-    /// `curvature` (per stage, from [`convexified_curvature`]) adds ½(z − z̄)ᵀD(z − z̄) to the
-    /// cost around the linearisation point `zbar` = (ū, x̄₁ … x̄_N).
+    /// `curvature` (per stage 0 … N, from [`super::convexify::convexify`]) adds ½(z − z̄)ᵀD(z − z̄)
+    /// to the cost around the linearisation point `zbar` = (ū, x̄₁ … x̄_N), and `x_linear` (laid
+    /// out like x₁ … x_N) adds x_linearᵀ(x − x̄).
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
@@ -192,6 +195,7 @@ impl Qp {
         radii: Option<&[f64]>,
         reference: &[f64],
         curvature: Option<&[Vec<f64>]>,
+        x_linear: Option<&[f64]>,
         zbar: &[f64],
     ) -> QpOutcome {
         let amat = self.constraint_matrix(a, b);
@@ -214,6 +218,10 @@ impl Qp {
                 }
             }
         }
+        if let Some(lin) = x_linear {
+            let first = self.n * self.nu;
+            q[first..].iter_mut().zip(lin).for_each(|(qv, l)| *qv += l);
+        }
         let updated = match &mut self.solver {
             Some(s) => s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok(),
             None => false,
@@ -232,7 +240,7 @@ impl Qp {
             self.solver = DefaultSolver::new(&hess, &q, &amat, &rhs, &self.cones(), settings).ok();
         }
         let Some(solver) = self.solver.as_mut() else {
-            return QpOutcome { z: vec![], max_dual: 0.0, dyn_duals: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
+            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
         let started = std::time::Instant::now();
         solver.solve();
@@ -240,7 +248,7 @@ impl Qp {
         let sol = &solver.solution;
         let out = QpOutcome {
             z: sol.x.clone(),
-            max_dual: sol.z.iter().fold(0.0f64, |m, v| m.max(v.abs())),
+            max_bound_dual: sol.z[self.n_eq..].iter().fold(0.0f64, |m, v| m.max(v.abs())),
             dyn_duals: sol.z[..self.n_eq].to_vec(),
             status: sol.status,
             iterations: sol.iterations,
@@ -256,12 +264,13 @@ impl Qp {
 
 /// Upper triangle of the QP Hessian: blockdiag(2R, …, 2Q, …, 2P) plus, when given, the
 /// (convexified) curvature blocks `extra[i]` over (xᵢ, uᵢ) of each stage ((nx+nu)², row-major;
-/// stage 0 uses its u–u part only). The pattern always holds the stage couplings, so that the
+/// stage 0 uses its u–u part only, stage N, when given, its x–x part). The pattern always holds the stage couplings, so that the
 /// solver can be updated in place whether or not curvature is used.
 fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
     let ex = |i: usize, r: usize, c: usize| extra.map_or(0.0, |e| e[i][r * d + c]);
+    let terminal = extra.is_some_and(|e| e.len() > n);
     let mut colptr = vec![0];
     let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
     for i in 0..n {
@@ -284,50 +293,13 @@ fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
             }
             for r in 0..=c {
                 rowval.push(n * nu + (i - 1) * nx + r);
-                nzval.push(2.0 * w[r * nx + c] + if i < n { ex(i, r, c) } else { 0.0 });
+                nzval.push(2.0 * w[r * nx + c] + if i < n || terminal { ex(i, r, c) } else { 0.0 });
             }
             colptr.push(rowval.len());
         }
     }
     let nvar = n * d;
     CscMatrix::new(nvar, nvar, colptr, rowval, nzval)
-}
-
-/// The part to add to each stage's cost Hessian so that the stage block plus the Lagrangian
-/// curvature `curv[i]` ((nx+nu)², row-major) is positive definite: its eigenvalues are clipped at
-/// a small floor. Stage 0 has no state variable, so only its u–u block is used.
-pub(crate) fn convexified_curvature(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let (nx, nu) = (pb.nx, pb.nu);
-    let d = nx + nu;
-    curv.iter()
-        .enumerate()
-        .map(|(i, m)| {
-            let first = if i == 0 { nx } else { 0 };
-            let k = d - first;
-            let base = |r: usize, c: usize| -> f64 {
-                match (r < nx, c < nx) {
-                    (true, true) => 2.0 * pb.q[r * nx + c],
-                    (false, false) => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
-                    _ => 0.0,
-                }
-            };
-            let block = Mat::<f64>::from_fn(k, k, |r, c| {
-                let (r, c) = (r + first, c + first);
-                base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])
-            });
-            let eig = block.self_adjoint_eigen(Side::Lower).expect("symmetric block");
-            let (u, sv) = (eig.U(), eig.S());
-            let floor = 1e-6 * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
-            let mut out = vec![0.0; d * d];
-            for r in 0..k {
-                for c in 0..k {
-                    let v: f64 = (0..k).map(|t| u[(r, t)] * sv[t].max(floor) * u[(c, t)]).sum();
-                    out[(r + first) * d + c + first] = v - base(r + first, c + first);
-                }
-            }
-            out
-        })
-        .collect()
 }
 
 /// Symmetric square root of a PSD matrix (row-major).

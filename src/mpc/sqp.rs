@@ -6,7 +6,8 @@ use clarabel::solver::SolverStatus;
 
 use super::model::PredictionModel;
 use super::problem::{Mode, MpcProblem, MpcSettings};
-use super::qp::{convexified_curvature, Qp};
+use super::convexify::{clip_stages, convexify};
+use super::qp::Qp;
 use crate::error::MpcError;
 
 type Result<T> = std::result::Result<T, MpcError>;
@@ -160,9 +161,18 @@ impl Mpc {
             // large multipliers of this problem make the Gauss–Newton model poor.
             let lin = linearise(model, x0, &x, &u, n)?;
             let offsets = offsets(&lin, &x, &u, nx, nu);
-            let curvature = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n)).map(|c| convexified_curvature(&pb, &c));
+            // With the dynamics' curvature: the exact Newton QP where the reduced Hessian is
+            // positive definite, otherwise each stage block convexified on its own.
+            let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
+            let convex = curv.as_ref().map(|c| convexify(&pb, &lin.a, &lin.b, c)).filter(|c| c.modified_stages == 0);
+            let extra = match (&convex, &curv) {
+                (Some(c), _) => Some(c.extra.clone()),
+                (None, Some(c)) => Some(clip_stages(&pb, c)),
+                (None, None) => None,
+            };
+            let x_linear = convex.as_ref().map(|c| c.linear_correction(&lin.f, &x, nx));
             let zbar: Vec<f64> = u.iter().chain(&x[nx..]).copied().collect();
-            let out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, curvature.as_deref(), &zbar);
+            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar);
             iterations += 1;
             qp_time += out.solve_time;
             qp_iterations += out.iterations;
@@ -179,6 +189,9 @@ impl Mpc {
                     solve_time: start.elapsed().as_secs_f64(),
                     qp_time,
                 });
+            }
+            if let Some(c) = &convex {
+                c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
             }
             duals = Some(out.dyn_duals.clone());
             let (u_qp, x_qp) = out.z.split_at(n * nu);
@@ -197,14 +210,20 @@ impl Mpc {
                 }
             } else {
                 // Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation).
-                mu = mu.max(2.0 * out.max_dual + 1.0);
+                let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
+                mu = mu.max(2.0 * max_dual + 1.0);
                 let defect = |f: &[Vec<f64>], x: &[f64]| -> f64 {
                     f.iter().enumerate().map(|(i, fi)| (0..nx).map(|c| (x[(i + 1) * nx + c] - fi[c]).abs()).sum::<f64>()).sum()
                 };
                 let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii);
-                let phi0 = cost(&pb, &x, &u, reference) + mu * pen0;
-                let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * pen0;
-                slope_small = slope.abs() <= self.settings.tol * (1.0 + phi0.abs()) && pen0 <= self.settings.tol;
+                let cost0 = cost(&pb, &x, &u, reference);
+                let phi0 = cost0 + mu * pen0;
+                let cost_change = cost_slope(&pb, &x, &u, &dx, &du, reference);
+                let slope = cost_change - mu * pen0;
+                // Stationary and feasible to tol: the QPs are solved to about 1e-8 only, so the
+                // ℓ₁ defect (a sum over N·nx rows) cannot be driven to zero and is not the test.
+                let infeasibility = max_defect(&lin.f, &x, nx).max(max_box_violation(&pb, &x, radii));
+                slope_small = cost_change.abs() <= self.settings.tol * (1.0 + cost0.abs()) && infeasibility <= self.settings.tol * scale;
                 let mut t = 1.0;
                 loop {
                     let mut ut: Vec<f64> = u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
@@ -323,6 +342,25 @@ fn box_violation(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>) -> f64 {
             }).sum::<f64>()
         })
         .sum()
+}
+
+/// max over stages and components of |x_{i+1} − f̂(xᵢ, uᵢ)|.
+fn max_defect(f: &[Vec<f64>], x: &[f64], nx: usize) -> f64 {
+    f.iter().enumerate().flat_map(|(i, fi)| (0..nx).map(move |c| (x[(i + 1) * nx + c] - fi[c]).abs())).fold(0.0, f64::max)
+}
+
+/// The largest distance by which a state leaves its (tightened) box.
+fn max_box_violation(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>) -> f64 {
+    let nx = pb.nx;
+    (1..=pb.horizon)
+        .flat_map(|i| {
+            let r = radii.map_or(0.0, |r| r[i]);
+            (0..nx).map(move |c| {
+                let v = x[i * nx + c];
+                (pb.x_min[c] + r - v).max(v - pb.x_max[c] + r).max(0.0)
+            })
+        })
+        .fold(0.0, f64::max)
 }
 
 fn quad(m: &[f64], v: &[f64]) -> f64 {

@@ -1,0 +1,388 @@
+//! A sparsity-preserving convexification of the SQP's QP (after Verschueren et al., SIAM J.
+//! Optim. 2017). Clarabel needs a positive semidefinite Hessian, but the exact Lagrangian
+//! Hessian of this problem has indefinite stage blocks even where the problem restricted to the
+//! dynamics is strongly convex. Clipping each stage block then changes the step and the SQP
+//! converges linearly.
+//!
+//! Instead the curvature is moved between stages along the dynamics: adding
+//! ½dx_{k+1}ᵀΔ_{k+1}dx_{k+1} − ½(A_k dx_k + B_k du_k)ᵀΔ_{k+1}(A_k dx_k + B_k du_k) changes the QP
+//! objective on its feasible set (dx_{k+1} = A_k dx_k + B_k du_k + c_k) by a term linear in
+//! dx_{k+1} only, which is cancelled in q. With Δ_k = −P_k, P_k the Riccati cost-to-go Hessian,
+//! every stage block becomes [S̃ R̃]ᵀR̃⁻¹[S̃ R̃], positive semidefinite exactly when R̃_k ≻ 0, i.e.
+//! when the reduced Hessian is positive definite: the QP and its solution are then those of the
+//! exact Newton step. Only where some R̃_k is indefinite are its eigenvalues mirrored (|λ|), which
+//! regularises that stage's inputs.
+
+use faer::{Mat, Side};
+
+use super::problem::MpcProblem;
+
+pub(crate) struct Convexified {
+    /// Per stage 0 … N, the block to add to the cost Hessian over (x_k, u_k) ((nx+nu)²,
+    /// row-major; stage 0 uses its u–u part, stage N its x–x part).
+    pub extra: Vec<Vec<f64>>,
+    /// P_1 … P_N (nx², row-major): the shift Δ_k = −P_k, needed for q and the multipliers.
+    pub cost_to_go: Vec<Vec<f64>>,
+    /// Number of stages whose R̃_k was not positive definite (0: the QP is the exact Newton QP).
+    pub modified_stages: usize,
+}
+
+/// `a[k]`, `b[k]`: the Jacobians of stage k (row-major); `curv[k]`: the Lagrangian curvature of
+/// stage k over (x_k, u_k) ((nx+nu)², row-major) for k = 0 … N−1.
+pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>]) -> Convexified {
+    let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+    let d = nx + nu;
+    let base = |k: usize, r: usize, c: usize| -> f64 {
+        match (r < nx, c < nx) {
+            (true, true) => 2.0 * if k == n { pb.p[r * nx + c] } else { pb.q[r * nx + c] },
+            (false, false) if k < n => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
+            _ => 0.0,
+        }
+    };
+    let mut extra = vec![vec![0.0; d * d]; n + 1];
+    let mut cost_to_go = vec![vec![0.0; nx * nx]; n];
+    // Stage N's block H_N = 2P is moved back whole: Ĥ_N = 0.
+    let mut p_next: Vec<f64> = (0..nx * nx).map(|i| 2.0 * pb.p[i]).collect();
+    for r in 0..nx {
+        for c in 0..nx {
+            extra[n][r * d + c] = -base(n, r, c);
+        }
+    }
+    cost_to_go[n - 1] = p_next.clone();
+    let mut modified_stages = 0;
+    for k in (0..n).rev() {
+        // G = H_k + [A B]ᵀ P_{k+1} [A B] over (x_k, u_k).
+        let ab = |r: usize, c: usize| -> f64 { if c < nx { a[k][r * nx + c] } else { b[k][r * nu + c - nx] } };
+        let mut pab = vec![0.0; nx * d];
+        for r in 0..nx {
+            for c in 0..d {
+                pab[r * d + c] = (0..nx).map(|t| p_next[r * nx + t] * ab(t, c)).sum();
+            }
+        }
+        let g = |r: usize, c: usize| -> f64 {
+            let h = base(k, r, c) + 0.5 * (curv[k][r * d + c] + curv[k][c * d + r]);
+            h + (0..nx).map(|t| ab(t, r) * pab[t * d + c]).sum::<f64>()
+        };
+        let r_tilde = Mat::<f64>::from_fn(nu, nu, |r, c| g(nx + r, nx + c));
+        let eig = r_tilde.self_adjoint_eigen(Side::Lower).expect("symmetric block");
+        let (v, s) = (eig.U(), eig.S());
+        let scale = (0..nu).map(|t| s[t].abs()).fold(1.0f64, f64::max);
+        let floor = 1e-6 * scale;
+        if (0..nu).any(|t| s[t] < floor) {
+            modified_stages += 1;
+        }
+        let lam: Vec<f64> = (0..nu).map(|t| s[t].abs().max(floor)).collect();
+        let r_plus = |r: usize, c: usize| -> f64 { (0..nu).map(|t| v[(r, t)] * lam[t] * v[(c, t)]).sum() };
+        let r_inv = |r: usize, c: usize| -> f64 { (0..nu).map(|t| v[(r, t)] / lam[t] * v[(c, t)]).sum() };
+        // Ĥ_k = [[S̃ᵀR̃⁺⁻¹S̃, S̃ᵀ], [S̃, R̃⁺]]; stage 0 has no state variable.
+        for r in 0..nu {
+            for c in 0..nu {
+                extra[k][(nx + r) * d + nx + c] = r_plus(r, c) - base(k, nx + r, nx + c);
+            }
+        }
+        if k == 0 {
+            break;
+        }
+        // R̃⁺⁻¹S̃ (nu × nx).
+        let rs: Vec<f64> = (0..nu * nx).map(|i| (0..nu).map(|t| r_inv(i / nx, t) * g(nx + t, i % nx)).sum()).collect();
+        let mut p_k = vec![0.0; nx * nx];
+        for r in 0..nx {
+            for c in 0..nx {
+                let srs: f64 = (0..nu).map(|t| g(nx + t, r) * rs[t * nx + c]).sum();
+                extra[k][r * d + c] = srs - base(k, r, c);
+                p_k[r * nx + c] = g(r, c) - srs;
+            }
+            for c in 0..nu {
+                let s_rc = g(nx + c, r);
+                extra[k][r * d + nx + c] = s_rc;
+                extra[k][(nx + c) * d + r] = s_rc;
+            }
+        }
+        // Keep P_k exactly symmetric.
+        for r in 0..nx {
+            for c in 0..r {
+                let m = 0.5 * (p_k[r * nx + c] + p_k[c * nx + r]);
+                p_k[r * nx + c] = m;
+                p_k[c * nx + r] = m;
+            }
+        }
+        cost_to_go[k - 1] = p_k.clone();
+        p_next = p_k;
+    }
+    Convexified { extra, cost_to_go, modified_stages }
+}
+
+impl Convexified {
+    /// The term added to q at x_{k+1} (k = 0 … N−1): P_{k+1} c_k, with c_k = f̂(x̄_k, ū_k) − x̄_{k+1}
+    /// the linearised dynamics' offset in step coordinates. Laid out like the QP's x variables.
+    pub fn linear_correction(&self, f: &[Vec<f64>], xbar: &[f64], nx: usize) -> Vec<f64> {
+        let mut out = vec![0.0; self.cost_to_go.len() * nx];
+        for (k, p) in self.cost_to_go.iter().enumerate() {
+            for r in 0..nx {
+                out[k * nx + r] = (0..nx).map(|c| p[r * nx + c] * (f[k][c] - xbar[(k + 1) * nx + c])).sum();
+            }
+        }
+        out
+    }
+
+    /// The dynamics multipliers of the unshifted QP from those of the shifted one:
+    /// λ_k = λ̂_k − P_{k+1}(x_{k+1} − f̂(x̄_k, ū_k)), `x_qp` the QP's x₁ … x_N.
+    pub fn unshift_duals(&self, duals: &mut [f64], f: &[Vec<f64>], x_qp: &[f64], nx: usize) {
+        for (k, p) in self.cost_to_go.iter().enumerate() {
+            for r in 0..nx {
+                duals[k * nx + r] -= (0..nx).map(|c| p[r * nx + c] * (x_qp[k * nx + c] - f[k][c])).sum::<f64>();
+            }
+        }
+    }
+}
+
+/// The fallback where the reduced Hessian is indefinite: each stage block (cost plus curvature)
+/// made positive definite on its own by clipping its eigenvalues at a small floor. Far from a
+/// solution this gives better steps than the mirrored Riccati blocks. Stage 0 has no state
+/// variable, so only its u–u block is used; stage N's block is left as it is.
+pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let (nx, nu) = (pb.nx, pb.nu);
+    let d = nx + nu;
+    curv.iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let first = if i == 0 { nx } else { 0 };
+            let k = d - first;
+            let base = |r: usize, c: usize| -> f64 {
+                match (r < nx, c < nx) {
+                    (true, true) => 2.0 * pb.q[r * nx + c],
+                    (false, false) => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
+                    _ => 0.0,
+                }
+            };
+            let block = Mat::<f64>::from_fn(k, k, |r, c| {
+                let (r, c) = (r + first, c + first);
+                base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])
+            });
+            let eig = block.self_adjoint_eigen(Side::Lower).expect("symmetric block");
+            let (u, sv) = (eig.U(), eig.S());
+            let floor = 1e-6 * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
+            let mut out = vec![0.0; d * d];
+            for r in 0..k {
+                for c in 0..k {
+                    let v: f64 = (0..k).map(|t| u[(r, t)] * sv[t].max(floor) * u[(c, t)]).sum();
+                    out[(r + first) * d + c + first] = v - base(r + first, c + first);
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+
+#[cfg(test)]
+mod tests {
+    use faer::linalg::solvers::Solve;
+    use faer::Mat;
+
+    use super::*;
+    use crate::mpc::qp::Qp;
+
+    /// A small unicycle-shaped problem (nx = 3, nu = 2, N = 6) with loose bounds (inactive) and
+    /// deterministic pseudo-random Jacobians, offsets, linearisation point and curvature.
+    struct Case {
+        pb: MpcProblem,
+        a: Vec<Vec<f64>>,
+        b: Vec<Vec<f64>>,
+        offsets: Vec<Vec<f64>>,
+        curv: Vec<Vec<f64>>,
+        zbar: Vec<f64>,
+        reference: Vec<f64>,
+    }
+
+    fn case(curvature: f64) -> Case {
+        let (nx, nu, n) = (3, 2, 6);
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let pb = MpcProblem {
+            nx,
+            nu,
+            horizon: n,
+            q: vec![2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0],
+            r: vec![0.5, 0.0, 0.0, 0.5],
+            p: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            u_min: vec![-1e3; 2],
+            u_max: vec![1e3; 2],
+            x_min: vec![f64::NEG_INFINITY; 3],
+            x_max: vec![f64::INFINITY; 3],
+            terminal_alpha: None,
+        };
+        let (t, d) = (0.2, nx + nu);
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        let mut curv = Vec::new();
+        for _ in 0..n {
+            let (th, v) = (3.0 * rnd(), 2.0 * rnd());
+            let (s, c) = th.sin_cos();
+            a.push(vec![1.0, 0.0, -t * v * s, 0.0, 1.0, t * v * c, 0.0, 0.0, 1.0]);
+            b.push(vec![t * c, 0.0, t * s, 0.0, 0.0, t]);
+            // The unicycle's (θ, v) curvature pattern, scaled.
+            let mut m = vec![0.0; d * d];
+            m[2 * d + 2] = curvature * rnd();
+            let cross = curvature * rnd();
+            m[2 * d + 3] = cross;
+            m[3 * d + 2] = cross;
+            curv.push(m);
+        }
+        let offsets = (0..n).map(|_| (0..nx).map(|_| rnd()).collect()).collect();
+        let zbar = (0..n * d).map(|_| rnd()).collect();
+        Case { pb, a, b, offsets, curv, zbar, reference: vec![1.0, 2.0, 0.5] }
+    }
+
+    /// The dense KKT solution of min ½zᵀHz + qᵀz s.t. Cz = c with the exact (unmodified, possibly
+    /// indefinite) stage curvature: z and the multipliers in Clarabel's sign (Hz + q + Cᵀy = 0).
+    fn dense_newton(k: &Case) -> (Vec<f64>, Vec<f64>) {
+        let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
+        let (d, nvar, neq) = (nx + nu, n * (nx + nu), n * nx);
+        let u_var = |i: usize, c: usize| i * nu + c;
+        let x_var = |i: usize, c: usize| n * nu + (i - 1) * nx + c;
+        // Stage-local index r (x then u) → variable, None for x₀.
+        let var = |i: usize, r: usize| if r < nx { (i > 0).then(|| x_var(i, r)) } else { Some(u_var(i, r - nx)) };
+        let mut h = Mat::<f64>::zeros(nvar, nvar);
+        let mut q = vec![0.0; nvar];
+        for i in 0..n {
+            for c in 0..nu {
+                for c2 in 0..nu {
+                    h[(u_var(i, c), u_var(i, c2))] += 2.0 * k.pb.r[c * nu + c2];
+                }
+            }
+        }
+        for i in 1..=n {
+            let w = if i == n { &k.pb.p } else { &k.pb.q };
+            for r in 0..nx {
+                for c in 0..nx {
+                    h[(x_var(i, r), x_var(i, c))] += 2.0 * w[r * nx + c];
+                    q[x_var(i, r)] -= 2.0 * w[r * nx + c] * k.reference[c];
+                }
+            }
+        }
+        for i in 0..n {
+            for r in 0..d {
+                for c in 0..d {
+                    if let (Some(vr), Some(vc)) = (var(i, r), var(i, c)) {
+                        let m = k.curv[i][r * d + c];
+                        h[(vr, vc)] += m;
+                        q[vr] -= m * k.zbar[vc];
+                    }
+                }
+            }
+        }
+        let mut kkt = Mat::<f64>::zeros(nvar + neq, nvar + neq);
+        let mut rhs = Mat::<f64>::zeros(nvar + neq, 1);
+        for r in 0..nvar {
+            for c in 0..nvar {
+                kkt[(r, c)] = h[(r, c)];
+            }
+            rhs[(r, 0)] = -q[r];
+        }
+        let mut put = |row: usize, col: usize, v: f64| {
+            kkt[(nvar + row, col)] = v;
+            kkt[(col, nvar + row)] = v;
+        };
+        for i in 0..n {
+            for r in 0..nx {
+                put(i * nx + r, x_var(i + 1, r), 1.0);
+                for c in 0..nu {
+                    put(i * nx + r, u_var(i, c), -k.b[i][r * nu + c]);
+                }
+                if i > 0 {
+                    for c in 0..nx {
+                        put(i * nx + r, x_var(i, c), -k.a[i][r * nx + c]);
+                    }
+                }
+            }
+        }
+        for i in 0..n {
+            for r in 0..nx {
+                rhs[(nvar + i * nx + r, 0)] = k.offsets[i][r];
+            }
+        }
+        let sol = kkt.partial_piv_lu().solve(&rhs);
+        ((0..nvar).map(|i| sol[(i, 0)]).collect(), (0..neq).map(|i| sol[(nvar + i, 0)]).collect())
+    }
+
+    fn solve_shifted(k: &Case) -> (Vec<f64>, Vec<f64>, usize) {
+        let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
+        let mut xbar = vec![0.0; nx];
+        xbar.extend_from_slice(&k.zbar[n * nu..]);
+        // f̂(x̄_k, ū_k) in the offsets' terms: offset_k = f_k − A_k x̄_k − B_k ū_k (x̄₀ term dropped).
+        let f: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                (0..nx)
+                    .map(|r| {
+                        let bu: f64 = (0..nu).map(|c| k.b[i][r * nu + c] * k.zbar[i * nu + c]).sum();
+                        let ax: f64 = if i == 0 { 0.0 } else { (0..nx).map(|c| k.a[i][r * nx + c] * xbar[i * nx + c]).sum() };
+                        k.offsets[i][r] + ax + bu
+                    })
+                    .collect()
+            })
+            .collect();
+        let lin = conv.linear_correction(&f, &xbar, nx);
+        let mut qp = Qp::new(&k.pb, 200);
+        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar);
+        assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);
+        conv.unshift_duals(&mut out.dyn_duals, &f, &out.z[n * nu..], nx);
+        (out.z, out.dyn_duals, conv.modified_stages)
+    }
+
+    fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+        let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let err = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err <= tol * scale, "{what}: max difference {err:.3e} (scale {scale:.3e})");
+    }
+
+    #[test]
+    fn shifted_qp_is_the_exact_newton_step_where_stage_blocks_are_indefinite() {
+        // Curvature of size 6 makes three stage blocks indefinite (2R = I on v) while the
+        // reduced Hessian stays positive definite: clipping would change the step, the shift may not.
+        let k = case(6.0);
+        let (nx, nu) = (k.pb.nx, k.pb.nu);
+        let indefinite = k.curv.iter().skip(1).any(|m| {
+            let d = nx + nu;
+            let (hth, hv, cross) = (4.0 + m[2 * d + 2], 1.0, m[2 * d + 3]);
+            hth * hv - cross * cross < 0.0
+        });
+        assert!(indefinite, "the case must have an indefinite stage block");
+        let (z, y, modified) = solve_shifted(&k);
+        assert_eq!(modified, 0);
+        let (z_ref, y_ref) = dense_newton(&k);
+        assert_close(&z, &z_ref, 1e-6, "primal");
+        assert_close(&y, &y_ref, 1e-5, "dynamics multipliers");
+    }
+
+    #[test]
+    fn shifted_blocks_are_positive_semidefinite() {
+        let k = case(6.0);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
+        let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
+        let d = nx + nu;
+        for (i, e) in conv.extra.iter().enumerate() {
+            let block = Mat::<f64>::from_fn(d, d, |r, c| {
+                let base = match (r < nx, c < nx) {
+                    (true, true) => 2.0 * if i == n { k.pb.p[r * nx + c] } else { k.pb.q[r * nx + c] },
+                    (false, false) if i < n => 2.0 * k.pb.r[(r - nx) * nu + c - nx],
+                    _ => 0.0,
+                };
+                base + e[r * d + c]
+            });
+            let ev = block.self_adjoint_eigenvalues(Side::Lower).unwrap();
+            assert!(ev.iter().all(|&l| l >= -1e-9), "stage {i}: eigenvalues {ev:?}");
+        }
+    }
+
+    #[test]
+    fn a_non_convex_reduced_problem_is_reported() {
+        let k = case(200.0);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
+        assert!(conv.modified_stages > 0);
+    }
+}
