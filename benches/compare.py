@@ -116,20 +116,27 @@ def bench_predict_one(rng, n, repeats):
 
 def bench_mpc(repeats):
     """Cold-start solves of the paper's N = 20 unicycle problem: etmpc's SQP against CasADi +
-    IPOPT on the same nonlinear problem from the same initial guess, both called from Python."""
+    IPOPT on the same nonlinear problem from the same initial guess (zero inputs, states at x0),
+    both called from Python. CasADi is timed two ways: through `Opti` (convenient, with per-call
+    overhead) and through an `nlpsol` function built once from SX expressions (the fastest way
+    to call IPOPT from Python; the ratio to it is the one that counts)."""
     import casadi as ca
 
     N, T = 20, 0.2
     Q, R, P, r = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3), np.array([5, 8, np.pi])
     mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=N, Q=Q, R=R, P=P, u_min=[-2, -2], u_max=[2, 2],
                     x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+
+    def step(x, u):
+        return ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1])
+
     opti = ca.Opti()
     U, X, x0p = opti.variable(2, N), opti.variable(3, N + 1), opti.parameter(3)
     opti.subject_to(X[:, 0] == x0p)
     J = 0
     for i in range(N):
         x, u = X[:, i], U[:, i]
-        opti.subject_to(X[:, i + 1] == ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1]))
+        opti.subject_to(X[:, i + 1] == step(x, u))
         J += ca.mtimes([(x - r).T, Q, (x - r)]) + ca.mtimes([u.T, R, u])
         opti.subject_to(opti.bounded(-2, u, 2))
         opti.subject_to(opti.bounded(-10, X[0:2, i + 1], 10))
@@ -137,28 +144,52 @@ def bench_mpc(repeats):
     opti.minimize(J)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "tol": 1e-8})
 
-    def ipopt(x0):
-        xs = [np.array(x0, float)]
-        for _ in range(N):
-            xs.append(xs[-1].copy())
+    def opti_ipopt(x0):
         opti.set_value(x0p, x0)
         opti.set_initial(U, np.zeros((2, N)))
-        opti.set_initial(X, np.array(xs).T)
+        opti.set_initial(X, np.tile(np.asarray(x0, float)[:, None], (1, N + 1)))
         sol = opti.solve()
         return float(sol.value(J)), int(sol.stats()["iter_count"])
 
-    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5]]
+    # The same problem as one SX function: w = (u₀ … u_{N−1}, x₀ … x_N), x₀ fixed by an equality.
+    Us, Xs, ps = ca.SX.sym("U", 2, N), ca.SX.sym("X", 3, N + 1), ca.SX.sym("x0", 3)
+    Js, g = 0, [Xs[:, 0] - ps]
+    for i in range(N):
+        x, u = Xs[:, i], Us[:, i]
+        g.append(Xs[:, i + 1] - step(x, u))
+        Js += ca.mtimes([(x - r).T, Q, (x - r)]) + ca.mtimes([u.T, R, u])
+    Js += ca.mtimes([(Xs[:, N] - r).T, P, (Xs[:, N] - r)])
+    nlp = {"x": ca.vertcat(ca.vec(Us), ca.vec(Xs)), "f": Js, "g": ca.vertcat(*g), "p": ps}
+    nlpsol = ca.nlpsol("unicycle", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8})
+    big = np.inf
+    lbw = np.r_[np.full(2 * N, -2.0), np.tile([-big, -big, -big], 1), np.tile([-10, -10, -big], N)]
+    ubw = np.r_[np.full(2 * N, 2.0), np.tile([big, big, big], 1), np.tile([10, 10, big], N)]
+
+    def nlpsol_ipopt(x0):
+        w0 = np.r_[np.zeros(2 * N), np.tile(x0, N + 1)]
+        sol = nlpsol(x0=w0, p=x0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
+        return float(sol["f"]), int(nlpsol.stats()["iter_count"])
+
+    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1]]
     out = []
     for x0 in starts:
         sol = mpc.solve(x0, r)
-        J_ip, it_ip = ipopt(x0)
-        t_ours = median_time(lambda: mpc.solve(x0, r), repeats)
+        J_op, it_op = opti_ipopt(x0)
+        J_nl, it_nl = nlpsol_ipopt(x0)
+        t_ours = median_time(lambda: mpc.solve(x0, r), repeats * 3)
         time.sleep(PAUSE)
-        t_ip = median_time(lambda: ipopt(x0), repeats)
+        t_op = median_time(lambda: opti_ipopt(x0), repeats)
+        time.sleep(PAUSE)
+        t_nl = median_time(lambda: nlpsol_ipopt(x0), repeats * 3)
         out.append({
-            "x0": x0, "seconds": {"etmpc": t_ours, "casadi_ipopt": t_ip}, "ipopt_over_etmpc": t_ip / t_ours,
-            "cost": {"etmpc": sol.cost, "casadi_ipopt": J_ip}, "cost_rel_diff": (sol.cost - J_ip) / J_ip,
-            "iterations": {"etmpc_sqp": sol.iterations, "ipopt": it_ip},
+            "x0": x0,
+            "seconds": {"etmpc": t_ours, "casadi_nlpsol_ipopt": t_nl, "casadi_opti_ipopt": t_op},
+            "nlpsol_over_etmpc": t_nl / t_ours, "opti_over_etmpc": t_op / t_ours,
+            "cost": {"etmpc": sol.cost, "casadi_nlpsol_ipopt": J_nl, "casadi_opti_ipopt": J_op},
+            "cost_rel_diff_to_nlpsol": (sol.cost - J_nl) / J_nl,
+            "status": sol.status,
+            "iterations": {"etmpc_sqp": sol.iterations, "etmpc_qp_interior_point": sol.qp_iterations,
+                           "ipopt_nlpsol": it_nl, "ipopt_opti": it_op},
             "per_iteration_ms": t_ours / sol.iterations * 1e3, "per_qp_ms": sol.qp_time / sol.iterations * 1e3,
             "share_outside_clarabel": 1 - sol.qp_time / sol.solve_time,
         })

@@ -10,8 +10,8 @@
 //! dx_{k+1} only, which is cancelled in q. With Δ_k = −P_k, P_k the Riccati cost-to-go Hessian,
 //! every stage block becomes [S̃ R̃]ᵀR̃⁻¹[S̃ R̃], positive semidefinite exactly when R̃_k ≻ 0, i.e.
 //! when the reduced Hessian is positive definite: the QP and its solution are then those of the
-//! exact Newton step. Only where some R̃_k is indefinite are its eigenvalues mirrored (|λ|), which
-//! regularises that stage's inputs.
+//! exact Newton step. Where some R̃_k is not positive definite there is no such QP, and the SQP
+//! falls back to [`clip_stages`].
 
 use faer::{Mat, Side};
 
@@ -23,77 +23,121 @@ pub(crate) struct Convexified {
     pub extra: Vec<Vec<f64>>,
     /// P_1 … P_N (nx², row-major): the shift Δ_k = −P_k, needed for q and the multipliers.
     pub cost_to_go: Vec<Vec<f64>>,
-    /// Number of stages whose R̃_k was not positive definite (0: the QP is the exact Newton QP).
-    pub modified_stages: usize,
+}
+
+/// In-place Cholesky factor (lower, row-major, n × n) of a symmetric matrix; false when a pivot
+/// is not above `floor` (the matrix is not safely positive definite).
+fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
+    for j in 0..n {
+        let mut djj = m[j * n + j];
+        for k in 0..j {
+            djj -= m[j * n + k] * m[j * n + k];
+        }
+        if djj.is_nan() || djj <= floor {
+            return false;
+        }
+        let ljj = djj.sqrt();
+        m[j * n + j] = ljj;
+        for i in j + 1..n {
+            let mut v = m[i * n + j];
+            for k in 0..j {
+                v -= m[i * n + k] * m[j * n + k];
+            }
+            m[i * n + j] = v / ljj;
+        }
+    }
+    true
+}
+
+/// Solves L Lᵀ x = rhs in place for a factor from [`cholesky`].
+fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
+    for i in 0..n {
+        let mut v = rhs[i];
+        for k in 0..i {
+            v -= l[i * n + k] * rhs[k];
+        }
+        rhs[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = rhs[i];
+        for k in i + 1..n {
+            v -= l[k * n + i] * rhs[k];
+        }
+        rhs[i] = v / l[i * n + i];
+    }
 }
 
 /// `a[k]`, `b[k]`: the Jacobians of stage k (row-major); `curv[k]`: the Lagrangian curvature of
-/// stage k over (x_k, u_k) ((nx+nu)², row-major) for k = 0 … N−1.
-pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>]) -> Convexified {
+/// stage k over (x_k, u_k) ((nx+nu)², row-major) for k = 0 … N−1. None when some R̃_k is not
+/// positive definite: the reduced Hessian is then not positive definite and no exact convex QP
+/// of this form exists.
+pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>]) -> Option<Convexified> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
-    let base = |k: usize, r: usize, c: usize| -> f64 {
-        match (r < nx, c < nx) {
-            (true, true) => 2.0 * if k == n { pb.p[r * nx + c] } else { pb.q[r * nx + c] },
-            (false, false) if k < n => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
-            _ => 0.0,
-        }
-    };
     let mut extra = vec![vec![0.0; d * d]; n + 1];
     let mut cost_to_go = vec![vec![0.0; nx * nx]; n];
     // Stage N's block H_N = 2P is moved back whole: Ĥ_N = 0.
-    let mut p_next: Vec<f64> = (0..nx * nx).map(|i| 2.0 * pb.p[i]).collect();
+    let mut p_next: Vec<f64> = pb.p.iter().map(|v| 2.0 * v).collect();
     for r in 0..nx {
         for c in 0..nx {
-            extra[n][r * d + c] = -base(n, r, c);
+            extra[n][r * d + c] = -p_next[r * nx + c];
         }
     }
     cost_to_go[n - 1] = p_next.clone();
-    let mut modified_stages = 0;
+    let (mut ab, mut pab, mut g) = (vec![0.0; nx * d], vec![0.0; nx * d], vec![0.0; d * d]);
+    let (mut l, mut rs) = (vec![0.0; nu * nu], vec![0.0; nu * nx]);
     for k in (0..n).rev() {
-        // G = H_k + [A B]ᵀ P_{k+1} [A B] over (x_k, u_k).
-        let ab = |r: usize, c: usize| -> f64 { if c < nx { a[k][r * nx + c] } else { b[k][r * nu + c - nx] } };
-        let mut pab = vec![0.0; nx * d];
+        // G = H_k + [A B]ᵀ P_{k+1} [A B] over (x_k, u_k), H_k the cost plus the curvature.
+        for r in 0..nx {
+            ab[r * d..r * d + nx].copy_from_slice(&a[k][r * nx..(r + 1) * nx]);
+            ab[r * d + nx..(r + 1) * d].copy_from_slice(&b[k][r * nu..(r + 1) * nu]);
+        }
         for r in 0..nx {
             for c in 0..d {
-                pab[r * d + c] = (0..nx).map(|t| p_next[r * nx + t] * ab(t, c)).sum();
+                pab[r * d + c] = (0..nx).map(|t| p_next[r * nx + t] * ab[t * d + c]).sum();
             }
         }
-        let g = |r: usize, c: usize| -> f64 {
-            let h = base(k, r, c) + 0.5 * (curv[k][r * d + c] + curv[k][c * d + r]);
-            h + (0..nx).map(|t| ab(t, r) * pab[t * d + c]).sum::<f64>()
-        };
-        let r_tilde = Mat::<f64>::from_fn(nu, nu, |r, c| g(nx + r, nx + c));
-        let eig = r_tilde.self_adjoint_eigen(Side::Lower).expect("symmetric block");
-        let (v, s) = (eig.U(), eig.S());
-        let scale = (0..nu).map(|t| s[t].abs()).fold(1.0f64, f64::max);
-        let floor = 1e-6 * scale;
-        if (0..nu).any(|t| s[t] < floor) {
-            modified_stages += 1;
+        for r in 0..d {
+            for c in 0..d {
+                let cost = match (r < nx, c < nx) {
+                    (true, true) => 2.0 * pb.q[r * nx + c],
+                    (false, false) => 2.0 * pb.r[(r - nx) * nu + c - nx],
+                    _ => 0.0,
+                };
+                let shift: f64 = (0..nx).map(|t| ab[t * d + r] * pab[t * d + c]).sum();
+                g[r * d + c] = cost + 0.5 * (curv[k][r * d + c] + curv[k][c * d + r]) + shift;
+            }
         }
-        let lam: Vec<f64> = (0..nu).map(|t| s[t].abs().max(floor)).collect();
-        let r_plus = |r: usize, c: usize| -> f64 { (0..nu).map(|t| v[(r, t)] * lam[t] * v[(c, t)]).sum() };
-        let r_inv = |r: usize, c: usize| -> f64 { (0..nu).map(|t| v[(r, t)] / lam[t] * v[(c, t)]).sum() };
-        // Ĥ_k = [[S̃ᵀR̃⁺⁻¹S̃, S̃ᵀ], [S̃, R̃⁺]]; stage 0 has no state variable.
+        // R̃ = G_uu must be positive definite; Ĥ_k's u–u block is R̃ itself.
+        let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
         for r in 0..nu {
             for c in 0..nu {
-                extra[k][(nx + r) * d + nx + c] = r_plus(r, c) - base(k, nx + r, nx + c);
+                l[r * nu + c] = g[(nx + r) * d + nx + c];
+                extra[k][(nx + r) * d + nx + c] = g[(nx + r) * d + nx + c] - 2.0 * pb.r[r * nu + c];
             }
+        }
+        if !cholesky(&mut l, nu, 1e-8 * scale) {
+            return None;
         }
         if k == 0 {
             break;
         }
-        // R̃⁺⁻¹S̃ (nu × nx).
-        let rs: Vec<f64> = (0..nu * nx).map(|i| (0..nu).map(|t| r_inv(i / nx, t) * g(nx + t, i % nx)).sum()).collect();
+        // Ĥ_k = [[S̃ᵀR̃⁻¹S̃, S̃ᵀ], [S̃, R̃]] with S̃ = G_ux; P_k = G_xx − S̃ᵀR̃⁻¹S̃.
+        let mut col = vec![0.0; nu];
+        for c in 0..nx {
+            (0..nu).for_each(|t| col[t] = g[(nx + t) * d + c]);
+            cholesky_solve(&l, nu, &mut col);
+            (0..nu).for_each(|t| rs[t * nx + c] = col[t]);
+        }
         let mut p_k = vec![0.0; nx * nx];
         for r in 0..nx {
             for c in 0..nx {
-                let srs: f64 = (0..nu).map(|t| g(nx + t, r) * rs[t * nx + c]).sum();
-                extra[k][r * d + c] = srs - base(k, r, c);
-                p_k[r * nx + c] = g(r, c) - srs;
+                let srs: f64 = (0..nu).map(|t| g[(nx + t) * d + r] * rs[t * nx + c]).sum();
+                extra[k][r * d + c] = srs - 2.0 * pb.q[r * nx + c];
+                p_k[r * nx + c] = g[r * d + c] - srs;
             }
             for c in 0..nu {
-                let s_rc = g(nx + c, r);
+                let s_rc = g[(nx + c) * d + r];
                 extra[k][r * d + nx + c] = s_rc;
                 extra[k][(nx + c) * d + r] = s_rc;
             }
@@ -109,7 +153,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         cost_to_go[k - 1] = p_k.clone();
         p_next = p_k;
     }
-    Convexified { extra, cost_to_go, modified_stages }
+    Some(Convexified { extra, cost_to_go })
 }
 
 impl Convexified {
@@ -159,10 +203,21 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
                 let (r, c) = (r + first, c + first);
                 base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])
             });
+            let mut out = vec![0.0; d * d];
+            // Most blocks are positive definite already: a Cholesky says so without an eigensolve.
+            let mut l: Vec<f64> = (0..k * k).map(|i| block[(i / k, i % k)]).collect();
+            let diag = (0..k).map(|t| block[(t, t)].abs()).fold(1.0f64, f64::max);
+            if cholesky(&mut l, k, 1e-6 * diag) {
+                for r in 0..k {
+                    for c in 0..k {
+                        out[(r + first) * d + c + first] = block[(r, c)] - base(r + first, c + first);
+                    }
+                }
+                return out;
+            }
             let eig = block.self_adjoint_eigen(Side::Lower).expect("symmetric block");
             let (u, sv) = (eig.U(), eig.S());
             let floor = 1e-6 * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
-            let mut out = vec![0.0; d * d];
             for r in 0..k {
                 for c in 0..k {
                     let v: f64 = (0..k).map(|t| u[(r, t)] * sv[t].max(floor) * u[(c, t)]).sum();
@@ -309,9 +364,9 @@ mod tests {
         ((0..nvar).map(|i| sol[(i, 0)]).collect(), (0..neq).map(|i| sol[(nvar + i, 0)]).collect())
     }
 
-    fn solve_shifted(k: &Case) -> (Vec<f64>, Vec<f64>, usize) {
+    fn solve_shifted(k: &Case) -> (Vec<f64>, Vec<f64>) {
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv).expect("the reduced Hessian is positive definite");
         let mut xbar = vec![0.0; nx];
         xbar.extend_from_slice(&k.zbar[n * nu..]);
         // f̂(x̄_k, ū_k) in the offsets' terms: offset_k = f_k − A_k x̄_k − B_k ū_k (x̄₀ term dropped).
@@ -331,7 +386,7 @@ mod tests {
         let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);
         conv.unshift_duals(&mut out.dyn_duals, &f, &out.z[n * nu..], nx);
-        (out.z, out.dyn_duals, conv.modified_stages)
+        (out.z, out.dyn_duals)
     }
 
     fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
@@ -352,8 +407,7 @@ mod tests {
             hth * hv - cross * cross < 0.0
         });
         assert!(indefinite, "the case must have an indefinite stage block");
-        let (z, y, modified) = solve_shifted(&k);
-        assert_eq!(modified, 0);
+        let (z, y) = solve_shifted(&k);
         let (z_ref, y_ref) = dense_newton(&k);
         assert_close(&z, &z_ref, 1e-6, "primal");
         assert_close(&y, &y_ref, 1e-5, "dynamics multipliers");
@@ -362,7 +416,7 @@ mod tests {
     #[test]
     fn shifted_blocks_are_positive_semidefinite() {
         let k = case(6.0);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv).unwrap();
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
         let d = nx + nu;
         for (i, e) in conv.extra.iter().enumerate() {
@@ -381,8 +435,39 @@ mod tests {
 
     #[test]
     fn a_non_convex_reduced_problem_is_reported() {
-        let k = case(200.0);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv);
-        assert!(conv.modified_stages > 0);
+        // Scale 8 makes R̃ indefinite at some stage; scale 6 (above) does not.
+        let k = case(8.0);
+        assert!(convexify(&k.pb, &k.a, &k.b, &k.curv).is_none());
+    }
+
+    #[test]
+    fn clipping_leaves_positive_definite_blocks_alone_and_fixes_the_others() {
+        let k = case(8.0);
+        let (nx, nu) = (k.pb.nx, k.pb.nu);
+        let d = nx + nu;
+        let clipped = clip_stages(&k.pb, &k.curv);
+        let (mut kept, mut fixed_count) = (0, 0);
+        for (i, (e, m)) in clipped.iter().zip(&k.curv).enumerate().skip(1) {
+            let block = |extra: &[f64]| {
+                Mat::<f64>::from_fn(d, d, |r, c| {
+                    let base = match (r < nx, c < nx) {
+                        (true, true) => 2.0 * k.pb.q[r * nx + c],
+                        (false, false) => 2.0 * k.pb.r[(r - nx) * nu + c - nx],
+                        _ => 0.0,
+                    };
+                    base + extra[r * d + c]
+                })
+            };
+            let original = block(m).self_adjoint_eigenvalues(Side::Lower).unwrap();
+            let fixed = block(e).self_adjoint_eigenvalues(Side::Lower).unwrap();
+            assert!(fixed.iter().all(|&l| l > 0.0), "stage {i}: {fixed:?}");
+            if original.iter().all(|&l| l > 1e-3) {
+                assert!(e.iter().zip(m).all(|(a, b)| (a - b).abs() < 1e-12), "stage {i} was changed");
+                kept += 1;
+            } else {
+                fixed_count += 1;
+            }
+        }
+        assert!(kept > 0 && fixed_count > 0, "the case must have both kinds of stage ({kept} kept, {fixed_count} fixed)");
     }
 }

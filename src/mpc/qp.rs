@@ -222,6 +222,8 @@ impl Qp {
             let first = self.n * self.nu;
             q[first..].iter_mut().zip(lin).for_each(|(qv, l)| *qv += l);
         }
+        // Clarabel's time: its data updates (or its setup) and the solve.
+        let started = std::time::Instant::now();
         let updated = match &mut self.solver {
             Some(s) => s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok(),
             None => false,
@@ -242,7 +244,6 @@ impl Qp {
         let Some(solver) = self.solver.as_mut() else {
             return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
-        let started = std::time::Instant::now();
         solver.solve();
         let solve_time = started.elapsed().as_secs_f64();
         let sol = &solver.solution;

@@ -52,7 +52,8 @@ pub struct Solution {
     pub iterations: usize,
     pub qp_iterations: u32,
     pub status: Status,
-    /// Wall time of the whole solve and the part spent inside Clarabel (seconds).
+    /// Wall time of the whole solve and the part spent inside Clarabel (its data updates and
+    /// solves; seconds).
     pub solve_time: f64,
     pub qp_time: f64,
 }
@@ -164,7 +165,7 @@ impl Mpc {
             // With the dynamics' curvature: the exact Newton QP where the reduced Hessian is
             // positive definite, otherwise each stage block convexified on its own.
             let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
-            let convex = curv.as_ref().map(|c| convexify(&pb, &lin.a, &lin.b, c)).filter(|c| c.modified_stages == 0);
+            let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c));
             let extra = match (&convex, &curv) {
                 (Some(c), _) => Some(c.extra.clone()),
                 (None, Some(c)) => Some(clip_stages(&pb, c)),
