@@ -86,6 +86,11 @@ class MPC:
     with n outputs, or None for the nominal model; an OnlineLSSVR is read at each solve, so
     updates made between solves are used.
 
+    ``mode="sqp"`` iterates to ``tol`` (at most ``max_iter`` QPs, a backtracking line search on
+    an ℓ₁ merit unless ``line_search=False``); ``mode="rti"`` takes one QP per call from the
+    warm start. With the built-in systems the QPs carry the dynamics' second derivatives, so the
+    SQP takes exact Newton steps near a solution; Python systems use Gauss–Newton.
+
     Examples
     --------
     >>> import numpy as np, etmpc

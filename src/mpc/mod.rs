@@ -1,6 +1,7 @@
 //! The finite-horizon optimal control problem (11) on the prediction model f̂ = f + g, solved by
-//! sequential linearisation: Gauss–Newton SQP with a line search on an ℓ₁ merit function, or a
-//! real-time iteration (one QP per call). The QPs are the sparse multiple-shooting form, solved
+//! sequential linearisation: SQP with a line search on an ℓ₁ merit function (exact Newton QPs
+//! where the model has second derivatives and the reduced Hessian is positive definite, see
+//! `convexify`; Gauss–Newton otherwise), or a real-time iteration (one QP per call). The QPs are the sparse multiple-shooting form, solved
 //! by Clarabel (`qp`, the only module that imports it).
 
 mod convexify;

@@ -98,7 +98,7 @@ impl MpcProblem {
 /// How the nonlinear problem is iterated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
-    /// Gauss–Newton SQP with a backtracking line search on an ℓ₁ merit function, to `tol`.
+    /// SQP with a backtracking line search on an ℓ₁ merit function, to `tol`.
     Sqp,
     /// Real-time iteration: one QP from the given linearisation point (the shifted plan).
     Rti,
@@ -108,7 +108,9 @@ pub enum Mode {
 pub struct MpcSettings {
     pub mode: Mode,
     pub max_iter: usize,
-    /// Stop when the step and the dynamics defect are below tol (∞-norm).
+    /// Stop when the step is below tol (∞-norm, relative to the iterate's size), or when the
+    /// step's first-order cost change is below tol relative to the cost and the dynamics defect
+    /// and box violation are below tol (∞-norm, relative).
     pub tol: f64,
     /// Backtracking line search; false gives the plain undamped iteration.
     pub line_search: bool,

@@ -163,7 +163,9 @@ impl Mpc {
             let lin = linearise(model, x0, &x, &u, n)?;
             let offsets = offsets(&lin, &x, &u, nx, nu);
             // With the dynamics' curvature: the exact Newton QP where the reduced Hessian is
-            // positive definite, otherwise each stage block convexified on its own.
+            // positive definite, otherwise each stage block convexified on its own (tried: the
+            // Riccati sweep with mirrored or shifted R̃ instead; far from a solution its steps
+            // are much worse, 2–5× the iterations).
             let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
             let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c));
             let extra = match (&convex, &curv) {
