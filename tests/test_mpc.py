@@ -69,6 +69,22 @@ def test_ipopt_optimum_is_a_fixed_point_of_the_sqp(x0):
     np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-4)
 
 
+@pytest.mark.parametrize("x0", [[4, 7, 3], [0, 0, 0]])
+def test_sqp_converges_quadratically_near_a_solution(x0):
+    # Started 1e-2 away from IPOPT's optimum, exact Newton QPs reach tol 1e-8 in a few steps.
+    # With each stage block convexified on its own (the fallback) the unicycle's indefinite
+    # (θ, v) blocks make the tail linear with rate ≈ 0.3–0.5: 15–20 iterations from here. From
+    # the origin, inputs sit at their bounds, which the convexification must pin to stay exact.
+    J_ipopt, U_ipopt = ipopt(x0, np.zeros((N, 2)))
+    rng = np.random.default_rng(1)
+    guess = np.clip(U_ipopt + 1e-2 * rng.standard_normal(U_ipopt.shape), -2, 2)
+    sol = paper_mpc().solve(x0, REF, warm_start=guess)
+    assert sol.status == "converged"
+    assert sol.iterations <= 5
+    assert abs(sol.cost - J_ipopt) <= 2e-8 * J_ipopt
+    np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-5)
+
+
 def test_plan_is_a_rollout_of_the_prediction_model_and_the_cost_is_j():
     sol = paper_mpc().solve([0, 0, 0], REF)
     np.testing.assert_allclose(sol.states, rollout([0, 0, 0], sol.inputs), rtol=0, atol=1e-12)

@@ -11,7 +11,10 @@
 //! every stage block becomes [S̃ R̃]ᵀR̃⁻¹[S̃ R̃], positive semidefinite exactly when R̃_k ≻ 0, i.e.
 //! when the reduced Hessian is positive definite: the QP and its solution are then those of the
 //! exact Newton step. Where some R̃_k is not positive definite there is no such QP, and the SQP
-//! falls back to [`clip_stages`].
+//! falls back to [`clip_stages`]. Inputs held at a bound do not move, so their curvature must not
+//! count: they are pinned by a large ½ρ(u − ū)², which changes nothing while they stay there.
+//! Without that, from far starts (inputs saturated) the fallback was in use to the end and the
+//! tail converged linearly.
 
 use faer::{Mat, Side};
 
@@ -71,7 +74,11 @@ fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
 /// stage k over (x_k, u_k) ((nx+nu)², row-major) for k = 0 … N−1. None when some R̃_k is not
 /// positive definite: the reduced Hessian is then not positive definite and no exact convex QP
 /// of this form exists.
-pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>]) -> Option<Convexified> {
+///
+/// `pinned[k·nu + c]`: input c of stage k sits at a bound that the last QP held active. While it
+/// stays active, ½ρ(u − ū)² on it changes neither the QP's solution nor its multipliers, so ρ is
+/// added there: the curvature along a pinned input does not count.
+pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>], pinned: &[bool]) -> Option<Convexified> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
     let mut extra = vec![vec![0.0; d * d]; n + 1];
@@ -110,6 +117,11 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         }
         // R̃ = G_uu must be positive definite; Ĥ_k's u–u block is R̃ itself.
         let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
+        for t in 0..nu {
+            if pinned[k * nu + t] {
+                g[(nx + t) * d + nx + t] += 1e2 * scale;
+            }
+        }
         for r in 0..nu {
             for c in 0..nu {
                 l[r * nu + c] = g[(nx + r) * d + nx + c];
@@ -365,8 +377,15 @@ mod tests {
     }
 
     fn solve_shifted(k: &Case) -> (Vec<f64>, Vec<f64>) {
+        let (z, y, _) = solve_pinned(k, &[false; 12]);
+        (z, y)
+    }
+
+    /// The shifted QP with `pinned` inputs: its solution, the unshifted dynamics multipliers and
+    /// the inputs held at a bound.
+    fn solve_pinned(k: &Case, pinned: &[bool]) -> (Vec<f64>, Vec<f64>, Vec<Option<f64>>) {
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv).expect("the reduced Hessian is positive definite");
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, pinned).expect("the reduced Hessian is positive definite");
         let mut xbar = vec![0.0; nx];
         xbar.extend_from_slice(&k.zbar[n * nu..]);
         // f̂(x̄_k, ū_k) in the offsets' terms: offset_k = f_k − A_k x̄_k − B_k ū_k (x̄₀ term dropped).
@@ -383,10 +402,32 @@ mod tests {
             .collect();
         let lin = conv.linear_correction(&f, &xbar, nx);
         let mut qp = Qp::new(&k.pb, 200);
-        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar);
+        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar, 1e-8);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);
         conv.unshift_duals(&mut out.dyn_duals, &f, &out.z[n * nu..], nx);
-        (out.z, out.dyn_duals)
+        (out.z, out.dyn_duals, out.input_active)
+    }
+
+    #[test]
+    fn pinning_inputs_held_at_their_bound_changes_nothing() {
+        // Inputs boxed to ±0.3 and linearised at their upper bound: the QP holds several there.
+        let mut k = case(6.0);
+        let (nu, n) = (k.pb.nu, k.pb.horizon);
+        k.pb.u_min = vec![-0.3; nu];
+        k.pb.u_max = vec![0.3; nu];
+        k.zbar[..n * nu].iter_mut().for_each(|v| *v = 0.3);
+        let (z, y, active) = solve_pinned(&k, &[false; 12]);
+        let pinned: Vec<bool> = active.iter().map(|a| *a == Some(0.3)).collect();
+        assert!(pinned.iter().filter(|&&p| p).count() >= 2, "the case must hold inputs at the bound: {active:?}");
+        let (zp, yp, _) = solve_pinned(&k, &pinned);
+        assert_close(&zp, &z, 1e-6, "primal");
+        assert_close(&yp, &y, 1e-5, "dynamics multipliers");
+        // Pinning an input the QP moves off its bound does change the step (the test has teeth).
+        let free = active.iter().position(|a| a.is_none()).expect("some input is free");
+        let mut wrong = pinned.clone();
+        wrong[free] = true;
+        let (zw, _, _) = solve_pinned(&k, &wrong);
+        assert!((zw[free] - z[free]).abs() > 1e-4, "pinning a free input should move it");
     }
 
     fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
@@ -416,7 +457,7 @@ mod tests {
     #[test]
     fn shifted_blocks_are_positive_semidefinite() {
         let k = case(6.0);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv).unwrap();
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12]).unwrap();
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
         let d = nx + nu;
         for (i, e) in conv.extra.iter().enumerate() {
@@ -437,7 +478,7 @@ mod tests {
     fn a_non_convex_reduced_problem_is_reported() {
         // Scale 8 makes R̃ indefinite at some stage; scale 6 (above) does not.
         let k = case(8.0);
-        assert!(convexify(&k.pb, &k.a, &k.b, &k.curv).is_none());
+        assert!(convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12]).is_none());
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub(crate) struct QpOutcome {
     pub max_bound_dual: f64,
     /// Multipliers of the dynamics rows (stage i at i·nx …).
     pub dyn_duals: Vec<f64>,
+    /// Per input variable (stage i at i·nu …): the bound the QP holds it at with a clearly
+    /// positive multiplier, if any.
+    pub input_active: Vec<Option<f64>>,
     pub status: SolverStatus,
     pub iterations: u32,
     pub solve_time: f64,
@@ -197,6 +200,7 @@ impl Qp {
         curvature: Option<&[Vec<f64>]>,
         x_linear: Option<&[f64]>,
         zbar: &[f64],
+        accuracy: f64,
     ) -> QpOutcome {
         let amat = self.constraint_matrix(a, b);
         let rhs = self.rhs(pb, offsets, radii, reference);
@@ -222,6 +226,12 @@ impl Qp {
             let first = self.n * self.nu;
             q[first..].iter_mut().zip(lin).for_each(|(qv, l)| *qv += l);
         }
+        // Solved for the step d = z − z̄: near a solution its objective and the dynamics rows
+        // vanish, so Clarabel's relative tolerances give an accurate step. Posed in z itself
+        // they are relative to a cost of ~10³, and the steps stall at ~1e-5 of noise.
+        let (mut q, mut rhs) = (q, rhs);
+        sym_upper_mul_add(&hess, zbar, &mut q);
+        csc_mul_sub(&amat, zbar, &mut rhs);
         // Clarabel's time: its data updates (or its setup) and the solve.
         let started = std::time::Instant::now();
         let updated = match &mut self.solver {
@@ -237,20 +247,42 @@ impl Qp {
                 // Measured on the N = 20 unicycle QP: iterative refinement took 40% of each
                 // solve (384 → 234 µs without it) and changed no cost in its first 7 digits.
                 .iterative_refinement_enable(false)
+                .tol_gap_rel(accuracy)
+                .tol_feas(accuracy)
                 .build()
                 .expect("static settings are valid");
             self.solver = DefaultSolver::new(&hess, &q, &amat, &rhs, &self.cones(), settings).ok();
         }
+        // Early SQP iterations need no 1e-8 QPs (fewer interior-point iterations).
+        if let Some(s) = self.solver.as_mut() {
+            if s.settings().tol_gap_rel != accuracy {
+                let mut settings = s.settings().clone();
+                (settings.tol_gap_rel, settings.tol_feas) = (accuracy, accuracy);
+                if s.update_settings(settings).is_err() {
+                    self.solver = None;
+                }
+            }
+        }
         let Some(solver) = self.solver.as_mut() else {
-            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
+            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
         solver.solve();
         let solve_time = started.elapsed().as_secs_f64();
         let sol = &solver.solution;
         let out = QpOutcome {
-            z: sol.x.clone(),
+            z: sol.x.iter().zip(zbar).map(|(d, z)| d + z).collect(),
             max_bound_dual: sol.z[self.n_eq..].iter().fold(0.0f64, |m, v| m.max(v.abs())),
             dyn_duals: sol.z[..self.n_eq].to_vec(),
+            input_active: {
+                let scale = sol.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+                (0..self.n * self.nu)
+                    .map(|v| {
+                        let row = *self.bounds_of[v].iter().find(|&&row| sol.z[row] > 1e-6 * scale)?;
+                        let c = v % self.nu;
+                        Some(if self.bounds[row - self.n_eq].upper { pb.u_max[c] } else { pb.u_min[c] })
+                    })
+                    .collect()
+            },
             status: sol.status,
             iterations: sol.iterations,
             solve_time,
@@ -301,6 +333,28 @@ fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
     }
     let nvar = n * d;
     CscMatrix::new(nvar, nvar, colptr, rowval, nzval)
+}
+
+/// out += M v for M symmetric, stored as its upper triangle in CSC.
+fn sym_upper_mul_add(m: &CscMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    for col in 0..m.n {
+        for k in m.colptr[col]..m.colptr[col + 1] {
+            let (row, val) = (m.rowval[k], m.nzval[k]);
+            out[row] += val * v[col];
+            if row != col {
+                out[col] += val * v[row];
+            }
+        }
+    }
+}
+
+/// out −= M v for M in CSC.
+fn csc_mul_sub(m: &CscMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    for col in 0..m.n {
+        for k in m.colptr[col]..m.colptr[col + 1] {
+            out[m.rowval[k]] -= m.nzval[k] * v[col];
+        }
+    }
 }
 
 /// Symmetric square root of a PSD matrix (row-major).

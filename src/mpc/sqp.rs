@@ -155,6 +155,12 @@ impl Mpc {
         let mut mu = 0.0f64;
         let mut status = Status::MaxIterations;
         let mut duals: Option<Vec<f64>> = None;
+        let mut pinned = vec![false; n * nu];
+        // The QPs are solved to a relative accuracy of 1e-3 × the last step (at most 1e-4, at
+        // least tol, within [1e-12, 1e-8]): enough for the outer iteration, and the final QPs
+        // are exact to 1e-8. One real-time iteration gets a 1e-8 QP.
+        let finest = self.settings.tol.clamp(1e-12, 1e-8);
+        let mut qp_accuracy = if self.settings.mode == Mode::Rti { finest } else { 1e-4 };
         for _ in 0..self.settings.max_iter {
             // Multiple shooting: states and inputs are both iterated (the first iterate is a
             // rollout). The QP Hessian is the cost's plus the dynamics' curvature weighted by the
@@ -167,7 +173,7 @@ impl Mpc {
             // Riccati sweep with mirrored or shifted R̃ instead; far from a solution its steps
             // are much worse, 2–5× the iterations).
             let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
-            let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c));
+            let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c, &pinned));
             let extra = match (&convex, &curv) {
                 (Some(c), _) => Some(c.extra.clone()),
                 (None, Some(c)) => Some(clip_stages(&pb, c)),
@@ -175,7 +181,7 @@ impl Mpc {
             };
             let x_linear = convex.as_ref().map(|c| c.linear_correction(&lin.f, &x, nx));
             let zbar: Vec<f64> = u.iter().chain(&x[nx..]).copied().collect();
-            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar);
+            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar, qp_accuracy);
             iterations += 1;
             qp_time += out.solve_time;
             qp_iterations += out.iterations;
@@ -202,7 +208,8 @@ impl Mpc {
             let dx: Vec<f64> = x_qp.iter().zip(&x[nx..]).map(|(a, b)| a - b).collect();
             let step = du.iter().chain(&dx).fold(0.0f64, |m, v| m.max(v.abs()));
             let scale = 1.0 + u.iter().chain(&x).fold(0.0f64, |m, v| m.max(v.abs()));
-            let mut slope_small = false;
+            // At the QPs' accuracy: the merit cannot be decreased along a step this small.
+            let mut at_accuracy_floor = false;
             if self.settings.mode == Mode::Rti || !self.settings.line_search {
                 u.copy_from_slice(u_qp);
                 clamp(&mut u, &pb);
@@ -219,14 +226,8 @@ impl Mpc {
                     f.iter().enumerate().map(|(i, fi)| (0..nx).map(|c| (x[(i + 1) * nx + c] - fi[c]).abs()).sum::<f64>()).sum()
                 };
                 let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii);
-                let cost0 = cost(&pb, &x, &u, reference);
-                let phi0 = cost0 + mu * pen0;
-                let cost_change = cost_slope(&pb, &x, &u, &dx, &du, reference);
-                let slope = cost_change - mu * pen0;
-                // Stationary and feasible to tol: the QPs are solved to about 1e-8 only, so the
-                // ℓ₁ defect (a sum over N·nx rows) cannot be driven to zero and is not the test.
-                let infeasibility = max_defect(&lin.f, &x, nx).max(max_box_violation(&pb, &x, radii));
-                slope_small = cost_change.abs() <= self.settings.tol * (1.0 + cost0.abs()) && infeasibility <= self.settings.tol * scale;
+                let phi0 = cost(&pb, &x, &u, reference) + mu * pen0;
+                let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * pen0;
                 let mut t = 1.0;
                 loop {
                     let mut ut: Vec<f64> = u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
@@ -235,15 +236,25 @@ impl Mpc {
                     xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
                     let ft = evaluate(model, &xt, &ut, n)?;
                     let phi = cost(&pb, &xt, &ut, reference) + mu * (defect(&ft, &xt) + box_violation(&pb, &xt, radii));
-                    if phi <= phi0 + 1e-4 * t * slope.min(0.0) || t < 1e-6 {
-                        u = ut;
-                        x = xt;
+                    let accepted = phi <= phi0 + 1e-4 * t * slope.min(0.0);
+                    if accepted || t < 1e-6 {
+                        at_accuracy_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
+                        if !at_accuracy_floor {
+                            u = ut;
+                            x = xt;
+                        }
                         break;
                     }
                     t *= 0.5;
                 }
             }
-            if step <= self.settings.tol * scale || slope_small {
+            // Inputs the QP held at a bound, and that still sit there, are pinned in the next
+            // convexification (see `convexify`).
+            for (i, active) in out.input_active.iter().enumerate() {
+                pinned[i] = active.is_some_and(|b| (u[i] - b).abs() <= 1e-6 * (1.0 + b.abs()));
+            }
+            qp_accuracy = (1e-3 * step / scale).clamp(finest, 1e-4);
+            if step <= self.settings.tol * scale || at_accuracy_floor {
                 status = Status::Converged;
                 break;
             }
@@ -345,25 +356,6 @@ fn box_violation(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>) -> f64 {
             }).sum::<f64>()
         })
         .sum()
-}
-
-/// max over stages and components of |x_{i+1} − f̂(xᵢ, uᵢ)|.
-fn max_defect(f: &[Vec<f64>], x: &[f64], nx: usize) -> f64 {
-    f.iter().enumerate().flat_map(|(i, fi)| (0..nx).map(move |c| (x[(i + 1) * nx + c] - fi[c]).abs())).fold(0.0, f64::max)
-}
-
-/// The largest distance by which a state leaves its (tightened) box.
-fn max_box_violation(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>) -> f64 {
-    let nx = pb.nx;
-    (1..=pb.horizon)
-        .flat_map(|i| {
-            let r = radii.map_or(0.0, |r| r[i]);
-            (0..nx).map(move |c| {
-                let v = x[i * nx + c];
-                (pb.x_min[c] + r - v).max(v - pb.x_max[c] + r).max(0.0)
-            })
-        })
-        .fold(0.0, f64::max)
 }
 
 fn quad(m: &[f64], v: &[f64]) -> f64 {
