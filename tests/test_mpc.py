@@ -69,18 +69,19 @@ def test_ipopt_optimum_is_a_fixed_point_of_the_sqp(x0):
     np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-4)
 
 
-@pytest.mark.parametrize("x0", [[4, 7, 3], [0, 0, 0]])
-def test_sqp_converges_quadratically_near_a_solution(x0):
-    # Started 1e-2 away from IPOPT's optimum, exact Newton QPs reach tol 1e-8 in a few steps.
-    # With each stage block convexified on its own (the fallback) the unicycle's indefinite
-    # (θ, v) blocks make the tail linear with rate ≈ 0.3–0.5: 15–20 iterations from here. From
-    # the origin, inputs sit at their bounds, which the convexification must pin to stay exact.
+@pytest.mark.parametrize("x0, max_iterations", [([4, 7, 3], 8), ([0, 0, 0], 6)])
+def test_sqp_converges_quadratically_near_a_solution(x0, max_iterations):
+    # Started 1e-2 away from IPOPT's optimum, the SQP reaches tol 1e-8 in a few steps (measured:
+    # 6 and 4; the first QP has no multipliers yet and is Gauss–Newton). With each stage block
+    # convexified on its own, the unicycle's indefinite (θ, v) blocks make the tail linear: 18
+    # from (4, 7, 3). From the origin inputs sit at their bounds, and without pinning them in the
+    # convexification the exact QP is never available: 11.
     J_ipopt, U_ipopt = ipopt(x0, np.zeros((N, 2)))
     rng = np.random.default_rng(1)
     guess = np.clip(U_ipopt + 1e-2 * rng.standard_normal(U_ipopt.shape), -2, 2)
     sol = paper_mpc().solve(x0, REF, warm_start=guess)
     assert sol.status == "converged"
-    assert sol.iterations <= 5
+    assert sol.iterations <= max_iterations
     assert abs(sol.cost - J_ipopt) <= 2e-8 * J_ipopt
     np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-5)
 

@@ -249,6 +249,11 @@ impl Qp {
                 .iterative_refinement_enable(false)
                 .tol_gap_rel(accuracy)
                 .tol_feas(accuracy)
+                // Clarabel scales the data once, at setup, and keeps that scaling through
+                // every update: later QPs were solved with the first one's scaling, so the cost
+                // of a solve depended on what had been solved before. Without it, measured on
+                // the unicycle: 59–89 instead of 82–114 interior-point iterations per cold start.
+                .equilibrate_enable(false)
                 .build()
                 .expect("static settings are valid");
             self.solver = DefaultSolver::new(&hess, &q, &amat, &rhs, &self.cones(), settings).ok();
