@@ -86,6 +86,18 @@ def test_sqp_converges_quadratically_near_a_solution(x0, max_iterations):
     np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-5)
 
 
+def test_a_solve_does_not_depend_on_what_the_mpc_solved_before():
+    # One Clarabel solver is kept and updated between QPs; nothing of an earlier problem (such
+    # as a data scaling computed at setup) may leak into a later one.
+    used = paper_mpc()
+    used.solve([0, 0, 0], REF)
+    used.solve([-8, 8, -2], REF)
+    a = used.solve([4, 7, 3], REF)
+    b = paper_mpc().solve([4, 7, 3], REF)
+    assert (a.iterations, a.qp_iterations) == (b.iterations, b.qp_iterations)
+    np.testing.assert_array_equal(a.inputs, b.inputs)
+
+
 def test_plan_is_a_rollout_of_the_prediction_model_and_the_cost_is_j():
     sol = paper_mpc().solve([0, 0, 0], REF)
     np.testing.assert_allclose(sol.states, rollout([0, 0, 0], sol.inputs), rtol=0, atol=1e-12)
