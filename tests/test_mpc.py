@@ -49,7 +49,7 @@ def ipopt(x0, U0):
     return float(sol.value(J)), np.atleast_2d(sol.value(U)).T
 
 
-@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5]])
+@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5], [-8, 8, -2]])
 def test_converged_sqp_reaches_the_ipopt_cost(x0):
     sol = paper_mpc().solve(x0, REF)
     J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))
@@ -59,9 +59,9 @@ def test_converged_sqp_reaches_the_ipopt_cost(x0):
 
 @pytest.mark.parametrize("x0", [[0, 0, 0], [-5, 2, -1], [-8, 8, -2], [9, -9, 1.5]])
 def test_ipopt_optimum_is_a_fixed_point_of_the_sqp(x0):
-    # From (−5, 2, −1) and (−8, 8, −2) with a zero guess the SQP reaches a different (worse)
-    # local minimum of this non-convex problem than IPOPT; started at IPOPT's optimum it stays
-    # there, so both points satisfy the SQP's optimality conditions.
+    # From (−5, 2, −1) with a zero guess the SQP reaches a different (worse) local minimum of
+    # this non-convex problem than IPOPT; started at IPOPT's optimum it stays there, so both
+    # points satisfy the SQP's optimality conditions.
     J_ipopt, U_ipopt = ipopt(x0, np.zeros((N, 2)))
     sol = paper_mpc().solve(x0, REF, warm_start=np.clip(U_ipopt, -2, 2))
     assert sol.status == "converged"
