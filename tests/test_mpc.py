@@ -28,7 +28,7 @@ def cost(X, U):
     return float(sum(e[i] @ Q @ e[i] + U[i] @ R @ U[i] for i in range(N)) + e[N] @ P @ e[N])
 
 
-def ipopt(x0, U0):
+def ipopt(x0, U0, terminal_alpha=None):
     ca = pytest.importorskip("casadi")
     opti = ca.Opti()
     U, X = opti.variable(2, N), opti.variable(3, N + 1)
@@ -41,6 +41,8 @@ def ipopt(x0, U0):
         opti.subject_to(opti.bounded(-2, u, 2))
         opti.subject_to(opti.bounded(-10, X[0:2, i + 1], 10))
     J += ca.mtimes([(X[:, N] - REF).T, P, (X[:, N] - REF)])
+    if terminal_alpha is not None:
+        opti.subject_to(ca.mtimes([(X[:, N] - REF).T, P, (X[:, N] - REF)]) <= terminal_alpha)
     opti.minimize(J)
     opti.set_initial(U, U0.T)
     opti.set_initial(X, rollout(x0, U0).T)
@@ -188,10 +190,7 @@ def test_rti_takes_one_qp_and_is_stationary_at_the_optimum():
 def test_tightening_and_terminal_set_are_enforced():
     mpc = paper_mpc(x_min=[-1, -1, -np.inf], x_max=[6, 9, np.inf], terminal_alpha=0.5)
     radii = np.linspace(0, 0.9, N + 1)
-    # The terminal cone is imposed on the linearisation, which is too poor at u = 0 (no turning
-    # moves the position): start from the plan without the terminal set.
-    guess = paper_mpc().solve([2, 3, 1.5], REF).inputs
-    sol = mpc.solve([2, 3, 1.5], REF, tightening=radii, warm_start=guess)
+    sol = mpc.solve([2, 3, 1.5], REF, tightening=radii)
     assert sol.success, sol.status
     X = sol.states
     for j in range(1, N + 1):
@@ -201,6 +200,32 @@ def test_tightening_and_terminal_set_are_enforced():
     assert e @ P @ e <= 0.5 + 1e-5
     with pytest.raises(etmpc.InvalidArgumentError, match="^tightening:.*empty"):
         mpc.solve([0, 0, 0], REF, tightening=np.full(N + 1, 4.0))
+
+
+@pytest.mark.parametrize("x0, alpha", [([4, 7, 3], 0.5), ([1, 1, 1], 2.0), ([2, 3, 1.5], 0.5)])
+def test_cold_start_with_a_terminal_set_reaches_the_ipopt_cost(x0, alpha):
+    # At u = 0 the linearised unicycle cannot turn its position, so the first QP with a hard
+    # terminal cone is infeasible; the elastic cone lets the SQP get there.
+    sol = paper_mpc(terminal_alpha=alpha).solve(x0, REF)
+    J_ipopt, _ = ipopt(x0, np.zeros((N, 2)), terminal_alpha=alpha)
+    assert sol.status == "converged", sol.status
+    assert abs(sol.cost - J_ipopt) <= 1e-6 * J_ipopt
+    e = sol.states[-1] - REF
+    assert e @ P @ e <= alpha * (1 + 1e-6)
+
+
+def test_an_unreachable_terminal_set_is_reported():
+    # From the origin the goal is 9.43 m away and 20 steps at |v| <= 2 cover 8 m.
+    mpc = paper_mpc(terminal_alpha=0.5)
+    sol = mpc.solve([0, 0, 0], REF, raise_on_failure=False)
+    assert not sol.success and sol.status.startswith("terminal_set_not_reached")
+    e = sol.states[-1] - REF
+    assert e @ P @ e > 0.5
+    np.testing.assert_allclose(sol.states, rollout([0, 0, 0], sol.inputs), atol=1e-12)
+    assert np.all(np.abs(sol.inputs) <= 2)
+    with pytest.raises(etmpc.SolveError, match="terminal_set_not_reached"):
+        mpc.solve([0, 0, 0], REF, raise_on_failure=True)
+    assert mpc.solve([4, 7, 3], REF).success
 
 
 def test_infeasible_problem_reports_raises_on_request_and_stays_usable():

@@ -17,7 +17,8 @@ from .lssvr import LSSVR, OnlineLSSVR
 
 
 class SolveError(NumericalError):
-    """Raised by ``MPC.solve(..., raise_on_failure=True)`` when a QP fails."""
+    """Raised by ``MPC.solve(..., raise_on_failure=True)`` when a QP fails or the plan ends
+    outside the terminal set."""
 
 
 @dataclass(frozen=True)
@@ -139,9 +140,15 @@ class MPC:
 
         ``warm_start``: inputs (N, m) to start from (e.g. ``previous.shifted(h)``); the default is
         zeros clipped to the input box. ``tightening``: radii (N+1,) by which the state box of
-        step j shrinks (see :meth:`etmpc.Constants.radii`). A failed QP returns a Solution with
-        ``success=False`` and the starting inputs, or raises :class:`SolveError` with
-        ``raise_on_failure``; the MPC stays usable either way.
+        step j shrinks (see :meth:`etmpc.Constants.radii`).
+
+        ``status`` is ``"converged"``, ``"max_iterations"`` (the last iterate, usable), ``"rti"``,
+        ``"qp_failed: …"`` (the starting inputs are returned) or, with a terminal set,
+        ``"terminal_set_not_reached: v"``: the terminal cone is elastic in the QPs (a hard cone is
+        often infeasible at a cold start, where the linearised unicycle cannot turn its
+        position), and the plan returned ends outside X_f by v = ‖P^½(x̂_N − r)‖ − √α, e.g.
+        because X_f cannot be reached in N steps. The last two have ``success=False`` and raise
+        :class:`SolveError` with ``raise_on_failure``; the MPC stays usable either way.
         """
         x0 = np.asarray(x0, dtype=np.float64).reshape(-1).tolist()
         reference = np.asarray(reference, dtype=np.float64).reshape(-1).tolist()

@@ -5,6 +5,11 @@
 //! x_{i+1} − Aᵢxᵢ − Bᵢuᵢ = f̂(x̄ᵢ, ūᵢ) − Aᵢx̄ᵢ − Bᵢūᵢ, then one row per finite bound, then the
 //! terminal cone ‖S(x_N − r)‖ ≤ √α_v with S = P^{1/2}. The sparsity pattern depends on the
 //! problem's shape only, so one solver is built and then updated in place (`update_A/b/q`).
+//!
+//! The terminal cone is elastic: ‖S(x_N − r)‖ ≤ √α_v + s with s ≥ 0 a last variable priced at
+//! [`TERMINAL_PENALTY`] per unit. From a poor linearisation (at v = 0 the unicycle cannot turn its
+//! position) the hard cone is often infeasible although X_f is reachable; with the price far
+//! above the cone's multiplier, s = 0 whenever the hard QP is feasible (an exact penalty).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -12,6 +17,9 @@ use faer::{Mat, Side};
 
 
 use super::problem::MpcProblem;
+
+/// The price per unit of terminal-set violation in the elastic QP.
+pub(crate) const TERMINAL_PENALTY: f64 = 1e6;
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
 #[derive(Clone, Copy, Debug)]
@@ -39,6 +47,7 @@ pub(crate) struct Qp {
     nx: usize,
     nu: usize,
     n: usize,
+    /// Inputs and states; with a terminal set the elastic slack follows as variable `nvar`.
     nvar: usize,
     n_eq: usize,
     bounds: Vec<BoundRow>,
@@ -70,7 +79,7 @@ impl Qp {
             }
         }
         let sqrt_p = pb.terminal_alpha.map(|_| matrix_sqrt(&pb.p, nx));
-        let base_hessian = hessian(pb, None);
+        let base_hessian = hessian(pb, None, sqrt_p.is_some());
         Self { nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, base_hessian, solver: None }
     }
 
@@ -80,15 +89,29 @@ impl Qp {
     fn x_var(&self, i: usize, c: usize) -> usize {
         self.n * self.nu + (i - 1) * self.nx + c
     }
+    /// 1 with a terminal set (its elastic slack), else 0.
+    fn n_slack(&self) -> usize {
+        usize::from(self.sqrt_p.is_some())
+    }
     fn n_rows(&self) -> usize {
-        self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| self.nx + 1)
+        self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| 1 + self.nx + 1)
+    }
+
+    /// How far x_N lies outside the terminal set, in the cone's terms: ‖S(x_N − r)‖ − √α_v (≤ 0
+    /// inside; 0 without a terminal set).
+    pub fn terminal_violation(&self, x_n: &[f64], reference: &[f64]) -> f64 {
+        let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) else { return 0.0 };
+        let nx = self.nx;
+        let norm = (0..nx).map(|r| (0..nx).map(|c| s[r * nx + c] * (x_n[c] - reference[c])).sum::<f64>().powi(2)).sum::<f64>().sqrt();
+        (norm - alpha.sqrt()).max(0.0)
     }
 
     /// The constraint matrix for Jacobians `a[i]`, `b[i]` (row-major), as CSC.
     fn constraint_matrix(&self, a: &[Vec<f64>], b: &[Vec<f64>]) -> CscMatrix<f64> {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
-        let soc0 = self.n_eq + self.bounds.len();
-        let mut colptr = Vec::with_capacity(self.nvar + 1);
+        let slack_row = self.n_eq + self.bounds.len();
+        let soc0 = slack_row + self.n_slack();
+        let mut colptr = Vec::with_capacity(self.nvar + 2);
         let mut rowval = Vec::new();
         let mut nzval = Vec::new();
         colptr.push(0);
@@ -130,7 +153,13 @@ impl Qp {
                 colptr.push(rowval.len());
             }
         }
-        CscMatrix::new(self.n_rows(), self.nvar, colptr, rowval, nzval)
+        if self.n_slack() == 1 {
+            // s ≥ 0, and the cone's first entry √α_v + s.
+            rowval.extend([slack_row, soc0]);
+            nzval.extend([-1.0, -1.0]);
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(self.n_rows(), self.nvar + self.n_slack(), colptr, rowval, nzval)
     }
 
     /// The right-hand side: dynamics offsets `offsets[i]` (length nx each), the bounds with the
@@ -153,6 +182,7 @@ impl Qp {
             b.push(val);
         }
         if let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) {
+            b.push(0.0);
             b.push(alpha.sqrt());
             for r in 0..self.nx {
                 b.push(-(0..self.nx).map(|k| s[r * self.nx + k] * reference[k]).sum::<f64>());
@@ -163,20 +193,23 @@ impl Qp {
 
     fn linear_cost(&self, pb: &MpcProblem, reference: &[f64]) -> Vec<f64> {
         let (nx, n) = (self.nx, self.n);
-        let mut q = vec![0.0; self.nvar];
+        let mut q = vec![0.0; self.nvar + self.n_slack()];
         for i in 1..=n {
             let w = if i == n { &pb.p } else { &pb.q };
             for r in 0..nx {
                 q[self.x_var(i, r)] = -2.0 * (0..nx).map(|k| w[r * nx + k] * reference[k]).sum::<f64>();
             }
         }
+        if self.n_slack() == 1 {
+            q[self.nvar] = TERMINAL_PENALTY;
+        }
         q
     }
 
     fn cones(&self) -> Vec<SupportedConeT<f64>> {
         let mut cones = vec![SupportedConeT::ZeroConeT(self.n_eq)];
-        if !self.bounds.is_empty() {
-            cones.push(SupportedConeT::NonnegativeConeT(self.bounds.len()));
+        if self.bounds.len() + self.n_slack() > 0 {
+            cones.push(SupportedConeT::NonnegativeConeT(self.bounds.len() + self.n_slack()));
         }
         if self.sqrt_p.is_some() {
             cones.push(SupportedConeT::SecondOrderConeT(self.nx + 1));
@@ -205,7 +238,7 @@ impl Qp {
         let amat = self.constraint_matrix(a, b);
         let rhs = self.rhs(pb, offsets, radii, reference);
         let mut q = self.linear_cost(pb, reference);
-        let hess = hessian(pb, curvature);
+        let hess = hessian(pb, curvature, self.n_slack() == 1);
         if curvature.is_some() {
             // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
             let base = &self.base_hessian;
@@ -230,8 +263,10 @@ impl Qp {
         // vanish, so Clarabel's relative tolerances give an accurate step. Posed in z itself
         // they are relative to a cost of ~10³, and the steps stall at ~1e-5 of noise.
         let (mut q, mut rhs) = (q, rhs);
-        sym_upper_mul_add(&hess, zbar, &mut q);
-        csc_mul_sub(&amat, zbar, &mut rhs);
+        let mut zfull = zbar.to_vec();
+        zfull.resize(self.nvar + self.n_slack(), 0.0);
+        sym_upper_mul_add(&hess, &zfull, &mut q);
+        csc_mul_sub(&amat, &zfull, &mut rhs);
         // Clarabel's time: its data updates (or its setup) and the solve.
         let started = std::time::Instant::now();
         let updated = match &mut self.solver {
@@ -268,6 +303,7 @@ impl Qp {
                 }
             }
         }
+        let slack_slot = self.n_slack() == 1;
         let Some(solver) = self.solver.as_mut() else {
             return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
@@ -276,7 +312,11 @@ impl Qp {
         let sol = &solver.solution;
         let out = QpOutcome {
             z: sol.x.iter().zip(zbar).map(|(d, z)| d + z).collect(),
-            max_bound_dual: sol.z[self.n_eq..].iter().fold(0.0f64, |m, v| m.max(v.abs())),
+            max_bound_dual: {
+                // Not the slack's own row: its multiplier is the price minus the cone's.
+                let slack_row = self.n_eq + self.bounds.len();
+                sol.z.iter().enumerate().skip(self.n_eq).filter(|&(i, _)| !(slack_slot && i == slack_row)).fold(0.0f64, |m, (_, v)| m.max(v.abs()))
+            },
             dyn_duals: sol.z[..self.n_eq].to_vec(),
             input_active: {
                 let scale = sol.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
@@ -304,7 +344,7 @@ impl Qp {
 /// (convexified) curvature blocks `extra[i]` over (xᵢ, uᵢ) of each stage ((nx+nu)², row-major;
 /// stage 0 uses its u–u part only, stage N, when given, its x–x part). The pattern always holds the stage couplings, so that the
 /// solver can be updated in place whether or not curvature is used.
-fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
+fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>, slack: bool) -> CscMatrix<f64> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
     let ex = |i: usize, r: usize, c: usize| extra.map_or(0.0, |e| e[i][r * d + c]);
@@ -336,7 +376,11 @@ fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>) -> CscMatrix<f64> {
             colptr.push(rowval.len());
         }
     }
-    let nvar = n * d;
+    // The elastic slack's column is empty (its cost is linear).
+    let nvar = n * d + usize::from(slack);
+    if slack {
+        colptr.push(rowval.len());
+    }
     CscMatrix::new(nvar, nvar, colptr, rowval, nzval)
 }
 

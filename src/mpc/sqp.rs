@@ -23,6 +23,10 @@ pub enum Status {
     RealTimeIteration,
     /// A QP failed (infeasible, numerical trouble): the inputs are the initial guess.
     QpFailed(String),
+    /// The SQP ended with x̂_N outside the terminal set, by this much in the cone's terms
+    /// (‖P^{1/2}(x̂_N − r)‖ − √α_v): X_f may not be reachable in N steps from x₀. The inputs are
+    /// the plan, closest to X_f at the ℓ₁ merit's price.
+    TerminalSetNotReached(f64),
 }
 
 impl Status {
@@ -32,10 +36,11 @@ impl Status {
             Status::MaxIterations => "max_iterations".into(),
             Status::RealTimeIteration => "rti".into(),
             Status::QpFailed(s) => format!("qp_failed: {s}"),
+            Status::TerminalSetNotReached(v) => format!("terminal_set_not_reached: {v:.3e}"),
         }
     }
     pub fn is_success(&self) -> bool {
-        !matches!(self, Status::QpFailed(_))
+        !matches!(self, Status::QpFailed(_) | Status::TerminalSetNotReached(_))
     }
 }
 
@@ -225,7 +230,8 @@ impl Mpc {
                 let defect = |f: &[Vec<f64>], x: &[f64]| -> f64 {
                     f.iter().enumerate().map(|(i, fi)| (0..nx).map(|c| (x[(i + 1) * nx + c] - fi[c]).abs()).sum::<f64>()).sum()
                 };
-                let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii);
+                let terminal = |x: &[f64]| self.qp.terminal_violation(&x[n * nx..], reference);
+                let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii) + terminal(&x);
                 let phi0 = cost(&pb, &x, &u, reference) + mu * pen0;
                 let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * pen0;
                 let mut t = 1.0;
@@ -235,7 +241,7 @@ impl Mpc {
                     let mut xt = x.clone();
                     xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
                     let ft = evaluate(model, &xt, &ut, n)?;
-                    let phi = cost(&pb, &xt, &ut, reference) + mu * (defect(&ft, &xt) + box_violation(&pb, &xt, radii));
+                    let phi = cost(&pb, &xt, &ut, reference) + mu * (defect(&ft, &xt) + box_violation(&pb, &xt, radii) + terminal(&xt));
                     let accepted = phi <= phi0 + 1e-4 * t * slope.min(0.0);
                     if accepted || t < 1e-6 {
                         at_accuracy_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
@@ -261,6 +267,11 @@ impl Mpc {
         }
         let x = rollout(model, x0, &u, n)?;
         let cost = cost(&pb, &x, &u, reference);
+        // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f.
+        let violation = self.qp.terminal_violation(&x[n * nx..], reference);
+        if violation > 1e-6 * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) && status != Status::RealTimeIteration {
+            status = Status::TerminalSetNotReached(violation);
+        }
         Ok(Solution { inputs: u, states: x, cost, iterations, qp_iterations, status, solve_time: start.elapsed().as_secs_f64(), qp_time })
     }
 }
