@@ -214,6 +214,16 @@ def test_cold_start_with_a_terminal_set_reaches_the_ipopt_cost(x0, alpha):
     assert e @ P @ e <= alpha * (1 + 1e-6)
 
 
+def test_a_terminal_set_that_never_binds_changes_nothing():
+    # The elastic cone's price follows the multipliers; a fixed large price made Clarabel's
+    # relative tolerances loose for everything else (69 instead of 16 SQP iterations here).
+    free = paper_mpc().solve([2, 3, 1.5], REF)
+    loose = paper_mpc(terminal_alpha=1e4).solve([2, 3, 1.5], REF)
+    assert loose.status == "converged"
+    assert loose.iterations <= free.iterations + 2
+    assert abs(loose.cost - free.cost) <= 1e-8 * free.cost
+
+
 def test_an_unreachable_terminal_set_is_reported():
     # From the origin the goal is 9.43 m away and 20 steps at |v| <= 2 cover 8 m.
     mpc = paper_mpc(terminal_alpha=0.5)

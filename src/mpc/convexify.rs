@@ -402,7 +402,7 @@ mod tests {
             .collect();
         let lin = conv.linear_correction(&f, &xbar, nx);
         let mut qp = Qp::new(&k.pb, 200);
-        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar, 1e-8);
+        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar, 1e-8, 1e3);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);
         conv.unshift_duals(&mut out.dyn_duals, &f, &out.z[n * nu..], nx);
         (out.z, out.dyn_duals, out.input_active)

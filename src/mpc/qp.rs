@@ -6,10 +6,10 @@
 //! terminal cone ‖S(x_N − r)‖ ≤ √α_v with S = P^{1/2}. The sparsity pattern depends on the
 //! problem's shape only, so one solver is built and then updated in place (`update_A/b/q`).
 //!
-//! The terminal cone is elastic: ‖S(x_N − r)‖ ≤ √α_v + s with s ≥ 0 a last variable priced at
-//! [`TERMINAL_PENALTY`] per unit. From a poor linearisation (at v = 0 the unicycle cannot turn its
-//! position) the hard cone is often infeasible although X_f is reachable; with the price far
-//! above the cone's multiplier, s = 0 whenever the hard QP is feasible (an exact penalty).
+//! The terminal cone is elastic: ‖S(x_N − r)‖ ≤ √α_v + s with s ≥ 0 a last variable priced per
+//! unit by the caller. From a poor linearisation (at v = 0 the unicycle cannot turn its position)
+//! the hard cone is often infeasible although X_f is reachable; with the price above the cone's
+//! multiplier, s = 0 whenever the hard QP is feasible (an exact penalty).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -17,9 +17,6 @@ use faer::{Mat, Side};
 
 
 use super::problem::MpcProblem;
-
-/// The price per unit of terminal-set violation in the elastic QP.
-pub(crate) const TERMINAL_PENALTY: f64 = 1e6;
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
 #[derive(Clone, Copy, Debug)]
@@ -38,6 +35,8 @@ pub(crate) struct QpOutcome {
     /// Per input variable (stage i at i·nu …): the bound the QP holds it at with a clearly
     /// positive multiplier, if any.
     pub input_active: Vec<Option<f64>>,
+    /// The terminal cone's multiplier (its first entry; 0 without a terminal set).
+    pub cone_dual: f64,
     pub status: SolverStatus,
     pub iterations: u32,
     pub solve_time: f64,
@@ -191,7 +190,7 @@ impl Qp {
         b
     }
 
-    fn linear_cost(&self, pb: &MpcProblem, reference: &[f64]) -> Vec<f64> {
+    fn linear_cost(&self, pb: &MpcProblem, reference: &[f64], terminal_price: f64) -> Vec<f64> {
         let (nx, n) = (self.nx, self.n);
         let mut q = vec![0.0; self.nvar + self.n_slack()];
         for i in 1..=n {
@@ -201,7 +200,7 @@ impl Qp {
             }
         }
         if self.n_slack() == 1 {
-            q[self.nvar] = TERMINAL_PENALTY;
+            q[self.nvar] = terminal_price;
         }
         q
     }
@@ -234,10 +233,11 @@ impl Qp {
         x_linear: Option<&[f64]>,
         zbar: &[f64],
         accuracy: f64,
+        terminal_price: f64,
     ) -> QpOutcome {
         let amat = self.constraint_matrix(a, b);
         let rhs = self.rhs(pb, offsets, radii, reference);
-        let mut q = self.linear_cost(pb, reference);
+        let mut q = self.linear_cost(pb, reference, terminal_price);
         let hess = hessian(pb, curvature, self.n_slack() == 1);
         if curvature.is_some() {
             // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
@@ -305,7 +305,7 @@ impl Qp {
         }
         let slack_slot = self.n_slack() == 1;
         let Some(solver) = self.solver.as_mut() else {
-            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
+            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], cone_dual: 0.0, status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
         solver.solve();
         let solve_time = started.elapsed().as_secs_f64();
@@ -318,6 +318,7 @@ impl Qp {
                 sol.z.iter().enumerate().skip(self.n_eq).filter(|&(i, _)| !(slack_slot && i == slack_row)).fold(0.0f64, |m, (_, v)| m.max(v.abs()))
             },
             dyn_duals: sol.z[..self.n_eq].to_vec(),
+            cone_dual: if slack_slot { sol.z[self.n_eq + self.bounds.len() + 1] } else { 0.0 },
             input_active: {
                 let scale = sol.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
                 (0..self.n * self.nu)

@@ -161,6 +161,11 @@ impl Mpc {
         let mut status = Status::MaxIterations;
         let mut duals: Option<Vec<f64>> = None;
         let mut pinned = vec![false; n * nu];
+        // The elastic terminal set's price: 10× the largest multiplier of the last QP (the cone's
+        // included, so it climbs while the set is out of reach), within [1e2, 1e6]. A fixed 1e6
+        // made Clarabel's relative tolerances loose for everything else: 69 instead of 15 SQP
+        // iterations with a terminal set that never binds.
+        let mut terminal_price = 1e3;
         // The QPs are solved to a relative accuracy of 1e-3 × the last step (at most 1e-4, at
         // least tol, within [1e-12, 1e-8]): enough for the outer iteration, and the final QPs
         // are exact to 1e-8. One real-time iteration gets a 1e-8 QP.
@@ -186,7 +191,7 @@ impl Mpc {
             };
             let x_linear = convex.as_ref().map(|c| c.linear_correction(&lin.f, &x, nx));
             let zbar: Vec<f64> = u.iter().chain(&x[nx..]).copied().collect();
-            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar, qp_accuracy);
+            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar, qp_accuracy, terminal_price);
             iterations += 1;
             qp_time += out.solve_time;
             qp_iterations += out.iterations;
@@ -259,6 +264,8 @@ impl Mpc {
             for (i, active) in out.input_active.iter().enumerate() {
                 pinned[i] = active.is_some_and(|b| (u[i] - b).abs() <= 1e-6 * (1.0 + b.abs()));
             }
+            let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
+            terminal_price = (10.0 * (1.0 + largest)).clamp(1e2, 1e6);
             qp_accuracy = (1e-3 * step / scale).clamp(finest, 1e-4);
             if step <= self.settings.tol * scale || at_accuracy_floor {
                 status = Status::Converged;
