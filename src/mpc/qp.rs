@@ -27,8 +27,8 @@ struct BoundRow {
 
 pub(crate) struct QpOutcome {
     pub z: Vec<f64>,
-    /// Largest multiplier of the bound and cone rows (with the dynamics multipliers it sizes the
-    /// merit function's penalty).
+    /// Largest multiplier of the bound and cone rows, not the elastic slack's own (with the
+    /// dynamics multipliers it sizes the merit function's penalty).
     pub max_bound_dual: f64,
     /// Multipliers of the dynamics rows (stage i at i·nx …).
     pub dyn_duals: Vec<f64>,
@@ -96,8 +96,8 @@ impl Qp {
         self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| 1 + self.nx + 1)
     }
 
-    /// How far x_N lies outside the terminal set, in the cone's terms: ‖S(x_N − r)‖ − √α_v (≤ 0
-    /// inside; 0 without a terminal set).
+    /// How far x_N lies outside the terminal set, in the cone's terms: max(0, ‖S(x_N − r)‖ − √α_v)
+    /// (0 inside, and without a terminal set).
     pub fn terminal_violation(&self, x_n: &[f64], reference: &[f64]) -> f64 {
         let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) else { return 0.0 };
         let nx = self.nx;

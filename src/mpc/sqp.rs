@@ -229,7 +229,8 @@ impl Mpc {
                     break;
                 }
             } else {
-                // Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation).
+                // Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation +
+                // terminal-set violation).
                 let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
                 mu = mu.max(2.0 * max_dual + 1.0);
                 let defect = |f: &[Vec<f64>], x: &[f64]| -> f64 {
