@@ -2,38 +2,22 @@
 //! converged plan) and a full cold-start SQP solve.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use etmpc::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings};
+use etmpc::mpc::{Compensated, Mode, Mpc, MpcSettings};
 use etmpc::systems::Unicycle;
 use std::hint::black_box;
 
-fn eye(n: usize, s: f64) -> Vec<f64> {
-    (0..n * n).map(|k| if k % (n + 1) == 0 { s } else { 0.0 }).collect()
-}
-
-fn problem() -> MpcProblem {
-    MpcProblem {
-        nx: 3,
-        nu: 2,
-        horizon: 20,
-        q: eye(3, 2.0),
-        r: eye(2, 0.5),
-        p: eye(3, 1.0),
-        u_min: vec![-2.0, -2.0],
-        u_max: vec![2.0, 2.0],
-        x_min: vec![-10.0, -10.0, f64::NEG_INFINITY],
-        x_max: vec![10.0, 10.0, f64::INFINITY],
-        terminal_alpha: None,
-    }
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
+use common::paper_problem;
 
 fn mpc(c: &mut Criterion) {
     let sys = Unicycle::new(0.2, 0.0).unwrap();
     let model = Compensated::new(&sys, None).unwrap();
     let r = [5.0, 8.0, std::f64::consts::PI];
     let x0 = [0.0, 0.0, 0.0];
-    let mut sqp = Mpc::new(problem(), MpcSettings::default()).unwrap();
+    let mut sqp = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
     let plan = sqp.solve(&model, &x0, &r, None, None).unwrap();
-    let mut rti = Mpc::new(problem(), MpcSettings { mode: Mode::Rti, ..Default::default() }).unwrap();
+    let mut rti = Mpc::new(paper_problem(), MpcSettings { mode: Mode::Rti, ..Default::default() }).unwrap();
     let mut g = c.benchmark_group("mpc_unicycle_n20");
     g.bench_function("one_qp_rti", |b| b.iter(|| rti.solve(&model, black_box(&x0), &r, Some(&plan.inputs), None).unwrap()));
     g.bench_function("cold_sqp_from_origin", |b| b.iter(|| sqp.solve(&model, black_box(&x0), &r, None, None).unwrap()));

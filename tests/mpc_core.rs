@@ -1,27 +1,10 @@
 //! Core checks of the MPC on the paper's unicycle problem (no Python).
 
-use etmpc::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Status};
+use etmpc::mpc::{Compensated, Mode, Mpc, MpcSettings, Status};
 use etmpc::systems::Unicycle;
 
-fn eye(n: usize, s: f64) -> Vec<f64> {
-    (0..n * n).map(|k| if k % (n + 1) == 0 { s } else { 0.0 }).collect()
-}
-
-fn paper_problem() -> MpcProblem {
-    MpcProblem {
-        nx: 3,
-        nu: 2,
-        horizon: 20,
-        q: eye(3, 2.0),
-        r: eye(2, 0.5),
-        p: eye(3, 1.0),
-        u_min: vec![-2.0, -2.0],
-        u_max: vec![2.0, 2.0],
-        x_min: vec![-10.0, -10.0, f64::NEG_INFINITY],
-        x_max: vec![10.0, 10.0, f64::INFINITY],
-        terminal_alpha: None,
-    }
-}
+mod common;
+use common::paper_problem;
 
 #[test]
 fn sqp_converges_on_the_paper_problem_and_the_plan_respects_the_boxes() {

@@ -28,6 +28,16 @@ pub(crate) struct Convexified {
     pub cost_to_go: Vec<Vec<f64>>,
 }
 
+/// Entry (r, c) of a stage's cost Hessian blockdiag(2Q, 2R) over (x_k, u_k), k < N.
+fn stage_cost_hessian(pb: &MpcProblem, r: usize, c: usize) -> f64 {
+    let (nx, nu) = (pb.nx, pb.nu);
+    match (r < nx, c < nx) {
+        (true, true) => 2.0 * pb.q[r * nx + c],
+        (false, false) => 2.0 * pb.r[(r - nx) * nu + c - nx],
+        _ => 0.0,
+    }
+}
+
 /// In-place Cholesky factor (lower, row-major, n × n) of a symmetric matrix; false when a pivot
 /// is not above `floor` (the matrix is not safely positive definite).
 fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
@@ -106,11 +116,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         }
         for r in 0..d {
             for c in 0..d {
-                let cost = match (r < nx, c < nx) {
-                    (true, true) => 2.0 * pb.q[r * nx + c],
-                    (false, false) => 2.0 * pb.r[(r - nx) * nu + c - nx],
-                    _ => 0.0,
-                };
+                let cost = stage_cost_hessian(pb, r, c);
                 let shift: f64 = (0..nx).map(|t| ab[t * d + r] * pab[t * d + c]).sum();
                 g[r * d + c] = cost + 0.5 * (curv[k][r * d + c] + curv[k][c * d + r]) + shift;
             }
@@ -204,13 +210,7 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
         .map(|(i, m)| {
             let first = if i == 0 { nx } else { 0 };
             let k = d - first;
-            let base = |r: usize, c: usize| -> f64 {
-                match (r < nx, c < nx) {
-                    (true, true) => 2.0 * pb.q[r * nx + c],
-                    (false, false) => 2.0 * pb.r[(r - nx) * nu + (c - nx)],
-                    _ => 0.0,
-                }
-            };
+            let base = |r: usize, c: usize| stage_cost_hessian(pb, r, c);
             let block = Mat::<f64>::from_fn(k, k, |r, c| {
                 let (r, c) = (r + first, c + first);
                 base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])

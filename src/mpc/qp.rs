@@ -236,7 +236,7 @@ impl Qp {
         terminal_price: f64,
     ) -> QpOutcome {
         let amat = self.constraint_matrix(a, b);
-        let rhs = self.rhs(pb, offsets, radii, reference);
+        let mut rhs = self.rhs(pb, offsets, radii, reference);
         let mut q = self.linear_cost(pb, reference, terminal_price);
         let hess = hessian(pb, curvature, self.n_slack() == 1);
         if curvature.is_some() {
@@ -262,7 +262,6 @@ impl Qp {
         // Solved for the step d = z − z̄: near a solution its objective and the dynamics rows
         // vanish, so Clarabel's relative tolerances give an accurate step. Posed in z itself
         // they are relative to a cost of ~10³, and the steps stall at ~1e-5 of noise.
-        let (mut q, mut rhs) = (q, rhs);
         let mut zfull = zbar.to_vec();
         zfull.resize(self.nvar + self.n_slack(), 0.0);
         sym_upper_mul_add(&hess, &zfull, &mut q);

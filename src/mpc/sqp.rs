@@ -184,14 +184,11 @@ impl Mpc {
             // are much worse, 2–5× the iterations).
             let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
             let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c, &pinned));
-            let extra = match (&convex, &curv) {
-                (Some(c), _) => Some(c.extra.clone()),
-                (None, Some(c)) => Some(clip_stages(&pb, c)),
-                (None, None) => None,
-            };
+            let clipped = if convex.is_none() { curv.as_ref().map(|c| clip_stages(&pb, c)) } else { None };
+            let extra = convex.as_ref().map(|c| c.extra.as_slice()).or(clipped.as_deref());
             let x_linear = convex.as_ref().map(|c| c.linear_correction(&lin.f, &x, nx));
             let zbar: Vec<f64> = u.iter().chain(&x[nx..]).copied().collect();
-            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra.as_deref(), x_linear.as_deref(), &zbar, qp_accuracy, terminal_price);
+            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra, x_linear.as_deref(), &zbar, qp_accuracy, terminal_price);
             iterations += 1;
             qp_time += out.solve_time;
             qp_iterations += out.iterations;
