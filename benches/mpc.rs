@@ -2,7 +2,7 @@
 //! converged plan) and a full cold-start SQP solve.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use etmpc::mpc::{Compensated, Mode, Mpc, MpcSettings};
+use etmpc::mpc::{Compensated, Mode, Mpc, MpcSettings, Reference, WarmStart};
 use etmpc::systems::Unicycle;
 use std::hint::black_box;
 
@@ -13,15 +13,17 @@ use common::paper_problem;
 fn mpc(c: &mut Criterion) {
     let sys = Unicycle::new(0.2, 0.0).unwrap();
     let model = Compensated::new(&sys, None).unwrap();
-    let r = [5.0, 8.0, std::f64::consts::PI];
+    let r = Reference::new(&paper_problem(), &[5.0, 8.0, std::f64::consts::PI], None).unwrap();
+    let cold = WarmStart::default();
     let x0 = [0.0, 0.0, 0.0];
     let mut sqp = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
-    let plan = sqp.solve(&model, &x0, &r, None, None).unwrap();
+    let plan = sqp.solve(&model, &x0, &r, &cold, None).unwrap();
+    let from_plan = WarmStart { inputs: Some(&plan.inputs), ..Default::default() };
     let mut rti = Mpc::new(paper_problem(), MpcSettings { mode: Mode::Rti, ..Default::default() }).unwrap();
     let mut g = c.benchmark_group("mpc_unicycle_n20");
-    g.bench_function("one_qp_rti", |b| b.iter(|| rti.solve(&model, black_box(&x0), &r, Some(&plan.inputs), None).unwrap()));
-    g.bench_function("cold_sqp_from_origin", |b| b.iter(|| sqp.solve(&model, black_box(&x0), &r, None, None).unwrap()));
-    g.bench_function("cold_sqp_from_4_7_3", |b| b.iter(|| sqp.solve(&model, black_box(&[4.0, 7.0, 3.0]), &r, None, None).unwrap()));
+    g.bench_function("one_qp_rti", |b| b.iter(|| rti.solve(&model, black_box(&x0), &r, &from_plan, None).unwrap()));
+    g.bench_function("cold_sqp_from_origin", |b| b.iter(|| sqp.solve(&model, black_box(&x0), &r, &cold, None).unwrap()));
+    g.bench_function("cold_sqp_from_4_7_3", |b| b.iter(|| sqp.solve(&model, black_box(&[4.0, 7.0, 3.0]), &r, &cold, None).unwrap()));
     g.finish();
 }
 

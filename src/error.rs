@@ -41,6 +41,23 @@ impl BoundsError {
     }
 }
 
+/// A failure of a system or prediction model (user code, or the compensator).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ModelError {
+    /// The evaluation failed (user code raised, the compensator failed, NaN came out).
+    #[error("{0}")]
+    Failed(String),
+    /// The model returned something of the wrong shape or kind (a mistake in the model).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl From<String> for ModelError {
+    fn from(s: String) -> Self {
+        Self::Failed(s)
+    }
+}
+
 /// Errors of the MPC (problem set-up and the prediction model).
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum MpcError {
@@ -50,6 +67,18 @@ pub enum MpcError {
     /// The prediction model (a user-written system or the compensator) failed.
     #[error("prediction model: {0}")]
     Model(String),
+    /// The prediction model returned output of the wrong shape or kind.
+    #[error("{0}")]
+    InvalidModel(String),
+}
+
+impl From<ModelError> for MpcError {
+    fn from(e: ModelError) -> Self {
+        match e {
+            ModelError::Failed(s) => Self::Model(s),
+            ModelError::Invalid(s) => Self::InvalidModel(s),
+        }
+    }
 }
 
 impl MpcError {

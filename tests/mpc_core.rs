@@ -1,10 +1,14 @@
 //! Core checks of the MPC on the paper's unicycle problem (no Python).
 
-use etmpc::mpc::{Compensated, Mode, Mpc, MpcSettings, Status};
+use etmpc::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, Status, WarmStart};
 use etmpc::systems::Unicycle;
 
 mod common;
 use common::paper_problem;
+
+fn reference(pb: &MpcProblem, r: &[f64]) -> Reference {
+    Reference::new(pb, r, None).unwrap()
+}
 
 #[test]
 fn sqp_converges_on_the_paper_problem_and_the_plan_respects_the_boxes() {
@@ -12,7 +16,7 @@ fn sqp_converges_on_the_paper_problem_and_the_plan_respects_the_boxes() {
     let model = Compensated::new(&sys, None).unwrap();
     let mut mpc = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
     for x0 in [[0.0, 0.0, 0.0], [4.0, 7.0, 3.0], [-5.0, 2.0, -1.0]] {
-        let sol = mpc.solve(&model, &x0, &[5.0, 8.0, std::f64::consts::PI], None, None).unwrap();
+        let sol = mpc.solve(&model, &x0, &reference(mpc.problem(), &[5.0, 8.0, std::f64::consts::PI]), &WarmStart::default(), None).unwrap();
         assert_eq!(sol.status, Status::Converged, "from {x0:?}: {:?} after {}", sol.status, sol.iterations);
         assert!(sol.inputs.iter().all(|v| v.abs() <= 2.0 + 1e-7));
         assert!(sol.states.chunks(3).all(|x| x[0].abs() <= 10.0 + 1e-6 && x[1].abs() <= 10.0 + 1e-6));
@@ -25,7 +29,7 @@ fn rti_takes_exactly_one_qp() {
     let model = Compensated::new(&sys, None).unwrap();
     let settings = MpcSettings { mode: Mode::Rti, ..Default::default() };
     let mut mpc = Mpc::new(paper_problem(), settings).unwrap();
-    let sol = mpc.solve(&model, &[0.0, 0.0, 0.0], &[5.0, 8.0, 3.14], None, None).unwrap();
+    let sol = mpc.solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, 3.14]), &WarmStart::default(), None).unwrap();
     assert_eq!((sol.status, sol.iterations), (Status::RealTimeIteration, 1));
 }
 
@@ -37,10 +41,10 @@ fn an_infeasible_problem_reports_and_leaves_the_mpc_usable() {
     pb.horizon = 3;
     let mut mpc = Mpc::new(pb, MpcSettings::default()).unwrap();
     // x0 outside the state box: x₁ cannot get back inside with |v| ≤ 2 in one step
-    let bad = mpc.solve(&model, &[15.0, 0.0, 0.0], &[5.0, 8.0, 3.14], None, None).unwrap();
+    let bad = mpc.solve(&model, &[15.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, 3.14]), &WarmStart::default(), None).unwrap();
     assert!(matches!(bad.status, Status::QpFailed(_)));
     assert!(bad.inputs.iter().all(|v| v.is_finite() && v.abs() <= 2.0));
-    let good = mpc.solve(&model, &[0.0, 0.0, 0.0], &[1.0, 1.0, 0.5], None, None).unwrap();
+    let good = mpc.solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[1.0, 1.0, 0.5]), &WarmStart::default(), None).unwrap();
     assert_eq!(good.status, Status::Converged);
 }
 

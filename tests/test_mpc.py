@@ -228,7 +228,8 @@ def test_an_unreachable_terminal_set_is_reported():
     # From the origin the goal is 9.43 m away and 20 steps at |v| <= 2 cover 8 m.
     mpc = paper_mpc(terminal_alpha=0.5)
     sol = mpc.solve([0, 0, 0], REF, raise_on_failure=False)
-    assert not sol.success and sol.status.startswith("terminal_set_not_reached")
+    assert not sol.success and sol.status == etmpc.Status.TERMINAL_SET_NOT_REACHED
+    assert sol.constraint_violation > 0 and "terminal set" in sol.message
     e = sol.states[-1] - REF
     assert e @ P @ e > 0.5
     np.testing.assert_allclose(sol.states, rollout([0, 0, 0], sol.inputs), atol=1e-12)
@@ -241,7 +242,7 @@ def test_an_unreachable_terminal_set_is_reported():
 def test_infeasible_problem_reports_raises_on_request_and_stays_usable():
     mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=3, Q=Q, R=R, P=P, **BOXES)
     bad = mpc.solve([15, 0, 0], REF)
-    assert not bad.success and bad.status.startswith("qp_failed")
+    assert not bad.success and bad.status == etmpc.Status.QP_FAILED and "Infeasible" in bad.message
     assert np.all(np.isfinite(bad.inputs)) and np.all(np.abs(bad.inputs) <= 2)
     with pytest.raises(etmpc.SolveError):
         mpc.solve([15, 0, 0], REF, raise_on_failure=True)
@@ -253,9 +254,11 @@ def test_shifted_is_the_control_law_13():
     sol = paper_mpc().solve([0, 0, 0], REF)
     h = lambda x: np.array([0.5, -0.1])  # noqa: E731
     ws = sol.shifted(h)
-    np.testing.assert_array_equal(ws[:-1], sol.inputs[1:])
-    np.testing.assert_array_equal(ws[-1], [0.5, -0.1])
-    assert sol.shifted().shape == (N, 2)
+    np.testing.assert_array_equal(ws.inputs[:-1], sol.inputs[1:])
+    np.testing.assert_array_equal(ws.inputs[-1], [0.5, -0.1])
+    np.testing.assert_array_equal(ws.states[:-1], sol.states[1:])
+    np.testing.assert_array_equal(ws.multipliers[:-1], sol.multipliers[1:])
+    assert sol.shifted().inputs.shape == (N, 2) and sol.shifted(steps=3).states.shape == (N + 1, 3)
 
 
 @pytest.mark.parametrize(

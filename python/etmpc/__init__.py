@@ -4,8 +4,10 @@
   (sliding window).
 * The bounds and trigger rules of Sections III–IV: :mod:`etmpc.bounds`, :class:`Constants`,
   :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`.
-* The linearised MPC on Clarabel: :class:`MPC`, :class:`Solution`.
-* Systems: :class:`Unicycle`, :class:`LinearSystem`.
+* The linearised MPC on Clarabel: :class:`MPC`, :class:`Solution`, :class:`Status`,
+  :class:`WarmStart`.
+* Systems: :class:`Unicycle`, :class:`LinearSystem`, :class:`CasadiSystem` (any CasADi model), or
+  any Python object with ``f`` and ``jacobians`` (see :mod:`etmpc.systems`).
 
 All numerics run in the Rust core (``etmpc._core``).
 """
@@ -22,7 +24,8 @@ from .errors import (
     NumericalError,
 )
 from .lssvr import LSSVR, OnlineLSSVR
-from .mpc import MPC, Solution, SolveError
+from .mpc import MPC, Solution, SolveError, Status, WarmStart
+from .systems import CasadiSystem
 from .closedloop import EventTriggeredMPC, SimulationResult, simulate, unicycle_terminal_controller
 
 __all__ = [
@@ -35,6 +38,7 @@ __all__ = [
     "PeriodicTrigger",
     "Unicycle",
     "LinearSystem",
+    "CasadiSystem",
     "LSSVR",
     "EventTriggeredMPC",
     "SimulationResult",
@@ -43,6 +47,8 @@ __all__ = [
     "MPC",
     "Solution",
     "SolveError",
+    "Status",
+    "WarmStart",
     "OnlineLSSVR",
     "errors",
     "EtmpcError",

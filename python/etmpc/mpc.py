@@ -8,10 +8,12 @@ iteration) and returns a :class:`Solution`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
 from . import _core
+from ._arrays import to_float
 from .errors import InvalidArgumentError, NumericalError
 from .lssvr import LSSVR, OnlineLSSVR
 
@@ -21,49 +23,114 @@ class SolveError(NumericalError):
     outside the terminal set."""
 
 
+class Status(str, Enum):
+    """How a solve ended. A ``str`` Enum: ``Status.CONVERGED == "converged"`` holds."""
+
+    CONVERGED = "converged"
+    """The SQP reached ``tol`` (for affine dynamics: the optimum of the one QP)."""
+    MAX_ITERATIONS = "max_iterations"
+    """Stopped at ``max_iter``; the plan is the last iterate (usable, not converged)."""
+    RTI = "rti"
+    """One real-time iteration was taken."""
+    QP_FAILED = "qp_failed"
+    """A QP failed (details in ``Solution.message``); the plan is the initial guess."""
+    TERMINAL_SET_NOT_REACHED = "terminal_set_not_reached"
+    """The plan ends outside the terminal set (by ``Solution.constraint_violation``)."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """A primal–dual starting point for :meth:`MPC.solve`: inputs (N, m), and optionally states
+    (N+1, n; the first row is replaced by x0) and dynamics multipliers (N, n). With multipliers
+    the first QP already carries the dynamics' curvature."""
+
+    inputs: np.ndarray
+    states: np.ndarray | None = None
+    multipliers: np.ndarray | None = None
+
+
 @dataclass(frozen=True)
 class Solution:
     """A plan: ``inputs`` (N, m) and the ``states`` (N+1, n) the prediction model gives for
-    them from x0, the cost J of (11) along them, and how the solve went."""
+    them from x0, the cost J of (11) along them, and how the solve went.
+
+    ``multipliers`` (N, n) are the last QP's dynamics multipliers (empty if no QP succeeded);
+    ``constraint_violation`` is the total amount by which ``states`` leave the state boxes
+    (tightened where asked) plus the terminal-set violation; ``message`` says how the solve
+    ended, with details (Clarabel's status for ``qp_failed``)."""
 
     inputs: np.ndarray
     states: np.ndarray
+    multipliers: np.ndarray
     cost: float
+    constraint_violation: float
     iterations: int
     qp_iterations: int
-    status: str
+    status: Status
+    message: str
     success: bool
     solve_time: float
     qp_time: float
 
-    def shifted(self, h=None, steps: int = 1) -> np.ndarray:
-        """The control law (13) as a warm start: drop the first ``steps`` inputs and append the
-        terminal controller's input h(x̂) at the predicted end states (zeros without ``h``)."""
-        if not (1 <= steps <= len(self.inputs)):
-            raise InvalidArgumentError(f"steps: must lie in 1 … {len(self.inputs)}, got {steps}")
-        tail = []
-        x = self.states[-1]
-        for _ in range(steps):
-            tail.append(np.zeros(self.inputs.shape[1]) if h is None else np.asarray(h(x), dtype=float).reshape(-1))
-        return np.vstack([self.inputs[steps:], np.array(tail)])
+    def shifted(self, h=None, steps: int = 1) -> WarmStart:
+        """The control law (13) as a warm start for the solve ``steps`` samples later: the
+        inputs without their first ``steps`` rows, then the terminal controller's input h(x̂_N)
+        (zeros without ``h``); the states and multipliers shifted the same way (their last row
+        repeated)."""
+        N = len(self.inputs)
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not (1 <= steps <= N):
+            raise InvalidArgumentError(f"steps: must be an integer in 1 … {N}, got {steps!r}")
+        x_end = self.states[-1]
+        u_end = np.zeros(self.inputs.shape[1]) if h is None else np.asarray(h(x_end), dtype=float).reshape(-1)
+        if u_end.shape != (self.inputs.shape[1],):
+            raise InvalidArgumentError(f"h: must return {self.inputs.shape[1]} inputs, got shape {u_end.shape}")
+        inputs = np.vstack([self.inputs[steps:], np.tile(u_end, (steps, 1))])
+        states = np.vstack([self.states[steps:], np.tile(x_end, (steps, 1))])
+        multipliers = None
+        if self.multipliers.shape[0] == N:
+            multipliers = np.vstack([self.multipliers[steps:], np.tile(self.multipliers[-1], (steps, 1))])
+        return WarmStart(inputs=inputs, states=states, multipliers=multipliers)
 
 
-def _matrix(name, M, n=None):
-    M = np.atleast_2d(np.asarray(M, dtype=np.float64))
-    if M.ndim != 2 or M.shape[0] != M.shape[1]:
-        raise InvalidArgumentError(f"{name}: must be a square matrix, got shape {M.shape}")
-    if n is not None and M.shape[0] != n:
-        raise InvalidArgumentError(f"{name}: must be {n}×{n}, got {M.shape}")
+def _matrix(name, M, n, what):
+    M = to_float(name, M)
+    if M.ndim == 0 and n == 1:
+        M = M.reshape(1, 1)
+    if M.shape != (n, n):
+        raise InvalidArgumentError(f"{name}: must be {n}×{n} ({what}), got shape {M.shape}")
     return np.ascontiguousarray(M)
 
 
 def _bounds(name, v, n, default):
     if v is None:
         return [default] * n
-    arr = np.asarray(v, dtype=np.float64).reshape(-1)
+    arr = to_float(name, v).reshape(-1)
     if arr.shape != (n,):
         raise InvalidArgumentError(f"{name}: expected {n} entries, got {arr.size}")
     return arr.tolist()
+
+
+def _per_stage(name, v, width, stages, label):
+    """``v`` of shape (width,) or (stages, width), flattened; an error names ``name``."""
+    arr = to_float(name, v)
+    if arr.ndim <= 1 and arr.size == width:
+        return arr.reshape(-1).tolist()
+    if arr.shape == (stages, width):
+        return arr.reshape(-1).tolist()
+    raise InvalidArgumentError(f"{name}: expected shape ({width},) or ({stages}, {width}) ({label}), got {arr.shape}")
+
+
+def _dimensions(system, Q, R):
+    """(n, m) from the system when it says, else from Q and R (a Python system without nx/nu)."""
+    n, m = getattr(system, "nx", None), getattr(system, "nu", None)
+    if n is None:
+        n = np.shape(Q)[0] if np.ndim(Q) == 2 else 1
+    if m is None:
+        m = np.shape(R)[0] if np.ndim(R) == 2 else 1
+    return int(n), int(m)
 
 
 def _compensator_core(comp):
@@ -77,20 +144,27 @@ def _compensator_core(comp):
 
 
 class MPC:
-    """min Σᵢ ‖x̂ᵢ − r‖²_Q + ‖uᵢ‖²_R + ‖x̂_N − r‖²_P subject to x̂_{i+1} = f(x̂ᵢ, uᵢ) + g(x̂ᵢ, uᵢ),
-    input and state boxes (optionally tightened per step), and optionally the terminal set
-    X_f = {(x − r)ᵀP(x − r) ≤ ``terminal_alpha``}.
+    """min Σᵢ ‖x̂ᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x̂_N − r_N‖²_P subject to
+    x̂_{i+1} = f(x̂ᵢ, uᵢ) + g(x̂ᵢ, uᵢ), input and state boxes (optionally tightened per step), and
+    optionally the terminal set X_f = {(x − r_N)ᵀP(x − r_N) ≤ ``terminal_alpha``}.
 
-    ``system`` is :class:`~etmpc.Unicycle`, :class:`~etmpc.LinearSystem`, or any object with
-    ``f(x, u)`` and ``jacobians(x, u) -> (A, B)`` (numpy in and out; slower but the same MPC).
+    ``system`` is :class:`~etmpc.Unicycle`, :class:`~etmpc.LinearSystem`,
+    :class:`~etmpc.CasadiSystem` (exact first and second derivatives, the whole horizon in one
+    call), or any object with ``f(x, u)`` and ``jacobians(x, u) -> (A, B)`` (numpy in and out;
+    optionally ``nx``/``nu``, ``hessian(x, u, lam)`` for exact curvature, and the batched
+    ``f_batch``, ``jacobians_batch``, ``hessian_batch``, ``rollout``, see
+    :class:`~etmpc.CasadiSystem`). ``Q`` (n, n), ``R`` (m, m) and ``P`` (n, n) take any
+    array-like.
     ``compensator`` is an :class:`~etmpc.LSSVR` or :class:`~etmpc.OnlineLSSVR` over z = (x, u)
     with n outputs, or None for the nominal model; an OnlineLSSVR is read at each solve, so
     updates made between solves are used.
 
     ``mode="sqp"`` iterates to ``tol`` (at most ``max_iter`` QPs, a backtracking line search on
     an ℓ₁ merit unless ``line_search=False``); ``mode="rti"`` takes one QP per call from the
-    warm start. With the built-in systems the QPs carry the dynamics' second derivatives, so the
-    SQP takes exact Newton steps near a solution; Python systems use Gauss–Newton.
+    warm start. Where the system has second derivatives (the built-ins, CasadiSystem, Python
+    systems with ``hessian``) the QPs carry them, so the SQP takes exact Newton steps near a
+    solution; otherwise it is Gauss–Newton. With affine dynamics and no compensator (e.g.
+    :class:`~etmpc.LinearSystem`) the problem is one QP, solved exactly.
 
     Examples
     --------
@@ -99,8 +173,8 @@ class MPC:
     ...                 P=np.eye(3), u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf],
     ...                 x_max=[10, 10, np.inf])
     >>> sol = mpc.solve([0, 0, 0], reference=[5, 8, np.pi])
-    >>> sol.status, sol.inputs.shape
-    ('converged', (20, 2))
+    >>> sol.status == etmpc.Status.CONVERGED, sol.inputs.shape
+    (True, (20, 2))
     """
 
     def __init__(self, system, horizon: int, Q, R, P, u_min=None, u_max=None, x_min=None, x_max=None,
@@ -108,11 +182,10 @@ class MPC:
                  max_iter: int = 100, tol: float = 1e-8, line_search: bool = True):
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise InvalidArgumentError(f"horizon: must be an integer >= 1, got {horizon!r}")
-        Q = _matrix("Q", Q)
-        n = Q.shape[0]
-        R = _matrix("R", R)
-        m = R.shape[0]
-        P = _matrix("P", P, n)
+        n, m = _dimensions(system, Q, R)
+        Q = _matrix("Q", Q, n, f"the system has {n} states")
+        R = _matrix("R", R, m, f"the system has {m} inputs")
+        P = _matrix("P", P, n, f"the system has {n} states")
         self.system = system
         self.horizon = int(horizon)
         self.Q, self.R, self.P = Q, R, P
@@ -134,36 +207,61 @@ class MPC:
     def nu(self) -> int:
         return self._core.nu
 
-    def solve(self, x0, reference, warm_start=None, tightening=None, raise_on_failure: bool = False,
-              mode: str | None = None, compensator="default") -> Solution:
-        """Solves from ``x0`` towards ``reference``.
+    def _warm_parts(self, warm_start):
+        """(inputs, states, multipliers), flat or None, from an array, a WarmStart or a Solution."""
+        if warm_start is None:
+            return None, None, None
+        N, n, m = self.horizon, self.nx, self.nu
+        if isinstance(warm_start, (WarmStart, Solution)):
+            parts = (warm_start.inputs, warm_start.states, warm_start.multipliers)
+        else:
+            parts = (warm_start, None, None)
+        out = []
+        for (name, shape), v in zip(
+            (("warm_start", (N, m)), ("warm_start.states", (N + 1, n)), ("warm_start.multipliers", (N, n))), parts
+        ):
+            if v is None or (name == "warm_start.multipliers" and np.size(v) == 0):
+                out.append(None)
+                continue
+            arr = to_float(name, v)
+            if arr.shape != shape and not (name == "warm_start" and m == 1 and arr.shape == (N,)):
+                raise InvalidArgumentError(f"{name}: expected shape {shape}, got {arr.shape}")
+            out.append(arr.reshape(-1).tolist())
+        return tuple(out)
 
-        ``warm_start``: inputs (N, m) to start from (e.g. ``previous.shifted(h)``); the default is
-        zeros clipped to the input box. ``tightening``: radii (N+1,) by which the state box of
+    def solve(self, x0, reference, warm_start=None, tightening=None, raise_on_failure: bool = False,
+              mode: str | None = None, compensator="default", u_ref=None) -> Solution:
+        """Solves from ``x0`` (n,) towards ``reference``: (n,), or (N+1, n) for one reference
+        per step; ``u_ref`` (m,) or (N, m) is the input reference of ‖u − u_ref‖²_R (zeros by
+        default).
+
+        ``warm_start``: inputs (N, m), a :class:`WarmStart` (e.g. ``previous.shifted(h)``, with
+        states and multipliers) or a :class:`Solution`; the default is zeros clipped to the
+        input box, states by rollout. ``tightening``: radii (N+1,) by which the state box of
         step j shrinks (see :meth:`etmpc.Constants.radii`).
 
-        ``status`` is ``"converged"``, ``"max_iterations"`` (the last iterate, usable), ``"rti"``,
-        ``"qp_failed: …"`` (the starting inputs are returned) or, with a terminal set,
-        ``"terminal_set_not_reached: v"``: the terminal cone is elastic in the QPs (a hard cone is
-        often infeasible at a cold start, where the linearised unicycle cannot turn its
-        position), and the plan returned ends outside X_f by v = ‖P^½(x̂_N − r)‖ − √α, e.g.
-        because X_f cannot be reached in N steps. The last two have ``success=False`` and raise
-        :class:`SolveError` with ``raise_on_failure``; the MPC stays usable either way.
+        ``status`` is a :class:`Status`: ``converged``, ``max_iterations`` (the last iterate,
+        usable), ``rti``, ``qp_failed`` (the starting inputs are returned; Clarabel's status in
+        ``message``) or, with a terminal set, ``terminal_set_not_reached``: the terminal cone is
+        elastic in the QPs (a hard cone is often infeasible at a cold start), and the plan ends
+        outside X_f. The last two have ``success=False`` and raise :class:`SolveError` with
+        ``raise_on_failure``; the MPC stays usable either way.
         """
-        x0 = np.asarray(x0, dtype=np.float64).reshape(-1).tolist()
-        reference = np.asarray(reference, dtype=np.float64).reshape(-1).tolist()
-        if warm_start is not None:
-            ws = np.asarray(warm_start, dtype=np.float64)
-            if ws.shape != (self.horizon, self.nu):
-                raise InvalidArgumentError(f"warm_start: expected shape ({self.horizon}, {self.nu}), got {ws.shape}")
-            warm_start = ws.reshape(-1).tolist()
+        N = self.horizon
+        x0 = _per_stage("x0", x0, self.nx, 1, "one state")
+        reference = _per_stage("reference", reference, self.nx, N + 1, "one state, or one per step 0 … N")
+        if u_ref is not None:
+            u_ref = _per_stage("u_ref", u_ref, self.nu, N, "one input, or one per step 0 … N−1")
+        warm_inputs, warm_states, warm_multipliers = self._warm_parts(warm_start)
         if tightening is not None:
-            tightening = np.asarray(tightening, dtype=np.float64).reshape(-1).tolist()
+            tightening = to_float("tightening", tightening).reshape(-1).tolist()
         comp = self.compensator if compensator == "default" else compensator
-        out = self._core.solve(x0, reference, warm_start, tightening, _compensator_core(comp), mode)
+        out = self._core.solve(x0, reference, u_ref, warm_inputs, warm_states, warm_multipliers, tightening,
+                               _compensator_core(comp), mode)
+        out["status"] = Status(out["status"])
         sol = Solution(**out)
         if raise_on_failure and not sol.success:
-            raise SolveError(f"MPC solve failed: {sol.status}")
+            raise SolveError(f"MPC solve failed: {sol.status.value}: {sol.message}")
         return sol
 
     def predict(self, x0, inputs, compensator="default") -> np.ndarray:
@@ -172,7 +270,7 @@ class MPC:
         x = np.asarray(x0, dtype=np.float64).reshape(-1)
         states = [x]
         for u in np.atleast_2d(np.asarray(inputs, dtype=np.float64)):
-            nxt = np.asarray(self.system.f(x, u), dtype=np.float64)
+            nxt = np.asarray(self.system.f(x, u), dtype=np.float64).reshape(-1)
             if comp is not None:
                 nxt = nxt + np.asarray(comp.predict_one(np.concatenate([x, u])), dtype=np.float64).reshape(-1)
             states.append(nxt)

@@ -19,6 +19,7 @@
 use faer::{Mat, Side};
 
 use super::problem::MpcProblem;
+use super::tuning::{CLIP_FLOOR, PIN_WEIGHT, REDUCED_HESSIAN_FLOOR};
 
 pub(crate) struct Convexified {
     /// Per stage 0 … N, the block to add to the cost Hessian over (x_k, u_k) ((nx+nu)²,
@@ -125,7 +126,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
         for t in 0..nu {
             if pinned[k * nu + t] {
-                g[(nx + t) * d + nx + t] += 1e2 * scale;
+                g[(nx + t) * d + nx + t] += PIN_WEIGHT * scale;
             }
         }
         for r in 0..nu {
@@ -134,7 +135,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
                 extra[k][(nx + r) * d + nx + c] = g[(nx + r) * d + nx + c] - 2.0 * pb.r[r * nu + c];
             }
         }
-        if !cholesky(&mut l, nu, 1e-8 * scale) {
+        if !cholesky(&mut l, nu, REDUCED_HESSIAN_FLOOR * scale) {
             return None;
         }
         if k == 0 {
@@ -219,7 +220,7 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
             // Most blocks are positive definite already: a Cholesky says so without an eigensolve.
             let mut l: Vec<f64> = (0..k * k).map(|i| block[(i / k, i % k)]).collect();
             let diag = (0..k).map(|t| block[(t, t)].abs()).fold(1.0f64, f64::max);
-            if cholesky(&mut l, k, 1e-6 * diag) {
+            if cholesky(&mut l, k, CLIP_FLOOR * diag) {
                 for r in 0..k {
                     for c in 0..k {
                         out[(r + first) * d + c + first] = block[(r, c)] - base(r + first, c + first);
@@ -229,7 +230,7 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
             }
             let eig = block.self_adjoint_eigen(Side::Lower).expect("symmetric block");
             let (u, sv) = (eig.U(), eig.S());
-            let floor = 1e-6 * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
+            let floor = CLIP_FLOOR * (0..k).map(|t| sv[t].abs()).fold(1.0f64, f64::max);
             for r in 0..k {
                 for c in 0..k {
                     let v: f64 = (0..k).map(|t| u[(r, t)] * sv[t].max(floor) * u[(c, t)]).sum();
@@ -248,7 +249,8 @@ mod tests {
     use faer::Mat;
 
     use super::*;
-    use crate::mpc::qp::Qp;
+    use crate::mpc::problem::Reference;
+    use crate::mpc::qp::{Qp, QpData};
 
     /// A small unicycle-shaped problem (nx = 3, nu = 2, N = 6) with loose bounds (inactive) and
     /// deterministic pseudo-random Jacobians, offsets, linearisation point and curvature.
@@ -402,7 +404,20 @@ mod tests {
             .collect();
         let lin = conv.linear_correction(&f, &xbar, nx);
         let mut qp = Qp::new(&k.pb, 200);
-        let mut out = qp.solve(&k.pb, &k.a, &k.b, &k.offsets, None, &k.reference, Some(&conv.extra), Some(&lin), &k.zbar, 1e-8, 1e3);
+        let reference = Reference::new(&k.pb, &k.reference, None).unwrap();
+        let data = QpData {
+            a: &k.a,
+            b: &k.b,
+            offsets: &k.offsets,
+            reference: &reference,
+            radii: None,
+            curvature: Some(&conv.extra),
+            x_linear: Some(&lin),
+            zbar: &k.zbar,
+            accuracy: 1e-8,
+            terminal_price: 1e3,
+        };
+        let mut out = qp.solve(&data);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);
         conv.unshift_duals(&mut out.dyn_duals, &f, &out.z[n * nu..], nx);
         (out.z, out.dyn_duals, out.input_active)

@@ -9,7 +9,8 @@ mod model;
 mod problem;
 mod qp;
 mod sqp;
+mod tuning;
 
 pub use model::{Compensated, PredictionModel};
-pub use problem::{MpcProblem, MpcSettings, Mode};
+pub use problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
 pub use sqp::{Mpc, Solution, Status};

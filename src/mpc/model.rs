@@ -1,19 +1,26 @@
-//! The prediction model f̂(x, u) = f(x, u) + g(x, u) and its Jacobians.
+//! The prediction model f̂(x, u) = f(x, u) + g(x, u) and its derivatives, evaluated a whole
+//! horizon at a time (one call into a Python or CasADi system per quantity and SQP iteration).
 
 use crate::lssvr::Expansion;
-use crate::systems::Dynamics;
+use crate::systems::{Dynamics, ModelResult};
 
-/// What the MPC needs of a prediction model. Errors are messages from user code.
+/// What the MPC needs of a prediction model. Stage arrays are row-major: `xs` N × nx, `us` N × nu.
+/// Errors are messages from user code.
 pub trait PredictionModel {
     fn nx(&self) -> usize;
     fn nu(&self) -> usize;
-    fn eval(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> Result<(), String>;
-    /// ∂f̂/∂x (row-major nx × nx) and ∂f̂/∂u (row-major nx × nu).
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> Result<(), String>;
-    /// Σᵣ yᵣ ∇²f̂ᵣ over (x, u) into `out` ((nx+nu)², row-major); false if unavailable.
-    fn weighted_hessian(&self, _x: &[f64], _u: &[f64], _y: &[f64], _out: &mut [f64]) -> bool {
-        false
-    }
+    /// f̂ at every stage into `out` (N × nx).
+    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
+    /// ∂f̂/∂x (N × nx × nx) and ∂f̂/∂u (N × nx × nu) at every stage.
+    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult;
+    /// Whether [`PredictionModel::weighted_hessian_stages`] is available.
+    fn has_second_derivatives(&self) -> bool;
+    /// f̂ is affine: the problem is one QP.
+    fn is_affine(&self) -> bool;
+    /// Σᵣ yᵣ ∇²f̂ᵣ over (x, u) at every stage (`ys` N × nx) into `out` (N × (nx+nu)²).
+    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult;
+    /// x̂₀ = x₀, x̂ᵢ₊₁ = f̂(x̂ᵢ, uᵢ) into `out` ((N+1) × nx).
+    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
 }
 
 /// f + g, with g an LSSVR expansion over z = (x, u) with nx outputs.
@@ -39,6 +46,13 @@ impl<'a> Compensated<'a> {
         }
         Ok(Self { system, compensator })
     }
+
+    fn add_compensation(&self, g: &Expansion<'_>, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
+        let z: Vec<f64> = x.iter().chain(u).copied().collect();
+        let gz = g.predict_one(&z).map_err(|e| format!("compensator: {e}"))?;
+        out.iter_mut().zip(gz).for_each(|(o, v)| *o += v);
+        Ok(())
+    }
 }
 
 impl PredictionModel for Compensated<'_> {
@@ -48,44 +62,72 @@ impl PredictionModel for Compensated<'_> {
     fn nu(&self) -> usize {
         self.system.nu()
     }
-    fn eval(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> Result<(), String> {
-        self.system.step(x, u, out)?;
-        if let Some(g) = &self.compensator {
-            let z: Vec<f64> = x.iter().chain(u).copied().collect();
-            let gz = g.predict_one(&z).map_err(|e| format!("compensator: {e}"))?;
-            out.iter_mut().zip(gz).for_each(|(o, v)| *o += v);
-        }
-        check(out, "f(x, u)")
-    }
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> Result<(), String> {
-        self.system.jacobians(x, u, a, b)?;
+    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        self.system.step_stages(xs, us, out)?;
+        check(out, "f(x, u)")?;
         if let Some(g) = &self.compensator {
             let (nx, nu) = (self.nx(), self.nu());
-            let z: Vec<f64> = x.iter().chain(u).copied().collect();
-            let jac = g.jacobian(&z).map_err(|e| format!("compensator: {e}"))?;
-            for i in 0..nx {
-                for k in 0..nx {
-                    a[i * nx + k] += jac[i * (nx + nu) + k];
-                }
-                for k in 0..nu {
-                    b[i * nu + k] += jac[i * (nx + nu) + nx + k];
+            for ((x, u), o) in xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(out.chunks_exact_mut(nx)) {
+                self.add_compensation(g, x, u, o)?;
+            }
+            check(out, "f(x, u) + g(x, u)")?;
+        }
+        Ok(())
+    }
+    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        self.system.jacobians_stages(xs, us, a, b)?;
+        if let Some(g) = &self.compensator {
+            let (nx, nu) = (self.nx(), self.nu());
+            let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu));
+            for ((x, u), (ai, bi)) in stages.zip(a.chunks_exact_mut(nx * nx).zip(b.chunks_exact_mut(nx * nu))) {
+                let z: Vec<f64> = x.iter().chain(u).copied().collect();
+                let jac = g.jacobian(&z).map_err(|e| format!("compensator: {e}"))?;
+                for i in 0..nx {
+                    for k in 0..nx {
+                        ai[i * nx + k] += jac[i * (nx + nu) + k];
+                    }
+                    for k in 0..nu {
+                        bi[i * nu + k] += jac[i * (nx + nu) + nx + k];
+                    }
                 }
             }
         }
         check(a, "∂f/∂x")?;
         check(b, "∂f/∂u")
     }
+    fn has_second_derivatives(&self) -> bool {
+        self.system.has_second_derivatives()
+    }
+    fn is_affine(&self) -> bool {
+        self.system.is_affine() && self.compensator.is_none()
+    }
     /// The system's curvature only: g is small and smooth, so its curvature is left to the
     /// Gauss–Newton part.
-    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> bool {
-        self.system.weighted_hessian(x, u, y, out) && out.iter().all(|v| v.is_finite())
+    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
+        self.system.weighted_hessian_stages(xs, us, ys, out)?;
+        check(out, "the weighted Hessian")
+    }
+    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        let Some(g) = &self.compensator else {
+            self.system.rollout(x0, us, out)?;
+            return check(out, "f(x, u)");
+        };
+        let (nx, nu) = (self.nx(), self.nu());
+        out[..nx].copy_from_slice(x0);
+        for (i, u) in us.chunks_exact(nu).enumerate() {
+            let (head, tail) = out.split_at_mut((i + 1) * nx);
+            let x = &head[i * nx..];
+            self.system.step(x, u, &mut tail[..nx])?;
+            self.add_compensation(g, x, u, &mut tail[..nx])?;
+        }
+        check(out, "f(x, u) + g(x, u)")
     }
 }
 
-fn check(v: &[f64], what: &str) -> Result<(), String> {
+fn check(v: &[f64], what: &str) -> ModelResult {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
-        Err(format!("{what} returned NaN or infinite values"))
+        Err(format!("{what} returned NaN or infinite values").into())
     }
 }

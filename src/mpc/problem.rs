@@ -6,8 +6,8 @@ use crate::error::MpcError;
 
 type Result<T> = std::result::Result<T, MpcError>;
 
-/// min Σᵢ₌₀^{N−1} ‖xᵢ − r‖²_Q + ‖uᵢ‖²_R + ‖x_N − r‖²_P over boxes on u and x, with an optional
-/// terminal ellipsoid (x_N − r)ᵀP(x_N − r) ≤ α_v. Matrices are row-major.
+/// min Σᵢ₌₀^{N−1} ‖xᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x_N − r_N‖²_P over boxes on u and x, with an
+/// optional terminal ellipsoid (x_N − r_N)ᵀP(x_N − r_N) ≤ α_v. Matrices are row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpcProblem {
     pub nx: usize,
@@ -95,6 +95,61 @@ impl MpcProblem {
     }
 }
 
+/// The references of (11) at every stage: states r₀ … r_N ((N+1) × nx, row-major) and inputs
+/// u_ref₀ … u_ref_{N−1} (N × nu).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reference {
+    pub states: Vec<f64>,
+    pub inputs: Vec<f64>,
+}
+
+impl Reference {
+    /// From one state reference (nx values) or one per stage ((N+1)·nx), and an input reference
+    /// (nu or N·nu values; zeros when absent, the paper's ‖u‖²_R).
+    pub fn new(pb: &MpcProblem, states: &[f64], inputs: Option<&[f64]>) -> Result<Self> {
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let states = broadcast("reference", states, nx, n + 1)?;
+        let inputs = match inputs {
+            Some(v) => broadcast("u_ref", v, nu, n)?,
+            None => vec![0.0; n * nu],
+        };
+        Ok(Self { states, inputs })
+    }
+
+    /// r at step i (0 … N).
+    pub fn state(&self, i: usize, nx: usize) -> &[f64] {
+        &self.states[i * nx..(i + 1) * nx]
+    }
+    /// u_ref at step i (0 … N−1).
+    pub fn input(&self, i: usize, nu: usize) -> &[f64] {
+        &self.inputs[i * nu..(i + 1) * nu]
+    }
+}
+
+/// `v` given once (`width` values) or per stage (`stages` × `width`), as `stages` × `width`.
+fn broadcast(arg: &'static str, v: &[f64], width: usize, stages: usize) -> Result<Vec<f64>> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(MpcError::invalid(arg, "contains NaN or infinite values"));
+    }
+    if v.len() == width {
+        Ok(v.repeat(stages))
+    } else if v.len() == width * stages {
+        Ok(v.to_vec())
+    } else {
+        Err(MpcError::invalid(arg, format!("expected {width} values or {stages} × {width}, got {}", v.len())))
+    }
+}
+
+/// Where an SQP starts: inputs (N × nu), and optionally states ((N+1) × nx; the first row is
+/// replaced by x₀) and dynamics multipliers (N × nx, from a previous solution), so that the first
+/// QP already carries the dynamics' curvature.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct WarmStart<'a> {
+    pub inputs: Option<&'a [f64]>,
+    pub states: Option<&'a [f64]>,
+    pub multipliers: Option<&'a [f64]>,
+}
+
 /// How the nonlinear problem is iterated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
@@ -109,8 +164,7 @@ pub struct MpcSettings {
     pub mode: Mode,
     pub max_iter: usize,
     /// Stop when the step is below tol (∞-norm, relative to the iterate's size), or when the
-    /// step's first-order cost change is below tol relative to the cost and the dynamics defect
-    /// and box violation are below tol (∞-norm, relative).
+    /// line search cannot decrease the merit along a step below √tol (the QPs' accuracy floor).
     pub tol: f64,
     /// Backtracking line search; false gives the plain undamped iteration.
     pub line_search: bool,

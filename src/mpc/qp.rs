@@ -16,7 +16,28 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverSt
 use faer::{Mat, Side};
 
 
-use super::problem::MpcProblem;
+use super::problem::{MpcProblem, Reference};
+use super::tuning::ACTIVE_DUAL;
+
+/// The data of one QP: the linearisation (Jacobians `a[i]`, `b[i]` row-major and offsets
+/// f̂(x̄ᵢ, ūᵢ) − Aᵢx̄ᵢ − Bᵢūᵢ), the references, the state-box radii, the curvature blocks (per
+/// stage, from [`super::convexify`]) and the linear correction that goes with them, the
+/// linearisation point z̄ = (ū, x̄₁ … x̄_N), and how accurately to solve.
+pub(crate) struct QpData<'a> {
+    pub a: &'a [Vec<f64>],
+    pub b: &'a [Vec<f64>],
+    pub offsets: &'a [Vec<f64>],
+    pub reference: &'a Reference,
+    pub radii: Option<&'a [f64]>,
+    /// Added as ½(z − z̄)ᵀD(z − z̄) to the cost.
+    pub curvature: Option<&'a [Vec<f64>]>,
+    /// Added as x_linearᵀ(x − x̄) (laid out like x₁ … x_N).
+    pub x_linear: Option<&'a [f64]>,
+    pub zbar: &'a [f64],
+    pub accuracy: f64,
+    /// Price per unit of the elastic terminal slack.
+    pub terminal_price: f64,
+}
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
 #[derive(Clone, Copy, Debug)]
@@ -43,6 +64,7 @@ pub(crate) struct QpOutcome {
 }
 
 pub(crate) struct Qp {
+    pb: MpcProblem,
     nx: usize,
     nu: usize,
     n: usize,
@@ -79,7 +101,7 @@ impl Qp {
         }
         let sqrt_p = pb.terminal_alpha.map(|_| matrix_sqrt(&pb.p, nx));
         let base_hessian = hessian(pb, None, sqrt_p.is_some());
-        Self { nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, base_hessian, solver: None }
+        Self { pb: pb.clone(), nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, base_hessian, solver: None }
     }
 
     fn u_var(&self, i: usize, c: usize) -> usize {
@@ -96,8 +118,8 @@ impl Qp {
         self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| 1 + self.nx + 1)
     }
 
-    /// How far x_N lies outside the terminal set, in the cone's terms: max(0, ‖S(x_N − r)‖ − √α_v)
-    /// (0 inside, and without a terminal set).
+    /// How far x_N lies outside the terminal set around r_N, in the cone's terms:
+    /// max(0, ‖S(x_N − r_N)‖ − √α_v) (0 inside, and without a terminal set).
     pub fn terminal_violation(&self, x_n: &[f64], reference: &[f64]) -> f64 {
         let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) else { return 0.0 };
         let nx = self.nx;
@@ -163,7 +185,9 @@ impl Qp {
 
     /// The right-hand side: dynamics offsets `offsets[i]` (length nx each), the bounds with the
     /// state bounds of step j tightened by `radii[j]`, the terminal cone around `reference`.
-    fn rhs(&self, pb: &MpcProblem, offsets: &[Vec<f64>], radii: Option<&[f64]>, reference: &[f64]) -> Vec<f64> {
+    fn rhs(&self, offsets: &[Vec<f64>], radii: Option<&[f64]>, reference: &Reference) -> Vec<f64> {
+        let pb = &self.pb;
+        let r_n = reference.state(self.n, self.nx);
         let mut b = Vec::with_capacity(self.n_rows());
         for off in offsets {
             b.extend_from_slice(off);
@@ -184,19 +208,27 @@ impl Qp {
             b.push(0.0);
             b.push(alpha.sqrt());
             for r in 0..self.nx {
-                b.push(-(0..self.nx).map(|k| s[r * self.nx + k] * reference[k]).sum::<f64>());
+                b.push(-(0..self.nx).map(|k| s[r * self.nx + k] * r_n[k]).sum::<f64>());
             }
         }
         b
     }
 
-    fn linear_cost(&self, pb: &MpcProblem, reference: &[f64], terminal_price: f64) -> Vec<f64> {
-        let (nx, n) = (self.nx, self.n);
+    /// −2Qrᵢ on the states, −2R u_refᵢ on the inputs, the price on the elastic slack.
+    fn linear_cost(&self, reference: &Reference, terminal_price: f64) -> Vec<f64> {
+        let (pb, nx, nu, n) = (&self.pb, self.nx, self.nu, self.n);
         let mut q = vec![0.0; self.nvar + self.n_slack()];
+        for i in 0..n {
+            let ur = reference.input(i, nu);
+            for r in 0..nu {
+                q[self.u_var(i, r)] = -2.0 * (0..nu).map(|k| pb.r[r * nu + k] * ur[k]).sum::<f64>();
+            }
+        }
         for i in 1..=n {
             let w = if i == n { &pb.p } else { &pb.q };
+            let xr = reference.state(i, nx);
             for r in 0..nx {
-                q[self.x_var(i, r)] = -2.0 * (0..nx).map(|k| w[r * nx + k] * reference[k]).sum::<f64>();
+                q[self.x_var(i, r)] = -2.0 * (0..nx).map(|k| w[r * nx + k] * xr[k]).sum::<f64>();
             }
         }
         if self.n_slack() == 1 {
@@ -217,29 +249,13 @@ impl Qp {
     }
 
     /// Solves one QP, building the solver on first use and updating it in place after.
-    /// `curvature` (per stage 0 … N, from [`super::convexify::convexify`]) adds ½(z − z̄)ᵀD(z − z̄)
-    /// to the cost around the linearisation point `zbar` = (ū, x̄₁ … x̄_N), and `x_linear` (laid
-    /// out like x₁ … x_N) adds x_linearᵀ(x − x̄).
-    #[allow(clippy::too_many_arguments)]
-    pub fn solve(
-        &mut self,
-        pb: &MpcProblem,
-        a: &[Vec<f64>],
-        b: &[Vec<f64>],
-        offsets: &[Vec<f64>],
-        radii: Option<&[f64]>,
-        reference: &[f64],
-        curvature: Option<&[Vec<f64>]>,
-        x_linear: Option<&[f64]>,
-        zbar: &[f64],
-        accuracy: f64,
-        terminal_price: f64,
-    ) -> QpOutcome {
-        let amat = self.constraint_matrix(a, b);
-        let mut rhs = self.rhs(pb, offsets, radii, reference);
-        let mut q = self.linear_cost(pb, reference, terminal_price);
-        let hess = hessian(pb, curvature, self.n_slack() == 1);
-        if curvature.is_some() {
+    pub fn solve(&mut self, data: &QpData<'_>) -> QpOutcome {
+        let (zbar, accuracy) = (data.zbar, data.accuracy);
+        let amat = self.constraint_matrix(data.a, data.b);
+        let mut rhs = self.rhs(data.offsets, data.radii, data.reference);
+        let mut q = self.linear_cost(data.reference, data.terminal_price);
+        let hess = hessian(&self.pb, data.curvature, self.n_slack() == 1);
+        if data.curvature.is_some() {
             // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
             let base = &self.base_hessian;
             for col in 0..self.nvar {
@@ -255,7 +271,7 @@ impl Qp {
                 }
             }
         }
-        if let Some(lin) = x_linear {
+        if let Some(lin) = data.x_linear {
             let first = self.n * self.nu;
             q[first..].iter_mut().zip(lin).for_each(|(qv, l)| *qv += l);
         }
@@ -322,9 +338,9 @@ impl Qp {
                 let scale = sol.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
                 (0..self.n * self.nu)
                     .map(|v| {
-                        let row = *self.bounds_of[v].iter().find(|&&row| sol.z[row] > 1e-6 * scale)?;
+                        let row = *self.bounds_of[v].iter().find(|&&row| sol.z[row] > ACTIVE_DUAL * scale)?;
                         let c = v % self.nu;
-                        Some(if self.bounds[row - self.n_eq].upper { pb.u_max[c] } else { pb.u_min[c] })
+                        Some(if self.bounds[row - self.n_eq].upper { self.pb.u_max[c] } else { self.pb.u_min[c] })
                     })
                     .collect()
             },

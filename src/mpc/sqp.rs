@@ -1,13 +1,16 @@
-//! The SQP / RTI iterations around the QP.
+//! The SQP / RTI iterations around the QP. One SQP iteration is: linearise the model at the
+//! iterate, choose the QP's curvature, solve the QP, take a step (line search on the ℓ₁ merit),
+//! update the penalties and accuracies, test for convergence.
 
 use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
 
+use super::convexify::{clip_stages, convexify, Convexified};
 use super::model::PredictionModel;
-use super::problem::{Mode, MpcProblem, MpcSettings};
-use super::convexify::{clip_stages, convexify};
-use super::qp::Qp;
+use super::problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
+use super::qp::{Qp, QpData, QpOutcome};
+use super::tuning::*;
 use crate::error::MpcError;
 
 type Result<T> = std::result::Result<T, MpcError>;
@@ -15,28 +18,41 @@ type Result<T> = std::result::Result<T, MpcError>;
 /// How a solve ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Status {
-    /// The SQP reached `tol`.
+    /// The SQP reached `tol` (for affine dynamics: the QP's optimum).
     Converged,
     /// The SQP stopped at `max_iter` (the plan is the last iterate, usable but not converged).
     MaxIterations,
     /// One real-time iteration was taken.
     RealTimeIteration,
-    /// A QP failed (infeasible, numerical trouble): the inputs are the initial guess.
+    /// A QP failed (infeasible, numerical trouble; Clarabel's status in the message): the inputs
+    /// are the initial guess.
     QpFailed(String),
     /// The SQP ended with x̂_N outside the terminal set, by this much in the cone's terms
-    /// (‖P^{1/2}(x̂_N − r)‖ − √α_v): X_f may not be reachable in N steps from x₀. The inputs are
+    /// (‖P^{1/2}(x̂_N − r_N)‖ − √α_v): X_f may not be reachable in N steps from x₀. The inputs are
     /// the plan, closest to X_f at the ℓ₁ merit's price.
     TerminalSetNotReached(f64),
 }
 
 impl Status {
-    pub fn name(&self) -> String {
+    /// The status without its details: "converged", "max_iterations", "rti", "qp_failed",
+    /// "terminal_set_not_reached".
+    pub fn code(&self) -> &'static str {
         match self {
-            Status::Converged => "converged".into(),
-            Status::MaxIterations => "max_iterations".into(),
-            Status::RealTimeIteration => "rti".into(),
-            Status::QpFailed(s) => format!("qp_failed: {s}"),
-            Status::TerminalSetNotReached(v) => format!("terminal_set_not_reached: {v:.3e}"),
+            Status::Converged => "converged",
+            Status::MaxIterations => "max_iterations",
+            Status::RealTimeIteration => "rti",
+            Status::QpFailed(_) => "qp_failed",
+            Status::TerminalSetNotReached(_) => "terminal_set_not_reached",
+        }
+    }
+    /// A sentence on how the solve ended, with its details.
+    pub fn message(&self) -> String {
+        match self {
+            Status::Converged => "converged to tol".into(),
+            Status::MaxIterations => "stopped at max_iter before reaching tol; the plan is the last iterate".into(),
+            Status::RealTimeIteration => "one real-time iteration (one QP)".into(),
+            Status::QpFailed(s) => format!("a QP failed ({s}); the plan is the initial guess"),
+            Status::TerminalSetNotReached(v) => format!("the plan ends outside the terminal set by {v:.3e} (‖P^½(x_N − r_N)‖ − √α)"),
         }
     }
     pub fn is_success(&self) -> bool {
@@ -51,8 +67,13 @@ pub struct Solution {
     pub inputs: Vec<f64>,
     /// Row-major (N + 1) × nx, a rollout of the prediction model from x₀ with `inputs`.
     pub states: Vec<f64>,
+    /// The dynamics multipliers of the last QP (N × nx; empty when no QP succeeded): with the
+    /// plan, a primal–dual warm start for the next solve.
+    pub multipliers: Vec<f64>,
     /// J of (11) along `states` and `inputs`.
     pub cost: f64,
+    /// Σ of how far `states` leave their (tightened) boxes, plus the terminal-set violation.
+    pub constraint_violation: f64,
     /// SQP iterations (QPs solved).
     pub iterations: usize,
     pub qp_iterations: u32,
@@ -70,10 +91,46 @@ pub struct Mpc {
     qp: Qp,
 }
 
+/// The SQP's iterate: states x₀ … x_N and inputs (multiple shooting: both are variables), f̂ at
+/// its stages once evaluated, and the last QP's dynamics multipliers.
+struct Iterate {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    f: Option<Vec<f64>>,
+    duals: Option<Vec<f64>>,
+}
+
+/// The linearised dynamics at an iterate: f̂ᵢ, Aᵢ, Bᵢ per stage.
 struct Linearisation {
     f: Vec<Vec<f64>>,
     a: Vec<Vec<f64>>,
     b: Vec<Vec<f64>>,
+}
+
+/// The QP's curvature: the exact Newton blocks (shifted along the dynamics) where the reduced
+/// Hessian is positive definite, else stage-wise clipped blocks; None for Gauss–Newton.
+enum Curvature {
+    GaussNewton,
+    Exact(Convexified),
+    Clipped(Vec<Vec<f64>>),
+}
+
+/// What changes from one SQP iteration to the next besides the iterate.
+struct Adaptive {
+    /// The merit's penalty on the constraint violation.
+    mu: f64,
+    terminal_price: f64,
+    qp_accuracy: f64,
+    /// Inputs held at a bound by the last QP, and still there.
+    pinned: Vec<bool>,
+}
+
+/// Running totals of a solve.
+#[derive(Default)]
+struct Counters {
+    iterations: usize,
+    qp_iterations: u32,
+    qp_time: f64,
 }
 
 impl Mpc {
@@ -99,36 +156,33 @@ impl Mpc {
         Ok(())
     }
 
-    fn check_inputs(&self, model: &dyn PredictionModel, x0: &[f64], reference: &[f64], warm: Option<&[f64]>, radii: Option<&[f64]>) -> Result<()> {
+    fn check_inputs(&self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<()> {
         let pb = &self.problem;
-        if model.nx() != pb.nx || model.nu() != pb.nu {
-            return Err(MpcError::invalid("system", format!("has {}/{} states/inputs, the problem {}/{}", model.nx(), model.nu(), pb.nx, pb.nu)));
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        if model.nx() != nx || model.nu() != nu {
+            return Err(MpcError::invalid("system", format!("has {}/{} states/inputs, the problem {nx}/{nu}", model.nx(), model.nu())));
         }
-        for (arg, v, n) in [("x0", x0, pb.nx), ("reference", reference, pb.nx)] {
-            if v.len() != n {
-                return Err(MpcError::invalid(arg, format!("expected {n} entries, got {}", v.len())));
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(MpcError::invalid(arg, "contains NaN or infinite values"));
-            }
+        finite_of_len("x0", x0, nx)?;
+        finite_of_len("reference", &reference.states, (n + 1) * nx)?;
+        finite_of_len("u_ref", &reference.inputs, n * nu)?;
+        if let Some(w) = warm.inputs {
+            finite_of_len("warm_start", w, n * nu)?;
         }
-        if let Some(w) = warm {
-            if w.len() != pb.horizon * pb.nu {
-                return Err(MpcError::invalid("warm_start", format!("expected {} × {} inputs, got {} values", pb.horizon, pb.nu, w.len())));
-            }
-            if w.iter().any(|x| !x.is_finite()) {
-                return Err(MpcError::invalid("warm_start", "contains NaN or infinite values"));
-            }
+        if let Some(w) = warm.states {
+            finite_of_len("warm_start.states", w, (n + 1) * nx)?;
+        }
+        if let Some(w) = warm.multipliers {
+            finite_of_len("warm_start.multipliers", w, n * nx)?;
         }
         if let Some(r) = radii {
-            if r.len() != pb.horizon + 1 {
-                return Err(MpcError::invalid("tightening", format!("expected {} radii (steps 0 … N), got {}", pb.horizon + 1, r.len())));
+            if r.len() != n + 1 {
+                return Err(MpcError::invalid("tightening", format!("expected {} radii (steps 0 … N), got {}", n + 1, r.len())));
             }
             if r.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
                 return Err(MpcError::invalid("tightening", "radii must be finite and >= 0"));
             }
             for (j, &rj) in r.iter().enumerate().skip(1) {
-                for c in 0..pb.nx {
+                for c in 0..nx {
                     if pb.x_min[c] + rj > pb.x_max[c] - rj {
                         return Err(MpcError::invalid(
                             "tightening",
@@ -141,187 +195,267 @@ impl Mpc {
         Ok(())
     }
 
-    /// Solves (11) from x₀ towards `reference`, starting from the inputs `warm` (N × nu,
-    /// row-major; zeros clipped to the input box when absent), with state boxes tightened by
+    /// Solves (11) from x₀ towards `reference`, starting from `warm` (inputs default to zeros
+    /// clipped to the input box, states to their rollout), with state boxes tightened by
     /// `radii[j]` at step j when given.
-    pub fn solve(&mut self, model: &dyn PredictionModel, x0: &[f64], reference: &[f64], warm: Option<&[f64]>, radii: Option<&[f64]>) -> Result<Solution> {
+    pub fn solve(&mut self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<Solution> {
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
-        let pb = self.problem.clone();
-        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
-        let mut u: Vec<f64> = match warm {
-            Some(w) => w.to_vec(),
-            None => vec![0.0; n * nu],
+        let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
+        let mut it = self.initial_iterate(model, x0, warm)?;
+        let guess_u = it.u.clone();
+        let affine = model.is_affine();
+        let finest = self.settings.tol.clamp(QP_ACCURACY_FINEST.0, QP_ACCURACY_FINEST.1);
+        let first_accuracy = if affine {
+            QP_ACCURACY_AFFINE
+        } else if self.settings.mode == Mode::Rti {
+            finest
+        } else {
+            QP_ACCURACY_START
         };
-        clamp(&mut u, &pb);
-        let guess_u = u.clone();
-        let mut x = rollout(model, x0, &u, n)?;
-        let (mut qp_time, mut qp_iterations, mut iterations) = (0.0, 0u32, 0usize);
-        let mut mu = 0.0f64;
+        let mut adapt = Adaptive { mu: 0.0, terminal_price: TERMINAL_PRICE_START, qp_accuracy: first_accuracy, pinned: vec![false; n * nu] };
+        let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
-        let mut duals: Option<Vec<f64>> = None;
-        let mut pinned = vec![false; n * nu];
-        // The elastic terminal set's price: 10× the largest multiplier of the last QP (the cone's
-        // included, so it climbs while the set is out of reach), within [1e2, 1e6]. A fixed 1e6
-        // made Clarabel's relative tolerances loose for everything else: 69 instead of 15 SQP
-        // iterations with a terminal set that never binds.
-        let mut terminal_price = 1e3;
-        // The QPs are solved to a relative accuracy of 1e-3 × the last step (at most 1e-4, at
-        // least tol, within [1e-12, 1e-8]): enough for the outer iteration, and the final QPs
-        // are exact to 1e-8. One real-time iteration gets a 1e-8 QP.
-        let finest = self.settings.tol.clamp(1e-12, 1e-8);
-        let mut qp_accuracy = if self.settings.mode == Mode::Rti { finest } else { 1e-4 };
+        let mut multipliers = Vec::new();
         for _ in 0..self.settings.max_iter {
-            // Multiple shooting: states and inputs are both iterated (the first iterate is a
-            // rollout). The QP Hessian is the cost's plus the dynamics' curvature weighted by the
-            // previous multipliers, where the model has second derivatives; without them the
-            // large multipliers of this problem make the Gauss–Newton model poor.
-            let lin = linearise(model, x0, &x, &u, n)?;
-            let offsets = offsets(&lin, &x, &u, nx, nu);
-            // With the dynamics' curvature: the exact Newton QP where the reduced Hessian is
-            // positive definite, otherwise each stage block convexified on its own (tried: the
-            // Riccati sweep with mirrored or shifted R̃ instead; far from a solution its steps
-            // are much worse, 2–5× the iterations).
-            let curv = duals.as_ref().and_then(|y| stage_curvature(model, &x, &u, y, n));
-            let convex = curv.as_ref().and_then(|c| convexify(&pb, &lin.a, &lin.b, c, &pinned));
-            let clipped = if convex.is_none() { curv.as_ref().map(|c| clip_stages(&pb, c)) } else { None };
-            let extra = convex.as_ref().map(|c| c.extra.as_slice()).or(clipped.as_deref());
-            let x_linear = convex.as_ref().map(|c| c.linear_correction(&lin.f, &x, nx));
-            let zbar: Vec<f64> = u.iter().chain(&x[nx..]).copied().collect();
-            let mut out = self.qp.solve(&pb, &lin.a, &lin.b, &offsets, radii, reference, extra, x_linear.as_deref(), &zbar, qp_accuracy, terminal_price);
-            iterations += 1;
-            qp_time += out.solve_time;
-            qp_iterations += out.iterations;
+            let lin = linearise(model, &mut it, n)?;
+            let curvature = self.curvature(model, &it, &lin, &adapt.pinned, n)?;
+            let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
+            counters.iterations += 1;
+            counters.qp_time += out.solve_time;
+            counters.qp_iterations += out.iterations;
             if !matches!(out.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                let states = rollout(model, x0, &guess_u, n)?;
-                let cost = cost(&pb, &states, &guess_u, reference);
-                return Ok(Solution {
-                    inputs: guess_u,
-                    states,
-                    cost,
-                    iterations,
-                    qp_iterations,
-                    status: Status::QpFailed(format!("{:?}", out.status)),
-                    solve_time: start.elapsed().as_secs_f64(),
-                    qp_time,
-                });
+                return self.failure(model, x0, guess_u, reference, radii, counters, start, format!("{:?}", out.status));
             }
-            if let Some(c) = &convex {
+            if let Curvature::Exact(c) = &curvature {
                 c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
             }
-            duals = Some(out.dyn_duals.clone());
-            let (u_qp, x_qp) = out.z.split_at(n * nu);
-            let du: Vec<f64> = u_qp.iter().zip(&u).map(|(a, b)| a - b).collect();
-            let dx: Vec<f64> = x_qp.iter().zip(&x[nx..]).map(|(a, b)| a - b).collect();
-            let step = du.iter().chain(&dx).fold(0.0f64, |m, v| m.max(v.abs()));
-            let scale = 1.0 + u.iter().chain(&x).fold(0.0f64, |m, v| m.max(v.abs()));
-            // At the QPs' accuracy: the merit cannot be decreased along a step this small.
-            let mut at_accuracy_floor = false;
-            if self.settings.mode == Mode::Rti || !self.settings.line_search {
-                u.copy_from_slice(u_qp);
-                clamp(&mut u, &pb);
-                x[nx..].copy_from_slice(x_qp);
+            multipliers.clone_from(&out.dyn_duals);
+            let step = self.step_size(&it, &out);
+            let scale = 1.0 + it.u.iter().chain(&it.x).fold(0.0f64, |m, v| m.max(v.abs()));
+            if affine || self.settings.mode == Mode::Rti || !self.settings.line_search {
+                self.take_full_step(&mut it, &out);
                 if self.settings.mode == Mode::Rti {
                     status = Status::RealTimeIteration;
                     break;
                 }
-            } else {
-                // Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation +
-                // terminal-set violation).
-                let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
-                mu = mu.max(2.0 * max_dual + 1.0);
-                let defect = |f: &[Vec<f64>], x: &[f64]| -> f64 {
-                    f.iter().enumerate().map(|(i, fi)| (0..nx).map(|c| (x[(i + 1) * nx + c] - fi[c]).abs()).sum::<f64>()).sum()
-                };
-                let terminal = |x: &[f64]| self.qp.terminal_violation(&x[n * nx..], reference);
-                let pen0 = defect(&lin.f, &x) + box_violation(&pb, &x, radii) + terminal(&x);
-                let phi0 = cost(&pb, &x, &u, reference) + mu * pen0;
-                let slope = cost_slope(&pb, &x, &u, &dx, &du, reference) - mu * pen0;
-                let mut t = 1.0;
-                loop {
-                    let mut ut: Vec<f64> = u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
-                    clamp(&mut ut, &pb);
-                    let mut xt = x.clone();
-                    xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
-                    let ft = evaluate(model, &xt, &ut, n)?;
-                    let phi = cost(&pb, &xt, &ut, reference) + mu * (defect(&ft, &xt) + box_violation(&pb, &xt, radii) + terminal(&xt));
-                    let accepted = phi <= phi0 + 1e-4 * t * slope.min(0.0);
-                    if accepted || t < 1e-6 {
-                        at_accuracy_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
-                        if !at_accuracy_floor {
-                            u = ut;
-                            x = xt;
-                        }
-                        break;
-                    }
-                    t *= 0.5;
+                if affine {
+                    status = Status::Converged;
+                    break;
                 }
             }
-            // Inputs the QP held at a bound, and that still sit there, are pinned in the next
-            // convexification (see `convexify`).
-            for (i, active) in out.input_active.iter().enumerate() {
-                pinned[i] = active.is_some_and(|b| (u[i] - b).abs() <= 1e-6 * (1.0 + b.abs()));
-            }
-            let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
-            terminal_price = (10.0 * (1.0 + largest)).clamp(1e2, 1e6);
-            qp_accuracy = (1e-3 * step / scale).clamp(finest, 1e-4);
+            let at_accuracy_floor = if self.settings.line_search && self.settings.mode == Mode::Sqp {
+                self.line_search(model, &mut it, &lin, &out, reference, radii, &mut adapt, step, scale)?
+            } else {
+                false
+            };
+            it.duals = Some(out.dyn_duals.clone());
+            self.update(&mut adapt, &it, &out, step, scale, finest);
             if step <= self.settings.tol * scale || at_accuracy_floor {
                 status = Status::Converged;
                 break;
             }
         }
-        let x = rollout(model, x0, &u, n)?;
-        let cost = cost(&pb, &x, &u, reference);
-        // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f.
-        let violation = self.qp.terminal_violation(&x[n * nx..], reference);
-        if violation > 1e-6 * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) && status != Status::RealTimeIteration {
-            status = Status::TerminalSetNotReached(violation);
+        self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start)
+    }
+
+    /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm
+    /// start (first row x₀) or a rollout; duals from the warm start.
+    fn initial_iterate(&self, model: &dyn PredictionModel, x0: &[f64], warm: &WarmStart<'_>) -> Result<Iterate> {
+        let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
+        let mut u = warm.inputs.map_or_else(|| vec![0.0; n * nu], <[f64]>::to_vec);
+        clamp(&mut u, &self.problem);
+        let (x, f) = match warm.states {
+            Some(s) => {
+                let mut x = s.to_vec();
+                x[..nx].copy_from_slice(x0);
+                (x, None)
+            }
+            None => {
+                let x = rollout(model, x0, &u, n)?;
+                // Along a rollout, f̂(xᵢ, uᵢ) = xᵢ₊₁: no evaluation needed.
+                let f = x[nx..].to_vec();
+                (x, Some(f))
+            }
+        };
+        Ok(Iterate { x, u, f, duals: warm.multipliers.map(<[f64]>::to_vec) })
+    }
+
+    /// The QP's curvature at the iterate: Gauss–Newton without multipliers or second derivatives
+    /// (and for affine models), else the exact Newton blocks, else the clipped fallback.
+    fn curvature(&self, model: &dyn PredictionModel, it: &Iterate, lin: &Linearisation, pinned: &[bool], n: usize) -> Result<Curvature> {
+        let Some(y) = it.duals.as_ref().filter(|_| model.has_second_derivatives() && !model.is_affine()) else {
+            return Ok(Curvature::GaussNewton);
+        };
+        let curv = stage_curvature(model, it, y, n)?;
+        Ok(match convexify(&self.problem, &lin.a, &lin.b, &curv, pinned) {
+            Some(c) => Curvature::Exact(c),
+            None => Curvature::Clipped(clip_stages(&self.problem, &curv)),
+        })
+    }
+
+    fn solve_qp(&mut self, it: &Iterate, lin: &Linearisation, curvature: &Curvature, reference: &Reference, radii: Option<&[f64]>, adapt: &Adaptive) -> QpOutcome {
+        let nx = self.problem.nx;
+        let offsets = offsets(lin, &it.x, &it.u, nx, self.problem.nu);
+        let (extra, x_linear) = match curvature {
+            Curvature::GaussNewton => (None, None),
+            Curvature::Exact(c) => (Some(c.extra.as_slice()), Some(c.linear_correction(&lin.f, &it.x, nx))),
+            Curvature::Clipped(blocks) => (Some(blocks.as_slice()), None),
+        };
+        let zbar: Vec<f64> = it.u.iter().chain(&it.x[nx..]).copied().collect();
+        let data = QpData {
+            a: &lin.a,
+            b: &lin.b,
+            offsets: &offsets,
+            reference,
+            radii,
+            curvature: extra,
+            x_linear: x_linear.as_deref(),
+            zbar: &zbar,
+            accuracy: adapt.qp_accuracy,
+            terminal_price: adapt.terminal_price,
+        };
+        self.qp.solve(&data)
+    }
+
+    /// ∞-norm of the QP's step from the iterate.
+    fn step_size(&self, it: &Iterate, out: &QpOutcome) -> f64 {
+        let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
+        let (u_qp, x_qp) = out.z.split_at(n * nu);
+        let du = u_qp.iter().zip(&it.u).map(|(a, b)| (a - b).abs());
+        let dx = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| (a - b).abs());
+        du.chain(dx).fold(0.0f64, f64::max)
+    }
+
+    fn take_full_step(&self, it: &mut Iterate, out: &QpOutcome) {
+        let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
+        let (u_qp, x_qp) = out.z.split_at(n * nu);
+        it.u.copy_from_slice(u_qp);
+        clamp(&mut it.u, &self.problem);
+        it.x[nx..].copy_from_slice(x_qp);
+        it.f = None;
+    }
+
+    /// Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation +
+    /// terminal-set violation). Returns whether the SQP sits at the QPs' accuracy floor: no
+    /// decrease along a step this small (the iterate is then left as it is).
+    #[allow(clippy::too_many_arguments)]
+    fn line_search(&self, model: &dyn PredictionModel, it: &mut Iterate, lin: &Linearisation, out: &QpOutcome, reference: &Reference, radii: Option<&[f64]>, adapt: &mut Adaptive, step: f64, scale: f64) -> Result<bool> {
+        let pb = &self.problem;
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let (u_qp, x_qp) = out.z.split_at(n * nu);
+        let du: Vec<f64> = u_qp.iter().zip(&it.u).map(|(a, b)| a - b).collect();
+        let dx: Vec<f64> = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| a - b).collect();
+        let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
+        adapt.mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
+        let f0: Vec<f64> = lin.f.concat();
+        let violation = |f: &[f64], x: &[f64]| defect(f, x, nx) + box_violation(pb, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
+        let phi0 = cost(pb, &it.x, &it.u, reference) + adapt.mu * violation(&f0, &it.x);
+        let slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference) - adapt.mu * violation(&f0, &it.x);
+        let mut t = 1.0;
+        loop {
+            let mut ut: Vec<f64> = it.u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
+            clamp(&mut ut, pb);
+            let mut xt = it.x.clone();
+            xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
+            let mut ft = vec![0.0; n * nx];
+            model.eval_stages(&xt[..n * nx], &ut, &mut ft)?;
+            let phi = cost(pb, &xt, &ut, reference) + adapt.mu * violation(&ft, &xt);
+            let accepted = phi <= phi0 + ARMIJO * t * slope.min(0.0);
+            if accepted || t < MIN_STEP_LENGTH {
+                let at_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
+                if !at_floor {
+                    (it.u, it.x, it.f) = (ut, xt, Some(ft));
+                }
+                return Ok(at_floor);
+            }
+            t *= BACKTRACK;
         }
-        Ok(Solution { inputs: u, states: x, cost, iterations, qp_iterations, status, solve_time: start.elapsed().as_secs_f64(), qp_time })
+    }
+
+    /// Pinned inputs, the terminal price and the next QP's accuracy after an iteration.
+    fn update(&self, adapt: &mut Adaptive, it: &Iterate, out: &QpOutcome, step: f64, scale: f64, finest: f64) {
+        for (i, active) in out.input_active.iter().enumerate() {
+            adapt.pinned[i] = active.is_some_and(|b| (it.u[i] - b).abs() <= AT_BOUND * (1.0 + b.abs()));
+        }
+        let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
+        adapt.terminal_price = (TERMINAL_PRICE_FACTOR * (1.0 + largest)).clamp(TERMINAL_PRICE_RANGE.0, TERMINAL_PRICE_RANGE.1);
+        adapt.qp_accuracy = (QP_ACCURACY_PER_STEP * step / scale).clamp(finest, QP_ACCURACY_START);
+    }
+
+    /// The plan for the final inputs: their rollout, its cost and constraint violation, and the
+    /// terminal-set status.
+    #[allow(clippy::too_many_arguments)]
+    fn finish(&self, model: &dyn PredictionModel, x0: &[f64], u: Vec<f64>, multipliers: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, mut status: Status, counters: Counters, start: Instant) -> Result<Solution> {
+        let pb = &self.problem;
+        let (nx, n) = (pb.nx, pb.horizon);
+        let x = rollout(model, x0, &u, n)?;
+        let cost = cost(pb, &x, &u, reference);
+        // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f.
+        let terminal = self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
+        if terminal > TERMINAL_TOLERANCE * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) && matches!(status, Status::Converged | Status::MaxIterations) {
+            status = Status::TerminalSetNotReached(terminal);
+        }
+        let constraint_violation = box_violation(pb, &x, radii) + terminal;
+        Ok(Solution {
+            inputs: u,
+            states: x,
+            multipliers,
+            cost,
+            constraint_violation,
+            iterations: counters.iterations,
+            qp_iterations: counters.qp_iterations,
+            status,
+            solve_time: start.elapsed().as_secs_f64(),
+            qp_time: counters.qp_time,
+        })
+    }
+
+    /// A failed QP: the initial guess's plan, with the failure in the status.
+    #[allow(clippy::too_many_arguments)]
+    fn failure(&self, model: &dyn PredictionModel, x0: &[f64], guess_u: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, counters: Counters, start: Instant, why: String) -> Result<Solution> {
+        self.finish(model, x0, guess_u, Vec::new(), reference, radii, Status::QpFailed(why), counters, start)
     }
 }
 
-fn model_err(e: String) -> MpcError {
-    MpcError::Model(e)
+fn finite_of_len(arg: &'static str, v: &[f64], len: usize) -> Result<()> {
+    if v.len() != len {
+        return Err(MpcError::invalid(arg, format!("expected {len} entries, got {}", v.len())));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(MpcError::invalid(arg, "contains NaN or infinite values"));
+    }
+    Ok(())
 }
 
 /// x̂₀ = x₀, x̂_{i+1} = f̂(x̂ᵢ, uᵢ); row-major (N+1) × nx.
 pub(crate) fn rollout(model: &dyn PredictionModel, x0: &[f64], u: &[f64], n: usize) -> Result<Vec<f64>> {
-    let (nx, nu) = (model.nx(), model.nu());
-    let mut x = vec![0.0; (n + 1) * nx];
-    x[..nx].copy_from_slice(x0);
-    for i in 0..n {
-        let (head, tail) = x.split_at_mut((i + 1) * nx);
-        model.eval(&head[i * nx..], &u[i * nu..(i + 1) * nu], &mut tail[..nx]).map_err(model_err)?;
-    }
+    let mut x = vec![0.0; (n + 1) * model.nx()];
+    model.rollout(x0, u, &mut x)?;
     Ok(x)
 }
 
-/// f̂(xᵢ, uᵢ) for i = 0 … N−1 along an iterate.
-fn evaluate(model: &dyn PredictionModel, x: &[f64], u: &[f64], n: usize) -> Result<Vec<Vec<f64>>> {
+/// f̂ (reused when the iterate already has it), Aᵢ and Bᵢ at every stage of the iterate.
+fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<Linearisation> {
     let (nx, nu) = (model.nx(), model.nu());
-    (0..n)
-        .map(|i| {
-            let mut out = vec![0.0; nx];
-            model.eval(&x[i * nx..(i + 1) * nx], &u[i * nu..(i + 1) * nu], &mut out).map_err(model_err)?;
-            Ok(out)
-        })
-        .collect()
-}
-
-fn linearise(model: &dyn PredictionModel, x0: &[f64], x: &[f64], u: &[f64], n: usize) -> Result<Linearisation> {
-    let (nx, nu) = (model.nx(), model.nu());
-    debug_assert_eq!(&x[..nx], x0);
-    let f = evaluate(model, x, u, n)?;
-    let mut a = Vec::with_capacity(n);
-    let mut b = Vec::with_capacity(n);
-    for i in 0..n {
-        let (mut ai, mut bi) = (vec![0.0; nx * nx], vec![0.0; nx * nu]);
-        model.jacobians(&x[i * nx..(i + 1) * nx], &u[i * nu..(i + 1) * nu], &mut ai, &mut bi).map_err(model_err)?;
-        a.push(ai);
-        b.push(bi);
-    }
-    Ok(Linearisation { f, a, b })
+    let xs = &it.x[..n * nx];
+    let f = match it.f.take() {
+        Some(f) => f,
+        None => {
+            let mut f = vec![0.0; n * nx];
+            model.eval_stages(xs, &it.u, &mut f)?;
+            f
+        }
+    };
+    let (mut a, mut b) = (vec![0.0; n * nx * nx], vec![0.0; n * nx * nu]);
+    model.jacobians_stages(xs, &it.u, &mut a, &mut b)?;
+    let lin = Linearisation {
+        f: f.chunks_exact(nx).map(<[f64]>::to_vec).collect(),
+        a: a.chunks_exact(nx * nx).map(<[f64]>::to_vec).collect(),
+        b: b.chunks_exact(nx * nu).map(<[f64]>::to_vec).collect(),
+    };
+    it.f = Some(f);
+    Ok(lin)
 }
 
 /// fᵢ − Aᵢx̄ᵢ − Bᵢūᵢ, with the x₀ term kept on the right (x₀ is data, not a variable).
@@ -341,17 +475,14 @@ fn offsets(lin: &Linearisation, x: &[f64], u: &[f64], nx: usize, nu: usize) -> V
 }
 
 /// −Σᵣ yᵢᵣ ∇²f̂ᵣ(xᵢ, uᵢ) per stage: the curvature of the Lagrangian J + Σ yᵢᵀ(x_{i+1} − f̂(xᵢ, uᵢ))
-/// (Clarabel's sign convention), or None when the model has no second derivatives.
-fn stage_curvature(model: &dyn PredictionModel, x: &[f64], u: &[f64], y: &[f64], n: usize) -> Option<Vec<Vec<f64>>> {
+/// (Clarabel's sign convention).
+fn stage_curvature(model: &dyn PredictionModel, it: &Iterate, y: &[f64], n: usize) -> Result<Vec<Vec<f64>>> {
     let (nx, nu) = (model.nx(), model.nu());
     let d = nx + nu;
-    (0..n)
-        .map(|i| {
-            let neg: Vec<f64> = y[i * nx..(i + 1) * nx].iter().map(|v| -v).collect();
-            let mut out = vec![0.0; d * d];
-            model.weighted_hessian(&x[i * nx..(i + 1) * nx], &u[i * nu..(i + 1) * nu], &neg, &mut out).then_some(out)
-        })
-        .collect()
+    let neg: Vec<f64> = y.iter().map(|v| -v).collect();
+    let mut out = vec![0.0; n * d * d];
+    model.weighted_hessian_stages(&it.x[..n * nx], &it.u, &neg, &mut out)?;
+    Ok(out.chunks_exact(d * d).map(<[f64]>::to_vec).collect())
 }
 
 fn clamp(u: &mut [f64], pb: &MpcProblem) {
@@ -360,48 +491,54 @@ fn clamp(u: &mut [f64], pb: &MpcProblem) {
     }
 }
 
+/// ‖x_{i+1} − f̂ᵢ‖₁ summed over the stages.
+fn defect(f: &[f64], x: &[f64], nx: usize) -> f64 {
+    f.iter().zip(&x[nx..]).map(|(a, b)| (a - b).abs()).sum()
+}
+
 /// Σ over steps 1 … N of how far the states leave their (tightened) boxes.
 fn box_violation(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>) -> f64 {
     let nx = pb.nx;
     (1..=pb.horizon)
         .map(|i| {
             let r = radii.map_or(0.0, |r| r[i]);
-            (0..nx).map(|c| {
-                let v = x[i * nx + c];
-                (pb.x_min[c] + r - v).max(0.0) + (v - pb.x_max[c] + r).max(0.0)
-            }).sum::<f64>()
+            (0..nx)
+                .map(|c| {
+                    let v = x[i * nx + c];
+                    (pb.x_min[c] + r - v).max(0.0) + (v - pb.x_max[c] + r).max(0.0)
+                })
+                .sum::<f64>()
         })
         .sum()
 }
 
-fn quad(m: &[f64], v: &[f64]) -> f64 {
+/// ‖v − w‖²_M.
+fn quad(m: &[f64], v: &[f64], w: &[f64]) -> f64 {
     let n = v.len();
-    (0..n).map(|i| v[i] * (0..n).map(|k| m[i * n + k] * v[k]).sum::<f64>()).sum()
+    (0..n).map(|i| (v[i] - w[i]) * (0..n).map(|k| m[i * n + k] * (v[k] - w[k])).sum::<f64>()).sum()
 }
 
-/// J of (11): Σᵢ₌₀^{N−1} ‖xᵢ − r‖²_Q + ‖uᵢ‖²_R + ‖x_N − r‖²_P.
-pub(crate) fn cost(pb: &MpcProblem, x: &[f64], u: &[f64], r: &[f64]) -> f64 {
+/// J of (11): Σᵢ₌₀^{N−1} ‖xᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x_N − r_N‖²_P.
+pub(crate) fn cost(pb: &MpcProblem, x: &[f64], u: &[f64], r: &Reference) -> f64 {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
-    let err = |i: usize| -> Vec<f64> { (0..nx).map(|c| x[i * nx + c] - r[c]).collect() };
-    let mut j: f64 = (0..n).map(|i| quad(&pb.q, &err(i)) + quad(&pb.r, &u[i * nu..(i + 1) * nu])).sum();
-    j += quad(&pb.p, &err(n));
-    j
+    let stage = |i: usize| quad(&pb.q, &x[i * nx..(i + 1) * nx], r.state(i, nx)) + quad(&pb.r, &u[i * nu..(i + 1) * nu], r.input(i, nu));
+    (0..n).map(stage).sum::<f64>() + quad(&pb.p, &x[n * nx..], r.state(n, nx))
 }
 
 /// ∇J · (Δx, Δu) (x₀ is fixed).
-fn cost_slope(pb: &MpcProblem, x: &[f64], u: &[f64], dx: &[f64], du: &[f64], r: &[f64]) -> f64 {
+fn cost_slope(pb: &MpcProblem, x: &[f64], u: &[f64], dx: &[f64], du: &[f64], r: &Reference) -> f64 {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let mut s = 0.0;
     for i in 0..n {
-        let ui = &u[i * nu..(i + 1) * nu];
+        let (ui, ur) = (&u[i * nu..(i + 1) * nu], r.input(i, nu));
         for a in 0..nu {
-            s += 2.0 * (0..nu).map(|k| pb.r[a * nu + k] * ui[k]).sum::<f64>() * du[i * nu + a];
+            s += 2.0 * (0..nu).map(|k| pb.r[a * nu + k] * (ui[k] - ur[k])).sum::<f64>() * du[i * nu + a];
         }
     }
     for i in 1..=n {
-        let w = if i == n { &pb.p } else { &pb.q };
+        let (w, xr) = (if i == n { &pb.p } else { &pb.q }, r.state(i, nx));
         for a in 0..nx {
-            let g: f64 = 2.0 * (0..nx).map(|k| w[a * nx + k] * (x[i * nx + k] - r[k])).sum::<f64>();
+            let g: f64 = 2.0 * (0..nx).map(|k| w[a * nx + k] * (x[i * nx + k] - xr[k])).sum::<f64>();
             s += g * dx[(i - 1) * nx + a];
         }
     }

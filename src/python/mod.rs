@@ -8,7 +8,7 @@ mod systems;
 use std::borrow::Cow;
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use crate::error::{BoundsError, LssvrError};
@@ -28,12 +28,25 @@ pub(crate) fn to_py(e: LssvrError) -> PyErr {
     }
 }
 
-/// The array's values in row-major order, borrowed when already C-contiguous.
+/// The array's values in row-major order, borrowed when already C-contiguous. (`as_slice`
+/// alone also borrows Fortran-ordered memory, which would read the transpose.)
 pub(crate) fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
     match a.as_slice() {
-        Ok(s) => Cow::Borrowed(s),
-        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+        Ok(s) if a.is_c_contiguous() => Cow::Borrowed(s),
+        _ => Cow::Owned(a.as_array().iter().copied().collect()),
     }
+}
+
+/// `obj` converted by `numpy.asarray(obj, float64)`, with its shape and its values in row-major
+/// order; an error message names `what` when it cannot be converted.
+pub(crate) fn float_values(obj: &Bound<'_, PyAny>, what: &str) -> Result<(Vec<usize>, Vec<f64>), String> {
+    let py = obj.py();
+    let np = py.import("numpy").map_err(|e| e.to_string())?;
+    let arr = np.call_method1("asarray", (obj, "float64")).map_err(|e| format!("{what} cannot be converted to a float array: {e}"))?;
+    let arr = arr.cast::<PyArrayDyn<f64>>().map_err(|e| format!("{what}: {e}"))?;
+    let ro = arr.readonly();
+    let view = ro.as_array();
+    Ok((view.shape().to_vec(), view.iter().copied().collect()))
 }
 
 pub(crate) fn values1<'a>(a: &'a PyReadonlyArray1<'_, f64>) -> Cow<'a, [f64]> {

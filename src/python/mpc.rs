@@ -6,11 +6,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::lssvr::{PyLssvr, PyOnline};
-use super::systems::{PyLinearSystem, PyUnicycle};
+use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
 use super::{shape2, values2, InvalidArgumentError, NumericalError};
 use crate::error::MpcError;
 use crate::lssvr::Expansion;
-use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings};
+use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, WarmStart};
 use crate::systems::{Dynamics, LinearSystem, Unicycle};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -19,62 +19,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 
 fn mpc_err(e: MpcError) -> PyErr {
     match e {
-        MpcError::InvalidArgument { .. } => InvalidArgumentError::new_err(e.to_string()),
+        MpcError::InvalidArgument { .. } | MpcError::InvalidModel(_) => InvalidArgumentError::new_err(e.to_string()),
         MpcError::Model(_) => NumericalError::new_err(e.to_string()),
-    }
-}
-
-/// A system written in Python: `f(x, u)` and `jacobians(x, u) -> (A, B)`, numpy in and out.
-struct PySystem {
-    obj: Py<PyAny>,
-    nx: usize,
-    nu: usize,
-}
-
-impl PySystem {
-    fn call(&self, name: &str, x: &[f64], u: &[f64]) -> Result<Vec<Vec<f64>>, String> {
-        Python::attach(|py| {
-            let out = self
-                .obj
-                .bind(py)
-                .call_method1(name, (numpy::PyArray1::from_slice(py, x), numpy::PyArray1::from_slice(py, u)))
-                .map_err(|e| format!("system.{name} raised {e}"))?;
-            let parts: Vec<Bound<'_, PyAny>> = if name == "f" { vec![out] } else { out.try_iter().map_err(|e| format!("system.jacobians must return (A, B): {e}"))?.collect::<PyResult<_>>().map_err(|e| e.to_string())? };
-            let np = py.import("numpy").map_err(|e| e.to_string())?;
-            parts
-                .iter()
-                .map(|p| {
-                    let arr = np.call_method1("asarray", (p, "float64")).and_then(|a| a.call_method0("ravel")).map_err(|e| format!("system.{name}: {e}"))?;
-                    arr.extract::<Vec<f64>>().map_err(|e| format!("system.{name}: {e}"))
-                })
-                .collect()
-        })
-    }
-}
-
-impl Dynamics for PySystem {
-    fn nx(&self) -> usize {
-        self.nx
-    }
-    fn nu(&self) -> usize {
-        self.nu
-    }
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> Result<(), String> {
-        let v = self.call("f", x, u)?.remove(0);
-        if v.len() != self.nx {
-            return Err(format!("system.f returned {} values, expected {}", v.len(), self.nx));
-        }
-        out.copy_from_slice(&v);
-        Ok(())
-    }
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> Result<(), String> {
-        let parts = self.call("jacobians", x, u)?;
-        if parts.len() != 2 || parts[0].len() != a.len() || parts[1].len() != b.len() {
-            return Err(format!("system.jacobians must return A ({0}×{0}) and B ({0}×{1})", self.nx, self.nu));
-        }
-        a.copy_from_slice(&parts[0]);
-        b.copy_from_slice(&parts[1]);
-        Ok(())
     }
 }
 
@@ -149,12 +95,7 @@ impl PyMpc {
         } else if let Ok(l) = system.cast::<PyLinearSystem>() {
             System::Linear(l.get().inner.clone())
         } else {
-            for name in ["f", "jacobians"] {
-                if !system.hasattr(name)? {
-                    return Err(InvalidArgumentError::new_err(format!("system: has no method {name}(x, u); give an etmpc system or an object with f and jacobians")));
-                }
-            }
-            System::Python(PySystem { obj: system.clone().unbind(), nx, nu })
+            System::Python(PySystem::new(system, nx, nu)?)
         };
         let d = sys.dynamics();
         if d.nx() != nx || d.nu() != nu {
@@ -167,13 +108,18 @@ impl PyMpc {
     }
 
     /// Solves from x0; returns a dict of the plan (the Python layer makes it a Solution).
-    #[pyo3(signature = (x0, reference, warm_start=None, tightening=None, compensator=None, mode=None))]
+    /// `reference`: nx or (N+1)·nx values; `u_ref`: nu or N·nu; the warm start's parts flat.
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (x0, reference, u_ref=None, warm_inputs=None, warm_states=None, warm_multipliers=None, tightening=None, compensator=None, mode=None))]
     fn solve<'py>(
         &mut self,
         py: Python<'py>,
         x0: Vec<f64>,
         reference: Vec<f64>,
-        warm_start: Option<Vec<f64>>,
+        u_ref: Option<Vec<f64>>,
+        warm_inputs: Option<Vec<f64>>,
+        warm_states: Option<Vec<f64>>,
+        warm_multipliers: Option<Vec<f64>>,
         tightening: Option<Vec<f64>>,
         compensator: Option<&Bound<'py, PyAny>>,
         mode: Option<&str>,
@@ -182,6 +128,8 @@ impl PyMpc {
         if let Some(m) = mode {
             settings.mode = parse_mode(m)?;
         }
+        let reference = Reference::new(self.inner.problem(), &reference, u_ref.as_deref()).map_err(mpc_err)?;
+        let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
         let saved = *self.inner.settings();
         self.inner.set_settings(settings).map_err(mpc_err)?;
         let lssvr_ref;
@@ -201,13 +149,14 @@ impl PyMpc {
             }
         };
         let model = Compensated::new(self.system.dynamics(), expansion).map_err(InvalidArgumentError::new_err)?;
+        let tightening = tightening.as_deref();
         let result = match self.system {
             // A Python system needs the GIL for every call; the built-ins run without it.
-            System::Python(_) => self.inner.solve(&model, &x0, &reference, warm_start.as_deref(), tightening.as_deref()),
+            System::Python(_) => self.inner.solve(&model, &x0, &reference, &warm, tightening),
             _ => {
                 let inner = &mut self.inner;
-                let model = &model;
-                py.detach(|| inner.solve(model, &x0, &reference, warm_start.as_deref(), tightening.as_deref()))
+                let (model, reference, warm) = (&model, &reference, &warm);
+                py.detach(|| inner.solve(model, &x0, reference, warm, tightening))
             }
         };
         self.inner.set_settings(saved).map_err(mpc_err)?;
@@ -216,10 +165,14 @@ impl PyMpc {
         let pb = self.inner.problem();
         d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;
         d.set_item("states", super::matrix(py, sol.states, pb.horizon + 1, pb.nx))?;
+        let rows = if sol.multipliers.is_empty() { 0 } else { pb.horizon };
+        d.set_item("multipliers", super::matrix(py, sol.multipliers, rows, pb.nx))?;
         d.set_item("cost", sol.cost)?;
+        d.set_item("constraint_violation", sol.constraint_violation)?;
         d.set_item("iterations", sol.iterations)?;
         d.set_item("qp_iterations", sol.qp_iterations)?;
-        d.set_item("status", sol.status.name())?;
+        d.set_item("status", sol.status.code())?;
+        d.set_item("message", sol.status.message())?;
         d.set_item("success", sol.status.is_success())?;
         d.set_item("solve_time", sol.solve_time)?;
         d.set_item("qp_time", sol.qp_time)?;

@@ -1,10 +1,11 @@
 //! Bindings of the built-in systems.
 
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyReadonlyArray2};
+use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1};
 use pyo3::prelude::*;
 
-use super::{bounds_err, matrix, shape2, values1, values2, InvalidArgumentError};
-use crate::systems::{Dynamics, LinearSystem, Unicycle};
+use super::{bounds_err, float_values, matrix, values1, InvalidArgumentError};
+use crate::error::ModelError;
+use crate::systems::{default_jacobians_stages, default_rollout, default_step_stages, default_weighted_hessian_stages, Dynamics, LinearSystem, ModelResult, Unicycle};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyUnicycle>()?;
@@ -30,7 +31,7 @@ fn check_point(sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<()> {
 fn step<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
     check_point(sys, x, u)?;
     let mut out = vec![0.0; sys.nx()];
-    sys.step(x, u, &mut out).map_err(InvalidArgumentError::new_err)?;
+    sys.step(x, u, &mut out).map_err(|e| InvalidArgumentError::new_err(e.to_string()))?;
     Ok(out.into_pyarray(py))
 }
 
@@ -40,7 +41,7 @@ fn jacobians<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> 
     check_point(sys, x, u)?;
     let (nx, nu) = (sys.nx(), sys.nu());
     let (mut a, mut b) = (vec![0.0; nx * nx], vec![0.0; nx * nu]);
-    sys.jacobians(x, u, &mut a, &mut b).map_err(InvalidArgumentError::new_err)?;
+    sys.jacobians(x, u, &mut a, &mut b).map_err(|e| InvalidArgumentError::new_err(e.to_string()))?;
     Ok((matrix(py, a, nx, nx), matrix(py, b, nx, nu)))
 }
 
@@ -96,16 +97,24 @@ pub(crate) struct PyLinearSystem {
 
 #[pymethods]
 impl PyLinearSystem {
+    /// `A` (n, n) and `B` (n, m), or (n,) for one input: any array-like, in any memory order.
     #[new]
-    fn new(a: PyReadonlyArray2<'_, f64>, b: PyReadonlyArray2<'_, f64>) -> PyResult<Self> {
-        let ((ra, ca), (rb, cb)) = (shape2(&a), shape2(&b));
-        if ra != ca {
-            return Err(InvalidArgumentError::new_err(format!("A: must be square, got {ra}×{ca}")));
-        }
+    fn new(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (sa, av) = float_values(a, "A").map_err(InvalidArgumentError::new_err)?;
+        let (sb, bv) = float_values(b, "B").map_err(InvalidArgumentError::new_err)?;
+        let (ra, ca) = match sa[..] {
+            [r, c] if r == c => (r, c),
+            _ => return Err(InvalidArgumentError::new_err(format!("A: must be a square matrix, got shape {sa:?}"))),
+        };
+        let (rb, cb) = match sb[..] {
+            [r] => (r, 1),
+            [r, c] => (r, c),
+            _ => return Err(InvalidArgumentError::new_err(format!("B: must be a matrix (n, m) or a vector (n,), got shape {sb:?}"))),
+        };
         if rb != ra {
             return Err(InvalidArgumentError::new_err(format!("B: has {rb} rows but A has {ra}")));
         }
-        let (av, bv) = (values2(&a).into_owned(), values2(&b).into_owned());
+        let _ = ca;
         let inner = LinearSystem::new(av.clone(), ra, bv.clone(), cb).map_err(bounds_err)?;
         Ok(Self { inner, a: av, b: bv })
     }
@@ -130,5 +139,161 @@ impl PyLinearSystem {
     }
     fn jacobians<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Jacobians<'py>> {
         jacobians(py, &self.inner, &values1(&x), &values1(&u))
+    }
+}
+
+/// A system written in Python (or CasADi through `etmpc.CasadiSystem`): required `f(x, u)` and
+/// `jacobians(x, u) -> (A, B)`; optional `hessian(x, u, lam)` (Σᵣ λᵣ∇²fᵣ over (x, u)) and the
+/// horizon-at-once forms `f_batch(X, U)`, `jacobians_batch(X, U)`, `hessian_batch(X, U, LAM)`
+/// and `rollout(x0, U)`, which the MPC then calls once per SQP iteration instead of once per
+/// stage. Every returned array's shape is checked.
+pub(crate) struct PySystem {
+    obj: Py<PyAny>,
+    nx: usize,
+    nu: usize,
+    hessian: bool,
+    batch: Batch,
+}
+
+/// Which horizon-at-once methods the Python object has.
+#[derive(Clone, Copy)]
+struct Batch {
+    f: bool,
+    jacobians: bool,
+    hessian: bool,
+    rollout: bool,
+}
+
+impl PySystem {
+    pub(crate) fn new(obj: &Bound<'_, PyAny>, nx: usize, nu: usize) -> PyResult<Self> {
+        for name in ["f", "jacobians"] {
+            if !obj.hasattr(name)? {
+                return Err(InvalidArgumentError::new_err(format!(
+                    "system: has no method {name}(x, u); give an etmpc system, an etmpc.CasadiSystem, or an object with f and jacobians"
+                )));
+            }
+        }
+        let has = |name: &str| obj.hasattr(name);
+        let batch = Batch { f: has("f_batch")?, jacobians: has("jacobians_batch")?, hessian: has("hessian_batch")?, rollout: has("rollout")? };
+        Ok(Self { obj: obj.clone().unbind(), nx, nu, hessian: has("hessian")? || batch.hessian, batch })
+    }
+
+    /// Calls `name(*args)`, and returns its outputs (one, or the `parts` entries of a tuple)
+    /// checked against `shapes` (alternatives per output, in row-major order).
+    fn call(&self, name: &str, args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>, shapes: &[&[Vec<usize>]]) -> Result<Vec<Vec<f64>>, ModelError> {
+        Python::attach(|py| {
+            let args = pyo3::types::PyTuple::new(py, args(py)).map_err(|e| ModelError::Failed(e.to_string()))?;
+            let out = self.obj.bind(py).call_method1(name, args).map_err(|e| ModelError::Failed(format!("system.{name} raised {e}")))?;
+            let parts: Vec<Bound<'_, PyAny>> = if shapes.len() == 1 {
+                vec![out]
+            } else {
+                let items: Vec<Bound<'_, PyAny>> = out
+                    .try_iter()
+                    .and_then(|i| i.collect::<PyResult<_>>())
+                    .map_err(|_| ModelError::Invalid(format!("system.{name} must return a tuple of {} arrays", shapes.len())))?;
+                if items.len() != shapes.len() {
+                    return Err(ModelError::Invalid(format!("system.{name} must return {} arrays, got {}", shapes.len(), items.len())));
+                }
+                items
+            };
+            parts
+                .iter()
+                .zip(shapes)
+                .enumerate()
+                .map(|(k, (p, expected))| {
+                    let what = if shapes.len() == 1 { format!("system.{name}") } else { format!("output {k} of system.{name}") };
+                    let (shape, values) = float_values(p, &what).map_err(ModelError::Invalid)?;
+                    if !expected.contains(&shape) {
+                        return Err(ModelError::Invalid(format!("{what} returned shape {shape:?}, expected {:?}", expected[0])));
+                    }
+                    Ok(values)
+                })
+                .collect()
+        })
+    }
+
+    fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyAny> {
+        PyArray1::from_slice(py, v).into_any()
+    }
+    fn array2<'py>(py: Python<'py>, v: &[f64], cols: usize) -> Bound<'py, PyAny> {
+        matrix(py, v.to_vec(), v.len() / cols, cols).into_any()
+    }
+    /// (n,) or, for one column, (n, 1) too.
+    fn vector_shapes(n: usize) -> Vec<Vec<usize>> {
+        vec![vec![n], vec![n, 1]]
+    }
+}
+
+impl Dynamics for PySystem {
+    fn nx(&self) -> usize {
+        self.nx
+    }
+    fn nu(&self) -> usize {
+        self.nu
+    }
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
+        let v = self.call("f", |py| vec![Self::array1(py, x), Self::array1(py, u)], &[&Self::vector_shapes(self.nx)])?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
+    }
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        let (nx, nu) = (self.nx, self.nu);
+        let b_shapes = if nu == 1 { Self::vector_shapes(nx) } else { vec![vec![nx, nu]] };
+        let parts = self.call("jacobians", |py| vec![Self::array1(py, x), Self::array1(py, u)], &[&[vec![nx, nx]], &b_shapes])?;
+        a.copy_from_slice(&parts[0]);
+        b.copy_from_slice(&parts[1]);
+        Ok(())
+    }
+    fn has_second_derivatives(&self) -> bool {
+        self.hessian
+    }
+    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> ModelResult {
+        let d = self.nx + self.nu;
+        let v = self.call("hessian", |py| vec![Self::array1(py, x), Self::array1(py, u), Self::array1(py, y)], &[&[vec![d, d]]])?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
+    }
+    fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        if !self.batch.f {
+            return default_step_stages(self, xs, us, out);
+        }
+        let n = xs.len() / self.nx;
+        let v = self.call("f_batch", |py| vec![Self::array2(py, xs, self.nx), Self::array2(py, us, self.nu)], &[&[vec![n, self.nx]]])?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
+    }
+    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        if !self.batch.jacobians {
+            return default_jacobians_stages(self, xs, us, a, b);
+        }
+        let (nx, nu) = (self.nx, self.nu);
+        let n = xs.len() / nx;
+        let parts = self.call("jacobians_batch", |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)], &[&[vec![n, nx, nx]], &[vec![n, nx, nu]]])?;
+        a.copy_from_slice(&parts[0]);
+        b.copy_from_slice(&parts[1]);
+        Ok(())
+    }
+    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
+        if !self.batch.hessian {
+            return default_weighted_hessian_stages(self, xs, us, ys, out);
+        }
+        let (nx, nu) = (self.nx, self.nu);
+        let (n, d) = (xs.len() / nx, nx + nu);
+        let v = self.call(
+            "hessian_batch",
+            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu), Self::array2(py, ys, nx)],
+            &[&[vec![n, d, d]]],
+        )?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
+    }
+    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        if !self.batch.rollout {
+            return default_rollout(self, x0, us, out);
+        }
+        let n = us.len() / self.nu;
+        let v = self.call("rollout", |py| vec![Self::array1(py, x0), Self::array2(py, us, self.nu)], &[&[vec![n + 1, self.nx]]])?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
     }
 }

@@ -1,24 +1,95 @@
 //! Discrete-time systems x⁺ = f(x, u) with their Jacobians: the `Dynamics` trait, the paper's
 //! unicycle and linear systems. (Systems written in Python live in `src/python`.)
 
-use crate::error::BoundsError;
+use crate::error::{BoundsError, ModelError};
 
 type Result<T> = std::result::Result<T, BoundsError>;
+/// The outcome of a model evaluation.
+pub type ModelResult = std::result::Result<(), ModelError>;
 
-/// A discrete-time system x⁺ = f(x, u) with its Jacobians.
+/// A discrete-time system x⁺ = f(x, u) with its Jacobians and, optionally, second derivatives.
+///
+/// The per-point methods are required; the `*_stages` methods evaluate all N stages of a horizon
+/// at once (`xs` row-major N × nx, `us` N × nu) and default to a loop over the per-point ones.
+/// A system whose evaluations are expensive to start (a Python or CasADi model) overrides them,
+/// so that an SQP iteration costs one call per quantity instead of N. Errors are messages from
+/// user code for the caller to report.
 pub trait Dynamics: Send + Sync {
     fn nx(&self) -> usize;
     fn nu(&self) -> usize;
-    /// f(x, u) into `out` (length nx). Inputs have the right lengths (checked by callers);
-    /// an error (a user-written system that failed) is a message for the caller to report.
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String>;
+    /// f(x, u) into `out` (length nx). Inputs have the right lengths (checked by callers).
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult;
     /// ∂f/∂x (row-major nx × nx) into `a` and ∂f/∂u (row-major nx × nu) into `b`.
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String>;
-    /// Σᵣ yᵣ ∇²fᵣ with respect to (x, u), row-major (nx+nu)², into `out`; false when the
-    /// system has no second derivatives (the MPC then uses the Gauss–Newton model).
-    fn weighted_hessian(&self, _x: &[f64], _u: &[f64], _y: &[f64], _out: &mut [f64]) -> bool {
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult;
+    /// Whether [`Dynamics::weighted_hessian`] is available (else the MPC uses Gauss–Newton).
+    fn has_second_derivatives(&self) -> bool {
         false
     }
+    /// f is affine in (x, u) (no curvature at all): the MPC is then one QP.
+    fn is_affine(&self) -> bool {
+        false
+    }
+    /// Σᵣ yᵣ ∇²fᵣ with respect to (x, u), row-major (nx+nu)², into `out`.
+    fn weighted_hessian(&self, _x: &[f64], _u: &[f64], _y: &[f64], _out: &mut [f64]) -> ModelResult {
+        Err(ModelError::Invalid("this system has no second derivatives".into()))
+    }
+    /// f at every stage into `out` (N × nx).
+    fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        default_step_stages(self, xs, us, out)
+    }
+    /// The Jacobians of every stage into `a` (N × nx × nx) and `b` (N × nx × nu).
+    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        default_jacobians_stages(self, xs, us, a, b)
+    }
+    /// The weighted Hessian of every stage (`ys` N × nx) into `out` (N × (nx+nu)²).
+    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
+        default_weighted_hessian_stages(self, xs, us, ys, out)
+    }
+    /// x₀, f(x₀, u₀), … for the inputs `us` (N × nu) into `out` ((N+1) × nx).
+    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        default_rollout(self, x0, us, out)
+    }
+}
+
+/// [`Dynamics::step_stages`] as a loop over [`Dynamics::step`].
+pub fn default_step_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+    let (nx, nu) = (sys.nx(), sys.nu());
+    for ((x, u), o) in xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(out.chunks_exact_mut(nx)) {
+        sys.step(x, u, o)?;
+    }
+    Ok(())
+}
+
+/// [`Dynamics::jacobians_stages`] as a loop over [`Dynamics::jacobians`].
+pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+    let (nx, nu) = (sys.nx(), sys.nu());
+    let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu));
+    for ((x, u), (ai, bi)) in stages.zip(a.chunks_exact_mut(nx * nx).zip(b.chunks_exact_mut(nx * nu))) {
+        sys.jacobians(x, u, ai, bi)?;
+    }
+    Ok(())
+}
+
+/// [`Dynamics::weighted_hessian_stages`] as a loop over [`Dynamics::weighted_hessian`].
+pub fn default_weighted_hessian_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
+    let (nx, nu) = (sys.nx(), sys.nu());
+    let d = nx + nu;
+    let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(ys.chunks_exact(nx));
+    for (((x, u), y), o) in stages.zip(out.chunks_exact_mut(d * d)) {
+        sys.weighted_hessian(x, u, y, o)?;
+    }
+    Ok(())
+}
+
+/// [`Dynamics::rollout`] as a loop over [`Dynamics::step`].
+pub fn default_rollout<D: Dynamics + ?Sized>(sys: &D, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+    let nx = sys.nx();
+    out[..nx].copy_from_slice(x0);
+    for (i, u) in us.chunks_exact(sys.nu()).enumerate() {
+        let (head, tail) = out.split_at_mut((i + 1) * nx);
+        sys.step(&head[i * nx..], u, &mut tail[..nx])?;
+    }
+    Ok(())
 }
 
 /// The paper's unicycle (24): x = (r^x, r^y, θ), u = (v, ω),
@@ -48,21 +119,24 @@ impl Dynamics for Unicycle {
     fn nu(&self) -> usize {
         2
     }
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String> {
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
         let (s, c) = x[2].sin_cos();
         out[0] = x[0] + self.dt * (1.0 + self.delta) * u[0] * c;
         out[1] = x[1] + self.dt * u[0] * s;
         out[2] = x[2] + self.dt * u[1];
         Ok(())
     }
-    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String> {
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
         let (s, c) = x[2].sin_cos();
         let (t, k) = (self.dt, 1.0 + self.delta);
         a.copy_from_slice(&[1.0, 0.0, -t * k * u[0] * s, 0.0, 1.0, t * u[0] * c, 0.0, 0.0, 1.0]);
         b.copy_from_slice(&[t * k * c, 0.0, t * s, 0.0, 0.0, t]);
         Ok(())
     }
-    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> bool {
+    fn has_second_derivatives(&self) -> bool {
+        true
+    }
+    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> ModelResult {
         // Only f₀ = … + T k v cos θ and f₁ = … + T v sin θ are curved, in (θ, v).
         let (s, c) = x[2].sin_cos();
         let (t, k, v) = (self.dt, 1.0 + self.delta, u[0]);
@@ -72,7 +146,7 @@ impl Dynamics for Unicycle {
         let cross = t * (-y[0] * k * s + y[1] * c);
         out[th * 5 + vv] = cross;
         out[vv * 5 + th] = cross;
-        true
+        Ok(())
     }
 }
 
@@ -108,7 +182,7 @@ impl Dynamics for LinearSystem {
     fn nu(&self) -> usize {
         self.nu
     }
-    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> std::result::Result<(), String> {
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
         for i in 0..self.nx {
             let ax: f64 = (0..self.nx).map(|k| self.a[i * self.nx + k] * x[k]).sum();
             let bu: f64 = (0..self.nu).map(|k| self.b[i * self.nu + k] * u[k]).sum();
@@ -116,9 +190,19 @@ impl Dynamics for LinearSystem {
         }
         Ok(())
     }
-    fn jacobians(&self, _x: &[f64], _u: &[f64], a: &mut [f64], b: &mut [f64]) -> std::result::Result<(), String> {
+    fn jacobians(&self, _x: &[f64], _u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
         a.copy_from_slice(&self.a);
         b.copy_from_slice(&self.b);
+        Ok(())
+    }
+    fn is_affine(&self) -> bool {
+        true
+    }
+    fn has_second_derivatives(&self) -> bool {
+        true
+    }
+    fn weighted_hessian(&self, _x: &[f64], _u: &[f64], _y: &[f64], out: &mut [f64]) -> ModelResult {
+        out.fill(0.0);
         Ok(())
     }
 }

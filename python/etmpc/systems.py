@@ -1,0 +1,178 @@
+"""Systems for the MPC written in CasADi, and the protocol a Python system follows.
+
+A Python system gives ``f(x, u) -> x⁺`` (n,) and ``jacobians(x, u) -> (A (n, n), B (n, m))``;
+optionally ``nx``/``nu``, ``hessian(x, u, lam) -> Σᵣ lamᵣ ∇²fᵣ`` over (x, u) ((n+m, n+m)) for
+exact curvature, and the horizon-at-once forms that the MPC then calls once per SQP iteration
+instead of once per stage:
+
+* ``f_batch(X, U) -> (N, n)`` for X (N, n), U (N, m);
+* ``jacobians_batch(X, U) -> (A (N, n, n), B (N, n, m))``;
+* ``hessian_batch(X, U, LAM) -> (N, n+m, n+m)``;
+* ``rollout(x0, U) -> (N+1, n)``.
+
+Every returned shape is checked; a wrong one raises :class:`~etmpc.InvalidArgumentError`
+naming the method and the expected shape. :class:`CasadiSystem` implements all of them from
+CasADi expressions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidArgumentError
+
+_METHODS = ("rk4", "euler")
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError:  # pragma: no cover - depends on the environment
+        raise ImportError("etmpc.CasadiSystem needs CasADi: pip install 'etmpc[casadi]' (or pip install casadi)") from None
+    return casadi
+
+
+class CasadiSystem:
+    """x⁺ = f(x, u) from CasADi symbols: ``CasadiSystem(x, u, x_next)`` for a discrete-time
+    model, :meth:`from_ode` for a continuous-time one.
+
+    ``x`` (n × 1) and ``u`` (m × 1) are CasADi ``SX`` or ``MX`` symbols, ``x_next`` an expression
+    of them (n × 1). CasADi supplies the exact Jacobians and the Hessian of λᵀf, and evaluates
+    a whole horizon in one call (``Function.map``), so that an SQP iteration costs a handful of
+    calls into CasADi whatever the horizon.
+
+    Examples
+    --------
+    >>> import casadi as ca, numpy as np, etmpc
+    >>> x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    >>> pendulum = etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], 9.81 * ca.sin(x[0]) + u), dt=0.05)
+    >>> pendulum.nx, pendulum.nu
+    (2, 1)
+    >>> A, B = pendulum.jacobians([0.1, 0.0], [0.0])
+    >>> A.shape, B.shape
+    ((2, 2), (2, 1))
+    """
+
+    def __init__(self, x, u, x_next, *, name: str = "f"):
+        ca = _casadi()
+        for arg, sym in (("x", x), ("u", u)):
+            if not isinstance(sym, (ca.SX, ca.MX)) or not sym.is_valid_input():
+                raise InvalidArgumentError(f"{arg}: must be a CasADi SX or MX symbol (e.g. ca.SX.sym('{arg}', n)), got {type(sym).__name__}")
+            if sym.shape[1] != 1 or sym.shape[0] < 1:
+                raise InvalidArgumentError(f"{arg}: must be a column of symbols, got shape {sym.shape}")
+        if not isinstance(x_next, (ca.SX, ca.MX, ca.DM)):
+            raise InvalidArgumentError(f"x_next: must be a CasADi expression, got {type(x_next).__name__}")
+        n, m = x.shape[0], u.shape[0]
+        if x_next.shape != (n, 1):
+            raise InvalidArgumentError(f"x_next: must have shape ({n}, 1) like x, got {x_next.shape}")
+        lam = type(x).sym("lam", n)
+        z = ca.vertcat(x, u)
+        try:
+            self._f = ca.Function(name, [x, u], [x_next])
+            self._jac = ca.Function(f"{name}_jac", [x, u], [ca.jacobian(x_next, x), ca.jacobian(x_next, u)])
+            self._hess = ca.Function(f"{name}_hess", [x, u, lam], [ca.hessian(ca.dot(lam, x_next), z)[0]])
+        except RuntimeError as exc:
+            raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
+        self._n, self._m = n, m
+        self._batched: dict[int, tuple] = {}
+
+    @classmethod
+    def from_ode(cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f") -> "CasadiSystem":
+        """Discretises ẋ = ``xdot``(x, u) over one sample ``dt`` with ``substeps`` steps of
+        ``method`` ("rk4" or "euler"), the input held constant (zero-order hold)."""
+        ca = _casadi()
+        if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
+            raise InvalidArgumentError(f"dt: must be a finite number > 0, got {dt!r}")
+        if method not in _METHODS:
+            raise InvalidArgumentError(f"method: must be one of {_METHODS}, got {method!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise InvalidArgumentError(f"substeps: must be an integer >= 1, got {substeps!r}")
+        if not isinstance(xdot, (ca.SX, ca.MX, ca.DM)) or xdot.shape != x.shape:
+            raise InvalidArgumentError(f"xdot: must be a CasADi expression of the shape of x {x.shape}, got {getattr(xdot, 'shape', type(xdot).__name__)}")
+        rhs = ca.Function("ode", [x, u], [xdot])
+        h = float(dt) / int(substeps)
+        xk = x
+        for _ in range(int(substeps)):
+            if method == "euler":
+                xk = xk + h * rhs(xk, u)
+            else:
+                k1 = rhs(xk, u)
+                k2 = rhs(xk + h / 2 * k1, u)
+                k3 = rhs(xk + h / 2 * k2, u)
+                k4 = rhs(xk + h * k3, u)
+                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        sys = cls(x, u, xk, name=name)
+        sys.dt = float(dt)
+        return sys
+
+    dt: float = 1.0
+    """The sample time (set by :meth:`from_ode`; 1 for a discrete-time model)."""
+
+    @property
+    def nx(self) -> int:
+        return self._n
+
+    @property
+    def nu(self) -> int:
+        return self._m
+
+    def _point(self, x, u):
+        x = np.asarray(x, dtype=float).reshape(-1)
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if x.shape != (self._n,):
+            raise InvalidArgumentError(f"x: expected {self._n} states, got {x.size}")
+        if u.shape != (self._m,):
+            raise InvalidArgumentError(f"u: expected {self._m} inputs, got {u.size}")
+        return x, u
+
+    def f(self, x, u) -> np.ndarray:
+        """x⁺ = f(x, u), shape (n,)."""
+        x, u = self._point(x, u)
+        return self._f(x, u).full().reshape(-1)
+
+    def jacobians(self, x, u) -> tuple[np.ndarray, np.ndarray]:
+        """(∂f/∂x (n, n), ∂f/∂u (n, m)) at (x, u)."""
+        x, u = self._point(x, u)
+        A, B = self._jac(x, u)
+        return A.full(), B.full()
+
+    def hessian(self, x, u, lam) -> np.ndarray:
+        """Σᵣ lamᵣ ∇²fᵣ over z = (x, u), shape (n+m, n+m)."""
+        x, u = self._point(x, u)
+        return self._hess(x, u, np.asarray(lam, dtype=float).reshape(-1)).full()
+
+    def _maps(self, N: int):
+        """f, the Jacobians and the Hessian mapped over N stages, and the N-step rollout."""
+        if N not in self._batched:
+            self._batched[N] = (self._f.map(N), self._jac.map(N), self._hess.map(N), self._f.mapaccum(N))
+        return self._batched[N]
+
+    def f_batch(self, X, U) -> np.ndarray:
+        """f at N stages: X (N, n), U (N, m) → (N, n)."""
+        X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
+        F = self._maps(X.shape[0])[0](X.T, U.T)
+        return F.full().T
+
+    def jacobians_batch(self, X, U) -> tuple[np.ndarray, np.ndarray]:
+        """The Jacobians at N stages: (A (N, n, n), B (N, n, m))."""
+        X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
+        N, n, m = X.shape[0], self._n, self._m
+        A, B = self._maps(N)[1](X.T, U.T)
+        # Mapped outputs are concatenated horizontally: stage k is columns k·n … (k+1)·n.
+        return A.full().reshape(n, N, n).transpose(1, 0, 2), B.full().reshape(n, N, m).transpose(1, 0, 2)
+
+    def hessian_batch(self, X, U, LAM) -> np.ndarray:
+        """The weighted Hessians at N stages: (N, n+m, n+m)."""
+        X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
+        N, d = X.shape[0], self._n + self._m
+        H = self._maps(N)[2](X.T, U.T, LAM.T)
+        return H.full().reshape(d, N, d).transpose(1, 0, 2)
+
+    def rollout(self, x0, U) -> np.ndarray:
+        """x0, f(x0, u0), … for U (N, m) → (N+1, n)."""
+        U = np.asarray(U, dtype=float)
+        X = self._maps(U.shape[0])[3](np.asarray(x0, dtype=float).reshape(-1), U.T)
+        return np.vstack([np.asarray(x0, dtype=float).reshape(1, -1), X.full().T])
+
+    def __repr__(self) -> str:
+        return f"CasadiSystem(nx={self._n}, nu={self._m})"

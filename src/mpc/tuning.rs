@@ -1,0 +1,48 @@
+//! Every tuning constant of the SQP, its QPs and the convexification, with the reason for its
+//! value. Measurements behind them are in README.md (Performance).
+
+/// Armijo constant of the backtracking line search on the ℓ₁ merit.
+pub(crate) const ARMIJO: f64 = 1e-4;
+/// Step-length factor per backtracking trial.
+pub(crate) const BACKTRACK: f64 = 0.5;
+/// Smallest step length tried before the line search gives up (then the step is taken only if it
+/// is above the QPs' accuracy floor; below it the SQP has converged).
+pub(crate) const MIN_STEP_LENGTH: f64 = 1e-6;
+/// The merit's penalty μ is kept above this factor times the largest QP multiplier (an exact
+/// penalty needs μ above the multipliers; 2× leaves room for their change between iterations).
+pub(crate) const PENALTY_FACTOR: f64 = 2.0;
+
+/// The QPs of the first SQP iteration are solved to this relative accuracy: early steps need no
+/// more, and loose QPs need fewer interior-point iterations.
+pub(crate) const QP_ACCURACY_START: f64 = 1e-4;
+/// Later QPs are solved to this fraction of the last step (relative to the iterate's size).
+pub(crate) const QP_ACCURACY_PER_STEP: f64 = 1e-3;
+/// The finest QP accuracy asked of Clarabel: `tol` clamped into this range (below 1e-12 its
+/// interior point stalls on these problems; above 1e-8 the final steps are inexact).
+pub(crate) const QP_ACCURACY_FINEST: (f64, f64) = (1e-12, 1e-8);
+/// A problem with affine dynamics is one QP, solved to this accuracy (its cost then matches an
+/// exact QP solve to ~1e-10 relative).
+pub(crate) const QP_ACCURACY_AFFINE: f64 = 1e-10;
+
+/// The elastic terminal set's price per unit of violation: this factor times the last QP's
+/// largest multiplier, within the range (an exact penalty needs it above the cone's multiplier; a
+/// fixed 1e6 loosened Clarabel's relative tolerances for everything else).
+pub(crate) const TERMINAL_PRICE_FACTOR: f64 = 10.0;
+pub(crate) const TERMINAL_PRICE_RANGE: (f64, f64) = (1e2, 1e6);
+pub(crate) const TERMINAL_PRICE_START: f64 = 1e3;
+/// A plan whose terminal violation (in the cone's terms) is below this, relative to 1 + √α,
+/// counts as inside X_f.
+pub(crate) const TERMINAL_TOLERANCE: f64 = 1e-6;
+
+/// A QP bound multiplier above this fraction of the largest multiplier marks the bound active.
+pub(crate) const ACTIVE_DUAL: f64 = 1e-6;
+/// An input counts as sitting at its bound within this relative distance (for pinning).
+pub(crate) const AT_BOUND: f64 = 1e-6;
+/// Weight of the pinning term on a bound-held input, relative to the largest diagonal of R̃
+/// (large enough that the input's own curvature does not count, small enough for Clarabel).
+pub(crate) const PIN_WEIGHT: f64 = 1e2;
+/// A Cholesky pivot of R̃ below this fraction of its largest diagonal counts as not positive
+/// definite (the reduced Hessian is then treated as indefinite).
+pub(crate) const REDUCED_HESSIAN_FLOOR: f64 = 1e-8;
+/// Eigenvalue floor of the stage-wise clipping fallback, relative to the block's largest.
+pub(crate) const CLIP_FLOOR: f64 = 1e-6;
