@@ -8,6 +8,8 @@ instead of once per stage:
 * ``f_batch(X, U) -> (N, n)`` for X (N, n), U (N, m);
 * ``jacobians_batch(X, U) -> (A (N, n, n), B (N, n, m))``;
 * ``hessian_batch(X, U, LAM) -> (N, n+m, n+m)``;
+* ``derivatives_batch(X, U, LAM) -> (A, B, H)``: the Jacobians and Hessians in one call (what
+  an SQP iteration needs; preferred over the two separate calls where both exist);
 * ``rollout(x0, U) -> (N+1, n)``.
 
 Every returned shape is checked; a wrong one raises :class:`~etmpc.InvalidArgumentError`
@@ -67,10 +69,16 @@ class CasadiSystem:
             raise InvalidArgumentError(f"x_next: must have shape ({n}, 1) like x, got {x_next.shape}")
         lam = type(x).sym("lam", n)
         z = ca.vertcat(x, u)
+        # Common subexpressions shared: the Jacobians and the Hessian evaluated together cost
+        # about what the Hessian alone does.
+        opts = {"cse": True} if isinstance(x, ca.SX) else {}
         try:
-            self._f = ca.Function(name, [x, u], [x_next])
-            self._jac = ca.Function(f"{name}_jac", [x, u], [ca.jacobian(x_next, x), ca.jacobian(x_next, u)])
-            self._hess = ca.Function(f"{name}_hess", [x, u, lam], [ca.hessian(ca.dot(lam, x_next), z)[0]])
+            jac = [ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
+            hess = ca.hessian(ca.dot(lam, x_next), z)[0]
+            self._f = ca.Function(name, [x, u], [x_next], opts)
+            self._jac = ca.Function(f"{name}_jac", [x, u], jac, opts)
+            self._hess = ca.Function(f"{name}_hess", [x, u, lam], [hess], opts)
+            self._derivatives = ca.Function(f"{name}_derivatives", [x, u, lam], [*jac, hess], opts)
         except RuntimeError as exc:
             raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
         self._n, self._m = n, m
@@ -144,7 +152,7 @@ class CasadiSystem:
     def _maps(self, N: int):
         """f, the Jacobians and the Hessian mapped over N stages, and the N-step rollout."""
         if N not in self._batched:
-            self._batched[N] = (self._f.map(N), self._jac.map(N), self._hess.map(N), self._f.mapaccum(N))
+            self._batched[N] = (self._f.map(N), self._jac.map(N), self._hess.map(N), self._f.mapaccum(N), self._derivatives.map(N))
         return self._batched[N]
 
     def f_batch(self, X, U) -> np.ndarray:
@@ -167,6 +175,15 @@ class CasadiSystem:
         N, d = X.shape[0], self._n + self._m
         H = self._maps(N)[2](X.T, U.T, LAM.T)
         return H.full().reshape(d, N, d).transpose(1, 0, 2)
+
+    def derivatives_batch(self, X, U, LAM):
+        """The Jacobians and weighted Hessians at N stages in one call: (A, B, H)."""
+        X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
+        N, n, m = X.shape[0], self._n, self._m
+        d = n + m
+        A, B, H = self._maps(N)[4](X.T, U.T, LAM.T)
+        return (A.full().reshape(n, N, n).transpose(1, 0, 2), B.full().reshape(n, N, m).transpose(1, 0, 2),
+                H.full().reshape(d, N, d).transpose(1, 0, 2))
 
     def rollout(self, x0, U) -> np.ndarray:
         """x0, f(x0, u0), … for U (N, m) → (N+1, n)."""

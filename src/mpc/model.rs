@@ -11,14 +11,14 @@ pub trait PredictionModel {
     fn nu(&self) -> usize;
     /// f̂ at every stage into `out` (N × nx).
     fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
-    /// ∂f̂/∂x (N × nx × nx) and ∂f̂/∂u (N × nx × nu) at every stage.
-    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult;
+    /// ∂f̂/∂x (N × nx × nx) and ∂f̂/∂u (N × nx × nu) at every stage and, with multipliers `ys`
+    /// (N × nx), Σᵣ yᵣ ∇²f̂ᵣ over (x, u) into `h` (N × (nx+nu)²); the Hessian only where
+    /// [`PredictionModel::has_second_derivatives`].
+    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult;
     /// Whether [`PredictionModel::weighted_hessian_stages`] is available.
     fn has_second_derivatives(&self) -> bool;
     /// f̂ is affine: the problem is one QP.
     fn is_affine(&self) -> bool;
-    /// Σᵣ yᵣ ∇²f̂ᵣ over (x, u) at every stage (`ys` N × nx) into `out` (N × (nx+nu)²).
-    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult;
     /// x̂₀ = x₀, x̂ᵢ₊₁ = f̂(x̂ᵢ, uᵢ) into `out` ((N+1) × nx).
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
 }
@@ -74,8 +74,16 @@ impl PredictionModel for Compensated<'_> {
         }
         Ok(())
     }
-    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
-        self.system.jacobians_stages(xs, us, a, b)?;
+    /// The system's curvature only: g is small and smooth, so its curvature is left to the
+    /// Gauss–Newton part.
+    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+        match hessian {
+            Some((ys, h)) => {
+                self.system.derivatives_stages(xs, us, a, b, Some((ys, &mut *h)))?;
+                check(h, "the weighted Hessian")?;
+            }
+            None => self.system.derivatives_stages(xs, us, a, b, None)?,
+        }
         if let Some(g) = &self.compensator {
             let (nx, nu) = (self.nx(), self.nu());
             let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu));
@@ -100,12 +108,6 @@ impl PredictionModel for Compensated<'_> {
     }
     fn is_affine(&self) -> bool {
         self.system.is_affine() && self.compensator.is_none()
-    }
-    /// The system's curvature only: g is small and smooth, so its curvature is left to the
-    /// Gauss–Newton part.
-    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
-        self.system.weighted_hessian_stages(xs, us, ys, out)?;
-        check(out, "the weighted Hessian")
     }
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         let Some(g) = &self.compensator else {

@@ -100,11 +100,13 @@ struct Iterate {
     duals: Option<Vec<f64>>,
 }
 
-/// The linearised dynamics at an iterate: f̂ᵢ, Aᵢ, Bᵢ per stage.
+/// The linearised dynamics at an iterate: f̂ᵢ, Aᵢ, Bᵢ per stage, and the Lagrangian's curvature
+/// −Σᵣ yᵢᵣ ∇²f̂ᵣ per stage where the model has second derivatives and multipliers are known.
 struct Linearisation {
     f: Vec<Vec<f64>>,
     a: Vec<Vec<f64>>,
     b: Vec<Vec<f64>>,
+    curvature: Option<Vec<Vec<f64>>>,
 }
 
 /// The QP's curvature: the exact Newton blocks (shifted along the dynamics) where the reduced
@@ -195,8 +197,8 @@ impl Mpc {
         Ok(())
     }
 
-    /// Solves (11) from x₀ towards `reference`, starting from `warm` (inputs default to zeros
-    /// clipped to the input box, states to their rollout), with state boxes tightened by
+    /// Solves (11) from x₀ towards `reference`, starting from `warm` (see
+    /// [`Mpc::initial_iterate`]), with state boxes tightened by
     /// `radii[j]` at step j when given.
     pub fn solve(&mut self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<Solution> {
         self.check_inputs(model, x0, reference, warm, radii)?;
@@ -219,7 +221,7 @@ impl Mpc {
         let mut multipliers = Vec::new();
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
-            let curvature = self.curvature(model, &it, &lin, &adapt.pinned, n)?;
+            let curvature = self.curvature(&lin, &adapt.pinned);
             let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
             counters.iterations += 1;
             counters.qp_time += out.solve_time;
@@ -260,18 +262,21 @@ impl Mpc {
     }
 
     /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm
-    /// start (first row x₀) or a rollout; duals from the warm start.
+    /// start (first row x₀), else from a rollout of warm-start inputs, else all at x₀ (for an
+    /// unstable system the rollout of zero inputs runs away, and a cold start from it ends in
+    /// poor local minima); duals from the warm start.
     fn initial_iterate(&self, model: &dyn PredictionModel, x0: &[f64], warm: &WarmStart<'_>) -> Result<Iterate> {
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut u = warm.inputs.map_or_else(|| vec![0.0; n * nu], <[f64]>::to_vec);
         clamp(&mut u, &self.problem);
-        let (x, f) = match warm.states {
-            Some(s) => {
+        let (x, f) = match (warm.states, warm.inputs) {
+            (Some(s), _) => {
                 let mut x = s.to_vec();
                 x[..nx].copy_from_slice(x0);
                 (x, None)
             }
-            None => {
+            (None, None) => (x0.repeat(n + 1), None),
+            (None, Some(_)) => {
                 let x = rollout(model, x0, &u, n)?;
                 // Along a rollout, f̂(xᵢ, uᵢ) = xᵢ₊₁: no evaluation needed.
                 let f = x[nx..].to_vec();
@@ -281,17 +286,14 @@ impl Mpc {
         Ok(Iterate { x, u, f, duals: warm.multipliers.map(<[f64]>::to_vec) })
     }
 
-    /// The QP's curvature at the iterate: Gauss–Newton without multipliers or second derivatives
-    /// (and for affine models), else the exact Newton blocks, else the clipped fallback.
-    fn curvature(&self, model: &dyn PredictionModel, it: &Iterate, lin: &Linearisation, pinned: &[bool], n: usize) -> Result<Curvature> {
-        let Some(y) = it.duals.as_ref().filter(|_| model.has_second_derivatives() && !model.is_affine()) else {
-            return Ok(Curvature::GaussNewton);
-        };
-        let curv = stage_curvature(model, it, y, n)?;
-        Ok(match convexify(&self.problem, &lin.a, &lin.b, &curv, pinned) {
+    /// The QP's curvature at the iterate: Gauss–Newton without the Lagrangian's curvature, else
+    /// the exact Newton blocks, else the clipped fallback.
+    fn curvature(&self, lin: &Linearisation, pinned: &[bool]) -> Curvature {
+        let Some(curv) = &lin.curvature else { return Curvature::GaussNewton };
+        match convexify(&self.problem, &lin.a, &lin.b, curv, pinned) {
             Some(c) => Curvature::Exact(c),
-            None => Curvature::Clipped(clip_stages(&self.problem, &curv)),
-        })
+            None => Curvature::Clipped(clip_stages(&self.problem, curv)),
+        }
     }
 
     fn solve_qp(&mut self, it: &Iterate, lin: &Linearisation, curvature: &Curvature, reference: &Reference, radii: Option<&[f64]>, adapt: &Adaptive) -> QpOutcome {
@@ -435,9 +437,11 @@ pub(crate) fn rollout(model: &dyn PredictionModel, x0: &[f64], u: &[f64], n: usi
     Ok(x)
 }
 
-/// f̂ (reused when the iterate already has it), Aᵢ and Bᵢ at every stage of the iterate.
+/// f̂ (reused when the iterate already has it), Aᵢ, Bᵢ and, with multipliers, the Lagrangian's
+/// curvature at every stage of the iterate.
 fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<Linearisation> {
     let (nx, nu) = (model.nx(), model.nu());
+    let d = nx + nu;
     let xs = &it.x[..n * nx];
     let f = match it.f.take() {
         Some(f) => f,
@@ -448,11 +452,15 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
         }
     };
     let (mut a, mut b) = (vec![0.0; n * nx * nx], vec![0.0; n * nx * nu]);
-    model.jacobians_stages(xs, &it.u, &mut a, &mut b)?;
+    // Clarabel's sign convention: the Lagrangian is J + Σ yᵢᵀ(x_{i+1} − f̂(xᵢ, uᵢ)).
+    let neg_duals: Option<Vec<f64>> = it.duals.as_ref().filter(|_| model.has_second_derivatives() && !model.is_affine()).map(|y| y.iter().map(|v| -v).collect());
+    let mut h = vec![0.0; if neg_duals.is_some() { n * d * d } else { 0 }];
+    model.derivatives_stages(xs, &it.u, &mut a, &mut b, neg_duals.as_deref().map(|y| (y, h.as_mut_slice())))?;
     let lin = Linearisation {
         f: f.chunks_exact(nx).map(<[f64]>::to_vec).collect(),
         a: a.chunks_exact(nx * nx).map(<[f64]>::to_vec).collect(),
         b: b.chunks_exact(nx * nu).map(<[f64]>::to_vec).collect(),
+        curvature: neg_duals.map(|_| h.chunks_exact(d * d).map(<[f64]>::to_vec).collect()),
     };
     it.f = Some(f);
     Ok(lin)
@@ -472,17 +480,6 @@ fn offsets(lin: &Linearisation, x: &[f64], u: &[f64], nx: usize, nu: usize) -> V
                 .collect()
         })
         .collect()
-}
-
-/// −Σᵣ yᵢᵣ ∇²f̂ᵣ(xᵢ, uᵢ) per stage: the curvature of the Lagrangian J + Σ yᵢᵀ(x_{i+1} − f̂(xᵢ, uᵢ))
-/// (Clarabel's sign convention).
-fn stage_curvature(model: &dyn PredictionModel, it: &Iterate, y: &[f64], n: usize) -> Result<Vec<Vec<f64>>> {
-    let (nx, nu) = (model.nx(), model.nu());
-    let d = nx + nu;
-    let neg: Vec<f64> = y.iter().map(|v| -v).collect();
-    let mut out = vec![0.0; n * d * d];
-    model.weighted_hessian_stages(&it.x[..n * nx], &it.u, &neg, &mut out)?;
-    Ok(out.chunks_exact(d * d).map(<[f64]>::to_vec).collect())
 }
 
 fn clamp(u: &mut [f64], pb: &MpcProblem) {

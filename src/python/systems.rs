@@ -145,8 +145,9 @@ impl PyLinearSystem {
 /// A system written in Python (or CasADi through `etmpc.CasadiSystem`): required `f(x, u)` and
 /// `jacobians(x, u) -> (A, B)`; optional `hessian(x, u, lam)` (Σᵣ λᵣ∇²fᵣ over (x, u)) and the
 /// horizon-at-once forms `f_batch(X, U)`, `jacobians_batch(X, U)`, `hessian_batch(X, U, LAM)`
-/// and `rollout(x0, U)`, which the MPC then calls once per SQP iteration instead of once per
-/// stage. Every returned array's shape is checked.
+/// `derivatives_batch(X, U, LAM) -> (A, B, H)` (Jacobians and Hessians in one call) and
+/// `rollout(x0, U)`, which the MPC then calls once per SQP iteration instead of once per stage.
+/// Every returned array's shape is checked.
 pub(crate) struct PySystem {
     obj: Py<PyAny>,
     nx: usize,
@@ -161,6 +162,7 @@ struct Batch {
     f: bool,
     jacobians: bool,
     hessian: bool,
+    derivatives: bool,
     rollout: bool,
 }
 
@@ -174,7 +176,13 @@ impl PySystem {
             }
         }
         let has = |name: &str| obj.hasattr(name);
-        let batch = Batch { f: has("f_batch")?, jacobians: has("jacobians_batch")?, hessian: has("hessian_batch")?, rollout: has("rollout")? };
+        let batch = Batch {
+            f: has("f_batch")?,
+            jacobians: has("jacobians_batch")?,
+            hessian: has("hessian_batch")?,
+            derivatives: has("derivatives_batch")?,
+            rollout: has("rollout")?,
+        };
         Ok(Self { obj: obj.clone().unbind(), nx, nu, hessian: has("hessian")? || batch.hessian, batch })
     }
 
@@ -285,6 +293,27 @@ impl Dynamics for PySystem {
             &[&[vec![n, d, d]]],
         )?;
         out.copy_from_slice(&v[0]);
+        Ok(())
+    }
+    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+        let (ys, h) = match hessian {
+            Some(pair) if self.batch.derivatives => pair,
+            Some((ys, h)) => {
+                self.jacobians_stages(xs, us, a, b)?;
+                return self.weighted_hessian_stages(xs, us, ys, h);
+            }
+            None => return self.jacobians_stages(xs, us, a, b),
+        };
+        let (nx, nu) = (self.nx, self.nu);
+        let (n, d) = (xs.len() / nx, nx + nu);
+        let parts = self.call(
+            "derivatives_batch",
+            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu), Self::array2(py, ys, nx)],
+            &[&[vec![n, nx, nx]], &[vec![n, nx, nu]], &[vec![n, d, d]]],
+        )?;
+        a.copy_from_slice(&parts[0]);
+        b.copy_from_slice(&parts[1]);
+        h.copy_from_slice(&parts[2]);
         Ok(())
     }
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {

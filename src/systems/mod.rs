@@ -45,17 +45,36 @@ pub trait Dynamics: Send + Sync {
     fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
         default_weighted_hessian_stages(self, xs, us, ys, out)
     }
+    /// The Jacobians of every stage and, with multipliers `ys`, the weighted Hessians into `h`:
+    /// what an SQP iteration needs, in one call where the system can share the work.
+    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+        self.jacobians_stages(xs, us, a, b)?;
+        match hessian {
+            Some((ys, h)) => self.weighted_hessian_stages(xs, us, ys, h),
+            None => Ok(()),
+        }
+    }
     /// x₀, f(x₀, u₀), … for the inputs `us` (N × nu) into `out` ((N+1) × nx).
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         default_rollout(self, x0, us, out)
     }
 }
 
+/// Whether stage i (≥ 1) is evaluated at the same point as stage i − 1 (as in a cold start with
+/// every state at x₀): its outputs are then copied instead of computed again.
+fn same_as_previous(parts: &[(&[f64], usize)], i: usize) -> bool {
+    i > 0 && parts.iter().all(|(v, w)| v[i * w..(i + 1) * w] == v[(i - 1) * w..i * w])
+}
+
 /// [`Dynamics::step_stages`] as a loop over [`Dynamics::step`].
 pub fn default_step_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
     let (nx, nu) = (sys.nx(), sys.nu());
-    for ((x, u), o) in xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(out.chunks_exact_mut(nx)) {
-        sys.step(x, u, o)?;
+    for i in 0..xs.len() / nx {
+        if same_as_previous(&[(xs, nx), (us, nu)], i) {
+            out.copy_within((i - 1) * nx..i * nx, i * nx);
+        } else {
+            sys.step(&xs[i * nx..(i + 1) * nx], &us[i * nu..(i + 1) * nu], &mut out[i * nx..(i + 1) * nx])?;
+        }
     }
     Ok(())
 }
@@ -63,9 +82,14 @@ pub fn default_step_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64]
 /// [`Dynamics::jacobians_stages`] as a loop over [`Dynamics::jacobians`].
 pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
     let (nx, nu) = (sys.nx(), sys.nu());
-    let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu));
-    for ((x, u), (ai, bi)) in stages.zip(a.chunks_exact_mut(nx * nx).zip(b.chunks_exact_mut(nx * nu))) {
-        sys.jacobians(x, u, ai, bi)?;
+    let (sa, sb) = (nx * nx, nx * nu);
+    for i in 0..xs.len() / nx {
+        if same_as_previous(&[(xs, nx), (us, nu)], i) {
+            a.copy_within((i - 1) * sa..i * sa, i * sa);
+            b.copy_within((i - 1) * sb..i * sb, i * sb);
+        } else {
+            sys.jacobians(&xs[i * nx..(i + 1) * nx], &us[i * nu..(i + 1) * nu], &mut a[i * sa..(i + 1) * sa], &mut b[i * sb..(i + 1) * sb])?;
+        }
     }
     Ok(())
 }
@@ -73,10 +97,14 @@ pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &
 /// [`Dynamics::weighted_hessian_stages`] as a loop over [`Dynamics::weighted_hessian`].
 pub fn default_weighted_hessian_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
     let (nx, nu) = (sys.nx(), sys.nu());
-    let d = nx + nu;
-    let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(ys.chunks_exact(nx));
-    for (((x, u), y), o) in stages.zip(out.chunks_exact_mut(d * d)) {
-        sys.weighted_hessian(x, u, y, o)?;
+    let dd = (nx + nu) * (nx + nu);
+    for i in 0..xs.len() / nx {
+        if same_as_previous(&[(xs, nx), (us, nu), (ys, nx)], i) {
+            out.copy_within((i - 1) * dd..i * dd, i * dd);
+        } else {
+            let (x, u, y) = (&xs[i * nx..(i + 1) * nx], &us[i * nu..(i + 1) * nu], &ys[i * nx..(i + 1) * nx]);
+            sys.weighted_hessian(x, u, y, &mut out[i * dd..(i + 1) * dd])?;
+        }
     }
     Ok(())
 }
