@@ -187,7 +187,7 @@ def bench_mpc(repeats):
             "nlpsol_over_etmpc": t_nl / t_ours, "opti_over_etmpc": t_op / t_ours,
             "cost": {"etmpc": sol.cost, "casadi_nlpsol_ipopt": J_nl, "casadi_opti_ipopt": J_op},
             "cost_rel_diff_to_nlpsol": (sol.cost - J_nl) / J_nl,
-            "status": sol.status,
+            "status": sol.status.value,
             "iterations": {"etmpc_sqp": sol.iterations, "etmpc_qp_interior_point": sol.qp_iterations,
                            "ipopt_nlpsol": it_nl, "ipopt_opti": it_op},
             "per_iteration_ms": t_ours / sol.iterations * 1e3, "per_qp_ms": sol.qp_time / sol.iterations * 1e3,
@@ -246,11 +246,72 @@ def bench_loop():
     }
 
 
+def _peers_and_models():
+    """tests/ocp.py (the MPC's problem as a CasADi NLP for IPOPT and fatrop) and tests/models.py."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    sys.path.insert(0, os.path.join(here, "..", "tests"))
+    import models
+    import ocp
+
+    return ocp, models
+
+
+def bench_casadi_systems(starts_per_system: int, repeats: int):
+    """Cold starts (zero inputs, states at x0) on two CasADi-defined 4-state systems: a cart-pole
+    from its ODE (RK4, 2 substeps, N = 40) and a kinematic bicycle in discrete time (N = 30),
+    against IPOPT and fatrop via nlpsol on the same discretisation and initial guess."""
+    ocp, models = _peers_and_models()
+    rng = np.random.default_rng(11)
+    samplers = {
+        "cartpole": (models.cartpole, lambda: [rng.uniform(-1, 1), rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)]),
+        "bicycle": (models.bicycle, lambda: [rng.uniform(-15, 15), rng.uniform(-15, 15), rng.uniform(-np.pi, np.pi), rng.uniform(0, 6)]),
+    }
+    out = {}
+    for name, (make, sample) in samplers.items():
+        system, setup = make()
+        N, n, m = setup["horizon"], system.nx, system.nu
+        mpc = etmpc.MPC(system, **setup)
+        args = (system._f, n, m, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+        peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
+        rows = []
+        for _ in range(starts_per_system):
+            x0 = np.array(sample())
+            X0, U0 = np.tile(x0, (N + 1, 1)), np.zeros((N, m))
+            sol = mpc.solve(x0, np.zeros(n))
+            row = {"x0": x0.round(4).tolist(), "etmpc": {"cost": sol.cost, "status": sol.status.value, "iterations": sol.iterations,
+                                                      "seconds": median_time(lambda: mpc.solve(x0, np.zeros(n)), repeats)}}
+            for pname, p in peers.items():
+                J, _, _, ok = p.solve(x0, X0, U0, np.zeros(n))
+                time.sleep(0.05)
+                t = median_time(lambda: p.solve(x0, X0, U0, np.zeros(n)), repeats)
+                row[pname] = {"cost": J, "success": ok, "seconds": t}
+            rows.append(row)
+        best = [min(r[p]["cost"] for p in ("ipopt", "fatrop") if r[p]["success"]) if any(r[p]["success"] for p in ("ipopt", "fatrop")) else np.nan for r in rows]
+        med = {k: float(np.median([r[k]["seconds"] for r in rows])) for k in ("etmpc", "ipopt", "fatrop")}
+        out[name] = {
+            "starts": len(rows),
+            "median_seconds": med,
+            "ipopt_over_etmpc_median": med["ipopt"] / med["etmpc"],
+            "fatrop_over_etmpc_median": med["fatrop"] / med["etmpc"],
+            "etmpc_failed_where_ipopt_succeeded": sum(r["ipopt"]["success"] and r["etmpc"]["status"] != "converged" for r in rows),
+            "cost_equal_to_ipopt_1e-6": sum(abs(r["etmpc"]["cost"] - r["ipopt"]["cost"]) <= 1e-6 * abs(r["ipopt"]["cost"]) for r in rows),
+            "cost_at_most_best_peer_1e-6": sum(r["etmpc"]["cost"] <= b * (1 + 1e-6) for r, b in zip(rows, best)),
+            "worst_time_over_fatrop": max(r["etmpc"]["seconds"] / r["fatrop"]["seconds"] for r in rows),
+            "rows": rows,
+        }
+    return out
+
+
+SECTIONS = ("lssvr", "mpc_cold_start", "casadi_systems", "closed_loop_60_steps")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     ap.add_argument("--out", help="also write the JSON to this file")
+    ap.add_argument("--only", nargs="+", choices=SECTIONS, help="run only these sections")
     args = ap.parse_args(argv)
+    sections = set(args.only or SECTIONS)
     rep = 3 if args.quick else 9
     rng = np.random.default_rng(0)
     try:
@@ -271,18 +332,22 @@ def main(argv=None):
             "blas": blas,
             "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
         },
-        "fit": [bench_fit(rng, n, rep) for n in (500, 2000)],
-        "window_step": [bench_window(rng, w, 40 if args.quick else 200) for w in (500, 2000)],
-        "predict_one": [bench_predict_one(rng, n, rep) for n in (500, 2000)],
     }
-    try:
-        result["mpc_cold_start"] = bench_mpc(rep)
-    except ImportError as exc:  # casadi is in the test extras, not a dependency
-        result["mpc_cold_start"] = f"skipped: {exc}"
-    try:
-        result["closed_loop_60_steps"] = bench_loop()
-    except ImportError as exc:  # do-mpc is in the bench extras
-        result["closed_loop_60_steps"] = f"skipped: {exc}"
+    if "lssvr" in sections:
+        result["fit"] = [bench_fit(rng, n, rep) for n in (500, 2000)]
+        result["window_step"] = [bench_window(rng, w, 40 if args.quick else 200) for w in (500, 2000)]
+        result["predict_one"] = [bench_predict_one(rng, n, rep) for n in (500, 2000)]
+    runs = {
+        "mpc_cold_start": lambda: bench_mpc(rep),
+        "casadi_systems": lambda: bench_casadi_systems(6 if args.quick else 30, rep),
+        "closed_loop_60_steps": bench_loop,
+    }
+    for key, run in runs.items():
+        if key in sections:
+            try:
+                result[key] = run()
+            except ImportError as exc:  # casadi and do-mpc are in the bench extras
+                result[key] = f"skipped: {exc}"
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:

@@ -60,7 +60,9 @@ class Solution:
     ``multipliers`` (N, n) are the last QP's dynamics multipliers (empty if no QP succeeded);
     ``constraint_violation`` is the total amount by which ``states`` leave the state boxes
     (tightened where asked) plus the terminal-set violation; ``message`` says how the solve
-    ended, with details (Clarabel's status for ``qp_failed``)."""
+    ended, with details (Clarabel's status for ``qp_failed``). ``solve_time`` is the whole solve
+    (seconds), ``qp_time`` its part inside Clarabel, ``model_time`` its part evaluating the
+    prediction model and its derivatives (a Python or CasADi system's callbacks)."""
 
     inputs: np.ndarray
     states: np.ndarray
@@ -74,6 +76,7 @@ class Solution:
     success: bool
     solve_time: float
     qp_time: float
+    model_time: float
 
     def shifted(self, h=None, steps: int = 1) -> WarmStart:
         """The control law (13) as a warm start for the solve ``steps`` samples later: the

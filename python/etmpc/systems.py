@@ -43,6 +43,11 @@ class CasadiSystem:
     a whole horizon in one call (``Function.map``), so that an SQP iteration costs a handful of
     calls into CasADi whatever the horizon.
 
+    ``jit=True`` compiles the functions to machine code with the system's C compiler (CasADi's
+    "shell" compiler, ``-O2``; about a second per system at construction). For models with large
+    expressions (an RK4 step's Hessian) evaluations are then several times faster than CasADi's
+    virtual machine.
+
     Examples
     --------
     >>> import casadi as ca, numpy as np, etmpc
@@ -55,7 +60,7 @@ class CasadiSystem:
     ((2, 2), (2, 1))
     """
 
-    def __init__(self, x, u, x_next, *, name: str = "f"):
+    def __init__(self, x, u, x_next, *, name: str = "f", jit: bool = False):
         ca = _casadi()
         for arg, sym in (("x", x), ("u", u)):
             if not isinstance(sym, (ca.SX, ca.MX)) or not sym.is_valid_input():
@@ -72,6 +77,8 @@ class CasadiSystem:
         # Common subexpressions shared: the Jacobians and the Hessian evaluated together cost
         # about what the Hessian alone does.
         opts = {"cse": True} if isinstance(x, ca.SX) else {}
+        if jit:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
         try:
             jac = [ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
             hess = ca.hessian(ca.dot(lam, x_next), z)[0]
@@ -80,12 +87,15 @@ class CasadiSystem:
             self._hess = ca.Function(f"{name}_hess", [x, u, lam], [hess], opts)
             self._derivatives = ca.Function(f"{name}_derivatives", [x, u, lam], [*jac, hess], opts)
         except RuntimeError as exc:
+            if jit and "jit" in str(exc).lower():
+                raise InvalidArgumentError(f"jit: compiling the model failed (is a C compiler on PATH?): {exc}") from None
             raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
         self._n, self._m = n, m
         self._batched: dict[int, tuple] = {}
 
     @classmethod
-    def from_ode(cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f") -> "CasadiSystem":
+    def from_ode(cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f",
+                 jit: bool = False) -> "CasadiSystem":
         """Discretises ẋ = ``xdot``(x, u) over one sample ``dt`` with ``substeps`` steps of
         ``method`` ("rk4" or "euler"), the input held constant (zero-order hold)."""
         ca = _casadi()
@@ -109,7 +119,7 @@ class CasadiSystem:
                 k3 = rhs(xk + h / 2 * k2, u)
                 k4 = rhs(xk + h * k3, u)
                 xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        sys = cls(x, u, xk, name=name)
+        sys = cls(x, u, xk, name=name, jit=jit)
         sys.dt = float(dt)
         return sys
 

@@ -2,6 +2,7 @@
 //! iterate, choose the QP's curvature, solve the QP, take a step (line search on the ℓ₁ merit),
 //! update the penalties and accuracies, test for convergence.
 
+use std::cell::Cell;
 use std::time::Instant;
 
 use clarabel::solver::SolverStatus;
@@ -12,6 +13,7 @@ use super::problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
 use super::qp::{Qp, QpData, QpOutcome};
 use super::tuning::*;
 use crate::error::MpcError;
+use crate::systems::ModelResult;
 
 type Result<T> = std::result::Result<T, MpcError>;
 
@@ -82,6 +84,47 @@ pub struct Solution {
     /// solves; seconds).
     pub solve_time: f64,
     pub qp_time: f64,
+    /// The part spent evaluating the prediction model and its derivatives (seconds).
+    pub model_time: f64,
+}
+
+/// A prediction model whose evaluations are timed.
+struct Timed<'a> {
+    model: &'a dyn PredictionModel,
+    seconds: Cell<f64>,
+}
+
+impl Timed<'_> {
+    fn time<T>(&self, f: impl FnOnce() -> T) -> T {
+        let start = Instant::now();
+        let out = f();
+        self.seconds.set(self.seconds.get() + start.elapsed().as_secs_f64());
+        out
+    }
+}
+
+impl PredictionModel for Timed<'_> {
+    fn nx(&self) -> usize {
+        self.model.nx()
+    }
+    fn nu(&self) -> usize {
+        self.model.nu()
+    }
+    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.eval_stages(xs, us, out))
+    }
+    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+        self.time(|| self.model.derivatives_stages(xs, us, a, b, hessian))
+    }
+    fn has_second_derivatives(&self) -> bool {
+        self.model.has_second_derivatives()
+    }
+    fn is_affine(&self) -> bool {
+        self.model.is_affine()
+    }
+    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.rollout(x0, us, out))
+    }
 }
 
 /// A linearised MPC for one problem shape; the Clarabel solver is kept between calls.
@@ -125,6 +168,53 @@ struct Adaptive {
     qp_accuracy: f64,
     /// Inputs held at a bound by the last QP, and still there.
     pinned: Vec<bool>,
+    /// The line search's filter (made at the first line search, from its violation).
+    filter: Option<Filter>,
+}
+
+/// How the filter accepted a trial point: by a sufficient decrease of the cost (an Armijo step
+/// on J where the step is a descent direction for J and the violation is small), or of the
+/// violation (the current point then enters the filter).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum FilterStep {
+    Cost,
+    Violation,
+}
+
+/// The filter of Wächter & Biegler (2006, §2.3): pairs (θ, J) that later iterates must not be
+/// dominated by, and the largest violation allowed.
+struct Filter {
+    entries: Vec<(f64, f64)>,
+    theta_max: f64,
+    theta_min: f64,
+}
+
+impl Filter {
+    fn new(theta0: f64) -> Self {
+        Self { entries: Vec::new(), theta_max: FILTER_THETA_MAX * theta0.max(1.0), theta_min: FILTER_THETA_MIN * theta0.max(1.0) }
+    }
+
+    /// Whether (θ, J) at step length t is acceptable from (θ₀, J₀) with the cost's slope along
+    /// the step.
+    fn accepts(&self, theta0: f64, j0: f64, theta: f64, j: f64, t: f64, cost_slope: f64) -> Option<FilterStep> {
+        if !(theta.is_finite() && j.is_finite()) || theta > self.theta_max {
+            return None;
+        }
+        if self.entries.iter().any(|&(th, jf)| theta >= (1.0 - FILTER_GAMMA_THETA) * th && j >= jf - FILTER_GAMMA_COST * th) {
+            return None;
+        }
+        let switching = cost_slope < 0.0 && t * (-cost_slope).powf(FILTER_S_COST) > theta0.powf(FILTER_S_THETA);
+        if switching && theta0 <= self.theta_min {
+            return (j <= j0 + ARMIJO * t * cost_slope).then_some(FilterStep::Cost);
+        }
+        (theta <= (1.0 - FILTER_GAMMA_THETA) * theta0 || j <= j0 - FILTER_GAMMA_COST * theta0).then_some(FilterStep::Violation)
+    }
+
+    fn add(&mut self, theta: f64, j: f64) {
+        let entry = ((1.0 - FILTER_GAMMA_THETA) * theta, j - FILTER_GAMMA_COST * theta);
+        self.entries.retain(|&(th, jf)| !(th >= entry.0 && jf >= entry.1));
+        self.entries.push(entry);
+    }
 }
 
 /// Running totals of a solve.
@@ -203,6 +293,8 @@ impl Mpc {
     pub fn solve(&mut self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<Solution> {
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
+        let timed = Timed { model, seconds: Cell::new(0.0) };
+        let model: &dyn PredictionModel = &timed;
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut it = self.initial_iterate(model, x0, warm)?;
         let guess_u = it.u.clone();
@@ -215,19 +307,21 @@ impl Mpc {
         } else {
             QP_ACCURACY_START
         };
-        let mut adapt = Adaptive { mu: 0.0, terminal_price: TERMINAL_PRICE_START, qp_accuracy: first_accuracy, pinned: vec![false; n * nu] };
+        let mut adapt = Adaptive { mu: 0.0, terminal_price: TERMINAL_PRICE_START, qp_accuracy: first_accuracy, pinned: vec![false; n * nu], filter: None };
         let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
         let mut multipliers = Vec::new();
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
-            let curvature = self.curvature(&lin, &adapt.pinned);
+            let curvature = self.curvature(&lin, &adapt);
             let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
             counters.iterations += 1;
             counters.qp_time += out.solve_time;
             counters.qp_iterations += out.iterations;
             if !matches!(out.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                return self.failure(model, x0, guess_u, reference, radii, counters, start, format!("{:?}", out.status));
+                let mut sol = self.failure(model, x0, guess_u, reference, radii, counters, start, format!("{:?}", out.status))?;
+                sol.model_time = timed.seconds.get();
+                return Ok(sol);
             }
             if let Curvature::Exact(c) = &curvature {
                 c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
@@ -258,7 +352,9 @@ impl Mpc {
                 break;
             }
         }
-        self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start)
+        let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start)?;
+        sol.model_time = timed.seconds.get();
+        Ok(sol)
     }
 
     /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm
@@ -287,10 +383,13 @@ impl Mpc {
     }
 
     /// The QP's curvature at the iterate: Gauss–Newton without the Lagrangian's curvature, else
-    /// the exact Newton blocks, else the clipped fallback.
-    fn curvature(&self, lin: &Linearisation, pinned: &[bool]) -> Curvature {
+    /// the exact Newton blocks where the reduced Hessian is positive definite, else each stage
+    /// block clipped on its own. (Measured against IPOPT's inertia correction, δ·I added until
+    /// every R̃ₖ ≻ 0: with the filter line search the clipped blocks took fewer iterations on the
+    /// unicycle and the bicycle and as many on the cart-pole; see README.)
+    fn curvature(&self, lin: &Linearisation, adapt: &Adaptive) -> Curvature {
         let Some(curv) = &lin.curvature else { return Curvature::GaussNewton };
-        match convexify(&self.problem, &lin.a, &lin.b, curv, pinned) {
+        match convexify(&self.problem, &lin.a, &lin.b, curv, &adapt.pinned) {
             Some(c) => Curvature::Exact(c),
             None => Curvature::Clipped(clip_stages(&self.problem, curv)),
         }
@@ -338,9 +437,13 @@ impl Mpc {
         it.f = None;
     }
 
-    /// Backtracking on the ℓ₁ merit J + μ·(‖dynamics defect‖₁ + state-box violation +
-    /// terminal-set violation). Returns whether the SQP sits at the QPs' accuracy floor: no
-    /// decrease along a step this small (the iterate is then left as it is).
+    /// Backtracking line search. A trial point is accepted when the ℓ₁ merit J + μ·θ (θ: the
+    /// dynamics defect, state-box and terminal-set violation) decreases enough, or when the
+    /// filter accepts it (IPOPT's rule: J or θ decreases enough against the current point and no
+    /// filter entry dominates it). The merit alone, with μ above the large multipliers of these
+    /// problems, cut most steps to a quarter where the full step lowered both J and θ a little
+    /// less than the linear model promised. Returns whether the SQP sits at the QPs' accuracy
+    /// floor: no decrease along a step this small (the iterate is then left as it is).
     #[allow(clippy::too_many_arguments)]
     fn line_search(&self, model: &dyn PredictionModel, it: &mut Iterate, lin: &Linearisation, out: &QpOutcome, reference: &Reference, radii: Option<&[f64]>, adapt: &mut Adaptive, step: f64, scale: f64) -> Result<bool> {
         let pb = &self.problem;
@@ -352,8 +455,10 @@ impl Mpc {
         adapt.mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
         let f0: Vec<f64> = lin.f.concat();
         let violation = |f: &[f64], x: &[f64]| defect(f, x, nx) + box_violation(pb, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
-        let phi0 = cost(pb, &it.x, &it.u, reference) + adapt.mu * violation(&f0, &it.x);
-        let slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference) - adapt.mu * violation(&f0, &it.x);
+        let (theta0, j0) = (violation(&f0, &it.x), cost(pb, &it.x, &it.u, reference));
+        let cost_slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference);
+        let slope = cost_slope - adapt.mu * theta0;
+        let filter = adapt.filter.get_or_insert_with(|| Filter::new(theta0));
         let mut t = 1.0;
         loop {
             let mut ut: Vec<f64> = it.u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
@@ -362,9 +467,14 @@ impl Mpc {
             xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
             let mut ft = vec![0.0; n * nx];
             model.eval_stages(&xt[..n * nx], &ut, &mut ft)?;
-            let phi = cost(pb, &xt, &ut, reference) + adapt.mu * violation(&ft, &xt);
-            let accepted = phi <= phi0 + ARMIJO * t * slope.min(0.0);
+            let (theta, j) = (violation(&ft, &xt), cost(pb, &xt, &ut, reference));
+            let merit = j + adapt.mu * theta <= j0 + adapt.mu * theta0 + ARMIJO * t * slope.min(0.0);
+            let by_filter = filter.accepts(theta0, j0, theta, j, t, cost_slope);
+            let accepted = merit || by_filter.is_some();
             if accepted || t < MIN_STEP_LENGTH {
+                if by_filter == Some(FilterStep::Violation) {
+                    filter.add(theta0, j0);
+                }
                 let at_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
                 if !at_floor {
                     (it.u, it.x, it.f) = (ut, xt, Some(ft));
@@ -410,6 +520,7 @@ impl Mpc {
             status,
             solve_time: start.elapsed().as_secs_f64(),
             qp_time: counters.qp_time,
+            model_time: 0.0,
         })
     }
 

@@ -46,3 +46,13 @@ pub(crate) const PIN_WEIGHT: f64 = 1e2;
 pub(crate) const REDUCED_HESSIAN_FLOOR: f64 = 1e-8;
 /// Eigenvalue floor of the stage-wise clipping fallback, relative to the block's largest.
 pub(crate) const CLIP_FLOOR: f64 = 1e-6;
+
+/// The filter line search (Wächter & Biegler 2006, §2.3, their values): margins γ_θ and γ_J of
+/// the filter's envelope, the switching exponents s_θ and s_J, and the violation's upper bound
+/// and the "small violation" level relative to the first iterate's (at least 1).
+pub(crate) const FILTER_GAMMA_THETA: f64 = 1e-5;
+pub(crate) const FILTER_GAMMA_COST: f64 = 1e-5;
+pub(crate) const FILTER_S_THETA: f64 = 1.1;
+pub(crate) const FILTER_S_COST: f64 = 2.3;
+pub(crate) const FILTER_THETA_MAX: f64 = 1e4;
+pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;

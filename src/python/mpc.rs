@@ -176,6 +176,7 @@ impl PyMpc {
         d.set_item("success", sol.status.is_success())?;
         d.set_item("solve_time", sol.solve_time)?;
         d.set_item("qp_time", sol.qp_time)?;
+        d.set_item("model_time", sol.model_time)?;
         Ok(d)
     }
 
