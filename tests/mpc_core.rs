@@ -40,9 +40,11 @@ fn an_infeasible_problem_reports_and_leaves_the_mpc_usable() {
     let mut pb = paper_problem();
     pb.horizon = 3;
     let mut mpc = Mpc::new(pb, MpcSettings::default()).unwrap();
-    // x0 outside the state box: x₁ cannot get back inside with |v| ≤ 2 in one step
+    // x0 outside the state box: x₁ cannot get back inside with |v| ≤ 2 in one step, so the
+    // QPs soften the box and the plan says by how much it leaves it (0.4 per step at best).
     let bad = mpc.solve(&model, &[15.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, 3.14]), &WarmStart::default(), None).unwrap();
-    assert!(matches!(bad.status, Status::QpFailed(_)));
+    let Status::StateBoxViolated(v) = bad.status else { panic!("{:?}", bad.status) };
+    assert!((v - bad.constraint_violation).abs() < 1e-12 && (v - (4.6 + 4.2 + 3.8)).abs() < 1e-4, "violation {v}");
     assert!(bad.inputs.iter().all(|v| v.is_finite() && v.abs() <= 2.0));
     let good = mpc.solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[1.0, 1.0, 0.5]), &WarmStart::default(), None).unwrap();
     assert_eq!(good.status, Status::Converged);

@@ -244,7 +244,7 @@ def test_an_unreachable_terminal_set_is_reported():
 def test_infeasible_problem_reports_raises_on_request_and_stays_usable():
     mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=3, Q=Q, R=R, P=P, **BOXES)
     bad = mpc.solve([15, 0, 0], REF)
-    assert not bad.success and bad.status == etmpc.Status.QP_FAILED and "Infeasible" in bad.message
+    assert not bad.success and bad.status == etmpc.Status.STATE_BOX_VIOLATED and "state boxes" in bad.message
     assert np.all(np.isfinite(bad.inputs)) and np.all(np.abs(bad.inputs) <= 2)
     with pytest.raises(etmpc.SolveError):
         mpc.solve([15, 0, 0], REF, raise_on_failure=True)
@@ -304,3 +304,54 @@ def test_compensator_with_wrong_dimensions_is_rejected():
     g = etmpc.LSSVR().fit(np.random.default_rng(0).normal(size=(20, 3)), np.zeros((20, 3)))
     with pytest.raises(etmpc.InvalidArgumentError, match="^compensator:"):
         paper_mpc(compensator=g).solve([0, 0, 0], REF)
+
+
+# --- always-feasible QPs: softened state boxes ----------------------------------------------------
+
+
+def pendulum():
+    """An inverted pendulum (θ = 0 upright, unstable) from its ODE, |θ| ≤ 0.5, |u| ≤ 2."""
+    ca = pytest.importorskip("casadi")
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    system = etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], 19.62 * ca.sin(x[0]) - 0.1 * x[1] + 4 * u[0]), dt=0.05)
+    setup = dict(horizon=30, Q=np.diag([10.0, 1.0]), R=np.array([[0.1]]), P=np.diag([100.0, 10.0]), u_min=[-2], u_max=[2],
+                 x_min=[-0.5, -5], x_max=[0.5, 5])
+    return system, setup
+
+
+def test_an_unstable_plant_with_a_state_box_solves_from_a_falling_guess_like_ipopt():
+    # The guess is zero inputs and their rollout: the pendulum falls through the box, and the
+    # first linearised QP with the hard box is infeasible (it was qp_failed: PrimalInfeasible).
+    from ocp import Peer
+
+    system, s = pendulum()
+    mpc = etmpc.MPC(system, **s)
+    ipopt = Peer("ipopt", system._f, 2, 1, 30, s["Q"], s["R"], s["P"], s["u_min"], s["u_max"], s["x_min"], s["x_max"], tol=1e-10)
+    for th in (0.1, 0.2, 0.3, 0.4):
+        U0 = np.zeros((30, 1))
+        X0 = system.rollout([th, 0.0], U0)
+        assert np.abs(X0[:, 0]).max() > 0.5
+        sol = mpc.solve([th, 0.0], [0, 0], warm_start=U0)
+        J, _, U, ok = ipopt.solve([th, 0.0], X0, U0, [0, 0])
+        assert ok and sol.status == etmpc.Status.CONVERGED, (th, sol.status, sol.message)
+        assert sol.constraint_violation <= 1e-9
+        # the exact penalty: the soft problem's solution is the hard one's
+        assert abs(sol.cost - J) <= 1e-6 * J, (th, sol.cost, J)
+
+
+def test_soft_and_hard_boxes_give_the_same_solution_where_the_hard_qp_is_feasible():
+    # From a cold start the hard QPs are feasible; from the falling guess the SQP switches to
+    # softened boxes. Both must end at the same optimum.
+    system, s = pendulum()
+    hard = etmpc.MPC(system, **s).solve([0.3, 0.0], [0, 0])
+    soft = etmpc.MPC(system, **s).solve([0.3, 0.0], [0, 0], warm_start=np.zeros((30, 1)))
+    assert hard.status == soft.status == "converged"
+    np.testing.assert_allclose(soft.inputs, hard.inputs, atol=1e-6)
+
+
+def test_loose_finite_bounds_behave_like_infinite_ones():
+    mpc = paper_mpc(u_min=[-1e8, -1e8], u_max=[1e8, 1e8], x_min=[-1e9] * 3, x_max=[1e9] * 3)
+    free = paper_mpc(u_min=None, u_max=None, x_min=None, x_max=None)
+    a, b = mpc.solve([0, 0, 0], REF), free.solve([0, 0, 0], REF)
+    assert a.status == b.status == "converged"
+    assert a.cost == pytest.approx(b.cost, rel=1e-9)

@@ -391,11 +391,12 @@ def test_bad_references_name_the_argument():
 def test_status_is_a_str_enum_with_the_old_strings_and_details_go_to_message():
     assert issubclass(etmpc.Status, str)
     assert etmpc.Status.CONVERGED == "converged" and etmpc.Status("qp_failed") is etmpc.Status.QP_FAILED
-    assert {s.value for s in etmpc.Status} == {"converged", "max_iterations", "rti", "qp_failed", "terminal_set_not_reached"}
+    assert {s.value for s in etmpc.Status} == {"converged", "max_iterations", "rti", "qp_failed", "terminal_set_not_reached",
+                                               "state_box_violated"}
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, "horizon": 3})
     bad = mpc.solve([15, 0, 0], [5, 8, 3])
-    assert bad.status is etmpc.Status.QP_FAILED and "PrimalInfeasible" in bad.message
+    assert bad.status is etmpc.Status.STATE_BOX_VIOLATED and abs(bad.constraint_violation - (4.6 + 4.2 + 3.8)) < 1e-4
     good = mpc.solve([0, 0, 0], [1, 1, 0.5])
     assert good.status is etmpc.Status.CONVERGED and good.constraint_violation == 0
-    assert good.multipliers.shape == (3, 3) and bad.multipliers.shape == (0, 3)
+    assert good.multipliers.shape == (3, 3)
     assert good.iterations >= 1 and good.qp_iterations >= good.iterations and 0 < good.qp_time <= good.solve_time

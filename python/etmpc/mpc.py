@@ -36,6 +36,9 @@ class Status(str, Enum):
     """A QP failed (details in ``Solution.message``); the plan is the initial guess."""
     TERMINAL_SET_NOT_REACHED = "terminal_set_not_reached"
     """The plan ends outside the terminal set (by ``Solution.constraint_violation``)."""
+    STATE_BOX_VIOLATED = "state_box_violated"
+    """A linearisation's state boxes were infeasible, the QPs softened them (an exact ℓ₁
+    penalty), and the plan still leaves them (by ``Solution.constraint_violation``)."""
 
     def __str__(self) -> str:
         return self.value
@@ -245,10 +248,13 @@ class MPC:
 
         ``status`` is a :class:`Status`: ``converged``, ``max_iterations`` (the last iterate,
         usable), ``rti``, ``qp_failed`` (the starting inputs are returned; Clarabel's status in
-        ``message``) or, with a terminal set, ``terminal_set_not_reached``: the terminal cone is
-        elastic in the QPs (a hard cone is often infeasible at a cold start), and the plan ends
-        outside X_f. The last two have ``success=False`` and raise :class:`SolveError` with
-        ``raise_on_failure``; the MPC stays usable either way.
+        ``message``), ``state_box_violated`` (a linearisation's state boxes were infeasible, so the
+        QPs softened them with an exact ℓ₁ penalty, and the plan still leaves them; where the
+        hard problem is feasible the soft one has its solution) or, with a terminal set,
+        ``terminal_set_not_reached``: the terminal cone is elastic in the QPs (a hard cone is
+        often infeasible at a cold start), and the plan ends outside X_f. The last three have
+        ``success=False`` and raise :class:`SolveError` with ``raise_on_failure``; the amount of
+        violation is ``constraint_violation``; the MPC stays usable either way.
         """
         N = self.horizon
         x0 = _per_stage("x0", x0, self.nx, 1, "one state")

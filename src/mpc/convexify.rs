@@ -403,7 +403,7 @@ mod tests {
             })
             .collect();
         let lin = conv.linear_correction(&f, &xbar, nx);
-        let mut qp = Qp::new(&k.pb, 200);
+        let mut qp = Qp::new(&k.pb, 200, false);
         let reference = Reference::new(&k.pb, &k.reference, None).unwrap();
         let data = QpData {
             a: &k.a,
@@ -415,7 +415,7 @@ mod tests {
             x_linear: Some(&lin),
             zbar: &k.zbar,
             accuracy: 1e-8,
-            terminal_price: 1e3,
+            violation_price: 1e3,
         };
         let mut out = qp.solve(&data);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);

@@ -6,8 +6,11 @@
 //! terminal cone ‖S(x_N − r)‖ ≤ √α_v with S = P^{1/2}. The sparsity pattern depends on the
 //! problem's shape only, so one solver is built and then updated in place (`update_A/b/q`).
 //!
-//! The terminal cone is elastic: ‖S(x_N − r)‖ ≤ √α_v + s with s ≥ 0 a last variable priced per
-//! unit by the caller. From a poor linearisation (at v = 0 the unicycle cannot turn its position)
+//! The terminal cone is elastic: ‖S(x_N − r)‖ ≤ √α_v + s with s ≥ 0 a variable after x_N priced
+//! per unit by the caller. An *elastic* QP (built when a hard one is infeasible) softens every
+//! state bound the same way, xᵢ ≤ x_max + sᵢ, sᵢ ≥ 0, each slack priced per unit (an exact ℓ₁
+//! penalty: with the price above the bounds' multipliers the slacks vanish wherever the hard QP
+//! is feasible). Bounds beyond ±`LOOSE_BOUND` are left out of the QPs (see `tuning`). From a poor linearisation (at v = 0 the unicycle cannot turn its position)
 //! the hard cone is often infeasible although X_f is reachable; with the price above the cone's
 //! multiplier, s = 0 whenever the hard QP is feasible (an exact penalty).
 
@@ -17,7 +20,7 @@ use faer::{Mat, Side};
 
 
 use super::problem::{MpcProblem, Reference};
-use super::tuning::ACTIVE_DUAL;
+use super::tuning::{ACTIVE_DUAL, LOOSE_BOUND};
 
 /// The data of one QP: the linearisation (Jacobians `a[i]`, `b[i]` row-major and offsets
 /// f̂(x̄ᵢ, ūᵢ) − Aᵢx̄ᵢ − Bᵢūᵢ), the references, the state-box radii, the curvature blocks (per
@@ -35,8 +38,8 @@ pub(crate) struct QpData<'a> {
     pub x_linear: Option<&'a [f64]>,
     pub zbar: &'a [f64],
     pub accuracy: f64,
-    /// Price per unit of the elastic terminal slack.
-    pub terminal_price: f64,
+    /// Price per unit of the elastic slacks (terminal set, and state bounds of an elastic QP).
+    pub violation_price: f64,
 }
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
@@ -68,8 +71,12 @@ pub(crate) struct Qp {
     nx: usize,
     nu: usize,
     n: usize,
-    /// Inputs and states; with a terminal set the elastic slack follows as variable `nvar`.
+    /// Inputs and states; with a terminal set the elastic slack follows as variable `nvar`,
+    /// then (elastic QPs) one slack per state bound.
     nvar: usize,
+    /// One slack per state bound (rows from `first_state_bound` on).
+    elastic: bool,
+    first_state_bound: usize,
     n_eq: usize,
     bounds: Vec<BoundRow>,
     /// Bound rows of each variable, in row order.
@@ -84,7 +91,8 @@ pub(crate) struct Qp {
 }
 
 impl Qp {
-    pub fn new(pb: &MpcProblem, qp_max_iter: u32) -> Self {
+    /// The QP of `pb`; `elastic` softens its state bounds.
+    pub fn new(pb: &MpcProblem, qp_max_iter: u32, elastic: bool) -> Self {
         let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
         let nvar = n * (nu + nx);
         let n_eq = n * nx;
@@ -92,16 +100,34 @@ impl Qp {
         let mut bounds_of = vec![Vec::new(); nvar];
         for v in 0..nvar {
             let (lo, hi) = if v < n * nu { (pb.u_min[v % nu], pb.u_max[v % nu]) } else { (pb.x_min[(v - n * nu) % nx], pb.x_max[(v - n * nu) % nx]) };
-            for (finite, upper) in [(hi.is_finite(), true), (lo.is_finite(), false)] {
+            for (finite, upper) in [(hi.abs() < LOOSE_BOUND, true), (lo.abs() < LOOSE_BOUND, false)] {
                 if finite {
                     bounds_of[v].push(n_eq + bounds.len());
                     bounds.push(BoundRow { var: v, upper });
                 }
             }
         }
+        let first_state_bound = bounds.iter().position(|b: &BoundRow| b.var >= n * nu).unwrap_or(bounds.len());
         let sqrt_p = pb.terminal_alpha.map(|_| matrix_sqrt(&pb.p, nx));
-        let base_hessian = hessian(pb, None, sqrt_p.is_some());
-        Self { pb: pb.clone(), nx, nu, n, nvar, n_eq, bounds, bounds_of, sqrt_p, terminal_alpha: pb.terminal_alpha, qp_max_iter, base_hessian, solver: None }
+        let n_extra = usize::from(sqrt_p.is_some()) + if elastic { bounds.len() - first_state_bound } else { 0 };
+        let base_hessian = hessian(pb, None, n_extra);
+        Self {
+            pb: pb.clone(),
+            nx,
+            nu,
+            n,
+            nvar,
+            elastic,
+            first_state_bound,
+            n_eq,
+            bounds,
+            bounds_of,
+            sqrt_p,
+            terminal_alpha: pb.terminal_alpha,
+            qp_max_iter,
+            base_hessian,
+            solver: None,
+        }
     }
 
     fn u_var(&self, i: usize, c: usize) -> usize {
@@ -114,8 +140,28 @@ impl Qp {
     fn n_slack(&self) -> usize {
         usize::from(self.sqrt_p.is_some())
     }
+    /// The state bounds' slacks of an elastic QP (0 for a hard one).
+    fn n_state_slacks(&self) -> usize {
+        if self.elastic {
+            self.bounds.len() - self.first_state_bound
+        } else {
+            0
+        }
+    }
+    /// Whether the problem has state bounds (an elastic QP differs from the hard one).
+    pub fn has_state_bounds(&self) -> bool {
+        self.first_state_bound < self.bounds.len()
+    }
+    /// Variables: inputs and states, the terminal slack, the state slacks.
+    fn n_vars(&self) -> usize {
+        self.nvar + self.n_slack() + self.n_state_slacks()
+    }
+    /// Rows: dynamics, bounds, s ≥ 0 for the terminal slack and the state slacks, the cone.
     fn n_rows(&self) -> usize {
-        self.n_eq + self.bounds.len() + self.sqrt_p.as_ref().map_or(0, |_| 1 + self.nx + 1)
+        self.soc0() + self.sqrt_p.as_ref().map_or(0, |_| self.nx + 1)
+    }
+    fn soc0(&self) -> usize {
+        self.n_eq + self.bounds.len() + self.n_slack() + self.n_state_slacks()
     }
 
     /// How far x_N lies outside the terminal set around r_N, in the cone's terms:
@@ -131,8 +177,8 @@ impl Qp {
     fn constraint_matrix(&self, a: &[Vec<f64>], b: &[Vec<f64>]) -> CscMatrix<f64> {
         let (nx, nu, n) = (self.nx, self.nu, self.n);
         let slack_row = self.n_eq + self.bounds.len();
-        let soc0 = slack_row + self.n_slack();
-        let mut colptr = Vec::with_capacity(self.nvar + 2);
+        let soc0 = self.soc0();
+        let mut colptr = Vec::with_capacity(self.n_vars() + 1);
         let mut rowval = Vec::new();
         let mut nzval = Vec::new();
         colptr.push(0);
@@ -180,7 +226,13 @@ impl Qp {
             nzval.extend([-1.0, -1.0]);
             colptr.push(rowval.len());
         }
-        CscMatrix::new(self.n_rows(), self.nvar + self.n_slack(), colptr, rowval, nzval)
+        // A state slack relaxes its bound row (±x − s ≤ b) and is non-negative.
+        for k in 0..self.n_state_slacks() {
+            rowval.extend([self.n_eq + self.first_state_bound + k, slack_row + self.n_slack() + k]);
+            nzval.extend([-1.0, -1.0]);
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(self.n_rows(), self.n_vars(), colptr, rowval, nzval)
     }
 
     /// The right-hand side: dynamics offsets `offsets[i]` (length nx each), the bounds with the
@@ -204,8 +256,8 @@ impl Qp {
             };
             b.push(val);
         }
+        b.resize(self.soc0(), 0.0);
         if let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) {
-            b.push(0.0);
             b.push(alpha.sqrt());
             for r in 0..self.nx {
                 b.push(-(0..self.nx).map(|k| s[r * self.nx + k] * r_n[k]).sum::<f64>());
@@ -215,9 +267,9 @@ impl Qp {
     }
 
     /// −2Qrᵢ on the states, −2R u_refᵢ on the inputs, the price on the elastic slack.
-    fn linear_cost(&self, reference: &Reference, terminal_price: f64) -> Vec<f64> {
+    fn linear_cost(&self, reference: &Reference, price: f64) -> Vec<f64> {
         let (pb, nx, nu, n) = (&self.pb, self.nx, self.nu, self.n);
-        let mut q = vec![0.0; self.nvar + self.n_slack()];
+        let mut q = vec![0.0; self.n_vars()];
         for i in 0..n {
             let ur = reference.input(i, nu);
             for r in 0..nu {
@@ -232,15 +284,17 @@ impl Qp {
             }
         }
         if self.n_slack() == 1 {
-            q[self.nvar] = terminal_price;
+            q[self.nvar] = price;
         }
+        q[self.nvar + self.n_slack()..].fill(price);
         q
     }
 
     fn cones(&self) -> Vec<SupportedConeT<f64>> {
         let mut cones = vec![SupportedConeT::ZeroConeT(self.n_eq)];
-        if self.bounds.len() + self.n_slack() > 0 {
-            cones.push(SupportedConeT::NonnegativeConeT(self.bounds.len() + self.n_slack()));
+        let nonneg = self.bounds.len() + self.n_slack() + self.n_state_slacks();
+        if nonneg > 0 {
+            cones.push(SupportedConeT::NonnegativeConeT(nonneg));
         }
         if self.sqrt_p.is_some() {
             cones.push(SupportedConeT::SecondOrderConeT(self.nx + 1));
@@ -253,8 +307,8 @@ impl Qp {
         let (zbar, accuracy) = (data.zbar, data.accuracy);
         let amat = self.constraint_matrix(data.a, data.b);
         let mut rhs = self.rhs(data.offsets, data.radii, data.reference);
-        let mut q = self.linear_cost(data.reference, data.terminal_price);
-        let hess = hessian(&self.pb, data.curvature, self.n_slack() == 1);
+        let mut q = self.linear_cost(data.reference, data.violation_price);
+        let hess = hessian(&self.pb, data.curvature, self.n_slack() + self.n_state_slacks());
         if data.curvature.is_some() {
             // −D z̄ from expanding ½(z − z̄)ᵀD(z − z̄); D = hess − base, stage by stage.
             let base = &self.base_hessian;
@@ -279,7 +333,7 @@ impl Qp {
         // vanish, so Clarabel's relative tolerances give an accurate step. Posed in z itself
         // they are relative to a cost of ~10³, and the steps stall at ~1e-5 of noise.
         let mut zfull = zbar.to_vec();
-        zfull.resize(self.nvar + self.n_slack(), 0.0);
+        zfull.resize(self.n_vars(), 0.0);
         sym_upper_mul_add(&hess, &zfull, &mut q);
         csc_mul_sub(&amat, &zfull, &mut rhs);
         // Clarabel's time: its data updates (or its setup) and the solve.
@@ -319,6 +373,7 @@ impl Qp {
             }
         }
         let slack_slot = self.n_slack() == 1;
+        let soc0 = self.soc0();
         let Some(solver) = self.solver.as_mut() else {
             return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], cone_dual: 0.0, status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
         };
@@ -328,12 +383,12 @@ impl Qp {
         let out = QpOutcome {
             z: sol.x.iter().zip(zbar).map(|(d, z)| d + z).collect(),
             max_bound_dual: {
-                // Not the slack's own row: its multiplier is the price minus the cone's.
-                let slack_row = self.n_eq + self.bounds.len();
-                sol.z.iter().enumerate().skip(self.n_eq).filter(|&(i, _)| !(slack_slot && i == slack_row)).fold(0.0f64, |m, (_, v)| m.max(v.abs()))
+                // Not the slacks' own rows: their multipliers are the prices minus the bounds'.
+                let bound_rows = self.n_eq..self.n_eq + self.bounds.len();
+                sol.z[bound_rows].iter().chain(&sol.z[soc0..]).fold(0.0f64, |m, v| m.max(v.abs()))
             },
             dyn_duals: sol.z[..self.n_eq].to_vec(),
-            cone_dual: if slack_slot { sol.z[self.n_eq + self.bounds.len() + 1] } else { 0.0 },
+            cone_dual: if slack_slot { sol.z[soc0] } else { 0.0 },
             input_active: {
                 let scale = sol.z.iter().fold(1.0f64, |m, v| m.max(v.abs()));
                 (0..self.n * self.nu)
@@ -360,7 +415,7 @@ impl Qp {
 /// (convexified) curvature blocks `extra[i]` over (xᵢ, uᵢ) of each stage ((nx+nu)², row-major;
 /// stage 0 uses its u–u part only, stage N, when given, its x–x part). The pattern always holds the stage couplings, so that the
 /// solver can be updated in place whether or not curvature is used.
-fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>, slack: bool) -> CscMatrix<f64> {
+fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>, n_slacks: usize) -> CscMatrix<f64> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
     let ex = |i: usize, r: usize, c: usize| extra.map_or(0.0, |e| e[i][r * d + c]);
@@ -392,11 +447,9 @@ fn hessian(pb: &MpcProblem, extra: Option<&[Vec<f64>]>, slack: bool) -> CscMatri
             colptr.push(rowval.len());
         }
     }
-    // The elastic slack's column is empty (its cost is linear).
-    let nvar = n * d + usize::from(slack);
-    if slack {
-        colptr.push(rowval.len());
-    }
+    // The slacks' columns are empty (their cost is linear).
+    let nvar = n * d + n_slacks;
+    colptr.resize(nvar + 1, rowval.len());
     CscMatrix::new(nvar, nvar, colptr, rowval, nzval)
 }
 

@@ -29,6 +29,9 @@ pub enum Status {
     /// A QP failed (infeasible, numerical trouble; Clarabel's status in the message): the inputs
     /// are the initial guess.
     QpFailed(String),
+    /// The linearised state boxes were infeasible, so the QPs softened them (an exact ℓ₁ penalty),
+    /// and the plan still leaves them, by this much in total: the boxes may not be reachable.
+    StateBoxViolated(f64),
     /// The SQP ended with x̂_N outside the terminal set, by this much in the cone's terms
     /// (‖P^{1/2}(x̂_N − r_N)‖ − √α_v): X_f may not be reachable in N steps from x₀. The inputs are
     /// the plan, closest to X_f at the ℓ₁ merit's price.
@@ -44,6 +47,7 @@ impl Status {
             Status::MaxIterations => "max_iterations",
             Status::RealTimeIteration => "rti",
             Status::QpFailed(_) => "qp_failed",
+            Status::StateBoxViolated(_) => "state_box_violated",
             Status::TerminalSetNotReached(_) => "terminal_set_not_reached",
         }
     }
@@ -54,11 +58,12 @@ impl Status {
             Status::MaxIterations => "stopped at max_iter before reaching tol; the plan is the last iterate".into(),
             Status::RealTimeIteration => "one real-time iteration (one QP)".into(),
             Status::QpFailed(s) => format!("a QP failed ({s}); the plan is the initial guess"),
+            Status::StateBoxViolated(v) => format!("the plan leaves the state boxes by {v:.3e} in total (they were softened after an infeasible QP)"),
             Status::TerminalSetNotReached(v) => format!("the plan ends outside the terminal set by {v:.3e} (‖P^½(x_N − r_N)‖ − √α)"),
         }
     }
     pub fn is_success(&self) -> bool {
-        !matches!(self, Status::QpFailed(_) | Status::TerminalSetNotReached(_))
+        !matches!(self, Status::QpFailed(_) | Status::TerminalSetNotReached(_) | Status::StateBoxViolated(_))
     }
 }
 
@@ -132,6 +137,8 @@ pub struct Mpc {
     problem: MpcProblem,
     settings: MpcSettings,
     qp: Qp,
+    /// The QP with softened state bounds, built when a hard QP is first infeasible.
+    elastic: Option<Qp>,
 }
 
 /// The SQP's iterate: states x₀ … x_N and inputs (multiple shooting: both are variables), f̂ at
@@ -164,8 +171,10 @@ enum Curvature {
 struct Adaptive {
     /// The merit's penalty on the constraint violation.
     mu: f64,
-    terminal_price: f64,
+    violation_price: f64,
     qp_accuracy: f64,
+    /// The QPs soften the state bounds (after an infeasible one, for the rest of the solve).
+    elastic: bool,
     /// Inputs held at a bound by the last QP, and still there.
     pinned: Vec<bool>,
     /// The line search's filter (made at the first line search, from its violation).
@@ -225,12 +234,24 @@ struct Counters {
     qp_time: f64,
 }
 
+impl Counters {
+    fn add(&mut self, qp: &QpOutcome) {
+        self.iterations += 1;
+        self.qp_time += qp.solve_time;
+        self.qp_iterations += qp.iterations;
+    }
+}
+
+fn solved(qp: &QpOutcome) -> bool {
+    matches!(qp.status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
 impl Mpc {
     pub fn new(problem: MpcProblem, settings: MpcSettings) -> Result<Self> {
         problem.validate()?;
         settings.validate()?;
-        let qp = Qp::new(&problem, settings.qp_max_iter);
-        Ok(Self { problem, settings, qp })
+        let qp = Qp::new(&problem, settings.qp_max_iter, false);
+        Ok(Self { problem, settings, qp, elastic: None })
     }
 
     pub fn problem(&self) -> &MpcProblem {
@@ -242,7 +263,8 @@ impl Mpc {
     pub fn set_settings(&mut self, settings: MpcSettings) -> Result<()> {
         settings.validate()?;
         if settings.qp_max_iter != self.settings.qp_max_iter {
-            self.qp = Qp::new(&self.problem, settings.qp_max_iter);
+            self.qp = Qp::new(&self.problem, settings.qp_max_iter, false);
+            self.elastic = None;
         }
         self.settings = settings;
         Ok(())
@@ -307,7 +329,7 @@ impl Mpc {
         } else {
             QP_ACCURACY_START
         };
-        let mut adapt = Adaptive { mu: 0.0, terminal_price: TERMINAL_PRICE_START, qp_accuracy: first_accuracy, pinned: vec![false; n * nu], filter: None };
+        let mut adapt = Adaptive { mu: 0.0, violation_price: VIOLATION_PRICE_START, qp_accuracy: first_accuracy, elastic: false, pinned: vec![false; n * nu], filter: None };
         let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
         let mut multipliers = Vec::new();
@@ -315,10 +337,14 @@ impl Mpc {
             let lin = linearise(model, &mut it, n)?;
             let curvature = self.curvature(&lin, &adapt);
             let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
-            counters.iterations += 1;
-            counters.qp_time += out.solve_time;
-            counters.qp_iterations += out.iterations;
-            if !matches!(out.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            counters.add(&out);
+            if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
+                // The linearised state boxes are infeasible: soften them from here on.
+                adapt.elastic = true;
+                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
+                counters.add(&out);
+            }
+            if !solved(&out) {
                 let mut sol = self.failure(model, x0, guess_u, reference, radii, counters, start, format!("{:?}", out.status))?;
                 sol.model_time = timed.seconds.get();
                 return Ok(sol);
@@ -414,9 +440,14 @@ impl Mpc {
             x_linear: x_linear.as_deref(),
             zbar: &zbar,
             accuracy: adapt.qp_accuracy,
-            terminal_price: adapt.terminal_price,
+            violation_price: adapt.violation_price,
         };
-        self.qp.solve(&data)
+        if adapt.elastic {
+            let (pb, max_iter) = (&self.problem, self.settings.qp_max_iter);
+            self.elastic.get_or_insert_with(|| Qp::new(pb, max_iter, true)).solve(&data)
+        } else {
+            self.qp.solve(&data)
+        }
     }
 
     /// ∞-norm of the QP's step from the iterate.
@@ -491,7 +522,7 @@ impl Mpc {
             adapt.pinned[i] = active.is_some_and(|b| (it.u[i] - b).abs() <= AT_BOUND * (1.0 + b.abs()));
         }
         let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
-        adapt.terminal_price = (TERMINAL_PRICE_FACTOR * (1.0 + largest)).clamp(TERMINAL_PRICE_RANGE.0, TERMINAL_PRICE_RANGE.1);
+        adapt.violation_price = (VIOLATION_PRICE_FACTOR * (1.0 + largest)).clamp(VIOLATION_PRICE_RANGE.0, VIOLATION_PRICE_RANGE.1);
         adapt.qp_accuracy = (QP_ACCURACY_PER_STEP * step / scale).clamp(finest, QP_ACCURACY_START);
     }
 
@@ -505,10 +536,16 @@ impl Mpc {
         let cost = cost(pb, &x, &u, reference);
         // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f.
         let terminal = self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
-        if terminal > TERMINAL_TOLERANCE * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) && matches!(status, Status::Converged | Status::MaxIterations) {
-            status = Status::TerminalSetNotReached(terminal);
+        let boxes = box_violation(pb, &x, radii);
+        let box_scale = pb.x_min.iter().chain(&pb.x_max).filter(|v| v.abs() < LOOSE_BOUND).fold(1.0f64, |m, v| m.max(1.0 + v.abs()));
+        if matches!(status, Status::Converged | Status::MaxIterations) {
+            if boxes > VIOLATION_TOLERANCE * box_scale {
+                status = Status::StateBoxViolated(boxes);
+            } else if terminal > VIOLATION_TOLERANCE * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) {
+                status = Status::TerminalSetNotReached(terminal);
+            }
         }
-        let constraint_violation = box_violation(pb, &x, radii) + terminal;
+        let constraint_violation = boxes + terminal;
         Ok(Solution {
             inputs: u,
             states: x,

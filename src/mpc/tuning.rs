@@ -24,15 +24,22 @@ pub(crate) const QP_ACCURACY_FINEST: (f64, f64) = (1e-12, 1e-8);
 /// exact QP solve to ~1e-10 relative).
 pub(crate) const QP_ACCURACY_AFFINE: f64 = 1e-10;
 
-/// The elastic terminal set's price per unit of violation: this factor times the last QP's
-/// largest multiplier, within the range (an exact penalty needs it above the cone's multiplier; a
-/// fixed 1e6 loosened Clarabel's relative tolerances for everything else).
-pub(crate) const TERMINAL_PRICE_FACTOR: f64 = 10.0;
-pub(crate) const TERMINAL_PRICE_RANGE: (f64, f64) = (1e2, 1e6);
-pub(crate) const TERMINAL_PRICE_START: f64 = 1e3;
+/// The elastic slacks' price per unit of violation (terminal set; state bounds of an elastic
+/// QP): this factor times the last QP's largest multiplier, within the range (an exact penalty
+/// needs it above the constraints' multipliers; a fixed 1e6 loosened Clarabel's relative
+/// tolerances for everything else).
+pub(crate) const VIOLATION_PRICE_FACTOR: f64 = 10.0;
+pub(crate) const VIOLATION_PRICE_RANGE: (f64, f64) = (1e2, 1e6);
+pub(crate) const VIOLATION_PRICE_START: f64 = 1e3;
 /// A plan whose terminal violation (in the cone's terms) is below this, relative to 1 + √α,
-/// counts as inside X_f.
-pub(crate) const TERMINAL_TOLERANCE: f64 = 1e-6;
+/// counts as inside X_f; one whose state-box violation is below this, relative to 1 + the
+/// largest finite state bound, counts as inside the boxes.
+pub(crate) const VIOLATION_TOLERANCE: f64 = 1e-6;
+/// Bounds of magnitude at or beyond this are left out of the QPs: Clarabel runs without
+/// equilibration (see `qp`), and a bound of 1e8 next to data of order 1 stalled it
+/// (InsufficientProgress). Inputs are still clipped to them and state violations still count in
+/// the merit and the status.
+pub(crate) const LOOSE_BOUND: f64 = 1e6;
 
 /// A QP bound multiplier above this fraction of the largest multiplier marks the bound active.
 pub(crate) const ACTIVE_DUAL: f64 = 1e-6;
