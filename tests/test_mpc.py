@@ -260,6 +260,7 @@ def test_shifted_is_the_control_law_13():
     np.testing.assert_array_equal(ws.inputs[-1], [0.5, -0.1])
     np.testing.assert_array_equal(ws.states[:-1], sol.states[1:])
     np.testing.assert_array_equal(ws.multipliers[:-1], sol.multipliers[1:])
+    np.testing.assert_array_equal(sol.shifted(steps=3).inputs[-3:], np.tile(sol.inputs[-1], (3, 1)))
     assert sol.shifted().inputs.shape == (N, 2) and sol.shifted(steps=3).states.shape == (N + 1, 3)
 
 

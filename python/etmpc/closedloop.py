@@ -125,6 +125,8 @@ class SimulationResult:
     prediction_errors: np.ndarray       # (steps,) ‖x_k − x̂(k|s)‖
     eps: np.ndarray                     # (steps,) the bound given to the trigger at k
     solve_times: np.ndarray             # (steps,) seconds, NaN where no solve
+    solve_iterations: np.ndarray        # (steps,) SQP iterations (QPs) of the solve at k, 0 where none
+    solve_status: tuple                 # (steps,) the solve's etmpc.Status at k, None where none
     disturbance: np.ndarray             # (steps, n) true d(x_k, u_k) = x_{k+1} − f(x_k, u_k)
     disturbance_predicted: np.ndarray   # (steps, n) g(x_k, u_k) before the update (0 without learner)
     qp_failures: int
@@ -142,6 +144,7 @@ class SimulationResult:
             "final_error": float(np.linalg.norm(err[-1])),
             "input_variation": float(np.sum(np.abs(np.diff(self.inputs, axis=0)))),
             "solve_time_median_ms": float(np.median(st) * 1e3) if st.size else 0.0,
+            "solve_iterations_median": float(np.median(self.solve_iterations[self.triggered])) if self.triggered.any() else 0.0,
             "qp_failures": int(self.qp_failures),
         }
 
@@ -166,11 +169,12 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
 
     states, inputs = [x.copy()], []
     triggered, rules, sides, preds, errs, eps_hist, times = [], [], [], [x.copy()], [], [], []
+    iters, statuses = [], []
     dist, dist_pred = [], []
     qp_failures = tightening_skipped = 0
     recent = deque(maxlen=controller.eps_window)
     eps = controller.initial_eps()
-    plan_u, plan_x, since = None, None, 0
+    plan, plan_u, plan_x, since = None, None, None, 0
     warm = None
     iterator = range(steps)
     if progress:
@@ -188,7 +192,7 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
             predicted = plan_x[since] if since < len(plan_x) else plan_x[-1]
             e = float(np.linalg.norm(x - predicted))
             decision = trig.check(x_err, e)
-        solve_t = math.nan
+        solve_t, solve_it, solve_st = math.nan, 0, None
         if decision.solve:
             radii = None
             if controller.tighten and controller.constants is not None:
@@ -197,14 +201,14 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
                 if np.any(radii[:, None] > half[None, :]):
                     radii, tightening_skipped = None, tightening_skipped + 1
             sol = mpc.solve(x, ref, warm_start=warm, tightening=radii, compensator=learner if learner is not None and learner.n_samples_ > 0 else None)
-            solve_t = sol.solve_time
+            solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
             if sol.success:
-                plan_u, plan_x, since = sol.inputs, sol.states, 0
+                plan, plan_u, plan_x, since = sol, sol.inputs, sol.states, 0
                 trig.solved(x_err)
             else:
                 qp_failures += 1
                 if plan_u is None:
-                    plan_u, plan_x, since = sol.inputs, sol.states, 0
+                    plan, plan_u, plan_x, since = sol, sol.inputs, sol.states, 0
                 trig.solved(x_err)
         # control law (13): the rest of the plan, then the terminal controller
         u = plan_u[since] if since < len(plan_u) else np.asarray(h(x), dtype=float)
@@ -227,12 +231,17 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
         errs.append(e)
         eps_hist.append(float(getattr(trig, "bound", math.nan)))
         times.append(solve_t)
+        iters.append(solve_it)
+        statuses.append(solve_st)
         dist.append(d_k)
         dist_pred.append(g_k)
         inputs.append(u)
         since += 1
         preds.append(plan_x[since] if since < len(plan_x) else plan_x[-1])
-        warm = np.vstack([plan_u[since:], np.array([h(plan_x[-1])] * min(since, N))])[:N] if since <= N else None
+        # the plan's inputs, states and multipliers shifted by the samples since the solve, the
+        # last input repeated (the terminal controller's input, often saturated, was a poorer
+        # guess: 4 instead of 2-3 QPs per step on the paper's loop)
+        warm = plan.shifted(None, since) if since <= N else None
         x = x_next
         states.append(x.copy())
     return SimulationResult(
@@ -248,6 +257,8 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
         prediction_errors=np.array(errs),
         eps=np.array(eps_hist),
         solve_times=np.array(times, dtype=float),
+        solve_iterations=np.array(iters, dtype=int),
+        solve_status=tuple(statuses),
         disturbance=np.array(dist),
         disturbance_predicted=np.array(dist_pred),
         qp_failures=qp_failures,

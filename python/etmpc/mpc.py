@@ -82,15 +82,15 @@ class Solution:
     model_time: float
 
     def shifted(self, h=None, steps: int = 1) -> WarmStart:
-        """The control law (13) as a warm start for the solve ``steps`` samples later: the
-        inputs without their first ``steps`` rows, then the terminal controller's input h(x̂_N)
-        (zeros without ``h``); the states and multipliers shifted the same way (their last row
-        repeated)."""
+        """A warm start for the solve ``steps`` samples later: the inputs without their first
+        ``steps`` rows, then h(x̂_N) — the terminal controller of control law (13) — or, without
+        ``h``, the plan's last input repeated; the states and multipliers shifted the same way
+        (their last row repeated)."""
         N = len(self.inputs)
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not (1 <= steps <= N):
             raise InvalidArgumentError(f"steps: must be an integer in 1 … {N}, got {steps!r}")
         x_end = self.states[-1]
-        u_end = np.zeros(self.inputs.shape[1]) if h is None else np.asarray(h(x_end), dtype=float).reshape(-1)
+        u_end = self.inputs[-1] if h is None else np.asarray(h(x_end), dtype=float).reshape(-1)
         if u_end.shape != (self.inputs.shape[1],):
             raise InvalidArgumentError(f"h: must return {self.inputs.shape[1]} inputs, got shape {u_end.shape}")
         inputs = np.vstack([self.inputs[steps:], np.tile(u_end, (steps, 1))])

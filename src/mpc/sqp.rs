@@ -333,6 +333,7 @@ impl Mpc {
         let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
         let mut multipliers = Vec::new();
+        let mut last_step: Option<f64> = None;
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
             let curvature = self.curvature(&lin, &adapt);
@@ -366,21 +367,42 @@ impl Mpc {
                     break;
                 }
             }
-            let at_accuracy_floor = if self.settings.line_search && self.settings.mode == Mode::Sqp {
+            let (at_accuracy_floor, length) = if self.settings.line_search && self.settings.mode == Mode::Sqp {
                 self.line_search(model, &mut it, &lin, &out, reference, radii, &mut adapt, step, scale)?
             } else {
-                false
+                (false, 1.0)
             };
             it.duals = Some(out.dyn_duals.clone());
+            let accuracy_used = adapt.qp_accuracy;
             self.update(&mut adapt, &it, &out, step, scale, finest);
-            if step <= self.settings.tol * scale || at_accuracy_floor {
+            // A full exact Newton step that contracted (or the first from a primal–dual warm
+            // start, if small): the next QP may be the last, so it is solved to the finest
+            // accuracy (bound-held inputs approach their bounds only as fast as the QP accuracy).
+            let newton = matches!(curvature, Curvature::Exact(_)) && length == 1.0;
+            let contracting = match last_step {
+                Some(last) => step <= QUADRATIC_CONTRACTION * last,
+                None => warm.multipliers.is_some() && step <= QUADRATIC_CONTRACTION * scale,
+            };
+            if newton && contracting {
+                adapt.qp_accuracy = finest;
+            }
+            let quadratic = newton && accuracy_used <= finest && self.quadratic_stop(step, last_step, scale);
+            if step <= self.settings.tol * scale || at_accuracy_floor || quadratic {
                 status = Status::Converged;
                 break;
             }
+            last_step = Some(step);
         }
         let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start)?;
         sol.model_time = timed.seconds.get();
         Ok(sol)
+    }
+
+    /// Whether a full exact Newton step of this size ends within `tol`: where the steps contract
+    /// quadratically (sₖ ≈ C·sₖ₋₁², at least `QUADRATIC_CONTRACTION`-fold), the next step would be
+    /// about C·sₖ² = sₖ³/sₖ₋₁²; when that is below tol no further QP is needed to confirm it.
+    fn quadratic_stop(&self, step: f64, last_step: Option<f64>, scale: f64) -> bool {
+        last_step.is_some_and(|last| step <= QUADRATIC_CONTRACTION * last && step.powi(3) <= self.settings.tol * scale * last * last)
     }
 
     /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm
@@ -474,9 +496,10 @@ impl Mpc {
     /// filter entry dominates it). The merit alone, with μ above the large multipliers of these
     /// problems, cut most steps to a quarter where the full step lowered both J and θ a little
     /// less than the linear model promised. Returns whether the SQP sits at the QPs' accuracy
-    /// floor: no decrease along a step this small (the iterate is then left as it is).
+    /// floor: no decrease along a step this small (the iterate is then left as it is), and the
+    /// step length taken.
     #[allow(clippy::too_many_arguments)]
-    fn line_search(&self, model: &dyn PredictionModel, it: &mut Iterate, lin: &Linearisation, out: &QpOutcome, reference: &Reference, radii: Option<&[f64]>, adapt: &mut Adaptive, step: f64, scale: f64) -> Result<bool> {
+    fn line_search(&self, model: &dyn PredictionModel, it: &mut Iterate, lin: &Linearisation, out: &QpOutcome, reference: &Reference, radii: Option<&[f64]>, adapt: &mut Adaptive, step: f64, scale: f64) -> Result<(bool, f64)> {
         let pb = &self.problem;
         let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
         let (u_qp, x_qp) = out.z.split_at(n * nu);
@@ -510,7 +533,7 @@ impl Mpc {
                 if !at_floor {
                     (it.u, it.x, it.f) = (ut, xt, Some(ft));
                 }
-                return Ok(at_floor);
+                return Ok((at_floor, t));
             }
             t *= BACKTRACK;
         }

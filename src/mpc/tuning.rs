@@ -12,6 +12,10 @@ pub(crate) const MIN_STEP_LENGTH: f64 = 1e-6;
 /// penalty needs μ above the multipliers; 2× leaves room for their change between iterations).
 pub(crate) const PENALTY_FACTOR: f64 = 2.0;
 
+/// A full exact Newton step can end the SQP (its predicted successor below tol, see
+/// `Mpc::quadratic_stop`) only if it is at most this fraction of the previous step.
+pub(crate) const QUADRATIC_CONTRACTION: f64 = 0.1;
+
 /// The QPs of the first SQP iteration are solved to this relative accuracy: early steps need no
 /// more, and loose QPs need fewer interior-point iterations.
 pub(crate) const QP_ACCURACY_START: f64 = 1e-4;
