@@ -144,3 +144,30 @@ fn json_round_trip_is_exact() {
     let probe = random(&mut rng, d);
     assert_eq!(back.predict_one(&probe).unwrap(), model.predict_one(&probe).unwrap());
 }
+
+#[test]
+fn weighted_hessian_matches_finite_differences_of_the_jacobian() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let (n, d, m) = (60, 4, 2);
+    let x = random(&mut rng, n * d);
+    let y = random(&mut rng, n * m);
+    for (kernel, standardize) in [(Kernel::Rbf { gamma: 0.7 }, true), (Kernel::Laplacian { gamma: 0.4 }, false)] {
+        let model = Lssvr::fit(LssvrParams::new(kernel, 50.0, standardize).unwrap(), rows(&x, n, d), rows(&y, n, m)).unwrap();
+        let z = random(&mut rng, d);
+        let w = [0.7, -1.3];
+        let h = model.expansion().weighted_hessian(&z, &w).unwrap();
+        let eps = 1e-6;
+        for b in 0..d {
+            let (mut zp, mut zm) = (z.clone(), z.clone());
+            zp[b] += eps;
+            zm[b] -= eps;
+            let (jp, jm) = (model.jacobian(&zp).unwrap(), model.jacobian(&zm).unwrap());
+            for a in 0..d {
+                let fd: f64 = (0..m).map(|j| w[j] * (jp[j * d + a] - jm[j * d + a]) / (2.0 * eps)).sum();
+                assert!((h[a * d + b] - fd).abs() <= 1e-5 * (1.0 + fd.abs()), "{kernel:?} ({a}, {b}): {} vs {fd}", h[a * d + b]);
+            }
+        }
+        // a wrong weight vector is an error, not a panic
+        assert!(model.expansion().weighted_hessian(&z, &[1.0]).is_err());
+    }
+}

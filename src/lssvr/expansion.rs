@@ -178,6 +178,52 @@ impl<'a> Expansion<'a> {
         Ok(jac)
     }
 
+    /// Σⱼ yⱼ ∇²gⱼ(z), row-major d × d: the curvature of yᵀg for a second-order model.
+    pub fn weighted_hessian(&self, z: &[f64], y: &[f64]) -> Result<Vec<f64>> {
+        self.check_point("x", z)?;
+        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
+        if y.len() != m {
+            return Err(LssvrError::invalid("y", format!("expected {m} weights, one per output, got {}", y.len())));
+        }
+        let mut zs = vec![0.0; d];
+        self.scaling.apply(z, &mut zs);
+        let mut sq = vec![0.0; l];
+        simd::sq_dists(&zs, self.centers, &mut sq);
+        let mut k = sq.clone();
+        simd::kernel_in_place(self.kernel, &mut k);
+        // wᵢ = Σⱼ yⱼ αᵢⱼ; in scaled coordinates ∇² = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), vᵢ = z − cᵢ:
+        // entry (a, b) is a dot product over the centers of (w∘o∘v_a) and v_b.
+        let mut w = vec![0.0; l];
+        for (j, &yj) in y.iter().enumerate() {
+            w.iter_mut().zip(&self.alpha_t[j * l..(j + 1) * l]).for_each(|(wi, a)| *wi += yj * a);
+        }
+        let mut diag = 0.0;
+        let mut wo = vec![0.0; l];
+        for i in 0..l {
+            let (o, s) = self.kernel.hess_coefs(sq[i], k[i]);
+            diag += w[i] * s;
+            wo[i] = w[i] * o;
+        }
+        let v: Vec<Vec<f64>> = (0..d).map(|a| self.centers.feature(a).iter().map(|c| zs[a] - c).collect()).collect();
+        let mut h = vec![0.0; d * d];
+        let mut weighted = vec![0.0; l];
+        for a in 0..d {
+            weighted.iter_mut().zip(&wo).zip(&v[a]).for_each(|((t, c), va)| *t = c * va);
+            for b in 0..=a {
+                h[a * d + b] = weighted.iter().zip(&v[b]).map(|(t, vb)| t * vb).sum();
+            }
+        }
+        for a in 0..d {
+            h[a * d + a] += diag;
+            for b in 0..=a {
+                let val = h[a * d + b] / (self.scaling.scale[a] * self.scaling.scale[b]);
+                h[a * d + b] = val;
+                h[b * d + a] = val;
+            }
+        }
+        Ok(h)
+    }
+
     /// An upper bound on ‖g(a) − g(b)‖₂ / ‖a − b‖₂ over all a ≠ b:
     /// |gⱼ(a) − gⱼ(b)| ≤ Σᵢ|αᵢⱼ| L_k ‖s(a) − s(b)‖ and ‖s(a) − s(b)‖ ≤ ‖a − b‖ / minₖ scaleₖ.
     pub fn lipschitz_bound(&self) -> f64 {

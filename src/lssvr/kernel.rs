@@ -72,6 +72,23 @@ impl Kernel {
         }
     }
 
+    /// The scalars (o, s) with ∇²_a k(a, b) = o · (a − b)(a − b)ᵀ + s · I, given ‖a − b‖² and k.
+    /// Gaussian: k (4γ² vvᵀ − 2γ I); Laplacian: k ((γ²/r² + γ/r³) vvᵀ − (γ/r) I), 0 at r = 0.
+    #[inline(always)]
+    pub fn hess_coefs(&self, sq: f64, k: f64) -> (f64, f64) {
+        match *self {
+            Self::Rbf { gamma } => (4.0 * gamma * gamma * k, -2.0 * gamma * k),
+            Self::Laplacian { gamma } => {
+                if sq > 0.0 {
+                    let r = sq.sqrt();
+                    (k * (gamma * gamma / sq + gamma / (sq * r)), -gamma * k / r)
+                } else {
+                    (0.0, 0.0)
+                }
+            }
+        }
+    }
+
     /// Global Lipschitz constant of a ↦ k(a, b): max_r |φ'(r)|.
     /// Gaussian: max 2γ r e^{−γr²} = √(2γ/e) at r = 1/√(2γ); Laplacian: γ at r = 0.
     pub fn lipschitz(&self) -> f64 {
