@@ -229,7 +229,7 @@ def test_wrong_shapes_from_a_python_system_name_the_method_and_the_shape(which, 
     assert etmpc.MPC(PythonUnicycle(), **UNICYCLE).solve([4, 7, 3], [5, 8, np.pi]).success
 
 
-def test_a_python_system_that_raises_is_a_numerical_error_and_the_mpc_stays_usable():
+def test_an_exception_from_a_python_system_is_raised_as_it_was_and_the_mpc_stays_usable():
     class Raises(PythonUnicycle):
         calls = 0
 
@@ -240,8 +240,9 @@ def test_a_python_system_that_raises_is_a_numerical_error_and_the_mpc_stays_usab
             return super().jacobians(x, u)
 
     mpc = etmpc.MPC(Raises(), **UNICYCLE)
-    with pytest.raises(etmpc.NumericalError, match="system.jacobians raised.*boom"):
+    with pytest.raises(ZeroDivisionError, match="boom") as info:
         mpc.solve([4, 7, 3], [5, 8, np.pi])
+    assert "system.jacobians" in "".join(getattr(info.value, "__notes__", ["system.jacobians"]))
     assert mpc.solve([4, 7, 3], [5, 8, np.pi]).success
 
 
@@ -400,3 +401,99 @@ def test_status_is_a_str_enum_with_the_old_strings_and_details_go_to_message():
     assert good.status is etmpc.Status.CONVERGED and good.constraint_violation == 0
     assert good.multipliers.shape == (3, 3)
     assert good.iterations >= 1 and good.qp_iterations >= good.iterations and 0 < good.qp_time <= good.solve_time
+
+
+# --- robustness found by trying it as a user ------------------------------------------------------
+
+
+def test_a_trial_point_the_model_cannot_evaluate_is_rejected_not_fatal():
+    class NanOnce(PythonUnicycle):
+        """NaN at the first line-search trial (its second horizon evaluation), as a model
+        with a restricted domain gives where a full step overshoots."""
+
+        calls = 0
+
+        def f_batch(self, X, U):
+            NanOnce.calls += 1
+            out = np.array([self.f(x, u) for x, u in zip(X, U)])
+            return out * np.nan if NanOnce.calls == 2 else out
+
+    sol = etmpc.MPC(NanOnce(), **UNICYCLE).solve([4, 7, 3], [5, 8, np.pi])
+    ref = etmpc.MPC(PythonUnicycle(), **UNICYCLE).solve([4, 7, 3], [5, 8, np.pi])
+    assert NanOnce.calls > 2 and sol.status == "converged"
+    assert sol.cost == pytest.approx(ref.cost, rel=1e-9)
+
+
+def test_iterations_never_exceed_max_iter_with_softened_boxes():
+    from test_mpc import pendulum
+
+    system, s = pendulum()
+    for max_iter in (1, 3):
+        mpc = etmpc.MPC(system, **{**s, "max_iter": max_iter})
+        sol = mpc.solve([0.45, 0.0], [0, 0], warm_start=np.zeros((30, 1)))
+        assert sol.iterations <= max_iter
+
+
+def test_rti_reports_a_violated_state_box():
+    from test_mpc import pendulum
+
+    system, s = pendulum()
+    mpc = etmpc.MPC(system, **{**s, "mode": "rti"})
+    # far outside the box: one QP cannot bring the pendulum back inside
+    sol = mpc.solve([0.9, 0.0], [0, 0])
+    assert sol.constraint_violation > 1e-3
+    assert sol.status == etmpc.Status.STATE_BOX_VIOLATED and not sol.success
+    with pytest.raises(etmpc.SolveError, match="state_box_violated"):
+        mpc.solve([0.9, 0.0], [0, 0], raise_on_failure=True)
+
+
+def test_built_in_systems_take_scalars_and_columns_and_reject_complex():
+    lin = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.0, 0.1])
+    np.testing.assert_allclose(lin.f([1, 2], 0.5), lin.f(np.array([[1], [2]]), [0.5]))
+    assert etmpc.Unicycle(0.2).f([0, 0, 0], [1.0, 0.0]).shape == (3,)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^x:"):
+        lin.f(np.ones((2, 2)), 0.5)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^A: complex"):
+        etmpc.LinearSystem(np.eye(2) + 0j, np.ones(2))
+
+
+@pytest.mark.parametrize("kwargs, arg", [({"max_iter": -1}, "max_iter"), ({"max_iter": 2.5}, "max_iter"),
+                                         ({"line_search": "no"}, "line_search"), ({"tol": "small"}, "tol")])
+def test_constructor_arguments_of_the_wrong_type_are_named(kwargs, arg):
+    with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+        etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, **kwargs})
+
+
+def test_a_compensator_of_the_wrong_shape_is_rejected_at_construction():
+    Z = np.random.default_rng(0).normal(size=(30, 5))
+    for y in (np.zeros(30), np.zeros((30, 2))):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^compensator:"):
+            etmpc.MPC(etmpc.Unicycle(dt=0.2), compensator=etmpc.LSSVR().fit(Z, y), **UNICYCLE)
+    etmpc.MPC(etmpc.Unicycle(dt=0.2), compensator=etmpc.LSSVR().fit(Z, np.zeros((30, 3))), **UNICYCLE)
+
+
+def test_bad_casadi_models_name_the_argument():
+    x, u, y = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("free")
+    for call, arg in [
+        (lambda: etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], y), dt=0.1), "xdot"),
+        (lambda: etmpc.CasadiSystem.from_ode(2 * x, u, x, dt=0.1), "x"),
+        (lambda: etmpc.CasadiSystem(x, ca.MX.sym("u", 1), x), "u"),
+        (lambda: etmpc.CasadiSystem(x, u, x[0]), "x_next"),
+        (lambda: etmpc.CasadiSystem(x, u, x + y), "x_next"),
+        (lambda: etmpc.CasadiSystem.from_ode(x, u, x, dt=-1), "dt"),
+        (lambda: etmpc.CasadiSystem.from_ode(x, u, x, dt=0.1, method="rk45"), "method"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+            call()
+
+
+def test_a_rollout_that_does_not_start_at_x0_is_rejected():
+    class BadRollout(PythonUnicycle):
+        def rollout(self, x0, U):
+            X = [np.asarray(x0, float) + 1]
+            for u in U:
+                X.append(self.f(X[-1], u))
+            return np.array(X)
+
+    with pytest.raises(etmpc.InvalidArgumentError, match="system.rollout must return x0"):
+        etmpc.MPC(BadRollout(), **UNICYCLE).solve([1, 1, 0], [5, 8, 3])

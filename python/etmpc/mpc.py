@@ -149,6 +149,21 @@ def _compensator_core(comp):
     raise InvalidArgumentError(f"compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR, got {type(comp).__name__}")
 
 
+def _check_compensator(comp, n, m):
+    """A fitted compensator must map z = (x, u) ∈ R^{n+m} to R^n (checked again at each solve)."""
+    core = _compensator_core(comp)
+    if core is None or not hasattr(core, "n_features") or getattr(comp, "n_samples_", 1) == 0:
+        return
+    try:
+        d, outputs = core.n_features, core.n_outputs
+    except Exception:  # an OnlineLSSVR without data yet
+        return
+    if d != n + m or outputs != n:
+        raise InvalidArgumentError(
+            f"compensator: maps {d} features to {outputs} outputs, but the system needs z = (x, u) with {n + m} "
+            f"features and {n} outputs (fit it with y of shape (n_samples, {n}))")
+
+
 class MPC:
     """min Σᵢ ‖x̂ᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x̂_N − r_N‖²_P subject to
     x̂_{i+1} = f(x̂ᵢ, uᵢ) + g(x̂ᵢ, uᵢ), input and state boxes (optionally tightened per step), and
@@ -186,9 +201,16 @@ class MPC:
     def __init__(self, system, horizon: int, Q, R, P, u_min=None, u_max=None, x_min=None, x_max=None,
                  compensator=None, terminal_alpha: float | None = None, mode: str = "sqp",
                  max_iter: int = 100, tol: float = 1e-8, line_search: bool = True):
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-            raise InvalidArgumentError(f"horizon: must be an integer >= 1, got {horizon!r}")
+        for name, value in (("horizon", horizon), ("max_iter", max_iter)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InvalidArgumentError(f"{name}: must be an integer >= 1, got {value!r}")
+        if not isinstance(line_search, (bool, np.bool_)):
+            raise InvalidArgumentError(f"line_search: must be True or False, got {line_search!r}")
+        if isinstance(tol, bool) or not isinstance(tol, (int, float, np.floating, np.integer)):
+            raise InvalidArgumentError(f"tol: must be a number > 0, got {tol!r}")
         n, m = _dimensions(system, Q, R)
+        if n < 1 or m < 1:
+            raise InvalidArgumentError(f"system: needs at least one state and one input, has {n} and {m}")
         Q = _matrix("Q", Q, n, f"the system has {n} states")
         R = _matrix("R", R, m, f"the system has {m} inputs")
         P = _matrix("P", P, n, f"the system has {n} states")
@@ -197,7 +219,7 @@ class MPC:
         self.Q, self.R, self.P = Q, R, P
         self.u_min, self.u_max = _bounds("u_min", u_min, m, -np.inf), _bounds("u_max", u_max, m, np.inf)
         self.x_min, self.x_max = _bounds("x_min", x_min, n, -np.inf), _bounds("x_max", x_max, n, np.inf)
-        _compensator_core(compensator)
+        _check_compensator(compensator, n, m)
         self.compensator = compensator
         self.terminal_alpha = terminal_alpha
         self._core = _core.MpcCore(system, self.horizon, Q, R, P, self.u_min, self.u_max, self.x_min, self.x_max,
@@ -241,14 +263,15 @@ class MPC:
         per step; ``u_ref`` (m,) or (N, m) is the input reference of ‖u − u_ref‖²_R (zeros by
         default).
 
-        ``warm_start``: inputs (N, m), a :class:`WarmStart` (e.g. ``previous.shifted(h)``, with
-        states and multipliers) or a :class:`Solution`; the default is zeros clipped to the
-        input box, states by rollout. ``tightening``: radii (N+1,) by which the state box of
+        ``warm_start``: inputs (N, m), a :class:`WarmStart` (e.g. ``previous.shifted()``, with
+        states and multipliers) or a :class:`Solution`. Without one the SQP starts from zero
+        inputs (clipped to the input box) and every state at x0; inputs alone start the states
+        at their rollout. ``tightening``: radii (N+1,) by which the state box of
         step j shrinks (see :meth:`etmpc.Constants.radii`).
 
         ``status`` is a :class:`Status`: ``converged``, ``max_iterations`` (the last iterate,
-        usable), ``rti``, ``qp_failed`` (the starting inputs are returned; Clarabel's status in
-        ``message``), ``state_box_violated`` (a linearisation's state boxes were infeasible, so the
+        usable), ``rti``, ``qp_failed`` (the last iterate's inputs are returned; Clarabel's status
+        in ``message``), ``state_box_violated`` (a linearisation's state boxes were infeasible, so the
         QPs softened them with an exact ℓ₁ penalty, and the plan still leaves them; where the
         hard problem is feasible the soft one has its solution) or, with a terminal set,
         ``terminal_set_not_reached``: the terminal cone is elastic in the QPs (a hard cone is

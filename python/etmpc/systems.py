@@ -34,6 +34,17 @@ def _casadi():
     return casadi
 
 
+def _check_symbols(ca, x, u):
+    """x and u: columns of CasADi symbols of one kind (both SX or both MX)."""
+    for arg, sym in (("x", x), ("u", u)):
+        if not isinstance(sym, (ca.SX, ca.MX)) or not sym.is_valid_input():
+            raise InvalidArgumentError(f"{arg}: must be a CasADi SX or MX symbol (e.g. ca.SX.sym('{arg}', n)), got {type(sym).__name__}")
+        if sym.shape[1] != 1 or sym.shape[0] < 1:
+            raise InvalidArgumentError(f"{arg}: must be a column of symbols, got shape {sym.shape}")
+    if type(x) is not type(u):
+        raise InvalidArgumentError(f"u: must be a {type(x).__name__} symbol like x, got {type(u).__name__}")
+
+
 class CasadiSystem:
     """x⁺ = f(x, u) from CasADi symbols: ``CasadiSystem(x, u, x_next)`` for a discrete-time
     model, :meth:`from_ode` for a continuous-time one.
@@ -62,11 +73,7 @@ class CasadiSystem:
 
     def __init__(self, x, u, x_next, *, name: str = "f", jit: bool = False):
         ca = _casadi()
-        for arg, sym in (("x", x), ("u", u)):
-            if not isinstance(sym, (ca.SX, ca.MX)) or not sym.is_valid_input():
-                raise InvalidArgumentError(f"{arg}: must be a CasADi SX or MX symbol (e.g. ca.SX.sym('{arg}', n)), got {type(sym).__name__}")
-            if sym.shape[1] != 1 or sym.shape[0] < 1:
-                raise InvalidArgumentError(f"{arg}: must be a column of symbols, got shape {sym.shape}")
+        _check_symbols(ca, x, u)
         if not isinstance(x_next, (ca.SX, ca.MX, ca.DM)):
             raise InvalidArgumentError(f"x_next: must be a CasADi expression, got {type(x_next).__name__}")
         n, m = x.shape[0], u.shape[0]
@@ -105,9 +112,13 @@ class CasadiSystem:
             raise InvalidArgumentError(f"method: must be one of {_METHODS}, got {method!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
             raise InvalidArgumentError(f"substeps: must be an integer >= 1, got {substeps!r}")
+        _check_symbols(ca, x, u)
         if not isinstance(xdot, (ca.SX, ca.MX, ca.DM)) or xdot.shape != x.shape:
             raise InvalidArgumentError(f"xdot: must be a CasADi expression of the shape of x {x.shape}, got {getattr(xdot, 'shape', type(xdot).__name__)}")
-        rhs = ca.Function("ode", [x, u], [xdot])
+        try:
+            rhs = ca.Function("ode", [x, u], [xdot])
+        except RuntimeError as exc:
+            raise InvalidArgumentError(f"xdot: must be an expression of x and u only ({exc})") from None
         h = float(dt) / int(substeps)
         xk = x
         for _ in range(int(substeps)):

@@ -26,8 +26,8 @@ pub enum Status {
     MaxIterations,
     /// One real-time iteration was taken.
     RealTimeIteration,
-    /// A QP failed (infeasible, numerical trouble; Clarabel's status in the message): the inputs
-    /// are the initial guess.
+    /// A QP failed (numerical trouble; Clarabel's status in the message): the inputs are the last
+    /// iterate's (the initial guess if the first QP failed).
     QpFailed(String),
     /// The linearised state boxes were infeasible, so the QPs softened them (an exact ℓ₁ penalty),
     /// and the plan still leaves them, by this much in total: the boxes may not be reachable.
@@ -57,7 +57,7 @@ impl Status {
             Status::Converged => "converged to tol".into(),
             Status::MaxIterations => "stopped at max_iter before reaching tol; the plan is the last iterate".into(),
             Status::RealTimeIteration => "one real-time iteration (one QP)".into(),
-            Status::QpFailed(s) => format!("a QP failed ({s}); the plan is the initial guess"),
+            Status::QpFailed(s) => format!("a QP failed ({s}); the plan is the last iterate's (the initial guess if the first QP failed)"),
             Status::StateBoxViolated(v) => format!("the plan leaves the state boxes by {v:.3e} in total (they were softened after an infeasible QP)"),
             Status::TerminalSetNotReached(v) => format!("the plan ends outside the terminal set by {v:.3e} (‖P^½(x_N − r_N)‖ − √α)"),
         }
@@ -235,8 +235,9 @@ struct Counters {
 }
 
 impl Counters {
+    /// A QP's interior-point iterations and time (an infeasible hard QP and its elastic
+    /// re-solve are one SQP iteration).
     fn add(&mut self, qp: &QpOutcome) {
-        self.iterations += 1;
         self.qp_time += qp.solve_time;
         self.qp_iterations += qp.iterations;
     }
@@ -319,7 +320,6 @@ impl Mpc {
         let model: &dyn PredictionModel = &timed;
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut it = self.initial_iterate(model, x0, warm)?;
-        let guess_u = it.u.clone();
         let affine = model.is_affine();
         let finest = self.settings.tol.clamp(QP_ACCURACY_FINEST.0, QP_ACCURACY_FINEST.1);
         let first_accuracy = if affine {
@@ -338,6 +338,7 @@ impl Mpc {
             let lin = linearise(model, &mut it, n)?;
             let curvature = self.curvature(&lin, &adapt);
             let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
+            counters.iterations += 1;
             counters.add(&out);
             if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
                 // The linearised state boxes are infeasible: soften them from here on.
@@ -346,7 +347,7 @@ impl Mpc {
                 counters.add(&out);
             }
             if !solved(&out) {
-                let mut sol = self.failure(model, x0, guess_u, reference, radii, counters, start, format!("{:?}", out.status))?;
+                let mut sol = self.failure(model, x0, it.u, reference, radii, counters, start, format!("{:?}", out.status))?;
                 sol.model_time = timed.seconds.get();
                 return Ok(sol);
             }
@@ -393,7 +394,7 @@ impl Mpc {
             }
             last_step = Some(step);
         }
-        let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start)?;
+        let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start, adapt.elastic)?;
         sol.model_time = timed.seconds.get();
         Ok(sol)
     }
@@ -520,7 +521,14 @@ impl Mpc {
             let mut xt = it.x.clone();
             xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
             let mut ft = vec![0.0; n * nx];
-            model.eval_stages(&xt[..n * nx], &ut, &mut ft)?;
+            if let Err(e) = model.eval_stages(&xt[..n * nx], &ut, &mut ft) {
+                // A trial point the model cannot evaluate (NaN, a domain error) is rejected.
+                if t < MIN_STEP_LENGTH {
+                    return Err(e.into());
+                }
+                t *= BACKTRACK;
+                continue;
+            }
             let (theta, j) = (violation(&ft, &xt), cost(pb, &xt, &ut, reference));
             let merit = j + adapt.mu * theta <= j0 + adapt.mu * theta0 + ARMIJO * t * slope.min(0.0);
             let by_filter = filter.accepts(theta0, j0, theta, j, t, cost_slope);
@@ -552,7 +560,9 @@ impl Mpc {
     /// The plan for the final inputs: their rollout, its cost and constraint violation, and the
     /// terminal-set status.
     #[allow(clippy::too_many_arguments)]
-    fn finish(&self, model: &dyn PredictionModel, x0: &[f64], u: Vec<f64>, multipliers: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, mut status: Status, counters: Counters, start: Instant) -> Result<Solution> {
+    /// (`elastic`: the QPs softened the state boxes; a real-time iteration then reports a
+    /// violation too.)
+    fn finish(&self, model: &dyn PredictionModel, x0: &[f64], u: Vec<f64>, multipliers: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, mut status: Status, counters: Counters, start: Instant, elastic: bool) -> Result<Solution> {
         let pb = &self.problem;
         let (nx, n) = (pb.nx, pb.horizon);
         let x = rollout(model, x0, &u, n)?;
@@ -561,7 +571,8 @@ impl Mpc {
         let terminal = self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
         let boxes = box_violation(pb, &x, radii);
         let box_scale = pb.x_min.iter().chain(&pb.x_max).filter(|v| v.abs() < LOOSE_BOUND).fold(1.0f64, |m, v| m.max(1.0 + v.abs()));
-        if matches!(status, Status::Converged | Status::MaxIterations) {
+        let checked = matches!(status, Status::Converged | Status::MaxIterations) || (status == Status::RealTimeIteration && elastic);
+        if checked {
             if boxes > VIOLATION_TOLERANCE * box_scale {
                 status = Status::StateBoxViolated(boxes);
             } else if terminal > VIOLATION_TOLERANCE * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) {
@@ -584,10 +595,11 @@ impl Mpc {
         })
     }
 
-    /// A failed QP: the initial guess's plan, with the failure in the status.
+    /// A failed QP: the last iterate's plan (the initial guess if it was the first QP), with the
+    /// failure in the status.
     #[allow(clippy::too_many_arguments)]
     fn failure(&self, model: &dyn PredictionModel, x0: &[f64], guess_u: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, counters: Counters, start: Instant, why: String) -> Result<Solution> {
-        self.finish(model, x0, guess_u, Vec::new(), reference, radii, Status::QpFailed(why), counters, start)
+        self.finish(model, x0, guess_u, Vec::new(), reference, radii, Status::QpFailed(why), counters, start, false)
     }
 }
 

@@ -42,6 +42,9 @@ pub(crate) fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
 pub(crate) fn float_values(obj: &Bound<'_, PyAny>, what: &str) -> Result<(Vec<usize>, Vec<f64>), String> {
     let py = obj.py();
     let np = py.import("numpy").map_err(|e| e.to_string())?;
+    if np.call_method1("iscomplexobj", (obj,)).and_then(|v| v.extract::<bool>()).unwrap_or(false) {
+        return Err(format!("{what}: complex values are not supported"));
+    }
     let arr = np.call_method1("asarray", (obj, "float64")).map_err(|e| format!("{what}: cannot be converted to a float array ({e})"))?;
     let arr = arr.cast::<PyArrayDyn<f64>>().map_err(|e| format!("{what}: {e}"))?;
     let ro = arr.readonly();

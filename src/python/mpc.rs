@@ -130,6 +130,9 @@ impl PyMpc {
         }
         let reference = Reference::new(self.inner.problem(), &reference, u_ref.as_deref()).map_err(mpc_err)?;
         let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
+        if let System::Python(s) = &self.system {
+            s.take_error();
+        }
         let saved = *self.inner.settings();
         self.inner.set_settings(settings).map_err(mpc_err)?;
         let lssvr_ref;
@@ -160,7 +163,15 @@ impl PyMpc {
             }
         };
         self.inner.set_settings(saved).map_err(mpc_err)?;
-        let sol = result.map_err(mpc_err)?;
+        // An exception from the user's system is raised as it was (with a note saying where).
+        let raised = match &self.system {
+            System::Python(s) => s.take_error(),
+            _ => None,
+        };
+        let sol = match (result, raised) {
+            (Err(MpcError::Model(_)), Some(e)) => return Err(e),
+            (result, _) => result.map_err(mpc_err)?,
+        };
         let d = PyDict::new(py);
         let pb = self.inner.problem();
         d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;

@@ -1,9 +1,9 @@
 //! Bindings of the built-in systems.
 
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
 
-use super::{bounds_err, float_values, matrix, values1, InvalidArgumentError};
+use super::{bounds_err, float_values, matrix, InvalidArgumentError};
 use crate::error::ModelError;
 use crate::systems::{default_jacobians_stages, default_rollout, default_step_stages, default_weighted_hessian_stages, Dynamics, LinearSystem, ModelResult, Unicycle};
 
@@ -26,6 +26,15 @@ fn check_point(sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<()> {
         )));
     }
     Ok(())
+}
+
+/// A point argument (array-like: (n,), a column (n, 1), or a scalar for n = 1) as its values.
+fn point(arg: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+    let (shape, values) = float_values(v, arg).map_err(InvalidArgumentError::new_err)?;
+    if shape.iter().filter(|&&s| s != 1).count() > 1 {
+        return Err(InvalidArgumentError::new_err(format!("{arg}: expected a vector, got shape {shape:?}")));
+    }
+    Ok(values)
 }
 
 fn step<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -75,12 +84,12 @@ impl PyUnicycle {
         2
     }
     /// x⁺ = f(x, u).
-    fn f<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        step(py, &self.inner, &values1(&x), &values1(&u))
+    fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        step(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
     /// (∂f/∂x, ∂f/∂u) at (x, u).
-    fn jacobians<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Jacobians<'py>> {
-        jacobians(py, &self.inner, &values1(&x), &values1(&u))
+    fn jacobians<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Jacobians<'py>> {
+        jacobians(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
     fn __repr__(&self) -> String {
         format!("Unicycle(dt={}, delta={})", self.inner.dt, self.inner.delta)
@@ -134,11 +143,13 @@ impl PyLinearSystem {
     fn b_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         matrix(py, self.b.clone(), self.inner.nx(), self.inner.nu())
     }
-    fn f<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        step(py, &self.inner, &values1(&x), &values1(&u))
+    /// x⁺ = A x + B u.
+    fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        step(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
-    fn jacobians<'py>(&self, py: Python<'py>, x: PyArrayLike1<'py, f64, AllowTypeChange>, u: PyArrayLike1<'py, f64, AllowTypeChange>) -> PyResult<Jacobians<'py>> {
-        jacobians(py, &self.inner, &values1(&x), &values1(&u))
+    /// (A, B).
+    fn jacobians<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Jacobians<'py>> {
+        jacobians(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
 }
 
@@ -150,6 +161,8 @@ impl PyLinearSystem {
 /// Every returned array's shape is checked.
 pub(crate) struct PySystem {
     obj: Py<PyAny>,
+    /// The exception a method raised, handed back to the caller unchanged by `take_error`.
+    error: std::sync::Mutex<Option<PyErr>>,
     nx: usize,
     nu: usize,
     hessian: bool,
@@ -183,7 +196,7 @@ impl PySystem {
             derivatives: has("derivatives_batch")?,
             rollout: has("rollout")?,
         };
-        Ok(Self { obj: obj.clone().unbind(), nx, nu, hessian: has("hessian")? || batch.hessian, batch })
+        Ok(Self { obj: obj.clone().unbind(), error: std::sync::Mutex::new(None), nx, nu, hessian: has("hessian")? || batch.hessian, batch })
     }
 
     /// Calls `name(*args)`, and returns its outputs (one, or the `parts` entries of a tuple)
@@ -191,7 +204,14 @@ impl PySystem {
     fn call(&self, name: &str, args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>, shapes: &[&[Vec<usize>]]) -> Result<Vec<Vec<f64>>, ModelError> {
         Python::attach(|py| {
             let args = pyo3::types::PyTuple::new(py, args(py)).map_err(|e| ModelError::Failed(e.to_string()))?;
-            let out = self.obj.bind(py).call_method1(name, args).map_err(|e| ModelError::Failed(format!("system.{name} raised {e}")))?;
+            let out = self.obj.bind(py).call_method1(name, args).map_err(|e| {
+                let message = format!("system.{name} raised {e}");
+                if let Ok(value) = e.value(py).getattr("add_note") {
+                    let _ = value.call1((format!("(raised in system.{name}, called by etmpc.MPC.solve)"),));
+                }
+                *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                ModelError::Failed(message)
+            })?;
             let parts: Vec<Bound<'_, PyAny>> = if shapes.len() == 1 {
                 vec![out]
             } else {
@@ -218,6 +238,11 @@ impl PySystem {
                 })
                 .collect()
         })
+    }
+
+    /// The exception a method raised during the last solve, if any (taken, so reported once).
+    pub(crate) fn take_error(&self) -> Option<PyErr> {
+        self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 
     fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyAny> {
@@ -322,6 +347,9 @@ impl Dynamics for PySystem {
         }
         let n = us.len() / self.nu;
         let v = self.call("rollout", |py| vec![Self::array1(py, x0), Self::array2(py, us, self.nu)], &[&[vec![n + 1, self.nx]]])?;
+        if v[0][..self.nx] != *x0 {
+            return Err(ModelError::Invalid(format!("system.rollout must return x0 as its first row, got {:?} for x0 = {x0:?}", &v[0][..self.nx])));
+        }
         out.copy_from_slice(&v[0]);
         Ok(())
     }
