@@ -302,7 +302,113 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
     return out
 
 
-SECTIONS = ("lssvr", "mpc_cold_start", "casadi_systems", "closed_loop_60_steps")
+def _unicycle_problem():
+    import casadi as ca
+
+    T = 0.2
+    x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    f = ca.Function("unicycle", [x, u], [x + T * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])])
+    setup = dict(horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2], u_max=[2, 2],
+                 x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    return f, setup, np.array([5.0, 8.0, np.pi])
+
+
+def bench_paper_ocp(repeats: int, n_random: int):
+    """The paper's OCP from 8 fixed and `n_random` random cold starts (zero inputs, states at
+    x0; x, y ∈ [−9, 9], θ ∈ [−π, π], seed 7): etmpc against fatrop and IPOPT on the same NLP."""
+    ocp, _ = _peers_and_models()
+    f, setup, r = _unicycle_problem()
+    N = setup["horizon"]
+    mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
+    args = (f, 3, 2, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+    peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
+    rng = np.random.default_rng(7)
+    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
+    starts += [[rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-np.pi, np.pi)] for _ in range(n_random)]
+    rows = []
+    for x0 in starts:
+        x0 = np.array(x0, float)
+        X0, U0 = np.tile(x0, (N + 1, 1)), np.zeros((N, 2))
+        sol = mpc.solve(x0, r)
+        row = {"x0": x0.round(4).tolist(), "etmpc": {"cost": sol.cost, "status": sol.status.value, "iterations": sol.iterations,
+                                                  "seconds": median_time(lambda: mpc.solve(x0, r), repeats)}}
+        for name, p in peers.items():
+            J, _, _, ok = p.solve(x0, X0, U0, r)
+            row[name] = {"cost": J, "success": ok, "seconds": median_time(lambda: p.solve(x0, X0, U0, r), repeats)}
+        rows.append(row)
+    best = [min(r_[p]["cost"] for p in peers if r_[p]["success"]) for r_ in rows]
+    med = {k: float(np.median([r_[k]["seconds"] for r_ in rows])) for k in ("etmpc", "ipopt", "fatrop")}
+    return {
+        "starts": len(rows),
+        "median_seconds": med,
+        "fatrop_over_etmpc_median": med["fatrop"] / med["etmpc"],
+        "ipopt_over_etmpc_median": med["ipopt"] / med["etmpc"],
+        "slower_than_3x_fatrop": sum(r_["etmpc"]["seconds"] > 3 * r_["fatrop"]["seconds"] for r_ in rows),
+        "cost_at_most_best_peer_1e-6": sum(r_["etmpc"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
+        "fatrop_at_best_1e-6": sum(r_["fatrop"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
+        "ipopt_at_best_1e-6": sum(r_["ipopt"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
+        "etmpc_not_converged": sum(r_["etmpc"]["status"] != "converged" for r_ in rows),
+        "etmpc_median_iterations": float(np.median([r_["etmpc"]["iterations"] for r_ in rows])),
+        "rows": rows,
+    }
+
+
+def bench_paper_loop(steps: int = 60):
+    """The paper's closed loop solved at every step (plant δ = 0.4, from the origin): etmpc's SQP
+    warm-started from the shifted plan with its multipliers, its RTI likewise, and fatrop and
+    IPOPT warm-started from the same shifted primal guess (inputs and states, last row repeated)."""
+    ocp, _ = _peers_and_models()
+    f, setup, r = _unicycle_problem()
+    N = setup["horizon"]
+    args = (f, 3, 2, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+    plant = etmpc.Unicycle(dt=0.2, delta=0.4)
+    out = {}
+
+    def shift(X, U):
+        return np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]])
+
+    for name in ("etmpc_sqp", "etmpc_rti", "fatrop", "ipopt"):
+        x = np.zeros(3)
+        states, times, iters = [x], [], []
+        if name.startswith("etmpc"):
+            mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
+            mode = "rti" if name == "etmpc_rti" else "sqp"
+            sol = mpc.solve(x, r)  # the first plan is a converged cold start for both modes
+            u = sol.inputs[0]
+            for k in range(steps):
+                if k > 0:
+                    t0 = time.perf_counter()
+                    sol = mpc.solve(x, r, warm_start=sol.shifted(), mode=mode)
+                    times.append(time.perf_counter() - t0)
+                    iters.append(sol.iterations)
+                    u = sol.inputs[0]
+                x = plant.f(x, u)
+                states.append(x)
+        else:
+            peer = ocp.Peer(name, *args)
+            J, X, U, _ = peer.solve(x, np.tile(x, (N + 1, 1)), np.zeros((N, 2)), r)
+            for k in range(steps):
+                if k > 0:
+                    Xg, Ug = shift(X, U)
+                    t0 = time.perf_counter()
+                    J, X, U, _ = peer.solve(x, Xg, Ug, r)
+                    times.append(time.perf_counter() - t0)
+                x = plant.f(x, U[0])
+                states.append(x)
+        states = np.array(states)
+        out[name] = {"seconds_per_step_median": float(np.median(times)), "tracking_cost": float(np.sum((states - r) ** 2))}
+        if iters:
+            out[name]["iterations_per_step_median"] = float(np.median(iters))
+            out[name]["iterations_per_step_max"] = int(max(iters))
+    t = {k: v["seconds_per_step_median"] for k, v in out.items()}
+    out["fatrop_over_etmpc_sqp"] = t["fatrop"] / t["etmpc_sqp"]
+    out["ipopt_over_etmpc_sqp"] = t["ipopt"] / t["etmpc_sqp"]
+    out["tracking_cost_rel_diff_etmpc_sqp_vs_fatrop"] = out["etmpc_sqp"]["tracking_cost"] / out["fatrop"]["tracking_cost"] - 1
+    out["tracking_cost_rel_diff_etmpc_rti_vs_sqp"] = out["etmpc_rti"]["tracking_cost"] / out["etmpc_sqp"]["tracking_cost"] - 1
+    return out
+
+
+SECTIONS = ("lssvr", "mpc_cold_start", "paper_ocp", "paper_loop", "casadi_systems", "closed_loop_60_steps")
 
 
 def main(argv=None):
@@ -339,6 +445,8 @@ def main(argv=None):
         result["predict_one"] = [bench_predict_one(rng, n, rep) for n in (500, 2000)]
     runs = {
         "mpc_cold_start": lambda: bench_mpc(rep),
+        "paper_ocp": lambda: bench_paper_ocp(rep, 12 if args.quick else 60),
+        "paper_loop": bench_paper_loop,
         "casadi_systems": lambda: bench_casadi_systems(6 if args.quick else 30, rep),
         "closed_loop_60_steps": bench_loop,
     }

@@ -124,7 +124,7 @@ class Unicycle:
     def jacobians(self, x: npt.ArrayLike, u: npt.ArrayLike) -> tuple[Array, Array]: ...
 
 class LinearSystem:
-    def __init__(self, a: Array, b: Array) -> None: ...
+    def __init__(self, a: npt.ArrayLike, b: npt.ArrayLike) -> None: ...
     nx: int
     nu: int
     A: Array
@@ -140,9 +140,10 @@ class MpcCore:
         tol: float, line_search: bool,
     ) -> None: ...
     def solve(
-        self, x0: list[float], reference: list[float], warm_start: list[float] | None = None,
-        tightening: list[float] | None = None, compensator: LssvrModel | OnlineLssvrModel | None = None,
-        mode: str | None = None,
+        self, x0: list[float], reference: list[float], u_ref: list[float] | None = None,
+        warm_inputs: list[float] | None = None, warm_states: list[float] | None = None,
+        warm_multipliers: list[float] | None = None, tightening: list[float] | None = None,
+        compensator: LssvrModel | OnlineLssvrModel | None = None, mode: str | None = None,
     ) -> dict: ...
     horizon: int
     nx: int
