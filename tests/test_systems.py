@@ -497,3 +497,15 @@ def test_a_rollout_that_does_not_start_at_x0_is_rejected():
 
     with pytest.raises(etmpc.InvalidArgumentError, match="system.rollout must return x0"):
         etmpc.MPC(BadRollout(), **UNICYCLE).solve([1, 1, 0], [5, 8, 3])
+
+
+def test_a_jit_compiled_model_evaluates_like_the_interpreted_one():
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    xdot = ca.vertcat(x[1], 19.62 * ca.sin(x[0]) - 0.1 * x[1] + 4 * u[0])
+    plain = etmpc.CasadiSystem.from_ode(x, u, xdot, dt=0.05)
+    compiled = etmpc.CasadiSystem.from_ode(x, u, xdot, dt=0.05, jit=True)
+    rng = np.random.default_rng(2)
+    X, U, L = rng.normal(size=(6, 2)), rng.normal(size=(6, 1)), rng.normal(size=(6, 2))
+    np.testing.assert_allclose(compiled.f_batch(X, U), plain.f_batch(X, U), rtol=1e-13)
+    for a, b in zip(compiled.derivatives_batch(X, U, L), plain.derivatives_batch(X, U, L)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
