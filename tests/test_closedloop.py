@@ -133,3 +133,89 @@ def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
     assert agg1["periodic_mpc"]["0.0"]["triggers"] == 25
     with pytest.raises(etmpc.InvalidArgumentError, match="^deltas:"):
         sweep.run_sweep([], kappa=kappa)
+
+
+# --- the stateful controller ----------------------------------------------------------------------
+
+
+def paper_controller(name="lssvr_etmpc", steps=25):
+    s = paper.Setting(steps=steps)
+    consts = etmpc.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": 5.7e-5})
+    return paper.controller(name, s, consts), s
+
+
+def test_a_reused_controller_gives_an_identical_run():
+    ctrl, s = paper_controller()
+    plant = etmpc.Unicycle(dt=s.dt, delta=s.delta)
+    first = etmpc.simulate(plant, ctrl, s.x0, s.steps, s.reference)
+    again = etmpc.simulate(plant, ctrl, s.x0, s.steps, s.reference)
+    np.testing.assert_array_equal(again.states, first.states)
+    np.testing.assert_array_equal(again.triggered, first.triggered)
+    assert 1 < first.triggered.sum() < s.steps  # an event-triggered run, not a periodic one
+
+
+def test_stepping_by_hand_equals_simulate():
+    ctrl, s = paper_controller()
+    plant = etmpc.Unicycle(dt=s.dt, delta=s.delta)
+    res = etmpc.simulate(plant, ctrl, s.x0, s.steps, s.reference)
+    ctrl.reset(s.reference)
+    x = np.array(s.x0, float)
+    for _ in range(s.steps):
+        u = ctrl.step(x)
+        assert ctrl.last_decision.rule in res.trigger_rules
+        x = plant.f(x, u)
+    ctrl.observe(x)
+    by_hand = ctrl.result()
+    np.testing.assert_array_equal(by_hand.states, res.states)
+    np.testing.assert_array_equal(by_hand.inputs, res.inputs)
+    assert by_hand.trigger_rules == res.trigger_rules
+
+
+def test_closed_loop_cost_is_the_mpcs_own_cost_along_the_run():
+    ctrl, s = paper_controller("standard_etmpc")
+    res = etmpc.simulate(etmpc.Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference)
+    e = res.states - np.asarray(s.reference)
+    hand = sum(e[k] @ (2 * np.eye(3)) @ e[k] + res.inputs[k] @ (0.5 * np.eye(2)) @ res.inputs[k] for k in range(s.steps))
+    hand += e[-1] @ np.eye(3) @ e[-1]
+    assert res.summary()["closed_loop_cost"] == pytest.approx(hand, rel=1e-12)
+    assert res.summary()["tracking_cost"] == pytest.approx(float(np.sum(e**2)), rel=1e-12)
+
+
+def runaway(safety):
+    """A double integrator whose plant has an unmodelled unstable drift, under the paper's rule
+    with a tiny κ: only the horizon lapse would trigger."""
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=30, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-2], u_max=[2],
+                    x_min=[-5, -5], x_max=[5, 5])
+    consts = etmpc.Constants(lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=30, kappa=1e-12)
+    ctrl = etmpc.EventTriggeredMPC(mpc, consts.paper_trigger(sigma=0.5, bound=0.01), constants=consts, safety=safety,
+                                   safety_box=([-2, -2], [2, 2]))
+    drift = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.1, 1.02]]), B)
+    return etmpc.simulate(drift, ctrl, [1.0, 0.0], 30, [0.0, 0.0])
+
+
+def test_the_safety_rule_forces_solves_on_a_plant_that_runs_away():
+    unsafe, safe = runaway(False), runaway(True)
+    assert unsafe.triggered.sum() == 1  # the paper's rule never fires again within the horizon
+    assert np.abs(unsafe.states).max() > 5  # and the stale plan lets the state run away (6.9)
+    rules = {r for r, t in zip(safe.trigger_rules, safe.triggered) if t}
+    assert "bound_exceeded" in rules and safe.summary()["safety_solves"] > 0
+    assert np.abs(safe.states).max() <= 1.0 + 1e-9 and np.abs(safe.states[-1]).max() < 0.3  # held and brought back
+
+
+def test_a_plant_exception_keeps_the_partial_run():
+    class Breaks:
+        calls = 0
+
+        def f(self, x, u):
+            Breaks.calls += 1
+            if Breaks.calls == 6:
+                raise OSError("sensor lost")
+            return etmpc.Unicycle(dt=T).f(x, u)
+
+    ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger())
+    with pytest.raises(etmpc.SimulationError, match="step 5: OSError: sensor lost") as info:
+        etmpc.simulate(Breaks(), ctrl, [0, 0, 0], 10, REF)
+    res = info.value.result
+    assert isinstance(info.value.__cause__, OSError)
+    assert len(res.inputs) == 6 and res.states.shape == (6, 3)

@@ -26,7 +26,14 @@ from .errors import (
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
 from .systems import CasadiSystem
-from .closedloop import EventTriggeredMPC, SimulationResult, simulate, unicycle_terminal_controller
+from .closedloop import (
+    EventTriggeredMPC,
+    SafetyDecision,
+    SimulationError,
+    SimulationResult,
+    simulate,
+    unicycle_terminal_controller,
+)
 
 __all__ = [
     "__version__",
@@ -42,6 +49,8 @@ __all__ = [
     "LSSVR",
     "EventTriggeredMPC",
     "SimulationResult",
+    "SimulationError",
+    "SafetyDecision",
     "simulate",
     "unicycle_terminal_controller",
     "MPC",

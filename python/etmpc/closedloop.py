@@ -43,22 +43,44 @@ def _plant_step(plant, x, u):
     raise InvalidArgumentError("plant: must have f(x, u) or step(x, u), or be callable")
 
 
+@dataclass(frozen=True)
+class SafetyDecision:
+    """A solve forced by the safety rule: ``rule`` is "bound_exceeded" (the measured prediction
+    error ``lhs`` passed the bound the analysis assumes, ``rhs``) or "left_box" (the state left the
+    box the constants hold for; ``lhs`` is how far)."""
+
+    rule: str
+    lhs: float
+    rhs: float
+    j: int
+    solve: bool = True
+
+
 class EventTriggeredMPC:
-    """An MPC that re-solves only when its trigger fires (or every step for a periodic one).
+    """An MPC that re-solves only when its trigger fires (or every step for a periodic one), used
+    step by step on a real plant or through :func:`simulate`::
+
+        ctrl.reset(reference)
+        while running:
+            u = ctrl.step(measure())   # decide, solve if needed, learn from consecutive states
+            apply(u)
+        ctrl.observe(measure())        # optional: the final state and its transition
+        res = ctrl.result()            # the SimulationResult so far
 
     Parameters
     ----------
     mpc : etmpc.MPC
         The optimal control problem; its ``system`` is the nominal model f.
     trigger : PaperTrigger | MeasuredErrorTrigger | PeriodicTrigger
-        The event rule. Its ``bound`` is refreshed with the ε estimate at every step when a
-        learner is used (a PeriodicTrigger has none).
+        The event rule (anything with ``reset()``, ``solved(x_err)`` and ``check(x_err, e)``).
+        Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
     learner : OnlineLSSVR, optional
         The compensator g, learned online from (x_k, u_k) → x_{k+1} − f(x_k, u_k); None gives the
-        standard event-triggered MPC on the nominal model.
+        standard event-triggered MPC on the nominal model. :meth:`reset` empties it and gives it
+        ``pretrain`` again, so that a reused controller repeats its run.
     terminal_controller : callable h(x) -> u, optional
-        Appended by the control law (13); default :func:`unicycle_terminal_controller` for the
-        unicycle, zeros otherwise.
+        Used by the control law (13) once the plan is spent; default
+        :func:`unicycle_terminal_controller` for the unicycle, zeros otherwise.
     eps_safety, eps_window : float, int
         ε is ``eps_safety`` × the largest measured one-step error ‖x_{k+1} − f̂(x_k, u_k)‖ over
         the last ``eps_window`` steps (before those, the learner's leave-one-out residuals).
@@ -66,30 +88,50 @@ class EventTriggeredMPC:
         Shrink the state box by the radii of (12) with the current ε (skipped, and recorded,
         where a tightened box would be empty).
     pretrain : (Z, D), optional
-        Samples of z = (x, u) and d = x⁺ − f(x, u) given to the learner before the run.
+        Samples of z = (x, u) and d = x⁺ − f(x, u) given to the learner before each run.
+    safety : bool
+        Force a solve when the measured prediction error e(k|s) passes the bound the analysis
+        assumes — radius j of (12) with the bound in force (ε or γ) when ``constants`` are given,
+        else j × the bound — (rule "bound_exceeded"), or when the state leaves ``safety_box``
+        (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without it a falling
+        plant can run on a stale plan.
+    safety_box : (x_min, x_max), optional
+        The box the constants were computed over; default the MPC's state box.
     name : str
         Used in results.
     """
 
     def __init__(self, mpc, trigger, learner: OnlineLSSVR | None = None, terminal_controller=None,
                  eps_safety: float = 1.5, eps_window: int = 20, tighten: bool = False, pretrain=None,
-                 constants=None, name: str | None = None):
+                 constants=None, name: str | None = None, safety: bool = True, safety_box=None):
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
         if int(eps_window) < 1:
             raise InvalidArgumentError(f"eps_window: must be at least 1, got {eps_window}")
         if learner is not None and not isinstance(learner, OnlineLSSVR):
             raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
+        for method in ("reset", "solved", "check"):
+            if not callable(getattr(trigger, method, None)):
+                raise InvalidArgumentError(f"trigger: has no method {method}(); give an etmpc trigger")
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
         self.constants = constants
         self.name = name or ("lssvr_etmpc" if learner is not None else "standard_etmpc")
+        self.safety = bool(safety)
+        if safety_box is None:
+            safety_box = (mpc.x_min, mpc.x_max)
+        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
+        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(lo > hi):
+            raise InvalidArgumentError(f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max")
+        self.safety_box = (lo, hi)
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
             Z, D = pretrain
             learner.extend(Z, D)
+        self._pretrain = pretrain
+        self._run: _Run | None = None
 
     def _h(self, reference):
         if self.terminal_controller is not None:
@@ -107,6 +149,208 @@ class EventTriggeredMPC:
             loo = np.atleast_2d(self.learner.loo_residuals())
             return float(self.eps_safety * np.max(np.linalg.norm(loo.reshape(loo.shape[0], -1), axis=1)))
         return float(getattr(self.trigger, "bound", 0.0))
+
+    def reset(self, reference) -> None:
+        """Starts a run towards ``reference`` (n,): the trigger forgets its solves, the learner
+        starts again from its pre-training, no plan is in force."""
+        mpc = self.mpc
+        ref = np.asarray(reference, dtype=float).reshape(-1)
+        if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
+            raise InvalidArgumentError(f"reference: needs {mpc.nx} finite entries, got {np.asarray(reference).shape}")
+        for c in range(mpc.nx):
+            if not (mpc.x_min[c] <= ref[c] <= mpc.x_max[c]):
+                raise InvalidArgumentError(f"reference: entry {c} = {ref[c]} lies outside the state box")
+        self.trigger.reset()
+        if self.learner is not None:
+            self.learner.clear()
+            if self._pretrain is not None:
+                self.learner.extend(*self._pretrain)
+        self._run = _Run(ref, self._h(ref), self.initial_eps(), deque(maxlen=self.eps_window))
+
+    @property
+    def last_decision(self):
+        """The decision of the latest :meth:`step` (a trigger Decision or a SafetyDecision)."""
+        return None if self._run is None or not self._run.rules else self._run.last_decision
+
+    def _require_run(self) -> _Run:
+        if self._run is None:
+            raise InvalidArgumentError("reset: call ctrl.reset(reference) before ctrl.step(x)")
+        return self._run
+
+    def observe(self, x) -> None:
+        """Records a measured state: learns from the transition of the last step into it. Called
+        by :meth:`step`; call it yourself for the final state of a run."""
+        run = self._require_run()
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
+            raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {x}")
+        if not run.pending:
+            if run.states:
+                raise InvalidArgumentError("x: this state was already observed; call step(x) to act on it")
+            run.states.append(x.copy())
+            return
+        x_prev, u_prev = run.states[-1], run.inputs[-1]
+        f_nom = np.asarray(self.mpc.system.f(x_prev, u_prev), dtype=float)
+        z = np.concatenate([x_prev, u_prev])
+        learner = self.learner
+        g_k = np.zeros(self.mpc.nx) if learner is None or learner.n_samples_ == 0 else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
+        d_k = x - f_nom
+        run.recent.append(float(np.linalg.norm(d_k - g_k)))
+        if learner is not None:
+            learner.update(z, d_k)
+            run.eps = self.eps_safety * max(run.recent)
+        run.dist.append(d_k)
+        run.dist_pred.append(g_k)
+        run.states.append(x.copy())
+        run.pending = False
+
+    def _safety_check(self, run, x, e):
+        if not self.safety:
+            return None
+        lo, hi = self.safety_box
+        outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
+        if outside > 0:
+            return SafetyDecision("left_box", outside, 0.0, run.since)
+        if run.plan is None:
+            return None
+        bound = float(getattr(self.trigger, "bound", run.eps))
+        j = run.since
+        allowed = float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
+        if j > 0 and e > allowed:
+            return SafetyDecision("bound_exceeded", e, allowed, j)
+        return None
+
+    def step(self, x) -> np.ndarray:
+        """Acts on the measured state ``x``: learns from the last transition, lets the trigger
+        (and the safety rule) decide, solves if they say so, and returns the input u (m,) of
+        control law (13)."""
+        run = self._require_run()
+        if run.pending or not run.states:
+            self.observe(x)
+        x = run.states[-1]
+        mpc, trig, learner = self.mpc, self.trigger, self.learner
+        x_err = x - run.reference
+        if learner is not None and hasattr(trig, "bound"):
+            trig.bound = run.eps
+        e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
+        decision = trig.check(x_err, e)
+        if not decision.solve:
+            decision = self._safety_check(run, x, e) or decision
+        solve_t, solve_it, solve_st = math.nan, 0, None
+        if decision.solve:
+            radii = None
+            if self.tighten and self.constants is not None:
+                radii = self.constants.radii(run.eps)
+                half = (np.array(mpc.x_max) - np.array(mpc.x_min)) / 2
+                if np.any(radii[:, None] > half[None, :]):
+                    radii, run.tightening_skipped = None, run.tightening_skipped + 1
+            N = mpc.horizon
+            warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
+            comp = learner if learner is not None and learner.n_samples_ > 0 else None
+            sol = mpc.solve(x, run.reference, warm_start=warm, tightening=radii, compensator=comp)
+            solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
+            if not sol.success:
+                run.qp_failures += 1
+            if sol.success or run.plan is None:
+                run.plan, run.since = sol, 0
+            trig.solved(x_err)
+        # control law (13): the rest of the plan, then the terminal controller
+        plan_u = run.plan.inputs
+        u = plan_u[run.since] if run.since < len(plan_u) else np.asarray(run.h(x), dtype=float)
+        u = np.clip(u, mpc.u_min, mpc.u_max)
+        run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
+        run.since += 1
+        run.pending = True
+        return u.copy()
+
+    def result(self) -> "SimulationResult":
+        """The run so far as a :class:`SimulationResult` (states up to the last observed one)."""
+        run = self._require_run()
+        n, m = self.mpc.nx, self.mpc.nu
+        steps = len(run.inputs)
+        dt = getattr(self.mpc.system, "dt", 1.0)
+        states = np.array(run.states).reshape(-1, n)
+        return SimulationResult(
+            name=self.name,
+            reference=run.reference,
+            time=np.arange(len(states)) * dt,
+            states=states,
+            inputs=np.array(run.inputs).reshape(steps, m),
+            triggered=np.array(run.triggered, dtype=bool),
+            trigger_rules=tuple(run.rules),
+            trigger_sides=np.array(run.sides, dtype=float).reshape(steps, 2),
+            predicted_states=np.array(run.preds).reshape(-1, n),
+            prediction_errors=np.array(run.errs, dtype=float),
+            eps=np.array(run.eps_hist, dtype=float),
+            solve_times=np.array(run.times, dtype=float),
+            solve_iterations=np.array(run.iters, dtype=int),
+            solve_status=tuple(run.statuses),
+            disturbance=np.array(run.dist).reshape(-1, n),
+            disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
+            qp_failures=run.qp_failures,
+            tightening_skipped=run.tightening_skipped,
+            constants=self.constants.to_dict() if self.constants is not None else {},
+            Q=self.mpc.Q, R=self.mpc.R, P=self.mpc.P,
+        )
+
+
+@dataclass
+class _Run:
+    """The state of one run of a controller."""
+
+    reference: np.ndarray
+    h: object
+    eps: float
+    recent: deque
+    plan: object = None
+    since: int = 0
+    pending: bool = False
+    qp_failures: int = 0
+    tightening_skipped: int = 0
+    last_decision: object = None
+    states: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)
+    triggered: list = field(default_factory=list)
+    rules: list = field(default_factory=list)
+    sides: list = field(default_factory=list)
+    preds: list = field(default_factory=list)
+    errs: list = field(default_factory=list)
+    eps_hist: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    iters: list = field(default_factory=list)
+    statuses: list = field(default_factory=list)
+    dist: list = field(default_factory=list)
+    dist_pred: list = field(default_factory=list)
+
+    def predicted(self) -> np.ndarray:
+        """x̂(k|s) from the plan in force (its last state once the plan is spent)."""
+        xs = self.plan.states
+        return xs[self.since] if self.since < len(xs) else xs[-1]
+
+    def record(self, decision, e, bound, solve_t, solve_it, solve_st, u):
+        if not self.preds:
+            self.preds.append(self.states[0].copy())
+        self.last_decision = decision
+        self.triggered.append(bool(decision.solve))
+        self.rules.append(decision.rule)
+        self.sides.append((decision.lhs, decision.rhs))
+        self.errs.append(e)
+        self.eps_hist.append(bound)
+        self.times.append(solve_t)
+        self.iters.append(solve_it)
+        self.statuses.append(solve_st)
+        self.inputs.append(u)
+        xs = self.plan.states
+        self.preds.append(xs[self.since + 1] if self.since + 1 < len(xs) else xs[-1])
+
+
+class SimulationError(RuntimeError):
+    """A plant or solver exception during :func:`simulate`; ``result`` holds the run up to the
+    failing step, and the original exception is the ``__cause__``."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
 
 
 @dataclass(frozen=True)
@@ -132,14 +376,32 @@ class SimulationResult:
     qp_failures: int
     tightening_skipped: int
     constants: dict = field(default_factory=dict)
+    Q: np.ndarray | None = None           # the MPC's weights, for closed_loop_cost
+    R: np.ndarray | None = None
+    P: np.ndarray | None = None
+
+    def closed_loop_cost(self) -> float:
+        """The MPC's own cost along the run: Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus
+        ‖x_final − r*‖²_P on the final state."""
+        if self.Q is None:
+            raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
+        err = self.states - self.reference
+        steps = len(self.inputs)
+        stage = sum(err[k] @ self.Q @ err[k] + self.inputs[k] @ self.R @ self.inputs[k] for k in range(steps))
+        return float(stage + err[-1] @ self.P @ err[-1])
 
     def summary(self) -> dict:
-        """triggers, tracking_cost = Σ_{k=0}^{steps} ‖x_k − r*‖², final_error = ‖x_steps − r*‖,
-        input_variation = Σ_k ‖u_{k+1} − u_k‖₁, solve_time_median_ms, qp_failures."""
+        """triggers, closed_loop_cost (the MPC's weights, see :meth:`closed_loop_cost`),
+        tracking_cost = Σ_{k=0}^{steps} ‖x_k − r*‖², final_error = ‖x_steps − r*‖,
+        input_variation = Σ_k ‖u_{k+1} − u_k‖₁, solve_time_median_ms, qp_failures, and the
+        number of solves each rule forced."""
         err = self.states - self.reference
         st = self.solve_times[np.isfinite(self.solve_times)]
+        rules = [r for r, t in zip(self.trigger_rules, self.triggered) if t]
         return {
             "triggers": int(self.triggered.sum()),
+            "closed_loop_cost": self.closed_loop_cost() if self.Q is not None else math.nan,
+            "safety_solves": int(sum(r in ("bound_exceeded", "left_box") for r in rules)),
             "tracking_cost": float(np.sum(err**2)),
             "final_error": float(np.linalg.norm(err[-1])),
             "input_variation": float(np.sum(np.abs(np.diff(self.inputs, axis=0)))),
@@ -151,117 +413,31 @@ class SimulationResult:
 
 def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False) -> SimulationResult:
     """Runs ``controller`` against ``plant`` (an etmpc system, or any object with ``f(x, u)`` or
-    ``step(x, u)``) for ``steps`` steps from ``x0`` towards ``reference``."""
+    ``step(x, u)``, or a callable) for ``steps`` steps from ``x0`` towards ``reference``: a thin
+    loop over :meth:`EventTriggeredMPC.step`. It resets the controller first, so a reused
+    controller gives an identical run. A plant or solver exception raises
+    :class:`SimulationError` with the partial run in ``.result``."""
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
-    mpc, trig, learner = controller.mpc, controller.trigger, controller.learner
-    ref = np.asarray(reference, dtype=float).reshape(-1)
     x = np.asarray(x0, dtype=float).reshape(-1)
-    if ref.shape != (mpc.nx,) or x.shape != (mpc.nx,):
-        raise InvalidArgumentError(f"reference: x0 and reference need {mpc.nx} entries")
-    for c in range(mpc.nx):
-        if not (mpc.x_min[c] <= ref[c] <= mpc.x_max[c]):
-            raise InvalidArgumentError(f"reference: entry {c} = {ref[c]} lies outside the state box")
-    h = controller._h(ref)
-    nominal = mpc.system
-    dt = getattr(nominal, "dt", 1.0)
-    n, N = mpc.nx, mpc.horizon
-
-    states, inputs = [x.copy()], []
-    triggered, rules, sides, preds, errs, eps_hist, times = [], [], [], [x.copy()], [], [], []
-    iters, statuses = [], []
-    dist, dist_pred = [], []
-    qp_failures = tightening_skipped = 0
-    recent = deque(maxlen=controller.eps_window)
-    eps = controller.initial_eps()
-    plan, plan_u, plan_x, since = None, None, None, 0
-    warm = None
+    if x.shape != (controller.mpc.nx,):
+        raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} entries, got {x.size}")
+    controller.reset(reference)
     iterator = range(steps)
     if progress:
         from tqdm import tqdm
 
         iterator = tqdm(iterator, desc=controller.name, leave=False)
+    controller.observe(x)
     for k in iterator:
-        x_err = x - ref
-        if learner is not None and hasattr(trig, "bound"):
-            trig.bound = eps
-        if plan_u is None:
-            e = 0.0
-            decision = trig.check(x_err, 0.0)
-        else:
-            predicted = plan_x[since] if since < len(plan_x) else plan_x[-1]
-            e = float(np.linalg.norm(x - predicted))
-            decision = trig.check(x_err, e)
-        solve_t, solve_it, solve_st = math.nan, 0, None
-        if decision.solve:
-            radii = None
-            if controller.tighten and controller.constants is not None:
-                radii = controller.constants.radii(eps)
-                half = (np.array(mpc.x_max) - np.array(mpc.x_min)) / 2
-                if np.any(radii[:, None] > half[None, :]):
-                    radii, tightening_skipped = None, tightening_skipped + 1
-            sol = mpc.solve(x, ref, warm_start=warm, tightening=radii, compensator=learner if learner is not None and learner.n_samples_ > 0 else None)
-            solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
-            if sol.success:
-                plan, plan_u, plan_x, since = sol, sol.inputs, sol.states, 0
-                trig.solved(x_err)
-            else:
-                qp_failures += 1
-                if plan_u is None:
-                    plan, plan_u, plan_x, since = sol, sol.inputs, sol.states, 0
-                trig.solved(x_err)
-        # control law (13): the rest of the plan, then the terminal controller
-        u = plan_u[since] if since < len(plan_u) else np.asarray(h(x), dtype=float)
-        u = np.clip(u, mpc.u_min, mpc.u_max)
-        x_next = _plant_step(plant, x, u)
-        if not np.all(np.isfinite(x_next)):
-            raise InvalidArgumentError(f"plant: returned a non-finite state at step {k}: {x_next}")
-        f_nom = np.asarray(nominal.f(x, u), dtype=float)
-        z = np.concatenate([x, u])
-        g_k = np.zeros(n) if learner is None or learner.n_samples_ == 0 else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
-        d_k = x_next - f_nom
-        recent.append(float(np.linalg.norm(d_k - g_k)))
-        if learner is not None:
-            learner.update(z, d_k)
-            eps = controller.eps_safety * max(recent)
-        # bookkeeping
-        triggered.append(bool(decision.solve))
-        rules.append(decision.rule)
-        sides.append((decision.lhs, decision.rhs))
-        errs.append(e)
-        eps_hist.append(float(getattr(trig, "bound", math.nan)))
-        times.append(solve_t)
-        iters.append(solve_it)
-        statuses.append(solve_st)
-        dist.append(d_k)
-        dist_pred.append(g_k)
-        inputs.append(u)
-        since += 1
-        preds.append(plan_x[since] if since < len(plan_x) else plan_x[-1])
-        # the plan's inputs, states and multipliers shifted by the samples since the solve, the
-        # last input repeated (the terminal controller's input, often saturated, was a poorer
-        # guess: 4 instead of 2-3 QPs per step on the paper's loop)
-        warm = plan.shifted(None, since) if since <= N else None
-        x = x_next
-        states.append(x.copy())
-    return SimulationResult(
-        name=controller.name,
-        reference=ref,
-        time=np.arange(steps + 1) * dt,
-        states=np.array(states),
-        inputs=np.array(inputs),
-        triggered=np.array(triggered),
-        trigger_rules=tuple(rules),
-        trigger_sides=np.array(sides, dtype=float),
-        predicted_states=np.array(preds),
-        prediction_errors=np.array(errs),
-        eps=np.array(eps_hist),
-        solve_times=np.array(times, dtype=float),
-        solve_iterations=np.array(iters, dtype=int),
-        solve_status=tuple(statuses),
-        disturbance=np.array(dist),
-        disturbance_predicted=np.array(dist_pred),
-        qp_failures=qp_failures,
-        tightening_skipped=tightening_skipped,
-        constants=controller.constants.to_dict() if controller.constants is not None else {},
-    )
+        try:
+            u = controller.step(x)
+            x = _plant_step(plant, x, u)
+        except (InvalidArgumentError, KeyboardInterrupt):
+            raise
+        except Exception as exc:
+            raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", controller.result()) from exc
+        if not np.all(np.isfinite(x)):
+            raise InvalidArgumentError(f"plant: returned a non-finite state at step {k}: {x}")
+        controller.observe(x)
+    return controller.result()

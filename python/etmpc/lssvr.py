@@ -267,6 +267,13 @@ class OnlineLSSVR:
         for xi, yi in zip(X, Y_arr):
             self.update(xi, yi)
 
+    def clear(self) -> None:
+        """Empties the window: the model as constructed, with its parameters."""
+        scale = None if self.input_scale is None else [float(v) for v in np.atleast_1d(self.input_scale)]
+        self._core = _core.OnlineLssvrModel(self.window, str(self.kernel), float(self.gamma), float(self.c), scale,
+                                            float(self.drift_tol))
+        self._single = None
+
     def refit(self) -> None:
         """Refactors K + I/c of the current window from scratch."""
         self._core.refit()

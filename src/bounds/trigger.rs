@@ -145,12 +145,20 @@ impl SinceSolve {
 struct Tracker {
     params: TriggerParams,
     since: SinceSolve,
+    /// The bound given at construction (restored by `reset`).
+    initial_bound: f64,
 }
 
 impl Tracker {
     fn new(params: TriggerParams) -> Result<Self> {
         params.validate()?;
-        Ok(Self { params, since: SinceSolve::default() })
+        Ok(Self { initial_bound: params.bound, params, since: SinceSolve::default() })
+    }
+
+    /// Back to the state after construction: no solve yet, the initial bound.
+    fn reset(&mut self) {
+        self.since = SinceSolve::default();
+        self.params.bound = self.initial_bound;
     }
 
     fn solved(&mut self, x_err: &[f64]) -> Result<()> {
@@ -192,6 +200,10 @@ impl PaperTrigger {
     }
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
         self.t.params.set_bound(bound)
+    }
+    /// Forgets every solve and restores the initial bound (a new run).
+    pub fn reset(&mut self) {
+        self.t.reset();
     }
 
     /// Records a solve at the current step, with x_err = x_s − r*.
@@ -241,6 +253,10 @@ impl MeasuredErrorTrigger {
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
         self.t.params.set_bound(bound)
     }
+    /// Forgets every solve and restores the initial bound (a new run).
+    pub fn reset(&mut self) {
+        self.t.reset();
+    }
     pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
         self.t.solved(x_err)
     }
@@ -273,6 +289,10 @@ impl PeriodicTrigger {
     }
     pub fn solved(&mut self) {
         self.since = Some(0);
+    }
+    /// Forgets every solve (a new run).
+    pub fn reset(&mut self) {
+        self.since = None;
     }
     pub fn check(&mut self) -> Decision {
         match &mut self.since {

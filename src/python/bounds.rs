@@ -130,6 +130,10 @@ macro_rules! bound_trigger {
             fn new(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64) -> PyResult<Self> {
                 Ok(Self { inner: <$rust>::new(params(lz, lfhat, alpha, w, sigma, bound)).map_err(bounds_err)? })
             }
+            /// Forgets every solve and restores the initial bound: the state of a new run.
+            fn reset(&mut self) {
+                self.inner.reset();
+            }
             /// Records a solve at this step; `x_err` = x − r*.
             fn solved(&mut self, x_err: Vec<f64>) -> PyResult<()> {
                 self.inner.solved(&x_err).map_err(bounds_err)
@@ -190,6 +194,10 @@ impl PyPeriodicTrigger {
     #[pyo3(signature = (every=1))]
     fn new(every: usize) -> PyResult<Self> {
         Ok(Self { inner: bounds::PeriodicTrigger::new(every).map_err(bounds_err)? })
+    }
+    /// Forgets every solve: the state of a new run.
+    fn reset(&mut self) {
+        self.inner.reset();
     }
     /// Records a solve at this step (the arguments are accepted for a common interface).
     #[pyo3(signature = (x_err=None))]
