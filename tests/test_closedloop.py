@@ -219,3 +219,43 @@ def test_a_plant_exception_keeps_the_partial_run():
     res = info.value.result
     assert isinstance(info.value.__cause__, OSError)
     assert len(res.inputs) == 6 and res.states.shape == (6, 3)
+
+
+def test_the_lqr_default_stabilises_the_linearisation_and_matches_scipy():
+    scipy_linalg = pytest.importorskip("scipy.linalg")
+    A, B = np.array([[1.0, 0.1], [0.3, 1.02]]), np.array([[0.005], [0.1]])  # open-loop unstable
+    Q, R = np.diag([2.0, 1.0]), np.array([[0.1]])
+    h = etmpc.lqr_terminal_controller(etmpc.LinearSystem(A, B), Q, R, [0.0, 0.0])
+    P = scipy_linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    np.testing.assert_allclose(h.K, K, rtol=1e-8)
+    assert max(abs(np.linalg.eigvals(A))) > 1 > max(abs(np.linalg.eigvals(A - B @ h.K)))
+    np.testing.assert_allclose(h([1.0, -1.0]), -K @ [1.0, -1.0])
+    clipped = etmpc.lqr_terminal_controller(etmpc.LinearSystem(A, B), Q, R, [0.0, 0.0], u_min=[-0.5], u_max=[0.5])
+    assert clipped([10.0, 0.0])[0] == -0.5
+    # an uncontrollable unstable mode is reported
+    with pytest.raises(etmpc.InvalidArgumentError, match="^system:"):
+        etmpc.lqr_terminal_controller(etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]])), Q, R, [0.0, 0.0])
+
+
+def test_the_sampled_lipschitz_constant_bounds_every_observed_slope_and_is_below_the_global_bound():
+    rng = np.random.default_rng(3)
+    Z = rng.uniform(-2, 2, size=(150, 3))                      # z = (x1, x2, u)
+    D = np.column_stack([np.sin(Z[:, 0]) * Z[:, 2], 0.5 * np.cos(Z[:, 1])])
+    g = etmpc.LSSVR(gamma=0.5, c=1e3).fit(Z, D)
+    lg = etmpc.bounds.sampled_lipschitz(g, Z)
+    for i in range(0, 150, 7):
+        for j in range(1, 150, 11):
+            if i != j:
+                swapped = np.r_[Z[j, :2], Z[i, 2]]
+                slope = np.linalg.norm(g.predict_one(Z[i]) - g.predict_one(swapped)) / np.linalg.norm(Z[i, :2] - Z[j, :2])
+                assert slope <= lg * (1 + 1e-12)
+    assert all(np.linalg.norm(g.jacobian(z)[:, :2], 2) <= lg * (1 + 1e-12) for z in Z)
+    assert lg < g.lipschitz_bound()
+    c = etmpc.Constants.compute(etmpc.LinearSystem(np.eye(2), np.ones((2, 1))), Q=np.eye(2), R=[[1.0]], P=np.eye(2),
+                                x_min=[-2, -2], x_max=[2, 2], u_min=[-2], u_max=[2], reference=[0, 0], horizon=5,
+                                compensator=g, lg="sampled", lg_samples=Z)
+    assert c.lg == pytest.approx(lg) and c.sources["lg"] == "sampled"
+    with pytest.raises(etmpc.InvalidArgumentError, match="^lg:"):
+        etmpc.Constants.compute(etmpc.LinearSystem(np.eye(2), np.ones((2, 1))), Q=np.eye(2), R=[[1.0]], P=np.eye(2),
+                                x_min=[-2, -2], x_max=[2, 2], u_min=[-2], u_max=[2], reference=[0, 0], horizon=5, lg="sampled")

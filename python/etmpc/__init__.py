@@ -31,6 +31,7 @@ from .closedloop import (
     SafetyDecision,
     SimulationError,
     SimulationResult,
+    lqr_terminal_controller,
     simulate,
     unicycle_terminal_controller,
 )
@@ -53,6 +54,7 @@ __all__ = [
     "SafetyDecision",
     "simulate",
     "unicycle_terminal_controller",
+    "lqr_terminal_controller",
     "MPC",
     "Solution",
     "SolveError",

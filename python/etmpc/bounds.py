@@ -16,6 +16,8 @@ Functions (all raise :class:`~etmpc.InvalidArgumentError` naming the bad argumen
 * ``unicycle_state_lipschitz(dt, v_max, delta=0)`` — exact L_f of the unicycle.
 * ``quadratic_lipschitz(P, x_min, x_max, reference)`` — Lipschitz constant of ‖x − r‖²_P on a box.
 * ``sampled_state_lipschitz(system, ...)`` — max ‖∂f/∂x‖ over a sample, for any system.
+* ``sampled_lipschitz(g, Z)`` — the compensator's Lipschitz constant in x estimated on samples
+  (tight), beside ``g.lipschitz_bound()`` (global, valid everywhere, loose).
 
 Triggers: :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`, each with
 ``solved(x_err)`` at a solve and ``check(x_err, e) -> Decision`` once per step.
@@ -97,6 +99,38 @@ def sampled_state_lipschitz(system, x_min, x_max, u_min, u_max, samples: int = 2
     return float(safety * best)
 
 
+def sampled_lipschitz(compensator, samples, n_states: int | None = None, max_pairs: int = 20000, seed: int = 0) -> float:
+    """A sampled Lipschitz constant of the compensator in x, L_g ≈ sup ‖g(x, u) − g(x', u)‖ / ‖x − x'‖,
+    over ``samples`` z = (x, u) (l, n + m): the largest of ‖∂g/∂x‖₂ at every sample and of the
+    slopes between the samples' states (each pair with one sample's input; at most ``max_pairs``
+    pairs, drawn with ``seed``). ``n_states`` defaults to the compensator's number of outputs.
+
+    It is an estimate, not a bound: it holds on the samples and between them, and is far tighter
+    than ``compensator.lipschitz_bound()`` (the global bound Σ|αᵢ|·L_k / min scale, which is
+    valid everywhere but often 10²–10³× larger and makes L_Z_j astronomical)."""
+    Z = np.atleast_2d(np.asarray(samples, dtype=float))
+    if Z.ndim != 2 or Z.shape[0] < 2 or not np.all(np.isfinite(Z)):
+        raise InvalidArgumentError(f"samples: need a finite (l, n + m) array with l >= 2, got shape {Z.shape}")
+    jac0 = np.atleast_2d(compensator.jacobian(Z[0]))
+    n = jac0.shape[0] if n_states is None else int(n_states)
+    if not (1 <= n < Z.shape[1]):
+        raise InvalidArgumentError(f"n_states: must lie in 1 … {Z.shape[1] - 1}, got {n}")
+    lg = max(float(np.linalg.norm(np.atleast_2d(compensator.jacobian(z))[:, :n], 2)) for z in Z)
+    rng = np.random.default_rng(seed)
+    l = Z.shape[0]
+    i = rng.integers(0, l, size=min(max_pairs, l * (l - 1)))
+    j = rng.integers(0, l, size=i.size)
+    keep = np.linalg.norm(Z[i, :n] - Z[j, :n], axis=1) > 0
+    i, j = i[keep], j[keep]
+    if i.size:
+        swapped = np.hstack([Z[j, :n], Z[i, n:]])
+        gi = np.asarray(compensator.predict(Z[i])).reshape(i.size, -1)
+        gj = np.asarray(compensator.predict(swapped)).reshape(i.size, -1)
+        slopes = np.linalg.norm(gi - gj, axis=1) / np.linalg.norm(Z[i, :n] - Z[j, :n], axis=1)
+        lg = max(lg, float(slopes.max()))
+    return lg
+
+
 @dataclass(frozen=True)
 class Constants:
     """The constants of the analysis, and where each came from (``sources``: "computed",
@@ -169,12 +203,15 @@ class Constants:
 
     @classmethod
     def compute(cls, system, *, Q, R, P, x_min, x_max, u_min, u_max, reference, horizon: int,
-                compensator=None, kappa: float = 1.0, lf: float | None = None, lg: float | None = None,
+                compensator=None, kappa: float = 1.0, lf: float | None = None, lg: float | str | None = None,
+                lg_samples=None,
                 lv: float | None = None, lc: float | None = None, alpha: float | None = None,
                 w: float | None = None, samples: int = 2000, safety: float = 1.0, seed: int = 0) -> "Constants":
         """Computes every constant not given. L_f: exact for :class:`~etmpc.Unicycle` (over
         |v| ≤ max(|u_min[0]|, |u_max[0]|)), else sampled over the box. L_g: the compensator's
-        ``lipschitz_bound()`` (0 without one). L_V, L_c over the (finite) boxes; α, w from Q, R."""
+        ``lipschitz_bound()`` (0 without one; valid everywhere, loose), or with ``lg="sampled"``
+        :func:`sampled_lipschitz` over ``lg_samples`` (z = (x, u) rows, e.g. the training data;
+        an estimate, tight). L_V, L_c over the (finite) boxes; α, w from Q, R."""
         sources = {}
         if lf is None:
             if isinstance(system, _core.Unicycle):
@@ -186,7 +223,14 @@ class Constants:
                 sources["lf"] = "sampled"
         else:
             sources["lf"] = "given"
-        if lg is None:
+        if lg == "sampled":
+            if compensator is None or lg_samples is None:
+                raise InvalidArgumentError("lg: 'sampled' needs compensator= and lg_samples= (z = (x, u) rows)")
+            lg = sampled_lipschitz(compensator, lg_samples, n_states=len(np.atleast_1d(reference)))
+            sources["lg"] = "sampled"
+        elif isinstance(lg, str):
+            raise InvalidArgumentError(f"lg: must be a number, None or 'sampled', got {lg!r}")
+        elif lg is None:
             lg = 0.0 if compensator is None else float(compensator.lipschitz_bound())
             sources["lg"] = "computed"
         else:

@@ -33,6 +33,51 @@ def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, 
     return h
 
 
+def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_max=None, max_iter: int = 100_000):
+    """A default h(x) for any system: the LQR of f linearised at (reference, u_ref),
+    h(x) = clip(u_ref − K (x − r*), u_min, u_max), with K from the discrete algebraic Riccati
+    equation P = Q + AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA, iterated from P = Q to convergence.
+    An error names the system if (A, B) is not stabilisable (the iteration diverges)."""
+    r = np.asarray(reference, dtype=float).reshape(-1)
+    Q, R = np.atleast_2d(np.asarray(Q, dtype=float)), np.atleast_2d(np.asarray(R, dtype=float))
+    m = R.shape[0]
+    ur = np.zeros(m) if u_ref is None else np.asarray(u_ref, dtype=float).reshape(-1)
+    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in system.jacobians(r, ur))
+    B = B.reshape(A.shape[0], m)
+    P = Q.copy()
+    for _ in range(max_iter):
+        if np.max(np.abs(P)) > 1e100:  # diverging: not stabilisable
+            break
+        S = R + B.T @ P @ B
+        K = np.linalg.solve(S, B.T @ P @ A)
+        P_next = Q + A.T @ P @ (A - B @ K)
+        P_next = 0.5 * (P_next + P_next.T)
+        if not np.all(np.isfinite(P_next)):
+            break
+        if np.max(np.abs(P_next - P)) <= 1e-12 * (1 + np.max(np.abs(P))):
+            K = np.linalg.solve(R + B.T @ P_next @ B, B.T @ P_next @ A)
+            lo = -np.inf if u_min is None else np.asarray(u_min, dtype=float)
+            hi = np.inf if u_max is None else np.asarray(u_max, dtype=float)
+            return _Lqr(K, r, ur, lo, hi)
+        P = P_next
+    raise InvalidArgumentError("system: its linearisation at the reference is not stabilisable (the Riccati iteration "
+                               "does not converge); give a terminal_controller")
+
+
+@dataclass(frozen=True)
+class _Lqr:
+    """h(x) = clip(u_ref − K (x − r), lo, hi)."""
+
+    K: np.ndarray
+    reference: np.ndarray
+    u_ref: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __call__(self, x):
+        return np.clip(self.u_ref - self.K @ (np.asarray(x, dtype=float) - self.reference), self.lo, self.hi)
+
+
 def _plant_step(plant, x, u):
     if hasattr(plant, "f"):
         return np.asarray(plant.f(x, u), dtype=float)
@@ -80,7 +125,8 @@ class EventTriggeredMPC:
         ``pretrain`` again, so that a reused controller repeats its run.
     terminal_controller : callable h(x) -> u, optional
         Used by the control law (13) once the plan is spent; default
-        :func:`unicycle_terminal_controller` for the unicycle, zeros otherwise.
+        :func:`unicycle_terminal_controller` for the unicycle (whose linearisation at rest is not
+        stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R.
     eps_safety, eps_window : float, int
         ε is ``eps_safety`` × the largest measured one-step error ‖x_{k+1} − f̂(x_k, u_k)‖ over
         the last ``eps_window`` steps (before those, the learner's leave-one-out residuals).
@@ -138,9 +184,10 @@ class EventTriggeredMPC:
             return self.terminal_controller
         from ._core import Unicycle
 
-        if isinstance(self.mpc.system, Unicycle):
-            return unicycle_terminal_controller(reference, v_max=self.mpc.u_max[0], w_max=self.mpc.u_max[1])
-        return lambda x: np.zeros(self.mpc.nu)
+        mpc = self.mpc
+        if isinstance(mpc.system, Unicycle):
+            return unicycle_terminal_controller(reference, v_max=mpc.u_max[0], w_max=mpc.u_max[1])
+        return lqr_terminal_controller(mpc.system, mpc.Q, mpc.R, reference, u_min=mpc.u_min, u_max=mpc.u_max)
 
     def initial_eps(self) -> float:
         """ε before any online data: from the learner's leave-one-out residuals, else the
