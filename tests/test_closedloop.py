@@ -259,3 +259,28 @@ def test_the_sampled_lipschitz_constant_bounds_every_observed_slope_and_is_below
     with pytest.raises(etmpc.InvalidArgumentError, match="^lg:"):
         etmpc.Constants.compute(etmpc.LinearSystem(np.eye(2), np.ones((2, 1))), Q=np.eye(2), R=[[1.0]], P=np.eye(2),
                                 x_min=[-2, -2], x_max=[2, 2], u_min=[-2], u_max=[2], reference=[0, 0], horizon=5, lg="sampled")
+
+
+def test_calibrate_kappa_reaches_its_target_on_another_system():
+    # a double integrator whose plant has an unmodelled, state-dependent force
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+
+    def plant(x, u):
+        return A @ x + B @ u + np.array([0.0, 0.05 * np.sin(2 * x[0])])
+
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=20, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-2], u_max=[2])
+
+    def make(kappa):
+        consts = etmpc.Constants(lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=20, kappa=kappa)
+        return etmpc.EventTriggeredMPC(mpc, consts.measured_error_trigger(sigma=0.5, bound=0.002), constants=consts, safety=False)
+
+    def count(kappa):
+        return etmpc.simulate(plant, make(kappa), [3.0, 0.0], 30, [0.0, 0.0]).triggered.sum()
+
+    # the count is step-like here (2, 10 or 30 triggers) and grows with κ
+    assert count(1e-4) == 2 and count(0.05) == 10 and count(1.0) == 30
+    for target in (10, 1 / 3):
+        kappa = etmpc.calibrate_kappa(make, plant, [3.0, 0.0], 30, [0.0, 0.0], target=target)
+        assert count(kappa) == 10, (target, kappa)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^target:"):
+        etmpc.calibrate_kappa(make, plant, [3.0, 0.0], 30, [0.0, 0.0], target=1.5)

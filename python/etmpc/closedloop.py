@@ -488,3 +488,37 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
             raise InvalidArgumentError(f"plant: returned a non-finite state at step {k}: {x}")
         controller.observe(x)
     return controller.result()
+
+
+def calibrate_kappa(make_controller, plant, x0, steps: int, reference, target, iters: int = 14,
+                    log10_range: tuple[float, float] = (-30.0, 5.0)) -> float:
+    """The scale κ of the constants L_Z_j (see :class:`~etmpc.Constants`) whose closed loop
+    triggers closest to ``target``: a trigger count (int), or a fraction of ``steps`` (a float in
+    (0, 1)). Bisection on log₁₀ κ over ``log10_range``; a larger κ makes the rules (19)–(21)
+    stricter, so the count grows with κ. ``make_controller(kappa)`` returns a fresh
+    :class:`EventTriggeredMPC` for that κ; each trial is one :func:`simulate` of ``steps`` steps.
+
+    Unscaled (κ = 1) the analysis' constants make every step trigger on most systems; the κ that
+    gives a useful number of solves differs by orders of magnitude between systems (1e-9 … 1e-4).
+    """
+    if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
+        raise InvalidArgumentError(f"target: must be a trigger count or a fraction of the steps, got {target!r}")
+    if isinstance(target, (float, np.floating)) and not float(target).is_integer():
+        if not 0 < target < 1:
+            raise InvalidArgumentError(f"target: a fraction must lie in (0, 1), got {target}")
+        target = target * steps
+    if not 1 <= target <= steps:
+        raise InvalidArgumentError(f"target: must lie in 1 … {steps} triggers, got {target}")
+    lo, hi = (float(v) for v in log10_range)
+    if not lo < hi:
+        raise InvalidArgumentError(f"log10_range: must be (low, high) with low < high, got {log10_range}")
+    best = (math.inf, 1.0)
+    for _ in range(int(iters)):
+        mid = (lo + hi) / 2
+        triggers = simulate(plant, make_controller(10**mid), x0, steps, reference).triggered.sum()
+        best = min(best, (abs(triggers - target), 10**mid))
+        if triggers > target:
+            hi = mid
+        else:
+            lo = mid
+    return best[1]

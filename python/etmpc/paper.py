@@ -23,6 +23,7 @@ import numpy as np
 from . import bounds
 from ._core import PaperTrigger, PeriodicTrigger, Unicycle
 from .closedloop import EventTriggeredMPC, simulate
+from .closedloop import calibrate_kappa as _calibrate
 from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import MPC
@@ -135,22 +136,15 @@ def run_one(name: str, s: Setting, constants, progress: bool = False):
 
 
 def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: int = 14) -> float:
-    """Bisection on log κ for the ``standard_etmpc`` trigger count closest to ``target``
-    (scaled to ``s.steps``)."""
-    target = round(target * s.steps / 60)
+    """:func:`etmpc.calibrate_kappa` for the ``standard_etmpc`` trigger count closest to
+    ``target`` (scaled to ``s.steps``)."""
     base = constants_for(s, 1.0)
-    lo, hi = -30.0, 5.0   # log10 κ
-    best = (math.inf, 1.0)
-    for _ in range(iters):
-        mid = (lo + hi) / 2
-        c = bounds.Constants(**{**_fields(base), "kappa": 10**mid})
-        trig = run_one("standard_etmpc", s, c).triggered.sum()
-        best = min(best, (abs(trig - target), 10**mid))
-        if trig > target:
-            hi = mid
-        else:
-            lo = mid
-    return best[1]
+
+    def make(kappa):
+        return controller("standard_etmpc", s, bounds.Constants(**{**_fields(base), "kappa": kappa}))
+
+    return _calibrate(make, Unicycle(dt=s.dt, delta=s.delta), s.x0, s.steps, s.reference,
+                      target=round(target * s.steps / 60), iters=iters)
 
 
 def _fields(c) -> dict:
