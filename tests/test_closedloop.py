@@ -284,3 +284,38 @@ def test_calibrate_kappa_reaches_its_target_on_another_system():
         assert count(kappa) == 10, (target, kappa)
     with pytest.raises(etmpc.InvalidArgumentError, match="^target:"):
         etmpc.calibrate_kappa(make, plant, [3.0, 0.0], 30, [0.0, 0.0], target=1.5)
+
+
+@pytest.mark.parametrize("n, m", [(2, 1), (4, 2)])
+def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
+    rng = np.random.default_rng(n)
+    A = np.eye(n) + 0.1 * np.diag(np.ones(n - 1), 1)
+    B = 0.1 * rng.normal(size=(n, m))
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(n), R=0.1 * np.eye(m), P=np.eye(n),
+                    u_min=[-1] * m, u_max=[1] * m)
+
+    def plant(x, u):
+        return A @ x + B @ u + 0.01 * np.sin(x)
+
+    learner = etmpc.OnlineLSSVR(window=30, gamma=0.5, c=1e3)
+    results = []
+    for ctrl in (etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name="periodic"),
+                 etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3), learner=learner, name="learned")):
+        results.append(etmpc.simulate(plant, ctrl, np.ones(n), 12, np.zeros(n)))
+    for r in results:
+        r.plot(tmp_path / f"{r.name}.png")
+        assert (tmp_path / f"{r.name}.png").stat().st_size > 10_000
+    etmpc.plot.compare(results, tmp_path / "compare.png")
+    assert (tmp_path / "compare.png").stat().st_size > 10_000
+    fig = results[1].plot()
+    assert len(fig.axes) == 5  # the learned run has the disturbance panel
+    with pytest.raises(etmpc.InvalidArgumentError, match="^x_names:"):
+        results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
+
+
+def test_the_paper_figure_takes_any_subset_of_its_runs(tmp_path):
+    s = paper.Setting(steps=8)
+    consts = paper.constants_for(s)
+    runs = {"periodic_mpc": paper.run_one("periodic_mpc", s, consts)}
+    paper.figure(runs, tmp_path / "fig.png", s)
+    assert (tmp_path / "fig.png").stat().st_size > 10_000

@@ -12,7 +12,7 @@
 All numerics run in the Rust core (``etmpc._core``).
 """
 
-from . import bounds, errors
+from . import bounds, errors, plot
 from ._core import LinearSystem, Unicycle, __version__
 from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger
 from .errors import (
@@ -40,6 +40,7 @@ from .closedloop import (
 __all__ = [
     "__version__",
     "bounds",
+    "plot",
     "Constants",
     "Decision",
     "PaperTrigger",

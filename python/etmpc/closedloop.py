@@ -338,6 +338,7 @@ class EventTriggeredMPC:
             tightening_skipped=run.tightening_skipped,
             constants=self.constants.to_dict() if self.constants is not None else {},
             Q=self.mpc.Q, R=self.mpc.R, P=self.mpc.P,
+            u_min=np.asarray(self.mpc.u_min, dtype=float), u_max=np.asarray(self.mpc.u_max, dtype=float),
         )
 
 
@@ -426,6 +427,15 @@ class SimulationResult:
     Q: np.ndarray | None = None           # the MPC's weights, for closed_loop_cost
     R: np.ndarray | None = None
     P: np.ndarray | None = None
+    u_min: np.ndarray | None = None       # the input box, for plots
+    u_max: np.ndarray | None = None
+
+    def plot(self, path=None, state_names=None, input_names=None):
+        """The run on one figure (see :func:`etmpc.plot.plot_result`): written to ``path``, or
+        returned as a matplotlib figure."""
+        from .plot import plot_result
+
+        return plot_result(self, path, state_names, input_names)
 
     def closed_loop_cost(self) -> float:
         """The MPC's own cost along the run: Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus

@@ -178,37 +178,43 @@ def run_paper(steps: int = 60, kappa: float | None = None, sigma: float = 0.5, p
 
 
 def figure(results: dict, path, s: Setting | None = None) -> None:
-    """The six panels of Fig. 1: paths, trigger instants (2), inputs (2), disturbance."""
+    """The six panels of Fig. 1, drawn with :mod:`etmpc.plot`: paths, solve instants of the two
+    event-triggered controllers, their inputs, and the disturbance's first component against the
+    learner's prediction. Takes whichever of the paper's runs ``results`` holds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    std, lrn = results["standard_etmpc"], results["lssvr_etmpc"]
+    from . import plot
+
+    runs = [results[k] for k in CONTROLLERS if k in results] or list(results.values())
+    if not runs:
+        raise InvalidArgumentError("results: give at least one run")
+    event = [r for r in runs if not r.name.startswith("periodic")][:2] or runs[:2]
+    learned = next((r for r in runs if np.any(r.disturbance_predicted != 0)), None)
     fig, ax = plt.subplots(2, 3, figsize=(15, 8), constrained_layout=True)
     a = ax[0, 0]
-    for r, style in ((std, "C1-"), (lrn, "C0-"), (results.get("periodic_mpc"), "C1:"), (results.get("periodic_lssvr_mpc"), "C0:")):
-        if r is not None:
-            a.plot(r.states[:, 0], r.states[:, 1], style, label=r.name)
-    a.plot(*std.reference[:2], "k*", ms=14, label="goal r*")
-    a.plot(*std.states[0, :2], "ko", label="start")
+    for r in runs:
+        a.plot(r.states[:, 0], r.states[:, 1], ":" if r.name.startswith("periodic") else "-", label=r.name)
+    a.plot(*runs[0].reference[:2], "k*", ms=14, label="goal r*")
+    a.plot(*runs[0].states[0, :2], "ko", label="start")
     a.set(xlabel="r^x [m]", ylabel="r^y [m]", title="(a) tracked paths", aspect="equal")
     a.legend(fontsize=8)
-    for a, r, tag in ((ax[0, 1], std, "(b)"), (ax[0, 2], lrn, "(c)")):
-        k = np.arange(len(r.triggered))
-        a.stem(k[r.triggered], np.ones(r.triggered.sum()), basefmt=" ")
-        a.set(xlabel="step k", yticks=[], ylim=(0, 1.3),
-              title=f"{tag} trigger instants, {r.name}: {int(r.triggered.sum())} of {len(k)}")
-    for a, r, tag in ((ax[1, 0], std, "(d)"), (ax[1, 1], lrn, "(e)")):
-        t = r.time[:-1]
-        a.step(t, r.inputs[:, 0], where="post", label="v")
-        a.step(t, r.inputs[:, 1], where="post", label="ω")
-        a.set(xlabel="time [s]", title=f"{tag} inputs, {r.name}", ylim=(-2.2, 2.2))
-        a.legend(fontsize=8)
+    for a, r, tag in zip((ax[0, 1], ax[0, 2]), event, ("(b)", "(c)")):
+        plot.triggers(a, r)
+        a.set_title(f"{tag} {a.get_title()}")
+    for a, r, tag in zip((ax[1, 0], ax[1, 1]), event, ("(d)", "(e)")):
+        plot.inputs(a, r, ["v", "ω"])
+        a.set_title(f"{tag} {a.get_title()}")
     a = ax[1, 2]
-    a.plot(lrn.time[:-1], lrn.disturbance[:, 0], "k-", lw=2, label="true d_x")
-    a.plot(lrn.time[:-1], lrn.disturbance_predicted[:, 0], "C0--", label="LSSVR g_x (before update)")
+    if learned is not None:
+        t = learned.time[: len(learned.disturbance)]
+        a.plot(t, learned.disturbance[:, 0], "k-", lw=2, label="true d_x")
+        a.plot(t, learned.disturbance_predicted[:, 0], "C0--", label="LSSVR g_x (before update)")
+        a.legend(fontsize=8)
     a.set(xlabel="time [s]", ylabel="[m]", title="(f) uncertainty and its prediction")
-    a.legend(fontsize=8)
+    for a in ax.flat[len(event) + 1:3]:
+        a.axis("off")
     fig.savefig(path, dpi=110)
     plt.close(fig)

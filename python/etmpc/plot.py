@@ -1,0 +1,152 @@
+"""Figures of closed-loop runs for any number of states and inputs.
+
+Axis-level functions (``states``, ``inputs``, ``triggers``, ``prediction_error``,
+``disturbance``) draw one panel of a :class:`~etmpc.SimulationResult` into a matplotlib axis;
+:func:`plot_result` (also ``SimulationResult.plot``) puts them on one figure and :func:`compare`
+overlays several runs. matplotlib is imported when a figure is made, with the Agg backend when a
+file is written.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InvalidArgumentError
+
+#: Colours of the trigger rules in :func:`triggers`.
+RULE_COLOURS = {
+    "initial": "k", "eq19": "C0", "eq20": "C1", "eq21": "C2", "measured_error": "C4", "horizon_lapse": "C5",
+    "periodic": "C7", "bound_exceeded": "C3", "left_box": "C6",
+}
+
+
+def _names(prefix, n, names):
+    if names is None:
+        return [f"{prefix}{i}" for i in range(n)]
+    if len(names) != n:
+        raise InvalidArgumentError(f"{prefix}_names: expected {n} names, got {len(names)}")
+    return list(names)
+
+
+def states(ax, result, names=None, which=None):
+    """The states (all, or the indices ``which``) against the reference, over time."""
+    n = result.states.shape[1]
+    names = _names("x", n, names)
+    for i in range(n) if which is None else which:
+        line, = ax.plot(result.time[: len(result.states)], result.states[:, i], label=names[i])
+        ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
+    ax.set(xlabel="time", title=f"states, {result.name} (dotted: reference)")
+    ax.legend(fontsize=8)
+
+
+def inputs(ax, result, names=None):
+    """The applied inputs (held over each sample) with their bounds (dashed)."""
+    m = result.inputs.shape[1]
+    names = _names("u", m, names)
+    t = result.time[: len(result.inputs)]
+    for i in range(m):
+        line, = ax.step(t, result.inputs[:, i], where="post", label=names[i])
+        for b in (result.u_min, result.u_max):
+            if b is not None and np.isfinite(b[i]):
+                ax.axhline(b[i], color=line.get_color(), ls="--", lw=0.8)
+    ax.set(xlabel="time", title=f"inputs, {result.name} (dashed: bounds)")
+    ax.legend(fontsize=8)
+
+
+def triggers(ax, result):
+    """The steps where the optimal control problem was solved, coloured by the rule that
+    decided."""
+    k = np.arange(len(result.triggered))
+    rules = np.array(result.trigger_rules, dtype=object)
+    for rule in dict.fromkeys(r for r, t in zip(rules, result.triggered) if t):
+        sel = result.triggered & (rules == rule)
+        ax.stem(k[sel], np.ones(sel.sum()), linefmt=RULE_COLOURS.get(rule, "C9"), markerfmt="o", basefmt=" ",
+                label=f"{rule} ({int(sel.sum())})")
+    ax.set(xlabel="step k", yticks=[], ylim=(0, 1.4), title=f"solves, {result.name}: {int(result.triggered.sum())} of {len(k)}")
+    ax.legend(fontsize=7, ncol=2)
+
+
+def prediction_error(ax, result):
+    """The measured prediction error ‖x_k − x̂(k|s)‖ and the disturbance bound in force (ε or
+    γ), on a log scale."""
+    k = np.arange(len(result.prediction_errors))
+    ax.semilogy(k, np.maximum(result.prediction_errors, 1e-16), label="‖x_k − x̂(k|s)‖")
+    if np.any(np.isfinite(result.eps)):
+        ax.semilogy(k, result.eps, "k--", lw=1, label="bound in force (ε or γ)")
+    ax.set(xlabel="step k", title=f"prediction error, {result.name}")
+    ax.legend(fontsize=8)
+
+
+def disturbance(ax, result, names=None):
+    """Each component of the true disturbance d_k = x_{k+1} − f(x_k, u_k) against the learner's
+    prediction g(x_k, u_k) before its update."""
+    n = result.disturbance.shape[1]
+    names = _names("d", n, names)
+    t = result.time[: len(result.disturbance)]
+    for i in range(n):
+        line, = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
+        ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
+    ax.set(xlabel="time", title=f"disturbance and its prediction, {result.name}")
+    ax.legend(fontsize=7, ncol=2)
+
+
+def _pyplot(path):
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_result(result, path=None, state_names=None, input_names=None):
+    """One run on one figure: states, inputs, solves with their rules, prediction error against
+    its bound and, where a learner ran, the disturbance against its prediction. Written to
+    ``path`` when given (and closed); the figure is returned otherwise."""
+    plt = _pyplot(path)
+    learned = bool(np.any(result.disturbance_predicted != 0))
+    panels = 5 if learned else 4
+    fig, ax = plt.subplots(panels, 1, figsize=(9, 2.6 * panels), constrained_layout=True)
+    states(ax[0], result, state_names)
+    inputs(ax[1], result, input_names)
+    triggers(ax[2], result)
+    prediction_error(ax[3], result)
+    if learned:
+        disturbance(ax[4], result)
+    return _finish(fig, plt, path)
+
+
+def compare(results, path=None, state_names=None, input_names=None):
+    """Several runs overlaid: each state, the inputs and the cumulative number of solves, with
+    each run's triggers and closed-loop cost in the legend."""
+    results = list(results.values()) if isinstance(results, dict) else list(results)
+    if not results:
+        raise InvalidArgumentError("results: give at least one SimulationResult")
+    plt = _pyplot(path)
+    n, m = results[0].states.shape[1], results[0].inputs.shape[1]
+    xs, us = _names("x", n, state_names), _names("u", m, input_names)
+    fig, ax = plt.subplots(n + m + 1, 1, figsize=(9, 2.0 * (n + m + 1)), constrained_layout=True, sharex=True)
+    for r in results:
+        label = f"{r.name}: {int(r.triggered.sum())} solves, cost {r.summary()['closed_loop_cost']:.4g}"
+        for i in range(n):
+            ax[i].plot(r.time[: len(r.states)], r.states[:, i], label=label if i == 0 else None)
+        for i in range(m):
+            ax[n + i].step(r.time[: len(r.inputs)], r.inputs[:, i], where="post")
+        ax[-1].step(r.time[: len(r.triggered)], np.cumsum(r.triggered), where="post")
+    for i in range(n):
+        ax[i].axhline(results[0].reference[i], color="k", ls=":", lw=1)
+        ax[i].set(ylabel=xs[i])
+    for i in range(m):
+        ax[n + i].set(ylabel=us[i])
+    ax[-1].set(ylabel="solves", xlabel="time")
+    ax[0].legend(fontsize=8)
+    return _finish(fig, plt, path)
+
+
+def _finish(fig, plt, path):
+    if path is None:
+        return fig
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return None
