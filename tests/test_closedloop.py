@@ -319,3 +319,30 @@ def test_the_paper_figure_takes_any_subset_of_its_runs(tmp_path):
     runs = {"periodic_mpc": paper.run_one("periodic_mpc", s, consts)}
     paper.figure(runs, tmp_path / "fig.png", s)
     assert (tmp_path / "fig.png").stat().st_size > 10_000
+
+
+def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tradeoff", "--kappas", "1e-6,1", "--sigmas", "0.5", "--steps", "12", "--out", str(out), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    saved = json.loads((out / "tradeoff.json").read_text())
+    assert (out / "tradeoff.png").stat().st_size > 10_000
+    for data in (printed, saved):
+        rows = data["controllers"]["standard_etmpc"]
+        assert {r["kappa"] for r in rows} == {1e-6, 1.0} and set(data["controllers"]) == {"standard_etmpc", "lssvr_etmpc"}
+        assert all(set(r) == {"kappa", "sigma", "triggers", "closed_loop_cost", "tracking_cost"} for r in rows)
+    by_kappa = {r["kappa"]: r["triggers"] for r in saved["controllers"]["standard_etmpc"]}
+    assert by_kappa[1.0] == 12 and by_kappa[1e-6] < 12  # every step at κ = 1, few solves at 1e-6
+    # the front keeps only rows no other row beats in both solves and cost
+    from etmpc.tradeoff import front
+
+    rows = [{"triggers": 3, "closed_loop_cost": 10.0}, {"triggers": 5, "closed_loop_cost": 12.0}, {"triggers": 6, "closed_loop_cost": 8.0}]
+    assert [r["triggers"] for r in front(rows)] == [3, 6]
+
+
+def test_an_unwritable_out_folder_is_reported_before_any_work(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["tradeoff", "--out", str(blocker / "below"), "--steps", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0]

@@ -9,7 +9,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from . import __version__
-from .errors import EtmpcError
+from .errors import EtmpcError, InvalidArgumentError
 
 
 def _positive_int(text: str) -> int:
@@ -86,6 +86,12 @@ def _paper(args) -> int:
     return 0
 
 
+def _default_kappas():
+    from .tradeoff import DEFAULT_KAPPAS
+
+    return DEFAULT_KAPPAS
+
+
 def _floats(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",") if v.strip()]
@@ -108,6 +114,37 @@ def _sweep(args) -> int:
         print(f"  {name:<20} {cells}")
     print(f"wrote {args.out}/sweep.csv, sweep.json and sweep.png")
     return 0
+
+
+def _tradeoff(args) -> int:
+    from . import tradeoff
+
+    _check_out(args.out)
+    result = tradeoff.run_tradeoff(args.kappas, args.sigmas, steps=args.steps, jobs=args.jobs, progress=not args.json)
+    tradeoff.write(result, args.out)
+    table = tradeoff.compare_fronts(result)
+    if args.json:
+        print(json.dumps({"controllers": result["controllers"], "fronts": result["fronts"]}, indent=2))
+        return 0
+    print(f"trade-off over {len(args.kappas)} κ × {len(args.sigmas)} σ, {args.steps} steps; best closed-loop cost with at most n solves:")
+    names = list(result["fronts"])
+    print("  " + f"{'n':>4}" + "".join(f"{name:>18}" for name in names))
+    for row in table:
+        print("  " + f"{row['max_triggers']:>4}" + "".join(f"{row[name]:>18.1f}" for name in names))
+    print(f"wrote {args.out}/tradeoff.json and tradeoff.png")
+    return 0
+
+
+def _check_out(out: str) -> None:
+    """The output folder must be creatable and writable before any work is done."""
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".etmpc-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise InvalidArgumentError(f"--out: cannot write to {out!r} ({exc.strerror or exc})") from None
 
 
 def main(argv=None) -> int:
@@ -140,6 +177,14 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="results/sweep", help="output folder (default: results/sweep)")
     p.add_argument("--json", action="store_true", help="print the aggregate as JSON (no progress bar)")
     p.set_defaults(func=_sweep)
+    p = sub.add_parser("tradeoff", help="closed-loop cost against solves for both event-triggered controllers, over κ and σ")
+    p.add_argument("--kappas", type=_floats, default=list(_default_kappas()), help="comma-separated κ values (default: 19 from 1e-6 to 1)")
+    p.add_argument("--sigmas", type=_floats, default=[0.3, 0.5, 0.8], help="comma-separated σ values in (0, 1) (default: 0.3,0.5,0.8)")
+    p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
+    p.add_argument("--out", default="results/tradeoff", help="output folder (default: results/tradeoff)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
+    p.set_defaults(func=_tradeoff)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
