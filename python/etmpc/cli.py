@@ -66,7 +66,9 @@ def _print_table(summary: dict) -> None:
 def _paper(args) -> int:
     from . import paper
 
-    summary, results = paper.run_paper(steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress)
+    _check_out(args.out)
+    summary, results = paper.run_paper(steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress,
+                                       safety=not args.no_safety)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -165,6 +167,7 @@ def main(argv=None) -> int:
     p.add_argument("--sigma", type=float, default=0.5, help="σ of the trigger rules, in (0, 1) (default: 0.5)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show a progress bar per controller")
+    p.add_argument("--no-safety", action="store_true", help="the paper's trigger rules alone, without etmpc's safety rule")
     p.set_defaults(func=_paper)
     p = sub.add_parser("sweep", help="compare the controllers over a grid of δ and random starts/goals")
     p.add_argument("--deltas", type=_floats, default=[0.0, 0.2, 0.4, 0.6, 0.8], help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)")

@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
+from .mpc import Status
 
 
 def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, v_max: float = 2.0, w_max: float = 2.0):
@@ -136,11 +137,12 @@ class EventTriggeredMPC:
     pretrain : (Z, D), optional
         Samples of z = (x, u) and d = x⁺ − f(x, u) given to the learner before each run.
     safety : bool
-        Force a solve when the measured prediction error e(k|s) passes the bound the analysis
-        assumes — radius j of (12) with the bound in force (ε or γ) when ``constants`` are given,
-        else j × the bound — (rule "bound_exceeded"), or when the state leaves ``safety_box``
-        (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without it a falling
-        plant can run on a stale plan.
+        Force a solve when the analysis' assumptions fail (rule "bound_exceeded"): the measured
+        one-step error of the prediction model passed the bound in force (ε or γ), or the
+        prediction error e(k|s) passed what that bound allows after j steps (radius j of (12)
+        when ``constants`` are given, else j × the bound); or when the state leaves
+        ``safety_box`` (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without
+        it a falling plant can run on a stale plan.
     safety_box : (x_min, x_max), optional
         The box the constants were computed over; default the MPC's state box.
     name : str
@@ -242,7 +244,10 @@ class EventTriggeredMPC:
         learner = self.learner
         g_k = np.zeros(self.mpc.nx) if learner is None or learner.n_samples_ == 0 else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
         d_k = x - f_nom
-        run.recent.append(float(np.linalg.norm(d_k - g_k)))
+        # the one-step error of the prediction model, and the bound the last step assumed it under
+        run.model_error = float(np.linalg.norm(d_k - g_k))
+        run.assumed_bound = float(getattr(self.trigger, "bound", run.eps))
+        run.recent.append(run.model_error)
         if learner is not None:
             learner.update(z, d_k)
             run.eps = self.eps_safety * max(run.recent)
@@ -260,6 +265,8 @@ class EventTriggeredMPC:
             return SafetyDecision("left_box", outside, 0.0, run.since)
         if run.plan is None:
             return None
+        if run.model_error > run.assumed_bound > 0:
+            return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
         bound = float(getattr(self.trigger, "bound", run.eps))
         j = run.since
         allowed = float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
@@ -298,7 +305,9 @@ class EventTriggeredMPC:
             solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
             if not sol.success:
                 run.qp_failures += 1
-            if sol.success or run.plan is None:
+            # A plan that misses its constraints (state box, terminal set) still starts from the
+            # measured state and beats the stale one; a failed QP's plan is only the old guess.
+            if sol.status != Status.QP_FAILED or run.plan is None:
                 run.plan, run.since = sol, 0
             trig.solved(x_err)
         # control law (13): the rest of the plan, then the terminal controller
@@ -356,6 +365,8 @@ class _Run:
     qp_failures: int = 0
     tightening_skipped: int = 0
     last_decision: object = None
+    model_error: float = 0.0
+    assumed_bound: float = math.inf
     states: list = field(default_factory=list)
     inputs: list = field(default_factory=list)
     triggered: list = field(default_factory=list)

@@ -49,6 +49,7 @@ class Setting:
     gamma_kernel: float = 0.5
     c: float = 1e4
     seed: int = 0
+    safety: bool = True
 
     @property
     def Q(self):
@@ -127,7 +128,8 @@ def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
     else:
         trig = PaperTrigger(list(constants.lz), constants.lfhat, constants.alpha, constants.w, s.sigma, gamma_bound(s))
     return EventTriggeredMPC(_mpc(s), trig, learner=_learner(s) if learned else None,
-                             pretrain=pretraining_data(s) if learned else None, constants=constants, name=name)
+                             pretrain=pretraining_data(s) if learned else None, constants=constants, name=name,
+                             safety=s.safety)
 
 
 def run_one(name: str, s: Setting, constants, progress: bool = False):
@@ -151,15 +153,17 @@ def _fields(c) -> dict:
     return {k: getattr(c, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "kappa", "sources")}
 
 
-def run_paper(steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False):
-    """Runs the four controllers; returns (summary dict, {name: SimulationResult})."""
+def run_paper(steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False,
+              safety: bool = True):
+    """Runs the four controllers; returns (summary dict, {name: SimulationResult}). ``safety=False``
+    runs the paper's trigger rules alone (without etmpc's safety rule)."""
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
     if not (0 < sigma < 1):
         raise InvalidArgumentError(f"sigma: must lie in (0, 1), got {sigma}")
     if kappa is not None and not (math.isfinite(kappa) and kappa > 0):
         raise InvalidArgumentError(f"kappa: must be finite and > 0, got {kappa}")
-    s = Setting(steps=int(steps), sigma=float(sigma))
+    s = Setting(steps=int(steps), sigma=float(sigma), safety=bool(safety))
     t0 = time.perf_counter()
     calibrated = kappa is None
     if calibrated:
