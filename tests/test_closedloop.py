@@ -346,3 +346,27 @@ def test_an_unwritable_out_folder_is_reported_before_any_work(tmp_path, capsys):
     assert main(["tradeoff", "--out", str(blocker / "below"), "--steps", "5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0]
+
+
+def test_the_three_triggers_implement_the_protocol_and_a_custom_rule_works():
+    c = etmpc.Constants(lf=1.1, lg=0.0, lv=1.0, lc=1.0, alpha=0.5, w=2.0, horizon=10)
+    for trig in (etmpc.PeriodicTrigger(), c.paper_trigger(0.5, 0.1), c.measured_error_trigger(0.5)):
+        assert isinstance(trig, etmpc.Trigger)
+
+    class EveryOther:
+        """A rule of one's own: solve at every second step."""
+
+        def reset(self):
+            self.k = 0
+
+        def solved(self, x_err):
+            pass
+
+        def check(self, x_err, e):
+            self.k += 1
+            return etmpc.SafetyDecision("every_other", 0.0, 0.0, self.k, solve=self.k % 2 == 1)
+
+    res = etmpc.simulate(etmpc.Unicycle(dt=T), etmpc.EventTriggeredMPC(nominal_mpc(), EveryOther(), safety=False), [0, 0, 0], 6, REF)
+    assert res.triggered.tolist() == [True, False, True, False, True, False]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^trigger: .*missing reset"):
+        etmpc.EventTriggeredMPC(nominal_mpc(), object())

@@ -14,7 +14,7 @@ All numerics run in the Rust core (``etmpc._core``).
 
 from . import bounds, errors, plot
 from ._core import LinearSystem, Unicycle, __version__
-from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger
+from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger, Trigger
 from .errors import (
     EtmpcError,
     InvalidArgumentError,
@@ -46,6 +46,7 @@ __all__ = [
     "PaperTrigger",
     "MeasuredErrorTrigger",
     "PeriodicTrigger",
+    "Trigger",
     "Unicycle",
     "LinearSystem",
     "CasadiSystem",

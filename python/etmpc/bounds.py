@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -45,6 +46,23 @@ Decision = _core.Decision
 PaperTrigger = _core.PaperTrigger
 MeasuredErrorTrigger = _core.MeasuredErrorTrigger
 PeriodicTrigger = _core.PeriodicTrigger
+
+
+@runtime_checkable
+class Trigger(Protocol):
+    """What :class:`~etmpc.EventTriggeredMPC` needs of an event rule; PaperTrigger,
+    MeasuredErrorTrigger and PeriodicTrigger implement it (the periodic one ignores its
+    arguments: it counts steps). A rule of your own implements the same three methods."""
+
+    def reset(self) -> None:
+        """Forget every solve: the state of a new run."""
+
+    def solved(self, x_err) -> None:
+        """A solve happened at this step, with x_err = x − r*."""
+
+    def check(self, x_err, e: float):
+        """Decide at this step from x_err = x − r* and the measured prediction error e; returns
+        an object with ``solve``, ``rule``, ``lhs``, ``rhs``, ``j`` (a :class:`Decision`)."""
 
 
 def quadratic_lipschitz(P, x_min, x_max, reference) -> float:

@@ -158,9 +158,11 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(f"eps_window: must be at least 1, got {eps_window}")
         if learner is not None and not isinstance(learner, OnlineLSSVR):
             raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
-        for method in ("reset", "solved", "check"):
-            if not callable(getattr(trigger, method, None)):
-                raise InvalidArgumentError(f"trigger: has no method {method}(); give an etmpc trigger")
+        from .bounds import Trigger
+
+        if not isinstance(trigger, Trigger):
+            missing = [m for m in ("reset", "solved", "check") if not callable(getattr(trigger, m, None))]
+            raise InvalidArgumentError(f"trigger: must implement etmpc.Trigger (reset, solved, check); missing {', '.join(missing)}")
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
