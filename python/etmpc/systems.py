@@ -85,7 +85,12 @@ class CasadiSystem:
         # about what the Hessian alone does.
         opts = {"cse": True} if isinstance(x, ca.SX) else {}
         if jit:
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
+            # CasADi writes its C source and objects to jit_options.directory (the working
+            # directory by default): keep them in a folder of their own under the system's temp.
+            import tempfile
+
+            opts.update({"jit": True, "compiler": "shell", "jit_cleanup": True,
+                         "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.mkdtemp(prefix="etmpc-jit-")}})
         try:
             jac = [ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
             hess = ca.hessian(ca.dot(lam, x_next), z)[0]
