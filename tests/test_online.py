@@ -85,3 +85,55 @@ def test_drift_is_detected_and_repaired(rng):
     quiet = etmpc.OnlineLSSVR(window=10, gamma=0.5, c=100.0)
     quiet.extend(X, y)
     assert quiet.n_refactors_ == 0
+
+
+# --- a failed update changes nothing ------------------------------------------------------------
+
+
+def test_a_failed_update_leaves_the_model_as_it_was():
+    w = etmpc.OnlineLSSVR(window=10, gamma=0.5, c=1e16)
+    w.update([0.0, 0.0], [1.0, 2.0])
+    w.update([1.0, 0.5], [0.5, 0.1])
+    Zq = np.array([[0.2, 0.1], [0.9, -0.3]])
+    before, alpha = w.predict(Zq), w.alpha_.copy()
+    with pytest.raises(etmpc.NumericalError):
+        w.update([1.0, 0.5], [0.7, 0.2])  # a duplicate: K + I/c is singular at c = 1e16
+    assert w.n_samples_ == 2 and w.n_updates_ == 2
+    np.testing.assert_allclose(w.predict(Zq), before, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(w.alpha_, alpha, rtol=1e-6, atol=1e-8)
+    w.jacobian([0.3, 0.3]), w.loo_residuals()
+    w.update([2.0, -1.0], [0.0, 0.0])
+    assert w.n_samples_ == 3
+
+
+def test_a_failed_update_of_a_full_window_restores_the_dropped_sample():
+    w = etmpc.OnlineLSSVR(window=3, gamma=0.5, c=1e16)
+    for x in ([0.0, 0.0], [1.0, 0.0], [0.0, 1.0]):
+        w.update(x, 1.0 + x[0])
+    X_before, y_before, p_before = w.window_X_.copy(), w.window_y_.copy(), w.predict([[0.5, 0.5]])
+    with pytest.raises(etmpc.NumericalError):
+        w.update([0.0, 1.0], 3.0)  # drops [0, 0] and duplicates [0, 1]
+    np.testing.assert_array_equal(w.window_X_, X_before)
+    np.testing.assert_array_equal(w.window_y_, y_before)
+    np.testing.assert_allclose(w.predict([[0.5, 0.5]]), p_before, rtol=1e-8)
+
+
+def test_a_first_update_that_fails_leaves_the_model_unfitted():
+    w = etmpc.OnlineLSSVR(window=5, c=1e-310)
+    with pytest.raises(etmpc.EtmpcError):
+        w.update([0.0, 1.0], 1.0)
+    assert w.n_samples_ == 0
+    with pytest.raises(etmpc.NotFittedError):
+        w.predict([[0.0, 1.0]])
+
+
+def test_extend_is_all_or_nothing_and_names_the_row():
+    w = etmpc.OnlineLSSVR(window=20, gamma=0.5, c=1e3)
+    w.extend(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([0.0, 1.0]))
+    X = np.array([[2.0, 0.0], [3.0, 0.0], [np.nan, 0.0], [4.0, 0.0]])
+    with pytest.raises(etmpc.InvalidArgumentError, match="row 2"):
+        w.extend(X, np.zeros(4))
+    assert w.n_samples_ == 2
+    np.testing.assert_array_equal(w.window_X_, [[0.0, 0.0], [1.0, 1.0]])
+    w.extend(X[[0, 1, 3]], np.zeros(3))
+    assert w.n_samples_ == 5

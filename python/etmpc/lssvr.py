@@ -259,13 +259,17 @@ class OnlineLSSVR:
         self._single = single
 
     def extend(self, X, Y) -> None:
-        """Adds the rows of X (n, n_features) and Y (n,) or (n, n_outputs) in order."""
+        """Adds the rows of X (n, n_features) and Y (n,) or (n, n_outputs) in order: all or none
+        (on an error, which names the row, the model is exactly as before)."""
         X = as_matrix("X", X)
         Y_arr = to_float("Y", Y)
-        if Y_arr.shape[:1] != (X.shape[0],):
+        if Y_arr.shape[:1] != (X.shape[0],) or Y_arr.ndim > 2:
             raise InvalidArgumentError(f"Y: has shape {Y_arr.shape} but X has {X.shape[0]} rows")
-        for xi, yi in zip(X, Y_arr):
-            self.update(xi, yi)
+        single = Y_arr.ndim == 1
+        if self._single is not None and single != self._single:
+            raise InvalidArgumentError(f"Y: this model was started with {'scalar' if self._single else 'vector'} targets")
+        self._core.extend(X, np.ascontiguousarray(Y_arr.reshape(X.shape[0], -1)))
+        self._single = single
 
     def clear(self) -> None:
         """Empties the window: the model as constructed, with its parameters."""

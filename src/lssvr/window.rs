@@ -64,6 +64,26 @@ impl OnlineParams {
     }
 }
 
+/// What [`OnlineLssvr::restore`] needs to undo a failed update: whether the model was empty, the
+/// sample a full window drops (scaled input, target), and the counters.
+struct Saved {
+    fresh: bool,
+    dropped: Option<(Vec<f64>, Vec<f64>)>,
+    n_updates: u64,
+    n_refactors: u64,
+}
+
+impl Saved {
+    fn of(w: &OnlineLssvr) -> Self {
+        let full = w.len == w.params.window && w.len > 0;
+        let dropped = full.then(|| {
+            let (cs, d, m, i) = (w.cap, w.dim(), w.n_outputs, w.off);
+            ((0..d).map(|k| w.centers[k * cs + i]).collect(), w.targets[i * m..(i + 1) * m].to_vec())
+        });
+        Self { fresh: w.scaling.is_none(), dropped, n_updates: w.n_updates, n_refactors: w.n_refactors }
+    }
+}
+
 /// Online least-squares SVR over a sliding window of the most recent samples.
 #[derive(Clone, Debug)]
 pub struct OnlineLssvr {
@@ -169,9 +189,36 @@ impl OnlineLssvr {
     }
 
     /// Adds one sample (x of length d, y of length m), dropping the oldest when full.
-    /// On an error nothing changes.
+    /// On an error nothing changes (the window, its counters and its predictions are restored;
+    /// the factor is rebuilt, so α may differ from before in the last digits).
     pub fn update(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
         self.check_sample(x, y)?;
+        let saved = Saved::of(self);
+        self.add(x, y).inspect_err(|_| self.restore(saved))
+    }
+
+    /// Adds the rows of `xs` (n × d) and `ys` (n × m) in order; all or nothing: on an error
+    /// (naming the row) the model is exactly as before.
+    pub fn extend(&mut self, xs: &[f64], ys: &[f64], n: usize) -> Result<()> {
+        if n == 0 || xs.len() % n != 0 || ys.len() % n != 0 {
+            return Err(LssvrError::invalid("X", format!("expected {n} rows of inputs and targets, got {} and {} values", xs.len(), ys.len())));
+        }
+        let (d, m) = (xs.len() / n, ys.len() / n);
+        let before = self.clone();
+        for i in 0..n {
+            if let Err(e) = self.update(&xs[i * d..(i + 1) * d], &ys[i * m..(i + 1) * m]) {
+                *self = before;
+                return Err(match e {
+                    LssvrError::InvalidArgument { arg, reason } => LssvrError::invalid(arg, format!("row {i}: {reason}")),
+                    other => other,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The update itself; on an error the caller restores from [`Saved`].
+    fn add(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
         if self.scaling.is_none() {
             self.allocate(x.len(), y.len());
         }
@@ -208,6 +255,31 @@ impl OnlineLssvr {
             self.refactor()?;
         }
         Ok(())
+    }
+
+    /// Back to the state `saved` describes after a failed [`OnlineLssvr::add`], which fails only
+    /// in `refactor` (after `compact`: live samples at 0 … len−1, the new one last).
+    fn restore(&mut self, saved: Saved) {
+        if saved.fresh {
+            *self = Self::new(self.params.clone()).expect("parameters validated at construction");
+            return;
+        }
+        let (cs, d, m) = (self.cap, self.dim(), self.n_outputs);
+        self.len -= 1;
+        if let Some((z, y)) = saved.dropped {
+            let n = self.len;
+            for (k, zk) in z.iter().enumerate().take(d) {
+                self.centers.copy_within(k * cs..k * cs + n, k * cs + 1);
+                self.centers[k * cs] = *zk;
+            }
+            self.targets.copy_within(0..n * m, m);
+            self.targets[..m].copy_from_slice(&y);
+            self.len += 1;
+        }
+        // The previous window was factorable, so this succeeds (the same matrix as before).
+        let _ = self.refactor();
+        self.n_updates = saved.n_updates;
+        self.n_refactors = saved.n_refactors;
     }
 
     /// Rebuilds the factor from the window's samples.

@@ -156,6 +156,14 @@ impl PyOnline {
         py.detach(|| inner.update(&xv, &yv)).map_err(to_py)
     }
 
+    /// All rows or none.
+    fn extend(&mut self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>, y: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let (n, _) = shape2(&x);
+        let (xv, yv) = (values2(&x), values2(&y));
+        let inner = &mut self.inner;
+        py.detach(|| inner.extend(&xv, &yv, n)).map_err(to_py)
+    }
+
     fn refit(&mut self, py: Python<'_>) -> PyResult<()> {
         let inner = &mut self.inner;
         py.detach(|| inner.refit()).map_err(to_py)
