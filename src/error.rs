@@ -17,6 +17,9 @@ pub enum LssvrError {
     /// The linear algebra failed although the input was valid (should not happen: K + I/c is SPD).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The model would not fit in memory (checked before allocating).
+    #[error("{0}")]
+    OutOfMemory(String),
 }
 
 impl LssvrError {

@@ -370,3 +370,13 @@ def test_the_three_triggers_implement_the_protocol_and_a_custom_rule_works():
     assert res.triggered.tolist() == [True, False, True, False, True, False]
     with pytest.raises(etmpc.InvalidArgumentError, match="^trigger: .*missing reset"):
         etmpc.EventTriggeredMPC(nominal_mpc(), object())
+
+
+@pytest.mark.parametrize("command", ["paper", "demo", "sweep", "tradeoff"])
+def test_every_command_checks_its_out_folder_first(tmp_path, capsys, command):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    for out in (blocker, blocker / "below"):
+        assert main([command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"etmpc {command}: error: --out:")

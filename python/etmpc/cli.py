@@ -28,6 +28,7 @@ def _demo(args) -> int:
     if args.window < 2:
         print("etmpc demo: error: --window must be at least 2", file=sys.stderr)
         return 2
+    _check_out(args.out)
     s = demo.run(samples=args.samples, seed=args.seed, window=args.window, out=args.out)
     if args.json:
         print(json.dumps(asdict(s), indent=2))
@@ -104,6 +105,7 @@ def _floats(text: str) -> list[float]:
 def _sweep(args) -> int:
     from . import sweep
 
+    _check_out(args.out)
     rows, aggregate, kappa = sweep.run_sweep(args.deltas, trials=args.trials, steps=args.steps, jobs=args.jobs,
                                              kappa=args.kappa, sigma=args.sigma, seed=args.seed, progress=not args.json)
     sweep.write(rows, aggregate, kappa, args.out)
@@ -191,7 +193,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except EtmpcError as exc:
+    except (EtmpcError, MemoryError) as exc:
         print(f"etmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

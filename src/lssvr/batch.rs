@@ -96,7 +96,8 @@ impl Lssvr {
         n_outputs: usize,
     ) -> Result<Self> {
         let (d, n) = (scaling.scale.len(), targets.len() / n_outputs);
-        let mut factor = vec![0.0; n * n];
+        let size = n.checked_mul(n).ok_or_else(|| LssvrError::OutOfMemory(format!("X: {n} samples need an {n}×{n} kernel matrix, too large")))?;
+        let mut factor = super::data::zeros(size, &format!("X: {n} samples need an {n}×{n} kernel matrix, which"))?;
         let view = Centers { data: &centers, stride: n, start: 0, len: n, dim: d };
         dual::fill_gram(params.kernel, view, params.c, &mut factor, n);
         dual::factor_in_place(dual::view_mut(&mut factor, n, n))?;

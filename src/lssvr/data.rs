@@ -59,3 +59,14 @@ pub(crate) fn check_positive(arg: &'static str, value: f64) -> Result<()> {
         Err(LssvrError::invalid(arg, format!("must be a finite number > 0, got {value}")))
     }
 }
+
+/// `len` zeros, allocated fallibly: an error naming `what` instead of an aborted process when the
+/// memory is not there.
+pub(crate) fn zeros(len: usize, what: &str) -> crate::error::Result<Vec<f64>> {
+    let mut v: Vec<f64> = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        crate::error::LssvrError::OutOfMemory(format!("{what}: {len} numbers ({:.1} GB) do not fit in memory", len as f64 * 8e-9))
+    })?;
+    v.resize(len, 0.0);
+    Ok(v)
+}

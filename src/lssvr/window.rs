@@ -18,7 +18,7 @@
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, MatMut, Par};
 
-use super::data::{check_finite, check_positive};
+use super::data::{check_finite, check_positive, zeros};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
 use super::kernel::Kernel;
@@ -220,7 +220,7 @@ impl OnlineLssvr {
     /// The update itself; on an error the caller restores from [`Saved`].
     fn add(&mut self, x: &[f64], y: &[f64]) -> Result<()> {
         if self.scaling.is_none() {
-            self.allocate(x.len(), y.len());
+            self.allocate(x.len(), y.len())?;
         }
         let scaling = self.scaling.as_ref().expect("allocated above");
         let mut z = vec![0.0; x.len()];
@@ -323,14 +323,20 @@ impl OnlineLssvr {
         check_finite("y", y, y.len())
     }
 
-    fn allocate(&mut self, d: usize, m: usize) {
+    /// The buffers for d features and m outputs, allocated fallibly (a window too large for
+    /// memory is an error here, at the first update, not an aborted process).
+    fn allocate(&mut self, d: usize, m: usize) -> Result<()> {
+        let cap = self.cap;
+        let what = format!("window: {} samples need a {cap}×{cap} factor, which", self.params.window);
+        let factor = zeros(cap.checked_mul(cap).ok_or_else(|| LssvrError::OutOfMemory(format!("{what} is too large")))?, &what)?;
+        let centers = zeros(cap * d, "window")?;
+        let targets = zeros(cap * m, "window")?;
+        let forward = zeros(cap * (m + 1), "window")?;
         let scale = self.params.input_scale.clone().unwrap_or_else(|| vec![1.0; d]);
         self.scaling = Some(InputScaling { shift: vec![0.0; d], scale });
         self.n_outputs = m;
-        self.centers = vec![0.0; self.cap * d];
-        self.targets = vec![0.0; self.cap * m];
-        self.factor = vec![0.0; self.cap * self.cap];
-        self.forward = vec![0.0; self.cap * (m + 1)];
+        (self.centers, self.targets, self.factor, self.forward) = (centers, targets, factor, forward);
+        Ok(())
     }
 
     fn dim(&self) -> usize {

@@ -23,6 +23,9 @@ pub struct MpcProblem {
     pub terminal_alpha: Option<f64>,
 }
 
+/// The largest N·(n+m)² a problem may have (≈ 0.8 GB per stage array).
+pub const MAX_STAGE_ENTRIES: f64 = 1e8;
+
 fn sym_eigenvalues(arg: &'static str, m: &[f64], n: usize) -> Result<Vec<f64>> {
     if m.len() != n * n {
         return Err(MpcError::invalid(arg, format!("expected a {n}×{n} matrix, got {} entries", m.len())));
@@ -71,6 +74,15 @@ impl MpcProblem {
         }
         if self.horizon < 1 {
             return Err(MpcError::invalid("horizon", "must be at least 1"));
+        }
+        // The SQP keeps O(N (n+m)²) numbers per iteration; beyond this it cannot fit in memory
+        // (and an allocation failure would abort the interpreter).
+        let d = (nx + nu) as f64;
+        if self.horizon as f64 * d * d > MAX_STAGE_ENTRIES {
+            return Err(MpcError::invalid(
+                "horizon",
+                format!("{} stages of {} states and inputs need {:.1e} numbers per iteration, more than {MAX_STAGE_ENTRIES:.0e}", self.horizon, nx + nu, self.horizon as f64 * d * d),
+            ));
         }
         for (arg, m, n, strict) in [("Q", &self.q, nx, false), ("R", &self.r, nu, true), ("P", &self.p, nx, false)] {
             let ev = sym_eigenvalues(arg, m, n)?;

@@ -25,6 +25,7 @@ pub(crate) fn to_py(e: LssvrError) -> PyErr {
         LssvrError::NotFitted => NotFittedError::new_err(msg),
         LssvrError::Format(_) => ModelFormatError::new_err(msg),
         LssvrError::Numerical(_) => NumericalError::new_err(msg),
+        LssvrError::OutOfMemory(_) => pyo3::exceptions::PyMemoryError::new_err(msg),
     }
 }
 

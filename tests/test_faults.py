@@ -1,0 +1,36 @@
+"""Hostile sizes: an error that names the argument instead of an aborted interpreter."""
+
+import numpy as np
+import pytest
+
+import etmpc
+from etmpc.cli import main
+
+
+def test_a_kernel_matrix_too_large_for_memory_is_a_memory_error():
+    X = np.zeros((100_000, 2))
+    X[:, 0] = np.arange(100_000)
+    with pytest.raises(MemoryError, match="^X: 100000 samples need"):
+        etmpc.LSSVR(standardize=False).fit(X, np.zeros(100_000))
+
+
+def test_a_window_too_large_for_memory_fails_at_its_first_update_and_stays_empty():
+    w = etmpc.OnlineLSSVR(window=10**5)
+    with pytest.raises(MemoryError, match="^window:"):
+        w.update([0.0, 1.0], 1.0)
+    assert w.n_samples_ == 0
+    small = etmpc.OnlineLSSVR(window=10)
+    small.update([0.0, 1.0], 1.0)
+    assert small.n_samples_ == 1
+
+
+def test_a_horizon_too_large_for_memory_is_named():
+    for horizon in (10**7, 10**12):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^horizon:"):
+            etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=horizon, Q=np.eye(3), R=np.eye(2), P=np.eye(3))
+
+
+def test_the_cli_reports_a_memory_error_in_one_line(tmp_path, capsys):
+    assert main(["demo", "--samples", "100000", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "do not fit in memory" in err[0]
