@@ -34,3 +34,24 @@ def test_the_cli_reports_a_memory_error_in_one_line(tmp_path, capsys):
     assert main(["demo", "--samples", "100000", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "do not fit in memory" in err[0]
+
+
+def test_bounds_take_huge_horizons_in_closed_form_and_name_overflow():
+    from etmpc import bounds
+
+    assert bounds.growth(1.0, 10**11) == 10**11  # O(1), it looped 1e11 times before
+    assert bounds.growth(1.0 + 1e-12, 10**6) == pytest.approx(10**6 * (1 + 0.5e-6), rel=1e-9)
+    assert bounds.growth(1.5, 4) == pytest.approx(1 + 1.5 + 2.25 + 3.375, rel=1e-14)
+    assert bounds.growth(0.0, 3) == 1.0 and bounds.growth(2.0, 0) == 0.0
+    for call in (lambda: bounds.growth(float("nan"), 3), lambda: bounds.growth(-1.0, 3)):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^l:"):
+            call()
+    with pytest.raises(etmpc.InvalidArgumentError, match="^l: L\\^5000 overflows"):
+        bounds.growth(2.0, 5000)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^lfhat: L\\^"):
+        bounds.lz(1.5, 1.0, 1.0, 5000)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^lfhat: L\\^"):
+        bounds.tightening_radii(1.5, 0.1, 5000)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^horizon: must be at most"):
+        bounds.lz(1.1, 1.0, 1.0, 10**12)
+    assert len(etmpc.Constants(lf=1.0, lg=0.0, lv=1.0, lc=1.0, alpha=0.5, w=2.0, horizon=10**6).lz) == 10**6

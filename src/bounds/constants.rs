@@ -3,15 +3,33 @@
 use super::{check_horizon, check_lipschitz, check_nonnegative, Result};
 use crate::error::BoundsError;
 
-/// The error-growth factor (Lʲ − 1)/(L − 1) = Σᵢ₌₀^{j−1} Lⁱ, summed directly so that L = 1
-/// gives j and L near 1 loses nothing to cancellation.
+/// The error-growth factor (Lʲ − 1)/(L − 1) = Σᵢ₌₀^{j−1} Lⁱ: j at L = 1, and near L = 1 through
+/// ln_1p and exp_m1 so that nothing is lost to cancellation.
 pub fn growth(l: f64, j: usize) -> f64 {
-    let (mut sum, mut p) = (0.0, 1.0);
-    for _ in 0..j {
-        sum += p;
-        p *= l;
+    if j == 0 {
+        return 0.0;
     }
-    sum
+    let d = l - 1.0;
+    if d == 0.0 {
+        return j as f64;
+    }
+    // (L^j − 1)/(L − 1) in closed form, accurate near L = 1 (no O(j) loop: j may be huge).
+    (j as f64 * d.ln_1p()).exp_m1() / d
+}
+
+/// [`growth`] for user input: L finite and ≥ 0, and a finite result (else L^j overflowed).
+pub fn checked_growth(l: f64, j: usize) -> Result<f64> {
+    check_nonnegative("l", l)?;
+    finite_or("l", growth(l, j), j)
+}
+
+/// `v`, or an error naming `arg` when L^j overflowed.
+fn finite_or(arg: &'static str, v: f64, j: usize) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(BoundsError::invalid(arg, format!("L^{j} overflows: the bound is not finite (use a smaller horizon or constant)")))
+    }
 }
 
 /// L_Z_j = L_V L_f̂^{N−1−j} + L_c (L_f̂^{N−1−j} − 1)/(L_f̂ − 1) of (17), for j = 0 … N−1.
@@ -20,12 +38,12 @@ pub fn lz(lfhat: f64, lv: f64, lc: f64, horizon: usize) -> Result<Vec<f64>> {
     check_nonnegative("lv", lv)?;
     check_nonnegative("lc", lc)?;
     check_horizon(horizon)?;
-    Ok((0..horizon)
+    (0..horizon)
         .map(|j| {
             let p = horizon - 1 - j;
-            lv * lfhat.powi(p as i32) + lc * growth(lfhat, p)
+            finite_or("lfhat", lv * lfhat.powf(p as f64) + lc * growth(lfhat, p), p)
         })
-        .collect())
+        .collect()
 }
 
 /// Radii of the balls B_j(ε) of (12): rⱼ = ε (L_f̂ʲ − 1)/(L_f̂ − 1), j = 0 … N. By Lemma 1,
@@ -34,7 +52,7 @@ pub fn tightening_radii(lfhat: f64, eps: f64, horizon: usize) -> Result<Vec<f64>
     check_lipschitz("lfhat", lfhat)?;
     check_nonnegative("eps", eps)?;
     check_horizon(horizon)?;
-    Ok((0..=horizon).map(|j| eps * growth(lfhat, j)).collect())
+    (0..=horizon).map(|j| finite_or("lfhat", eps * growth(lfhat, j), j)).collect()
 }
 
 /// Checks a box given by its bounds (lower ≤ upper, no NaN; ±∞ allowed).
@@ -83,7 +101,8 @@ pub fn feasibility_eps_bound(alpha_phi: f64, alpha_v: f64, lv: f64, lfhat: f64, 
     if !(alpha_phi.is_finite() && alpha_phi > alpha_v) {
         return Err(BoundsError::invalid("alpha_phi", format!("must be finite and > alpha_v = {alpha_v}, got {alpha_phi}")));
     }
-    Ok((alpha_phi - alpha_v) / (lv * lfhat.powi(horizon as i32 - 1)))
+    let denominator = finite_or("lfhat", lv * lfhat.powf(horizon as f64 - 1.0), horizon - 1)?;
+    Ok((alpha_phi - alpha_v) / denominator)
 }
 
 /// Theorem 1 (15): ΔJ₀ ≤ L_Z₀ e(k|k−1) − α‖x_{k−1}‖^w.

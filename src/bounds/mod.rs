@@ -33,10 +33,15 @@ pub(crate) fn check_nonnegative(arg: &'static str, v: f64) -> Result<()> {
     }
 }
 
+/// The longest horizon the bounds take: their outputs have N entries each.
+pub const MAX_HORIZON: usize = 1_000_000;
+
 pub(crate) fn check_horizon(n: usize) -> Result<()> {
-    if n >= 1 {
-        Ok(())
-    } else {
+    if n == 0 {
         Err(BoundsError::invalid("horizon", "must be at least 1"))
+    } else if n > MAX_HORIZON {
+        Err(BoundsError::invalid("horizon", format!("must be at most {MAX_HORIZON}, got {n}")))
+    } else {
+        Ok(())
     }
 }

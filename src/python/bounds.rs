@@ -23,8 +23,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 #[pyfunction]
-fn growth(l: f64, j: usize) -> f64 {
-    bounds::growth(l, j)
+fn growth(l: f64, j: usize) -> PyResult<f64> {
+    bounds::checked_growth(l, j).map_err(bounds_err)
 }
 
 #[pyfunction]
