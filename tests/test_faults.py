@@ -55,3 +55,31 @@ def test_bounds_take_huge_horizons_in_closed_form_and_name_overflow():
     with pytest.raises(etmpc.InvalidArgumentError, match="^horizon: must be at most"):
         bounds.lz(1.1, 1.0, 1.0, 10**12)
     assert len(etmpc.Constants(lf=1.0, lg=0.0, lv=1.0, lc=1.0, alpha=0.5, w=2.0, horizon=10**6).lz) == 10**6
+
+
+def test_definiteness_checks_are_relative_to_the_weights_scale():
+    base = dict(horizon=10, u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    ref = etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), **base).solve([4, 7, 3], [5, 8, 3])
+    tiny = etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=2e-12 * np.eye(3), R=0.5e-12 * np.eye(2), P=1e-12 * np.eye(3), **base)
+    sol = tiny.solve([4, 7, 3], [5, 8, 3])
+    np.testing.assert_allclose(sol.inputs, ref.inputs, atol=1e-5)  # the optimum does not depend on the scale
+    with pytest.raises(etmpc.InvalidArgumentError, match="^R:"):
+        etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=np.eye(3), R=np.zeros((2, 2)), P=np.eye(3), **base)
+
+
+def test_linear_system_names_the_matrix_with_a_non_finite_entry():
+    with pytest.raises(etmpc.InvalidArgumentError, match="^B: contains NaN or infinite"):
+        etmpc.LinearSystem(np.eye(2), [[0.0], [np.inf]])
+    with pytest.raises(etmpc.InvalidArgumentError, match="^A: contains NaN or infinite"):
+        etmpc.LinearSystem([[1.0, np.nan], [0.0, 1.0]], [[0.0], [1.0]])
+
+
+@pytest.mark.parametrize("args, text", [(["--out", ""], "--out: is empty"), (["--seed", "-1"], "--seed"),
+                                        (["--steps", str(10**32)], "--steps")])
+def test_the_cli_rejects_silly_arguments_before_running(tmp_path, capsys, args, text):
+    with pytest.raises(SystemExit) as info:
+        if args[0] == "--out":
+            raise SystemExit(main(["paper", *args]))
+        main(["sweep", "--out", str(tmp_path), *args])
+    assert info.value.code == 2
+    assert text in capsys.readouterr().err

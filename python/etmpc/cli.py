@@ -19,6 +19,22 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    if value > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_COUNT}, got {value}")
+    return value
+
+
+#: The largest --steps, --samples, --trials or --jobs taken (beyond it a run would not end).
+MAX_COUNT = 1_000_000
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"must lie in 0 … 2**63 − 1, got {value}")
     return value
 
 
@@ -141,6 +157,8 @@ def _tradeoff(args) -> int:
 
 def _check_out(out: str) -> None:
     """The output folder must be creatable and writable before any work is done."""
+    if not str(out).strip():
+        raise InvalidArgumentError("--out: is empty; give a folder (e.g. results)")
     path = Path(out)
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -159,7 +177,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="results", help="folder for compensator.png and summary.json (default: results)")
     p.add_argument("--samples", type=_positive_int, default=400, help="training samples (default: 400)")
     p.add_argument("--window", type=int, default=200, help="OnlineLSSVR window (default: 200)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_demo)
     p = sub.add_parser("paper", help="reproduce the paper's unicycle experiment (Fig. 1) with four controllers")
@@ -178,7 +196,7 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
     p.add_argument("--kappa", type=float, default=None, help="scale on the L_Z_j (default: the paper's calibration)")
     p.add_argument("--sigma", type=float, default=0.5, help="σ in (0, 1) (default: 0.5)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: 0)")
     p.add_argument("--out", default="results/sweep", help="output folder (default: results/sweep)")
     p.add_argument("--json", action="store_true", help="print the aggregate as JSON (no progress bar)")
     p.set_defaults(func=_sweep)

@@ -88,7 +88,8 @@ impl MpcProblem {
             let ev = sym_eigenvalues(arg, m, n)?;
             let min = ev.iter().copied().fold(f64::INFINITY, f64::min);
             let max = ev.iter().copied().fold(0.0f64, |a, b| a.max(b.abs()));
-            let tol = 1e-12 * max.max(1.0);
+            // Relative to the matrix's own scale: weights scaled by 1e-12 are as valid as by 1.
+            let tol = 1e-12 * max;
             if (strict && min <= tol) || min < -tol {
                 return Err(MpcError::invalid(
                     arg,

@@ -134,7 +134,12 @@ impl PredictionModel for Timed<'_> {
 
 /// A linearised MPC for one problem shape; the Clarabel solver is kept between calls.
 pub struct Mpc {
+    /// The problem as given.
+    given: MpcProblem,
+    /// The problem the SQP works on: Q, R, P divided by `cost_scale` (the same minimisers; the
+    /// QPs' and the merit's tolerances are then relative to the problem, whatever its units).
     problem: MpcProblem,
+    cost_scale: f64,
     settings: MpcSettings,
     qp: Qp,
     /// The QP with softened state bounds, built when a hard QP is first infeasible.
@@ -248,15 +253,20 @@ fn solved(qp: &QpOutcome) -> bool {
 }
 
 impl Mpc {
-    pub fn new(problem: MpcProblem, settings: MpcSettings) -> Result<Self> {
-        problem.validate()?;
+    pub fn new(given: MpcProblem, settings: MpcSettings) -> Result<Self> {
+        given.validate()?;
         settings.validate()?;
+        let cost_scale = given.q.iter().chain(&given.r).chain(&given.p).fold(0.0f64, |m, v| m.max(v.abs()));
+        let unit = |m: &[f64]| m.iter().map(|v| v / cost_scale).collect();
+        // The terminal set (x − r)ᵀP(x − r) ≤ α is the same set with P/s and α/s.
+        let terminal_alpha = given.terminal_alpha.map(|a| a / cost_scale);
+        let problem = MpcProblem { q: unit(&given.q), r: unit(&given.r), p: unit(&given.p), terminal_alpha, ..given.clone() };
         let qp = Qp::new(&problem, settings.qp_max_iter, false);
-        Ok(Self { problem, settings, qp, elastic: None })
+        Ok(Self { given, problem, cost_scale, settings, qp, elastic: None })
     }
 
     pub fn problem(&self) -> &MpcProblem {
-        &self.problem
+        &self.given
     }
     pub fn settings(&self) -> &MpcSettings {
         &self.settings
@@ -428,7 +438,8 @@ impl Mpc {
                 (x, Some(f))
             }
         };
-        Ok(Iterate { x, u, f, duals: warm.multipliers.map(<[f64]>::to_vec) })
+        let duals = warm.multipliers.map(|y| y.iter().map(|v| v / self.cost_scale).collect());
+        Ok(Iterate { x, u, f, duals })
     }
 
     /// The QP's curvature at the iterate: Gauss–Newton without the Lagrangian's curvature, else
@@ -566,16 +577,18 @@ impl Mpc {
         let pb = &self.problem;
         let (nx, n) = (pb.nx, pb.horizon);
         let x = rollout(model, x0, &u, n)?;
-        let cost = cost(pb, &x, &u, reference);
-        // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f.
-        let terminal = self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
+        let cost = cost(&self.given, &x, &u, reference);
+        let multipliers: Vec<f64> = multipliers.iter().map(|v| v * self.cost_scale).collect();
+        // The terminal cone is elastic in the QPs: say so when the plan ends outside X_f (in the
+        // given P's terms: the scaled cone's violation times √s).
+        let terminal = self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx)) * self.cost_scale.sqrt();
         let boxes = box_violation(pb, &x, radii);
         let box_scale = pb.x_min.iter().chain(&pb.x_max).filter(|v| v.abs() < LOOSE_BOUND).fold(1.0f64, |m, v| m.max(1.0 + v.abs()));
         let checked = matches!(status, Status::Converged | Status::MaxIterations) || (status == Status::RealTimeIteration && elastic);
         if checked {
             if boxes > VIOLATION_TOLERANCE * box_scale {
                 status = Status::StateBoxViolated(boxes);
-            } else if terminal > VIOLATION_TOLERANCE * (1.0 + pb.terminal_alpha.unwrap_or(0.0).sqrt()) {
+            } else if terminal > VIOLATION_TOLERANCE * (1.0 + self.given.terminal_alpha.unwrap_or(0.0).sqrt()) {
                 status = Status::TerminalSetNotReached(terminal);
             }
         }

@@ -196,8 +196,10 @@ impl LinearSystem {
         if b.len() != nx * nu || nu == 0 {
             return Err(BoundsError::invalid("B", format!("must be {nx}×m with m ≥ 1, got {} entries", b.len())));
         }
-        if a.iter().chain(&b).any(|v| !v.is_finite()) {
-            return Err(BoundsError::invalid("A", "A and B must be finite"));
+        for (arg, m) in [("A", &a), ("B", &b)] {
+            if let Some(i) = m.iter().position(|v| !v.is_finite()) {
+                return Err(BoundsError::invalid(arg, format!("contains NaN or infinite values (entry {i}, row-major)")));
+            }
         }
         Ok(Self { nx, nu, a, b })
     }
