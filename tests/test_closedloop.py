@@ -113,8 +113,9 @@ def test_bad_closed_loop_input():
         def f(self, x, u):
             return np.full(3, np.nan)
 
-    with pytest.raises(etmpc.InvalidArgumentError, match="^plant:"):
+    with pytest.raises(etmpc.SimulationError, match="^plant: returned") as info:
         etmpc.simulate(NanPlant(), ctrl, [0, 0, 0], 3, REF)
+    assert len(info.value.result.inputs) == 1
 
 
 def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
@@ -380,3 +381,36 @@ def test_every_command_checks_its_out_folder_first(tmp_path, capsys, command):
         assert main([command, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"etmpc {command}: error: --out:")
+
+
+
+def test_defects_found_by_a_new_user_stay_fixed():
+    c = etmpc.Constants(lf=1.1, lg=0.0, lv=1.0, lc=1.0, alpha=0.5, w=2.0, horizon=10, kappa=1e-9)
+    plant = etmpc.Unicycle(dt=T, delta=0.4)
+    # a trigger without a disturbance bound (0) does not make the safety rule fire on every error
+    ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), c.measured_error_trigger(sigma=0.5))
+    res = etmpc.simulate(plant, ctrl, [0, 0, 0], 20, REF)
+    assert res.summary()["safety_solves"] == 0 and res.triggered.sum() < 20
+    # step(x) acts on the newest measurement, never silently on another one
+    ctrl.reset(REF)
+    ctrl.observe([0, 0, 0])
+    with pytest.raises(etmpc.InvalidArgumentError, match="^x: differs"):
+        ctrl.step([1, 1, 0])
+    # no result before a step; a partial run's cost has no terminal term
+    ctrl.reset(REF)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^result:"):
+        ctrl.result()
+    x = np.zeros(3)
+    for _ in range(3):
+        x = plant.f(x, ctrl.step(x))
+    partial = ctrl.result()
+    e = partial.states - np.asarray(REF)
+    assert partial.closed_loop_cost() == pytest.approx(
+        sum(e[k] @ (2 * np.eye(3)) @ e[k] + partial.inputs[k] @ (0.5 * np.eye(2)) @ partial.inputs[k] for k in range(3)))
+    # bad arguments are named
+    for kwargs, arg in [({"safety_box": ([np.nan, -1, -1], [1, 1, 1])}, "safety_box"),
+                        ({"learner": etmpc.OnlineLSSVR(window=20), "pretrain": (np.zeros((5, 5)), np.zeros((5, 1)))}, "pretrain")]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+            etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), **kwargs)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^iters:"):
+        etmpc.calibrate_kappa(lambda k: ctrl, plant, [0, 0, 0], 5, REF, target=2, iters=0)

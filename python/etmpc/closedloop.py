@@ -172,14 +172,18 @@ class EventTriggeredMPC:
         if safety_box is None:
             safety_box = (mpc.x_min, mpc.x_max)
         lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
-        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(lo > hi):
+        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
             raise InvalidArgumentError(f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max")
         self.safety_box = (lo, hi)
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
-            Z, D = pretrain
+            Z, D = (np.asarray(a, dtype=float) for a in pretrain)
+            if Z.ndim != 2 or Z.shape[1] != mpc.nx + mpc.nu or D.shape != (Z.shape[0], mpc.nx):
+                raise InvalidArgumentError(f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
+                                           f"(l, {mpc.nx}), got {Z.shape} and {D.shape}")
             learner.extend(Z, D)
+            pretrain = (Z, D)
         self._pretrain = pretrain
         self._run: _Run | None = None
 
@@ -225,7 +229,7 @@ class EventTriggeredMPC:
 
     def _require_run(self) -> _Run:
         if self._run is None:
-            raise InvalidArgumentError("reset: call ctrl.reset(reference) before ctrl.step(x)")
+            raise InvalidArgumentError("reset: call ctrl.reset(reference) first, to start a run")
         return self._run
 
     def observe(self, x) -> None:
@@ -248,7 +252,7 @@ class EventTriggeredMPC:
         d_k = x - f_nom
         # the one-step error of the prediction model, and the bound the last step assumed it under
         run.model_error = float(np.linalg.norm(d_k - g_k))
-        run.assumed_bound = float(getattr(self.trigger, "bound", run.eps))
+        run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
         run.recent.append(run.model_error)
         if learner is not None:
             learner.update(z, d_k)
@@ -269,7 +273,10 @@ class EventTriggeredMPC:
             return None
         if run.model_error > run.assumed_bound > 0:
             return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
-        bound = float(getattr(self.trigger, "bound", run.eps))
+        bound = getattr(self.trigger, "bound", None)
+        if bound is None or not bound > 0:  # no disturbance bound in force: nothing to check e against
+            return None
+        bound = float(bound)
         j = run.since
         allowed = float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
         if j > 0 and e > allowed:
@@ -283,6 +290,11 @@ class EventTriggeredMPC:
         run = self._require_run()
         if run.pending or not run.states:
             self.observe(x)
+        else:
+            given = np.asarray(x, dtype=float).reshape(-1)
+            if given.shape != run.states[-1].shape or not np.array_equal(given, run.states[-1]):
+                raise InvalidArgumentError("x: differs from the state observed last; step(x) acts on the newest measurement, "
+                                           "observe(x) records the final one of a run")
         x = run.states[-1]
         mpc, trig, learner = self.mpc, self.trigger, self.learner
         x_err = x - run.reference
@@ -326,6 +338,8 @@ class EventTriggeredMPC:
         run = self._require_run()
         n, m = self.mpc.nx, self.mpc.nu
         steps = len(run.inputs)
+        if steps == 0:
+            raise InvalidArgumentError("result: no step taken yet; call step(x) first")
         dt = getattr(self.mpc.system, "dt", 1.0)
         states = np.array(run.states).reshape(-1, n)
         return SimulationResult(
@@ -452,13 +466,15 @@ class SimulationResult:
 
     def closed_loop_cost(self) -> float:
         """The MPC's own cost along the run: Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus
-        ‖x_final − r*‖²_P on the final state."""
+        ‖x_final − r*‖²_P on the final state (when the run has one after its last input)."""
         if self.Q is None:
             raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
         err = self.states - self.reference
         steps = len(self.inputs)
         stage = sum(err[k] @ self.Q @ err[k] + self.inputs[k] @ self.R @ self.inputs[k] for k in range(steps))
-        return float(stage + err[-1] @ self.P @ err[-1])
+        # the terminal weight only on a final state after the last input (a partial run has none)
+        terminal = err[steps] @ self.P @ err[steps] if len(self.states) > steps else 0.0
+        return float(stage + terminal)
 
     def summary(self) -> dict:
         """triggers, closed_loop_cost (the MPC's weights, see :meth:`closed_loop_cost`),
@@ -507,8 +523,9 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
             raise
         except Exception as exc:
             raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", controller.result()) from exc
-        if not np.all(np.isfinite(x)):
-            raise InvalidArgumentError(f"plant: returned a non-finite state at step {k}: {x}")
+        if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
+            raise SimulationError(f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
+                                  controller.result())
         controller.observe(x)
     return controller.result()
 
@@ -532,6 +549,8 @@ def calibrate_kappa(make_controller, plant, x0, steps: int, reference, target, i
         target = target * steps
     if not 1 <= target <= steps:
         raise InvalidArgumentError(f"target: must lie in 1 … {steps} triggers, got {target}")
+    if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1:
+        raise InvalidArgumentError(f"iters: must be an integer >= 1, got {iters!r}")
     lo, hi = (float(v) for v in log10_range)
     if not lo < hi:
         raise InvalidArgumentError(f"log10_range: must be (low, high) with low < high, got {log10_range}")
