@@ -136,8 +136,9 @@ impl PredictionModel for Timed<'_> {
 pub struct Mpc {
     /// The problem as given.
     given: MpcProblem,
-    /// The problem the SQP works on: Q, R, P divided by `cost_scale` (the same minimisers; the
-    /// QPs' and the merit's tolerances are then relative to the problem, whatever its units).
+    /// The problem the SQP works on: Q, R, P divided by `cost_scale` (the same minimisers; weights
+    /// of any units then meet the QPs' and the merit's tolerances at the scale they were tuned
+    /// for, see `COST_SCALE_RANGE`).
     problem: MpcProblem,
     cost_scale: f64,
     settings: MpcSettings,
@@ -256,7 +257,8 @@ impl Mpc {
     pub fn new(given: MpcProblem, settings: MpcSettings) -> Result<Self> {
         given.validate()?;
         settings.validate()?;
-        let cost_scale = given.q.iter().chain(&given.r).chain(&given.p).fold(0.0f64, |m, v| m.max(v.abs()));
+        let largest = given.q.iter().chain(&given.r).chain(&given.p).fold(0.0f64, |m, v| m.max(v.abs()));
+        let cost_scale = if (COST_SCALE_RANGE.0..=COST_SCALE_RANGE.1).contains(&largest) { 1.0 } else { largest };
         let unit = |m: &[f64]| m.iter().map(|v| v / cost_scale).collect();
         // The terminal set (x − r)ᵀP(x − r) ≤ α is the same set with P/s and α/s.
         let terminal_alpha = given.terminal_alpha.map(|a| a / cost_scale);

@@ -67,3 +67,10 @@ pub(crate) const FILTER_S_THETA: f64 = 1.1;
 pub(crate) const FILTER_S_COST: f64 = 2.3;
 pub(crate) const FILTER_THETA_MAX: f64 = 1e4;
 pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;
+
+/// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
+/// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
+/// absolute gap, the price range, the merit's +1) were tuned on weights of order 1–10²; weights
+/// of 1e-12 otherwise gave zero inputs. Normalising every problem to 1 instead cost the cart-pole
+/// (largest weight 200) 11 % and the bicycle 17 % more SQP iterations.
+pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
