@@ -51,9 +51,7 @@ def ipopt(x0, U0, terminal_alpha=None):
     return float(sol.value(J)), np.atleast_2d(sol.value(U)).T
 
 
-# From (−8, 8, −2) the SQP with the filter line search ends at a worse local minimum (4996.9 vs
-# IPOPT's 4832.2; IPOPT's optimum is a fixed point, below); README counts the minima over 68 starts.
-@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5]])
+@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5], [-8, 8, -2]])
 def test_converged_sqp_reaches_the_ipopt_cost(x0):
     sol = paper_mpc().solve(x0, REF)
     J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))

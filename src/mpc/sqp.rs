@@ -507,7 +507,7 @@ impl Mpc {
     /// Backtracking line search. A trial point is accepted when the ℓ₁ merit J + μ·θ (θ: the
     /// dynamics defect, state-box and terminal-set violation) decreases enough, or when the
     /// filter accepts it (IPOPT's rule: J or θ decreases enough against the current point and no
-    /// filter entry dominates it). The merit alone, with μ above the large multipliers of these
+    /// filter entry dominates it) and the merit rises by at most `FILTER_MERIT_SLACK`. The merit alone, with μ above the large multipliers of these
     /// problems, cut most steps to a quarter where the full step lowered both J and θ a little
     /// less than the linear model promised. Returns whether the SQP sits at the QPs' accuracy
     /// floor: no decrease along a step this small (the iterate is then left as it is), and the
@@ -545,6 +545,10 @@ impl Mpc {
             let (theta, j) = (violation(&ft, &xt), cost(pb, &xt, &ut, reference));
             let merit = j + adapt.mu * theta <= j0 + adapt.mu * theta0 + ARMIJO * t * slope.min(0.0);
             let by_filter = filter.accepts(theta0, j0, theta, j, t, cost_slope);
+            // The filter may not take the merit far up: unbounded, it let far starts detour
+            // (42 instead of 8 iterations from the origin) and end in worse minima.
+            let merit_bounded = j + adapt.mu * theta <= (j0 + adapt.mu * theta0) * (1.0 + FILTER_MERIT_SLACK);
+            let by_filter = by_filter.filter(|_| merit_bounded);
             let accepted = merit || by_filter.is_some();
             if accepted || t < MIN_STEP_LENGTH {
                 if by_filter == Some(FilterStep::Violation) {

@@ -67,6 +67,11 @@ pub(crate) const FILTER_S_THETA: f64 = 1.1;
 pub(crate) const FILTER_S_COST: f64 = 2.3;
 pub(crate) const FILTER_THETA_MAX: f64 = 1e4;
 pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;
+/// A point the filter accepts must not raise the ℓ₁ merit by more than this fraction. Measured
+/// over 68 unicycle and 30 bicycle starts (median iterations, starts at the best peer's minimum):
+/// unbounded 12.5 / 7, 44/68; 0 (merit monotone) 18.5 / 7.5, 48/68 with 6 non-converged; 0.05
+/// 10.5 / 7, 50/68; 0.1 11 / 7.5, 50/68; 0.3 10.5 / 7, 48/68.
+pub(crate) const FILTER_MERIT_SLACK: f64 = 0.1;
 
 /// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
 /// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
