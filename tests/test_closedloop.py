@@ -414,3 +414,13 @@ def test_defects_found_by_a_new_user_stay_fixed():
             etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), **kwargs)
     with pytest.raises(etmpc.InvalidArgumentError, match="^iters:"):
         etmpc.calibrate_kappa(lambda k: ctrl, plant, [0, 0, 0], 5, REF, target=2, iters=0)
+
+
+def test_a_system_without_a_stabilising_linearisation_falls_back_to_zero_inputs_with_a_warning():
+    # a double integrator whose input does not reach the unstable mode at the reference
+    sys = etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]]))
+    mpc = etmpc.MPC(sys, horizon=5, Q=np.eye(2), R=[[1.0]], P=np.eye(2), u_min=[-1], u_max=[1])
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=10))
+    with pytest.warns(RuntimeWarning, match="not stabilisable"):
+        res = etmpc.simulate(sys, ctrl, [0.1, 0.0], 8, [0.0, 0.0])
+    np.testing.assert_array_equal(res.inputs[5:], 0.0)  # the plan ran out after 5 steps: h = 0

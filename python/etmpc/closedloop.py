@@ -8,6 +8,7 @@ measured transition to its learner. :func:`simulate` runs it against a plant.
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -127,7 +128,8 @@ class EventTriggeredMPC:
     terminal_controller : callable h(x) -> u, optional
         Used by the control law (13) once the plan is spent; default
         :func:`unicycle_terminal_controller` for the unicycle (whose linearisation at rest is not
-        stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R.
+        stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R (zeros, with a
+        warning, where the linearisation at the reference is not stabilisable).
     eps_safety, eps_window : float, int
         ε is ``eps_safety`` × the largest measured one-step error ‖x_{k+1} − f̂(x_k, u_k)‖ over
         the last ``eps_window`` steps (before those, the learner's leave-one-out residuals).
@@ -195,7 +197,12 @@ class EventTriggeredMPC:
         mpc = self.mpc
         if isinstance(mpc.system, Unicycle):
             return unicycle_terminal_controller(reference, v_max=mpc.u_max[0], w_max=mpc.u_max[1])
-        return lqr_terminal_controller(mpc.system, mpc.Q, mpc.R, reference, u_min=mpc.u_min, u_max=mpc.u_max)
+        try:
+            return lqr_terminal_controller(mpc.system, mpc.Q, mpc.R, reference, u_min=mpc.u_min, u_max=mpc.u_max)
+        except InvalidArgumentError as exc:
+            # e.g. a vehicle at rest: no linear feedback exists there; the plan rarely runs out
+            warnings.warn(f"{exc}; the terminal controller falls back to zero inputs", RuntimeWarning, stacklevel=3)
+            return lambda x: np.zeros(mpc.nu)
 
     def initial_eps(self) -> float:
         """ε before any online data: from the learner's leave-one-out residuals, else the
