@@ -83,3 +83,22 @@ def test_the_cli_rejects_silly_arguments_before_running(tmp_path, capsys, args, 
         main(["sweep", "--out", str(tmp_path), *args])
     assert info.value.code == 2
     assert text in capsys.readouterr().err
+
+
+def test_overflowing_data_is_named_instead_of_silent_inf(tmp_path):
+    import json
+
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(20, 2)), rng.normal(size=20)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^X: values are too large"):
+        etmpc.LSSVR().fit(X * 1e200, y)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^Y: values are too large"):
+        etmpc.LSSVR().fit(X, np.full(20, 5e307))
+    g = etmpc.LSSVR().fit(X, y)
+    g.save(tmp_path / "g.json")
+    data = json.loads((tmp_path / "g.json").read_text())
+    data["model"]["alpha"] = [1e308] * len(data["model"]["alpha"])
+    (tmp_path / "big.json").write_text(json.dumps(data))
+    with pytest.raises(etmpc.ModelFormatError, match="overflow"):
+        etmpc.LSSVR.load(tmp_path / "big.json")
+    np.testing.assert_allclose(etmpc.LSSVR.load(tmp_path / "g.json").predict(X), g.predict(X))

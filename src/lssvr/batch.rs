@@ -84,8 +84,26 @@ impl Lssvr {
         } else {
             InputScaling::identity(x.ncols())
         };
+        if scaling.scale.iter().chain(&scaling.shift).any(|v| !v.is_finite()) {
+            return Err(LssvrError::invalid("X", "values are too large to standardise (their variance overflows); rescale X"));
+        }
         let centers = scaling.apply_rows_feature_major(x);
-        Self::from_parts(params, scaling, centers, y.as_slice().to_vec(), y.ncols())
+        let model = Self::from_parts(params, scaling, centers, y.as_slice().to_vec(), y.ncols())?;
+        model.check_predictions_finite("Y", "values are too large for the fit (α or b overflows); rescale Y")?;
+        Ok(model)
+    }
+
+    /// An error unless every prediction is finite: Σ|αᵢ| + |b| bounds |g| (k ≤ 1).
+    fn check_predictions_finite(&self, arg: &'static str, why: &str) -> Result<()> {
+        let m = self.n_outputs;
+        let n = self.dual.alpha.len() / m.max(1);
+        for j in 0..m {
+            let total: f64 = (0..n).map(|i| self.dual.alpha[i * m + j].abs()).sum::<f64>() + self.dual.bias[j].abs();
+            if !total.is_finite() {
+                return Err(LssvrError::invalid(arg, why));
+            }
+        }
+        Ok(())
     }
 
     fn from_parts(
@@ -209,6 +227,9 @@ impl Lssvr {
         model.dual.alpha_t = dual::transpose(&s.alpha, n, m);
         model.dual.alpha = s.alpha;
         model.dual.bias = s.bias;
+        model
+            .check_predictions_finite("alpha", "")
+            .map_err(|_| LssvrError::Format("α and b are so large that predictions overflow".into()))?;
         Ok(model)
     }
 }
