@@ -137,3 +137,41 @@ def test_extend_is_all_or_nothing_and_names_the_row():
     np.testing.assert_array_equal(w.window_X_, [[0.0, 0.0], [1.0, 1.0]])
     w.extend(X[[0, 1, 3]], np.zeros(3))
     assert w.n_samples_ == 5
+
+
+def test_predictions_and_updates_from_several_threads_neither_fail_nor_starve():
+    import threading
+
+    rng = np.random.default_rng(0)
+    w = etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e3)
+    w.extend(rng.normal(size=(300, 3)), rng.normal(size=300))
+    errors, counts, stop = [], {"pred": 0, "upd": 0}, threading.Event()
+    Zq = rng.normal(size=(50, 3))
+
+    def reader():
+        try:
+            while not stop.is_set():
+                assert w.predict(Zq).shape == (50,)
+                w.predict_one(Zq[0]), w.jacobian(Zq[0])
+                counts["pred"] += 1
+        except Exception as exc:  # noqa: BLE001 - any failure is the test's finding
+            errors.append(exc)
+
+    def writer():
+        try:
+            for z in rng.normal(size=(200, 3)):
+                w.update(z, float(z.sum()))
+                counts["upd"] += 1
+        except Exception as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    threads = [threading.Thread(target=reader) for _ in range(3)] + [threading.Thread(target=writer)]
+    for t in threads:
+        t.start()
+    threads[-1].join(timeout=60)
+    stop.set()
+    for t in threads[:-1]:
+        t.join(timeout=10)
+    assert not errors, errors
+    assert counts["upd"] == 200 and counts["pred"] > 0
+    assert w.n_updates_ == 300 + 200

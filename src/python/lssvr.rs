@@ -1,5 +1,7 @@
 //! Bindings of the LSSVR models.
 
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
+
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
@@ -121,15 +123,21 @@ impl PyLssvr {
     }
 }
 
-/// The sliding-window LSSVR (the Python class `etmpc.OnlineLSSVR` wraps it).
-#[pyclass(module = "etmpc._core", name = "OnlineLssvrModel")]
+/// The sliding-window LSSVR (the Python class `etmpc.OnlineLSSVR` wraps it). Behind a
+/// read–write lock: predictions from several threads run together, an update waits its turn
+/// (without the GIL) instead of failing with "Already borrowed".
+#[pyclass(module = "etmpc._core", name = "OnlineLssvrModel", frozen)]
 pub(crate) struct PyOnline {
-    pub(crate) inner: OnlineLssvr,
+    inner: RwLock<OnlineLssvr>,
 }
 
 impl PyOnline {
-    fn expansion(&self) -> PyResult<crate::lssvr::Expansion<'_>> {
-        self.inner.expansion().map_err(to_py)
+    /// The model for reading (a panicked writer leaves it as it was: updates are atomic).
+    pub(crate) fn read(&self) -> RwLockReadGuard<'_, OnlineLssvr> {
+        self.inner.read().unwrap_or_else(|p| p.into_inner())
+    }
+    fn write(&self) -> RwLockWriteGuard<'_, OnlineLssvr> {
+        self.inner.write().unwrap_or_else(|p| p.into_inner())
     }
 }
 
@@ -147,90 +155,101 @@ impl PyOnline {
     ) -> PyResult<Self> {
         let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
         let inner = OnlineLssvr::new(OnlineParams { kernel, c, window, input_scale, drift_tol }).map_err(to_py)?;
-        Ok(Self { inner })
+        Ok(Self { inner: RwLock::new(inner) })
     }
 
-    fn update(&mut self, py: Python<'_>, x: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+    fn update(&self, py: Python<'_>, x: PyReadonlyArray1<'_, f64>, y: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
         let (xv, yv) = (values1(&x), values1(&y));
-        let inner = &mut self.inner;
-        py.detach(|| inner.update(&xv, &yv)).map_err(to_py)
+        py.detach(|| self.write().update(&xv, &yv)).map_err(to_py)
     }
 
     /// All rows or none.
-    fn extend(&mut self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>, y: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    fn extend(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>, y: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
         let (n, _) = shape2(&x);
         let (xv, yv) = (values2(&x), values2(&y));
-        let inner = &mut self.inner;
-        py.detach(|| inner.extend(&xv, &yv, n)).map_err(to_py)
+        py.detach(|| self.write().extend(&xv, &yv, n)).map_err(to_py)
     }
 
-    fn refit(&mut self, py: Python<'_>) -> PyResult<()> {
-        let inner = &mut self.inner;
-        py.detach(|| inner.refit()).map_err(to_py)
+    fn refit(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| self.write().refit()).map_err(to_py)
     }
 
     fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (n, d) = shape2(&x);
         let xv = values2(&x);
-        let e = self.expansion()?;
-        let out = py.detach(|| e.predict(Rows::new("X", &xv, n, d)?)).map_err(to_py)?;
-        Ok(matrix(py, out, n, self.inner.n_outputs()))
+        let (out, m) = py
+            .detach(|| {
+                let model = self.read();
+                let e = model.expansion()?;
+                Ok((e.predict(Rows::new("X", &xv, n, d)?)?, model.n_outputs()))
+            })
+            .map_err(to_py)?;
+        Ok(matrix(py, out, n, m))
     }
 
     fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        Ok(self.expansion()?.predict_one(&values1(&x)).map_err(to_py)?.into_pyarray(py))
+        let model = self.read();
+        Ok(model.expansion().map_err(to_py)?.predict_one(&values1(&x)).map_err(to_py)?.into_pyarray(py))
     }
 
     fn jacobian<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let e = self.expansion()?;
+        let model = self.read();
+        let e = model.expansion().map_err(to_py)?;
         let jac = e.jacobian(&values1(&x)).map_err(to_py)?;
         Ok(matrix(py, jac, e.n_outputs(), e.dim()))
     }
 
     fn loo_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let r = py.detach(|| self.inner.loo_residuals()).map_err(to_py)?;
-        Ok(matrix(py, r, self.inner.n_samples(), self.inner.n_outputs()))
+        let (r, n, m) = py
+            .detach(|| {
+                let model = self.read();
+                model.loo_residuals().map(|r| (r, model.n_samples(), model.n_outputs()))
+            })
+            .map_err(to_py)?;
+        Ok(matrix(py, r, n, m))
     }
 
     fn lipschitz_bound(&self) -> PyResult<f64> {
-        Ok(self.expansion()?.lipschitz_bound())
+        Ok(self.read().expansion().map_err(to_py)?.lipschitz_bound())
     }
 
     fn window_inputs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        let d = self.inner.n_features().unwrap_or(0);
-        matrix(py, self.inner.window_inputs(), self.inner.n_samples(), d)
+        let model = self.read();
+        let d = model.n_features().unwrap_or(0);
+        matrix(py, model.window_inputs(), model.n_samples(), d)
     }
     fn window_targets<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix(py, self.inner.window_targets().to_vec(), self.inner.n_samples(), self.inner.n_outputs())
+        let model = self.read();
+        matrix(py, model.window_targets().to_vec(), model.n_samples(), model.n_outputs())
     }
 
     #[getter]
     fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        matrix(py, self.inner.alpha().to_vec(), self.inner.n_samples(), self.inner.n_outputs())
+        let model = self.read();
+        matrix(py, model.alpha().to_vec(), model.n_samples(), model.n_outputs())
     }
     #[getter]
     fn bias<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.bias().to_vec().into_pyarray(py)
+        self.read().bias().to_vec().into_pyarray(py)
     }
     #[getter]
     fn n_samples(&self) -> usize {
-        self.inner.n_samples()
+        self.read().n_samples()
     }
     #[getter]
     fn n_features(&self) -> Option<usize> {
-        self.inner.n_features()
+        self.read().n_features()
     }
     #[getter]
     fn n_outputs(&self) -> usize {
-        self.inner.n_outputs()
+        self.read().n_outputs()
     }
     #[getter]
     fn n_updates(&self) -> u64 {
-        self.inner.n_updates()
+        self.read().n_updates()
     }
     #[getter]
     fn n_refactors(&self) -> u64 {
-        self.inner.n_refactors()
+        self.read().n_refactors()
     }
 }
-

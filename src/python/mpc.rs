@@ -144,8 +144,8 @@ impl PyMpc {
                     lssvr_ref = m.get();
                     Some(lssvr_ref.inner.expansion())
                 } else if let Ok(m) = c.cast::<PyOnline>() {
-                    online_ref = m.borrow();
-                    Some(online_ref.inner.expansion().map_err(super::to_py)?)
+                    online_ref = m.get().read();
+                    Some(online_ref.expansion().map_err(super::to_py)?)
                 } else {
                     return Err(InvalidArgumentError::new_err("compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR"));
                 }
