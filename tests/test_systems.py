@@ -509,3 +509,17 @@ def test_a_jit_compiled_model_evaluates_like_the_interpreted_one():
     np.testing.assert_allclose(compiled.f_batch(X, U), plain.f_batch(X, U), rtol=1e-13)
     for a, b in zip(compiled.derivatives_batch(X, U, L), plain.derivatives_batch(X, U, L)):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_an_affine_casadi_model_is_solved_as_one_qp_like_the_linear_system():
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    A, B = np.array([[0.0, 1.0], [-2.0, -0.3]]), np.array([[0.0], [1.0]])
+    lin = etmpc.CasadiSystem.from_ode(x, u, ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u), dt=0.1)
+    curved = etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], -2 * ca.sin(x[0]) + u[0]), dt=0.1)
+    assert lin.is_affine and not curved.is_affine
+    Ad, Bd = lin.jacobians([0, 0], [0])
+    setup = dict(horizon=15, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+    a = etmpc.MPC(lin, **setup).solve([1.0, 0.0], [0, 0], u_ref=np.full(15, 0.2))  # (N,) for one input
+    b = etmpc.MPC(etmpc.LinearSystem(Ad, Bd), **setup).solve([1.0, 0.0], [0, 0], u_ref=[0.2])
+    assert a.iterations == b.iterations == 1
+    np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-9)

@@ -120,11 +120,12 @@ def _bounds(name, v, n, default):
 
 
 def _per_stage(name, v, width, stages, label):
-    """``v`` of shape (width,) or (stages, width), flattened; an error names ``name``."""
+    """``v`` of shape (width,) or (stages, width) — or (stages,) for width 1 — flattened; an
+    error names ``name``."""
     arr = to_float(name, v)
     if arr.ndim <= 1 and arr.size == width:
         return arr.reshape(-1).tolist()
-    if arr.shape == (stages, width):
+    if arr.shape == (stages, width) or (width == 1 and arr.shape == (stages,)):
         return arr.reshape(-1).tolist()
     raise InvalidArgumentError(f"{name}: expected shape ({width},) or ({stages}, {width}) ({label}), got {arr.shape}")
 

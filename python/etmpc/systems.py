@@ -1,8 +1,9 @@
 """Systems for the MPC written in CasADi, and the protocol a Python system follows.
 
 A Python system gives ``f(x, u) -> x⁺`` (n,) and ``jacobians(x, u) -> (A (n, n), B (n, m))``;
-optionally ``nx``/``nu``, ``hessian(x, u, lam) -> Σᵣ lamᵣ ∇²fᵣ`` over (x, u) ((n+m, n+m)) for
-exact curvature, and the horizon-at-once forms that the MPC then calls once per SQP iteration
+optionally ``nx``/``nu``, ``is_affine`` (True: f is affine, the MPC solves one QP),
+``hessian(x, u, lam) -> Σᵣ lamᵣ ∇²fᵣ`` over (x, u) ((n+m, n+m)) for exact curvature, and the
+horizon-at-once forms that the MPC then calls once per SQP iteration
 instead of once per stage:
 
 * ``f_batch(X, U) -> (N, n)`` for X (N, n), U (N, m);
@@ -104,6 +105,8 @@ class CasadiSystem:
             raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
         self._n, self._m = n, m
         self._batched: dict[int, tuple] = {}
+        # x_next affine in (x, u): its Jacobian does not depend on them (the MPC is one QP then)
+        self.is_affine = not ca.depends_on(ca.jacobian(x_next, z), z)
 
     @classmethod
     def from_ode(cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f",
@@ -141,6 +144,8 @@ class CasadiSystem:
 
     dt: float = 1.0
     """The sample time (set by :meth:`from_ode`; 1 for a discrete-time model)."""
+    is_affine: bool = False
+    """Whether x_next is affine in (x, u); the MPC then solves one exact QP."""
 
     @property
     def nx(self) -> int:

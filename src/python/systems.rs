@@ -166,6 +166,7 @@ pub(crate) struct PySystem {
     nx: usize,
     nu: usize,
     hessian: bool,
+    affine: bool,
     batch: Batch,
 }
 
@@ -196,7 +197,11 @@ impl PySystem {
             derivatives: has("derivatives_batch")?,
             rollout: has("rollout")?,
         };
-        Ok(Self { obj: obj.clone().unbind(), error: std::sync::Mutex::new(None), nx, nu, hessian: has("hessian")? || batch.hessian, batch })
+        let affine = match obj.getattr("is_affine") {
+            Ok(v) => v.is_truthy()?,
+            Err(_) => false,
+        };
+        Ok(Self { obj: obj.clone().unbind(), error: std::sync::Mutex::new(None), nx, nu, hessian: has("hessian")? || batch.hessian, affine, batch })
     }
 
     /// Calls `name(*args)`, and returns its outputs (one, or the `parts` entries of a tuple)
@@ -279,6 +284,9 @@ impl Dynamics for PySystem {
     }
     fn has_second_derivatives(&self) -> bool {
         self.hessian
+    }
+    fn is_affine(&self) -> bool {
+        self.affine
     }
     fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> ModelResult {
         let d = self.nx + self.nu;
