@@ -101,10 +101,7 @@ impl<'a> Expansion<'a> {
 
     fn check_point(&self, arg: &'static str, z: &[f64]) -> Result<()> {
         if z.len() != self.dim() {
-            return Err(LssvrError::invalid(
-                arg,
-                format!("expected {} features, got {}", self.dim(), z.len()),
-            ));
+            return Err(LssvrError::invalid(arg, format!("expected {} features, got {}", self.dim(), z.len())));
         }
         check_finite(arg, z, z.len())
     }
@@ -139,10 +136,7 @@ impl<'a> Expansion<'a> {
     /// g at every row of `x`, row-major `n × m`.
     pub fn predict(&self, x: Rows<'_>) -> Result<Vec<f64>> {
         if x.ncols() != self.dim() {
-            return Err(LssvrError::invalid(
-                "X",
-                format!("expected {} features (columns), got {}", self.dim(), x.ncols()),
-            ));
+            return Err(LssvrError::invalid("X", format!("expected {} features (columns), got {}", self.dim(), x.ncols())));
         }
         check_finite("X", x.as_slice(), x.ncols())?;
         let m = self.n_outputs();
@@ -155,16 +149,23 @@ impl<'a> Expansion<'a> {
         Ok(out)
     }
 
+    /// The scaled point s(z), its squared distances to the centers and the kernel row (as
+    /// [`Self::kernel_row`], keeping the distances the derivatives need).
+    fn distances_and_kernel(&self, z: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut zs = vec![0.0; self.dim()];
+        self.scaling.apply(z, &mut zs);
+        let mut sq = vec![0.0; self.n_centers()];
+        simd::sq_dists(&zs, self.centers, &mut sq);
+        let mut k = sq.clone();
+        simd::kernel_in_place(self.kernel, &mut k);
+        (zs, sq, k)
+    }
+
     /// ∂g/∂z at one point, row-major `m × d` (chain rule through the input scaling).
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
         let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
-        let mut zs = vec![0.0; d];
-        self.scaling.apply(z, &mut zs);
-        let mut sq = vec![0.0; l];
-        simd::sq_dists(&zs, self.centers, &mut sq);
-        let mut k = sq.clone();
-        simd::kernel_in_place(self.kernel, &mut k);
+        let (zs, sq, k) = self.distances_and_kernel(z);
         // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ)
         let coef: Vec<f64> = sq.iter().zip(&k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
         let mut jac = vec![0.0; m * d];
@@ -185,12 +186,7 @@ impl<'a> Expansion<'a> {
         if y.len() != m {
             return Err(LssvrError::invalid("y", format!("expected {m} weights, one per output, got {}", y.len())));
         }
-        let mut zs = vec![0.0; d];
-        self.scaling.apply(z, &mut zs);
-        let mut sq = vec![0.0; l];
-        simd::sq_dists(&zs, self.centers, &mut sq);
-        let mut k = sq.clone();
-        simd::kernel_in_place(self.kernel, &mut k);
+        let (zs, sq, k) = self.distances_and_kernel(z);
         // wᵢ = Σⱼ yⱼ αᵢⱼ; in scaled coordinates ∇² = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), vᵢ = z − cᵢ:
         // entry (a, b) is a dot product over the centers of (w∘o∘v_a) and v_b.
         let mut w = vec![0.0; l];
@@ -228,12 +224,7 @@ impl<'a> Expansion<'a> {
     /// |gⱼ(a) − gⱼ(b)| ≤ Σᵢ|αᵢⱼ| L_k ‖s(a) − s(b)‖ and ‖s(a) − s(b)‖ ≤ ‖a − b‖ / minₖ scaleₖ.
     pub fn lipschitz_bound(&self) -> f64 {
         let l = self.n_centers().max(1);
-        let norm = self
-            .alpha_t
-            .chunks_exact(l)
-            .map(|a| a.iter().map(|v| v.abs()).sum::<f64>().powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let norm = self.alpha_t.chunks_exact(l).map(|a| a.iter().map(|v| v.abs()).sum::<f64>().powi(2)).sum::<f64>().sqrt();
         self.kernel.lipschitz() * norm / self.scaling.min_scale()
     }
 }
