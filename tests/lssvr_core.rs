@@ -111,8 +111,14 @@ fn bad_input_is_an_error_and_changes_nothing() {
     let p = LssvrParams::default();
     assert!(matches!(Rows::new("X", &x, 3, 2), Err(LssvrError::InvalidArgument { arg: "X", .. })));
     let nan = [0.0, f64::NAN, 2.0, 3.0];
-    assert!(matches!(Lssvr::fit(p, rows(&nan, 2, 2), Rows::new("Y", &y, 2, 1).unwrap()), Err(LssvrError::InvalidArgument { arg: "X", .. })));
-    assert!(matches!(Lssvr::fit(p, rows(&x, 2, 2), Rows::new("Y", &y[..1], 1, 1).unwrap()), Err(LssvrError::InvalidArgument { arg: "Y", .. })));
+    assert!(matches!(
+        Lssvr::fit(p, rows(&nan, 2, 2), Rows::new("Y", &y, 2, 1).unwrap()),
+        Err(LssvrError::InvalidArgument { arg: "X", .. })
+    ));
+    assert!(matches!(
+        Lssvr::fit(p, rows(&x, 2, 2), Rows::new("Y", &y[..1], 1, 1).unwrap()),
+        Err(LssvrError::InvalidArgument { arg: "Y", .. })
+    ));
     assert!(matches!(LssvrParams::new(Kernel::Rbf { gamma: 1.0 }, -1.0, true), Err(LssvrError::InvalidArgument { arg: "c", .. })));
     assert!(matches!(Kernel::new("rbf", 0.0), Err(LssvrError::InvalidArgument { arg: "gamma", .. })));
     assert!(matches!(Kernel::new("poly", 1.0), Err(LssvrError::InvalidArgument { arg: "kernel", .. })));
@@ -128,7 +134,10 @@ fn bad_input_is_an_error_and_changes_nothing() {
     assert!(online.update(&[1.0, f64::INFINITY], &[0.5]).is_err());
     assert_eq!(online.alpha(), &before[..]);
     assert_eq!(online.n_samples(), 1);
-    assert!(matches!(OnlineLssvr::new(OnlineParams { window: 1, ..Default::default() }), Err(LssvrError::InvalidArgument { arg: "window", .. })));
+    assert!(matches!(
+        OnlineLssvr::new(OnlineParams { window: 1, ..Default::default() }),
+        Err(LssvrError::InvalidArgument { arg: "window", .. })
+    ));
 }
 
 #[test]

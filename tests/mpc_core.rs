@@ -16,7 +16,8 @@ fn sqp_converges_on_the_paper_problem_and_the_plan_respects_the_boxes() {
     let model = Compensated::new(&sys, None).unwrap();
     let mut mpc = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
     for x0 in [[0.0, 0.0, 0.0], [4.0, 7.0, 3.0], [-5.0, 2.0, -1.0]] {
-        let sol = mpc.solve(&model, &x0, &reference(mpc.problem(), &[5.0, 8.0, std::f64::consts::PI]), &WarmStart::default(), None).unwrap();
+        let sol =
+            mpc.solve(&model, &x0, &reference(mpc.problem(), &[5.0, 8.0, std::f64::consts::PI]), &WarmStart::default(), None).unwrap();
         assert_eq!(sol.status, Status::Converged, "from {x0:?}: {:?} after {}", sol.status, sol.iterations);
         assert!(sol.inputs.iter().all(|v| v.abs() <= 2.0 + 1e-7));
         assert!(sol.states.chunks(3).all(|x| x[0].abs() <= 10.0 + 1e-6 && x[1].abs() <= 10.0 + 1e-6));
@@ -49,4 +50,3 @@ fn an_infeasible_problem_reports_and_leaves_the_mpc_usable() {
     let good = mpc.solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[1.0, 1.0, 0.5]), &WarmStart::default(), None).unwrap();
     assert_eq!(good.status, Status::Converged);
 }
-

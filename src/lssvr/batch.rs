@@ -5,8 +5,8 @@ use serde::{Deserialize, Serialize};
 use super::data::{check_finite, check_positive, Rows};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
-use super::simd::Centers;
 use super::kernel::Kernel;
+use super::simd::Centers;
 use crate::error::{LssvrError, Result};
 
 /// Hyper-parameters of a batch LSSVR.
@@ -50,10 +50,7 @@ pub(crate) fn check_training_data(x: Rows<'_>, y: Rows<'_>) -> Result<()> {
         return Err(LssvrError::invalid("Y", "has no outputs (0 columns)"));
     }
     if y.nrows() != x.nrows() {
-        return Err(LssvrError::invalid(
-            "Y",
-            format!("has {} rows but X has {}: one target row per sample", y.nrows(), x.nrows()),
-        ));
+        return Err(LssvrError::invalid("Y", format!("has {} rows but X has {}: one target row per sample", y.nrows(), x.nrows())));
     }
     check_finite("X", x.as_slice(), x.ncols())?;
     check_finite("Y", y.as_slice(), y.ncols())
@@ -79,11 +76,7 @@ impl Lssvr {
     pub fn fit(params: LssvrParams, x: Rows<'_>, y: Rows<'_>) -> Result<Self> {
         params.validate()?;
         check_training_data(x, y)?;
-        let scaling = if params.standardize {
-            InputScaling::standardizing(x)
-        } else {
-            InputScaling::identity(x.ncols())
-        };
+        let scaling = if params.standardize { InputScaling::standardizing(x) } else { InputScaling::identity(x.ncols()) };
         if scaling.scale.iter().chain(&scaling.shift).any(|v| !v.is_finite()) {
             return Err(LssvrError::invalid("X", "values are too large to standardise (their variance overflows); rescale X"));
         }
@@ -106,15 +99,10 @@ impl Lssvr {
         Ok(())
     }
 
-    fn from_parts(
-        params: LssvrParams,
-        scaling: InputScaling,
-        centers: Vec<f64>,
-        targets: Vec<f64>,
-        n_outputs: usize,
-    ) -> Result<Self> {
+    fn from_parts(params: LssvrParams, scaling: InputScaling, centers: Vec<f64>, targets: Vec<f64>, n_outputs: usize) -> Result<Self> {
         let (d, n) = (scaling.scale.len(), targets.len() / n_outputs);
-        let size = n.checked_mul(n).ok_or_else(|| LssvrError::OutOfMemory(format!("X: {n} samples need an {n}×{n} kernel matrix, too large")))?;
+        let size =
+            n.checked_mul(n).ok_or_else(|| LssvrError::OutOfMemory(format!("X: {n} samples need an {n}×{n} kernel matrix, too large")))?;
         let mut factor = super::data::zeros(size, &format!("X: {n} samples need an {n}×{n} kernel matrix, which"))?;
         let view = Centers { data: &centers, stride: n, start: 0, len: n, dim: d };
         dual::fill_gram(params.kernel, view, params.c, &mut factor, n);
@@ -198,8 +186,7 @@ impl Lssvr {
 
     /// Reads a document written by [`Lssvr::to_json`], restoring α and b exactly.
     pub fn from_json(text: &str) -> Result<Self> {
-        let s: SavedLssvr =
-            serde_json::from_str(text).map_err(|e| LssvrError::Format(format!("unreadable ({e})")))?;
+        let s: SavedLssvr = serde_json::from_str(text).map_err(|e| LssvrError::Format(format!("unreadable ({e})")))?;
         if s.format != FORMAT {
             return Err(LssvrError::Format(format!("format is {:?}, expected {FORMAT:?}", s.format)));
         }

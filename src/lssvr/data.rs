@@ -14,10 +14,7 @@ impl<'a> Rows<'a> {
     /// Wraps `data`; `arg` names the argument in errors.
     pub fn new(arg: &'static str, data: &'a [f64], nrows: usize, ncols: usize) -> Result<Self> {
         if nrows.checked_mul(ncols) != Some(data.len()) {
-            return Err(LssvrError::invalid(
-                arg,
-                format!("expected {nrows}×{ncols} = {} values, got {}", nrows * ncols, data.len()),
-            ));
+            return Err(LssvrError::invalid(arg, format!("expected {nrows}×{ncols} = {} values, got {}", nrows * ncols, data.len())));
         }
         Ok(Self { data, nrows, ncols })
     }
@@ -42,12 +39,7 @@ pub(crate) fn check_finite(arg: &'static str, data: &[f64], ncols: usize) -> Res
         None => Ok(()),
         Some(p) => Err(LssvrError::invalid(
             arg,
-            format!(
-                "contains a non-finite value ({}) at row {}, column {}",
-                data[p],
-                p / ncols.max(1),
-                p % ncols.max(1)
-            ),
+            format!("contains a non-finite value ({}) at row {}, column {}", data[p], p / ncols.max(1), p % ncols.max(1)),
         )),
     }
 }

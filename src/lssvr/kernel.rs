@@ -23,10 +23,7 @@ impl Kernel {
         match name {
             "rbf" | "gaussian" => Ok(Self::Rbf { gamma }),
             "laplacian" => Ok(Self::Laplacian { gamma }),
-            other => Err(LssvrError::invalid(
-                "kernel",
-                format!("unknown kernel {other:?}; expected \"rbf\" or \"laplacian\""),
-            )),
+            other => Err(LssvrError::invalid("kernel", format!("unknown kernel {other:?}; expected \"rbf\" or \"laplacian\""))),
         }
     }
 

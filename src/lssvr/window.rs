@@ -179,13 +179,7 @@ impl OnlineLssvr {
 
     pub fn expansion(&self) -> Result<Expansion<'_>> {
         let scaling = self.scaling.as_ref().filter(|_| self.len > 0).ok_or(LssvrError::NotFitted)?;
-        Ok(Expansion {
-            kernel: self.params.kernel,
-            scaling,
-            centers: self.live(),
-            alpha_t: &self.dual.alpha_t,
-            bias: &self.dual.bias,
-        })
+        Ok(Expansion { kernel: self.params.kernel, scaling, centers: self.live(), alpha_t: &self.dual.alpha_t, bias: &self.dual.bias })
     }
 
     /// Adds one sample (x of length d, y of length m), dropping the oldest when full.
@@ -201,7 +195,10 @@ impl OnlineLssvr {
     /// (naming the row) the model is exactly as before.
     pub fn extend(&mut self, xs: &[f64], ys: &[f64], n: usize) -> Result<()> {
         if n == 0 || xs.len() % n != 0 || ys.len() % n != 0 {
-            return Err(LssvrError::invalid("X", format!("expected {n} rows of inputs and targets, got {} and {} values", xs.len(), ys.len())));
+            return Err(LssvrError::invalid(
+                "X",
+                format!("expected {n} rows of inputs and targets, got {} and {} values", xs.len(), ys.len()),
+            ));
         }
         let (d, m) = (xs.len() / n, ys.len() / n);
         let before = self.clone();
@@ -313,10 +310,7 @@ impl OnlineLssvr {
             }
         } else if let Some(s) = &self.params.input_scale {
             if s.len() != x.len() {
-                return Err(LssvrError::invalid(
-                    "x",
-                    format!("has {} features but input_scale has {} entries", x.len(), s.len()),
-                ));
+                return Err(LssvrError::invalid("x", format!("has {} features but input_scale has {} entries", x.len(), s.len())));
             }
         }
         check_finite("x", x, x.len())?;
@@ -352,8 +346,7 @@ impl OnlineLssvr {
     /// update met a non-positive pivot (the caller then refactors).
     fn drop_oldest_and_substitute(&mut self, h: &mut [f64]) -> bool {
         let (n, cs, off, base) = (self.len - 1, self.cap, self.off, self.base());
-        let mut fwd: Vec<&mut [f64]> =
-            self.forward.chunks_mut(cs).map(|col| &mut col[off..off + n + 1]).collect();
+        let mut fwd: Vec<&mut [f64]> = self.forward.chunks_mut(cs).map(|col| &mut col[off..off + n + 1]).collect();
         let ok = simd::drop_first_and_substitute(&mut self.factor[base..], cs, n, &mut fwd, h);
         self.off += 1;
         self.len -= 1;

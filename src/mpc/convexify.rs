@@ -242,7 +242,6 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
         .collect()
 }
 
-
 #[cfg(test)]
 mod tests {
     use faer::linalg::solvers::Solve;

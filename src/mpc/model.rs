@@ -14,7 +14,14 @@ pub trait PredictionModel {
     /// ∂f̂/∂x (N × nx × nx) and ∂f̂/∂u (N × nx × nu) at every stage and, with multipliers `ys`
     /// (N × nx), Σᵣ yᵣ ∇²f̂ᵣ over (x, u) into `h` (N × (nx+nu)²); the Hessian only where
     /// [`PredictionModel::has_second_derivatives`].
-    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult;
+    fn derivatives_stages(
+        &self,
+        xs: &[f64],
+        us: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+        hessian: Option<(&[f64], &mut [f64])>,
+    ) -> ModelResult;
     /// Whether [`PredictionModel::weighted_hessian_stages`] is available.
     fn has_second_derivatives(&self) -> bool;
     /// f̂ is affine: the problem is one QP.
@@ -76,7 +83,14 @@ impl PredictionModel for Compensated<'_> {
     }
     /// The system's curvature plus the compensator's, Σᵣ yᵣ ∇²gᵣ (without g's, the SQP on f + g
     /// fell back to linear convergence: 12–20 QPs per closed-loop step instead of 2–3).
-    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+    fn derivatives_stages(
+        &self,
+        xs: &[f64],
+        us: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+        hessian: Option<(&[f64], &mut [f64])>,
+    ) -> ModelResult {
         match hessian {
             Some((ys, h)) => {
                 self.system.derivatives_stages(xs, us, a, b, Some((ys, &mut *h)))?;

@@ -81,7 +81,12 @@ impl MpcProblem {
         if self.horizon as f64 * d * d > MAX_STAGE_ENTRIES {
             return Err(MpcError::invalid(
                 "horizon",
-                format!("{} stages of {} states and inputs need {:.1e} numbers per iteration, more than {MAX_STAGE_ENTRIES:.0e}", self.horizon, nx + nu, self.horizon as f64 * d * d),
+                format!(
+                    "{} stages of {} states and inputs need {:.1e} numbers per iteration, more than {MAX_STAGE_ENTRIES:.0e}",
+                    self.horizon,
+                    nx + nu,
+                    self.horizon as f64 * d * d
+                ),
             ));
         }
         for (arg, m, n, strict) in [("Q", &self.q, nx, false), ("R", &self.r, nu, true), ("P", &self.p, nx, false)] {

@@ -18,7 +18,6 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use faer::{Mat, Side};
 
-
 use super::problem::{MpcProblem, Reference};
 use super::tuning::{ACTIVE_DUAL, LOOSE_BOUND};
 
@@ -99,7 +98,8 @@ impl Qp {
         let mut bounds = Vec::new();
         let mut bounds_of = vec![Vec::new(); nvar];
         for v in 0..nvar {
-            let (lo, hi) = if v < n * nu { (pb.u_min[v % nu], pb.u_max[v % nu]) } else { (pb.x_min[(v - n * nu) % nx], pb.x_max[(v - n * nu) % nx]) };
+            let (lo, hi) =
+                if v < n * nu { (pb.u_min[v % nu], pb.u_max[v % nu]) } else { (pb.x_min[(v - n * nu) % nx], pb.x_max[(v - n * nu) % nx]) };
             for (finite, upper) in [(hi.abs() < LOOSE_BOUND, true), (lo.abs() < LOOSE_BOUND, false)] {
                 if finite {
                     bounds_of[v].push(n_eq + bounds.len());
@@ -248,11 +248,19 @@ impl Qp {
         for br in &self.bounds {
             let v = br.var;
             let val = if v < nunu {
-                if br.upper { pb.u_max[v % self.nu] } else { -pb.u_min[v % self.nu] }
+                if br.upper {
+                    pb.u_max[v % self.nu]
+                } else {
+                    -pb.u_min[v % self.nu]
+                }
             } else {
                 let (step, c) = ((v - nunu) / self.nx + 1, (v - nunu) % self.nx);
                 let r = radii.map_or(0.0, |r| r[step]);
-                if br.upper { pb.x_max[c] - r } else { -(pb.x_min[c] + r) }
+                if br.upper {
+                    pb.x_max[c] - r
+                } else {
+                    -(pb.x_min[c] + r)
+                }
             };
             b.push(val);
         }
@@ -339,7 +347,9 @@ impl Qp {
         // Clarabel's time: its data updates (or its setup) and the solve.
         let started = std::time::Instant::now();
         let updated = match &mut self.solver {
-            Some(s) => s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok(),
+            Some(s) => {
+                s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok()
+            }
             None => false,
         };
         if !updated {
@@ -375,7 +385,16 @@ impl Qp {
         let slack_slot = self.n_slack() == 1;
         let soc0 = self.soc0();
         let Some(solver) = self.solver.as_mut() else {
-            return QpOutcome { z: vec![], max_bound_dual: 0.0, dyn_duals: vec![], input_active: vec![], cone_dual: 0.0, status: SolverStatus::NumericalError, iterations: 0, solve_time: 0.0 };
+            return QpOutcome {
+                z: vec![],
+                max_bound_dual: 0.0,
+                dyn_duals: vec![],
+                input_active: vec![],
+                cone_dual: 0.0,
+                status: SolverStatus::NumericalError,
+                iterations: 0,
+                solve_time: 0.0,
+            };
         };
         solver.solve();
         let solve_time = started.elapsed().as_secs_f64();

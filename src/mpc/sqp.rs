@@ -58,7 +58,9 @@ impl Status {
             Status::MaxIterations => "stopped at max_iter before reaching tol; the plan is the last iterate".into(),
             Status::RealTimeIteration => "one real-time iteration (one QP)".into(),
             Status::QpFailed(s) => format!("a QP failed ({s}); the plan is the last iterate's (the initial guess if the first QP failed)"),
-            Status::StateBoxViolated(v) => format!("the plan leaves the state boxes by {v:.3e} in total (they were softened after an infeasible QP)"),
+            Status::StateBoxViolated(v) => {
+                format!("the plan leaves the state boxes by {v:.3e} in total (they were softened after an infeasible QP)")
+            }
             Status::TerminalSetNotReached(v) => format!("the plan ends outside the terminal set by {v:.3e} (‖P^½(x_N − r_N)‖ − √α)"),
         }
     }
@@ -118,7 +120,14 @@ impl PredictionModel for Timed<'_> {
     fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         self.time(|| self.model.eval_stages(xs, us, out))
     }
-    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+    fn derivatives_stages(
+        &self,
+        xs: &[f64],
+        us: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+        hessian: Option<(&[f64], &mut [f64])>,
+    ) -> ModelResult {
         self.time(|| self.model.derivatives_stages(xs, us, a, b, hessian))
     }
     fn has_second_derivatives(&self) -> bool {
@@ -283,7 +292,14 @@ impl Mpc {
         Ok(())
     }
 
-    fn check_inputs(&self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<()> {
+    fn check_inputs(
+        &self,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        reference: &Reference,
+        warm: &WarmStart<'_>,
+        radii: Option<&[f64]>,
+    ) -> Result<()> {
         let pb = &self.problem;
         let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
         if model.nx() != nx || model.nu() != nu {
@@ -325,7 +341,14 @@ impl Mpc {
     /// Solves (11) from x₀ towards `reference`, starting from `warm` (see
     /// [`Mpc::initial_iterate`]), with state boxes tightened by
     /// `radii[j]` at step j when given.
-    pub fn solve(&mut self, model: &dyn PredictionModel, x0: &[f64], reference: &Reference, warm: &WarmStart<'_>, radii: Option<&[f64]>) -> Result<Solution> {
+    pub fn solve(
+        &mut self,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        reference: &Reference,
+        warm: &WarmStart<'_>,
+        radii: Option<&[f64]>,
+    ) -> Result<Solution> {
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
         let timed = Timed { model, seconds: Cell::new(0.0) };
@@ -341,7 +364,14 @@ impl Mpc {
         } else {
             QP_ACCURACY_START
         };
-        let mut adapt = Adaptive { mu: 0.0, violation_price: VIOLATION_PRICE_START, qp_accuracy: first_accuracy, elastic: false, pinned: vec![false; n * nu], filter: None };
+        let mut adapt = Adaptive {
+            mu: 0.0,
+            violation_price: VIOLATION_PRICE_START,
+            qp_accuracy: first_accuracy,
+            elastic: false,
+            pinned: vec![false; n * nu],
+            filter: None,
+        };
         let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
         let mut multipliers = Vec::new();
@@ -457,7 +487,15 @@ impl Mpc {
         }
     }
 
-    fn solve_qp(&mut self, it: &Iterate, lin: &Linearisation, curvature: &Curvature, reference: &Reference, radii: Option<&[f64]>, adapt: &Adaptive) -> QpOutcome {
+    fn solve_qp(
+        &mut self,
+        it: &Iterate,
+        lin: &Linearisation,
+        curvature: &Curvature,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        adapt: &Adaptive,
+    ) -> QpOutcome {
         let nx = self.problem.nx;
         let offsets = offsets(lin, &it.x, &it.u, nx, self.problem.nu);
         let (extra, x_linear) = match curvature {
@@ -513,7 +551,18 @@ impl Mpc {
     /// floor: no decrease along a step this small (the iterate is then left as it is), and the
     /// step length taken.
     #[allow(clippy::too_many_arguments)]
-    fn line_search(&self, model: &dyn PredictionModel, it: &mut Iterate, lin: &Linearisation, out: &QpOutcome, reference: &Reference, radii: Option<&[f64]>, adapt: &mut Adaptive, step: f64, scale: f64) -> Result<(bool, f64)> {
+    fn line_search(
+        &self,
+        model: &dyn PredictionModel,
+        it: &mut Iterate,
+        lin: &Linearisation,
+        out: &QpOutcome,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        adapt: &mut Adaptive,
+        step: f64,
+        scale: f64,
+    ) -> Result<(bool, f64)> {
         let pb = &self.problem;
         let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
         let (u_qp, x_qp) = out.z.split_at(n * nu);
@@ -522,7 +571,9 @@ impl Mpc {
         let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
         adapt.mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
         let f0: Vec<f64> = lin.f.concat();
-        let violation = |f: &[f64], x: &[f64]| defect(f, x, nx) + box_violation(pb, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx));
+        let violation = |f: &[f64], x: &[f64]| {
+            defect(f, x, nx) + box_violation(pb, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx))
+        };
         let (theta0, j0) = (violation(&f0, &it.x), cost(pb, &it.x, &it.u, reference));
         let cost_slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference);
         let slope = cost_slope - adapt.mu * theta0;
@@ -579,7 +630,19 @@ impl Mpc {
     #[allow(clippy::too_many_arguments)]
     /// (`elastic`: the QPs softened the state boxes; a real-time iteration then reports a
     /// violation too.)
-    fn finish(&self, model: &dyn PredictionModel, x0: &[f64], u: Vec<f64>, multipliers: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, mut status: Status, counters: Counters, start: Instant, elastic: bool) -> Result<Solution> {
+    fn finish(
+        &self,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        u: Vec<f64>,
+        multipliers: Vec<f64>,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        mut status: Status,
+        counters: Counters,
+        start: Instant,
+        elastic: bool,
+    ) -> Result<Solution> {
         let pb = &self.problem;
         let (nx, n) = (pb.nx, pb.horizon);
         let x = rollout(model, x0, &u, n)?;
@@ -617,7 +680,17 @@ impl Mpc {
     /// A failed QP: the last iterate's plan (the initial guess if it was the first QP), with the
     /// failure in the status.
     #[allow(clippy::too_many_arguments)]
-    fn failure(&self, model: &dyn PredictionModel, x0: &[f64], guess_u: Vec<f64>, reference: &Reference, radii: Option<&[f64]>, counters: Counters, start: Instant, why: String) -> Result<Solution> {
+    fn failure(
+        &self,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        guess_u: Vec<f64>,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        counters: Counters,
+        start: Instant,
+        why: String,
+    ) -> Result<Solution> {
         self.finish(model, x0, guess_u, Vec::new(), reference, radii, Status::QpFailed(why), counters, start, false)
     }
 }
@@ -655,7 +728,8 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
     };
     let (mut a, mut b) = (vec![0.0; n * nx * nx], vec![0.0; n * nx * nu]);
     // Clarabel's sign convention: the Lagrangian is J + Σ yᵢᵀ(x_{i+1} − f̂(xᵢ, uᵢ)).
-    let neg_duals: Option<Vec<f64>> = it.duals.as_ref().filter(|_| model.has_second_derivatives() && !model.is_affine()).map(|y| y.iter().map(|v| -v).collect());
+    let neg_duals: Option<Vec<f64>> =
+        it.duals.as_ref().filter(|_| model.has_second_derivatives() && !model.is_affine()).map(|y| y.iter().map(|v| -v).collect());
     let mut h = vec![0.0; if neg_duals.is_some() { n * d * d } else { 0 }];
     model.derivatives_stages(xs, &it.u, &mut a, &mut b, neg_duals.as_deref().map(|y| (y, h.as_mut_slice())))?;
     let lin = Linearisation {

@@ -108,7 +108,14 @@ impl PyDecision {
     }
     fn __repr__(&self) -> String {
         let d = &self.inner;
-        format!("Decision(solve={}, rule={:?}, j={}, lhs={:.6e}, rhs={:.6e})", if d.solve { "True" } else { "False" }, d.rule.name(), d.j, d.lhs, d.rhs)
+        format!(
+            "Decision(solve={}, rule={:?}, j={}, lhs={:.6e}, rhs={:.6e})",
+            if d.solve { "True" } else { "False" },
+            d.rule.name(),
+            d.j,
+            d.lhs,
+            d.rhs
+        )
     }
 }
 

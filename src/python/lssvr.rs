@@ -36,9 +36,7 @@ impl PyLssvr {
         let params = LssvrParams::new(Kernel::new(kernel, gamma).map_err(to_py)?, c, standardize).map_err(to_py)?;
         let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
         let (xv, yv) = (values2(&x), values2(&y));
-        let inner = py
-            .detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))
-            .map_err(to_py)?;
+        let inner = py.detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?)).map_err(to_py)?;
         Ok(Self { inner })
     }
 
@@ -145,14 +143,7 @@ impl PyOnline {
 impl PyOnline {
     #[new]
     #[pyo3(signature = (window, kernel, gamma, c, input_scale=None, drift_tol=1e-9))]
-    fn new(
-        window: usize,
-        kernel: &str,
-        gamma: f64,
-        c: f64,
-        input_scale: Option<Vec<f64>>,
-        drift_tol: f64,
-    ) -> PyResult<Self> {
+    fn new(window: usize, kernel: &str, gamma: f64, c: f64, input_scale: Option<Vec<f64>>, drift_tol: f64) -> PyResult<Self> {
         let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
         let inner = OnlineLssvr::new(OnlineParams { kernel, c, window, input_scale, drift_tol }).map_err(to_py)?;
         Ok(Self { inner: RwLock::new(inner) })

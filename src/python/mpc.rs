@@ -99,7 +99,11 @@ impl PyMpc {
         };
         let d = sys.dynamics();
         if d.nx() != nx || d.nu() != nu {
-            return Err(InvalidArgumentError::new_err(format!("Q: is {nx}×{nx} and R {nu}×{nu}, but the system has {} states and {} inputs", d.nx(), d.nu())));
+            return Err(InvalidArgumentError::new_err(format!(
+                "Q: is {nx}×{nx} and R {nu}×{nu}, but the system has {} states and {} inputs",
+                d.nx(),
+                d.nu()
+            )));
         }
         let mode = parse_mode(mode)?;
         let problem = MpcProblem { nx, nu, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha };

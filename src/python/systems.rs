@@ -5,7 +5,10 @@ use pyo3::prelude::*;
 
 use super::{bounds_err, float_values, matrix, InvalidArgumentError};
 use crate::error::ModelError;
-use crate::systems::{default_jacobians_stages, default_rollout, default_step_stages, default_weighted_hessian_stages, Dynamics, LinearSystem, ModelResult, Unicycle};
+use crate::systems::{
+    default_jacobians_stages, default_rollout, default_step_stages, default_weighted_hessian_stages, Dynamics, LinearSystem, ModelResult,
+    Unicycle,
+};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyUnicycle>()?;
@@ -201,12 +204,25 @@ impl PySystem {
             Ok(v) => v.is_truthy()?,
             Err(_) => false,
         };
-        Ok(Self { obj: obj.clone().unbind(), error: std::sync::Mutex::new(None), nx, nu, hessian: has("hessian")? || batch.hessian, affine, batch })
+        Ok(Self {
+            obj: obj.clone().unbind(),
+            error: std::sync::Mutex::new(None),
+            nx,
+            nu,
+            hessian: has("hessian")? || batch.hessian,
+            affine,
+            batch,
+        })
     }
 
     /// Calls `name(*args)`, and returns its outputs (one, or the `parts` entries of a tuple)
     /// checked against `shapes` (alternatives per output, in row-major order).
-    fn call(&self, name: &str, args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>, shapes: &[&[Vec<usize>]]) -> Result<Vec<Vec<f64>>, ModelError> {
+    fn call(
+        &self,
+        name: &str,
+        args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>,
+        shapes: &[&[Vec<usize>]],
+    ) -> Result<Vec<Vec<f64>>, ModelError> {
         Python::attach(|py| {
             let args = pyo3::types::PyTuple::new(py, args(py)).map_err(|e| ModelError::Failed(e.to_string()))?;
             let out = self.obj.bind(py).call_method1(name, args).map_err(|e| {
@@ -309,7 +325,11 @@ impl Dynamics for PySystem {
         }
         let (nx, nu) = (self.nx, self.nu);
         let n = xs.len() / nx;
-        let parts = self.call("jacobians_batch", |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)], &[&[vec![n, nx, nx]], &[vec![n, nx, nu]]])?;
+        let parts = self.call(
+            "jacobians_batch",
+            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)],
+            &[&[vec![n, nx, nx]], &[vec![n, nx, nu]]],
+        )?;
         a.copy_from_slice(&parts[0]);
         b.copy_from_slice(&parts[1]);
         Ok(())
@@ -328,7 +348,14 @@ impl Dynamics for PySystem {
         out.copy_from_slice(&v[0]);
         Ok(())
     }
-    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+    fn derivatives_stages(
+        &self,
+        xs: &[f64],
+        us: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+        hessian: Option<(&[f64], &mut [f64])>,
+    ) -> ModelResult {
         let (ys, h) = match hessian {
             Some(pair) if self.batch.derivatives => pair,
             Some((ys, h)) => {
@@ -356,7 +383,10 @@ impl Dynamics for PySystem {
         let n = us.len() / self.nu;
         let v = self.call("rollout", |py| vec![Self::array1(py, x0), Self::array2(py, us, self.nu)], &[&[vec![n + 1, self.nx]]])?;
         if v[0][..self.nx] != *x0 {
-            return Err(ModelError::Invalid(format!("system.rollout must return x0 as its first row, got {:?} for x0 = {x0:?}", &v[0][..self.nx])));
+            return Err(ModelError::Invalid(format!(
+                "system.rollout must return x0 as its first row, got {:?} for x0 = {x0:?}",
+                &v[0][..self.nx]
+            )));
         }
         out.copy_from_slice(&v[0]);
         Ok(())

@@ -47,7 +47,14 @@ pub trait Dynamics: Send + Sync {
     }
     /// The Jacobians of every stage and, with multipliers `ys`, the weighted Hessians into `h`:
     /// what an SQP iteration needs, in one call where the system can share the work.
-    fn derivatives_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+    fn derivatives_stages(
+        &self,
+        xs: &[f64],
+        us: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+        hessian: Option<(&[f64], &mut [f64])>,
+    ) -> ModelResult {
         self.jacobians_stages(xs, us, a, b)?;
         match hessian {
             Some((ys, h)) => self.weighted_hessian_stages(xs, us, ys, h),
@@ -88,7 +95,12 @@ pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &
             a.copy_within((i - 1) * sa..i * sa, i * sa);
             b.copy_within((i - 1) * sb..i * sb, i * sb);
         } else {
-            sys.jacobians(&xs[i * nx..(i + 1) * nx], &us[i * nu..(i + 1) * nu], &mut a[i * sa..(i + 1) * sa], &mut b[i * sb..(i + 1) * sb])?;
+            sys.jacobians(
+                &xs[i * nx..(i + 1) * nx],
+                &us[i * nu..(i + 1) * nu],
+                &mut a[i * sa..(i + 1) * sa],
+                &mut b[i * sb..(i + 1) * sb],
+            )?;
         }
     }
     Ok(())
