@@ -102,3 +102,28 @@ def test_overflowing_data_is_named_instead_of_silent_inf(tmp_path):
     with pytest.raises(etmpc.ModelFormatError, match="overflow"):
         etmpc.LSSVR.load(tmp_path / "big.json")
     np.testing.assert_allclose(etmpc.LSSVR.load(tmp_path / "g.json").predict(X), g.predict(X))
+
+
+def _fit_in_child(queue):
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(500, 2))
+    m = etmpc.LSSVR(gamma=0.5, c=10.0).fit(X, np.sin(X[:, 0]))
+    queue.put(float(m.predict(X[:1])[0]))
+
+
+def test_a_forked_child_fits_after_the_parent_used_threads():
+    import multiprocessing
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(500, 2))  # ≥ 384 samples: the factor runs on the thread pool
+    expected = float(etmpc.LSSVR(gamma=0.5, c=10.0).fit(X, np.sin(X[:, 0])).predict(X[:1])[0])
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_fit_in_child, args=(queue,))
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():
+        child.kill()
+        pytest.fail("the forked child hung in its fit")
+    assert child.exitcode == 0
+    assert queue.get(timeout=5) == expected

@@ -7,6 +7,8 @@
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use std::sync::Mutex;
+
 use faer::{Mat, MatMut, MatRef, Par};
 
 use super::kernel::Kernel;
@@ -16,13 +18,30 @@ use crate::error::{LssvrError, Result};
 /// Factorisations smaller than this run single-threaded (threads cost more than they save).
 const PAR_MIN_DIM: usize = 384;
 
-/// Threads for the O(n³) Cholesky factor only: everything else is O(n²) or less and runs faster
-/// on one thread than it gains from two.
-pub(crate) fn par_for(n: usize) -> Par {
-    if n >= PAR_MIN_DIM {
-        Par::rayon(0)
-    } else {
-        Par::Seq
+/// Runs `f` with threads for an O(n³) step of size n (everything else is O(n²) or less and runs
+/// faster on one thread than it gains from two). The threads are a rayon pool of this process's
+/// own: a child made by `fork` has none of its parent's threads, and the global pool it inherits
+/// would wait for them forever, so a child builds a new pool (the parent's is left alone).
+pub(crate) fn with_threads<R: Send>(n: usize, f: impl FnOnce(Par) -> R + Send) -> R {
+    match (n >= PAR_MIN_DIM).then(process_pool).flatten() {
+        Some(pool) => pool.install(|| f(Par::rayon(0))),
+        None => f(Par::Seq),
+    }
+}
+
+/// The pool of the current process, built on first use (None if threads cannot be started).
+fn process_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: Mutex<Option<(u32, &'static rayon::ThreadPool)>> = Mutex::new(None);
+    let mut slot = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    let pid = std::process::id();
+    match *slot {
+        Some((owner, pool)) if owner == pid => Some(pool),
+        _ => {
+            // Leaked on purpose: in a forked child the parent's pool has no threads to join.
+            let pool: &'static rayon::ThreadPool = Box::leak(Box::new(rayon::ThreadPoolBuilder::new().build().ok()?));
+            *slot = Some((pid, pool));
+            Some(pool)
+        }
     }
 }
 
@@ -60,12 +79,13 @@ pub(crate) fn fill_gram(kernel: Kernel, centers: Centers<'_>, c: f64, buf: &mut 
 /// Overwrites the lower triangle of H with its Cholesky factor L.
 pub(crate) fn factor_in_place(h: MatMut<'_, f64>) -> Result<()> {
     let n = h.nrows();
-    let par = par_for(n);
-    let params = Default::default();
-    let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(n, par, params));
-    llt::factor::cholesky_in_place(h, Default::default(), par, MemStack::new(&mut mem), params)
-        .map(|_| ())
-        .map_err(|e| LssvrError::Numerical(format!("Cholesky factor of K + I/c failed: {e}")))
+    with_threads(n, |par| {
+        let params = Default::default();
+        let mut mem = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(n, par, params));
+        llt::factor::cholesky_in_place(h, Default::default(), par, MemStack::new(&mut mem), params)
+            .map(|_| ())
+            .map_err(|e| LssvrError::Numerical(format!("Cholesky factor of K + I/c failed: {e}")))
+    })
 }
 
 /// The dual solution for targets `y` (row-major `n × m`) given the factor L of H.
@@ -117,7 +137,7 @@ pub(crate) fn loo_residuals(l: MatRef<'_, f64>, dual: &Dual) -> Result<Vec<f64>>
     }
     let m = dual.bias.len();
     let mut linv = Mat::<f64>::identity(n, n);
-    solve_lower_triangular_in_place(l, linv.as_mut(), par_for(n));
+    with_threads(n, |par| solve_lower_triangular_in_place(l, linv.as_mut(), par));
     let s: f64 = dual.eta.iter().sum();
     let mut out = vec![0.0; n * m];
     for i in 0..n {

@@ -432,7 +432,8 @@ impl OnlineLssvr {
         dual::fill_gram(self.params.kernel, live, self.params.c, &mut self.factor, cs);
         dual::factor_in_place(dual::view_mut(&mut self.factor, n, cs))?;
         let mut z = Mat::<f64>::from_fn(n, m + 1, |i, j| if j == 0 { 1.0 } else { self.targets[i * m + j - 1] });
-        solve_lower_triangular_in_place(dual::view(&self.factor, n, cs), z.as_mut(), dual::par_for(n));
+        let l = dual::view(&self.factor, n, cs);
+        dual::with_threads(n, |par| solve_lower_triangular_in_place(l, z.as_mut(), par));
         for j in 0..=m {
             self.forward[j * cs..j * cs + n].copy_from_slice(z.col_as_slice(j));
         }
