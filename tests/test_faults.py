@@ -127,3 +127,122 @@ def test_a_forked_child_fits_after_the_parent_used_threads():
         pytest.fail("the forked child hung in its fit")
     assert child.exitcode == 0
     assert queue.get(timeout=5) == expected
+
+
+def _paper_mpc():
+    return etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+                     u_min=[-2, -2], u_max=[2, 2])
+
+
+@pytest.mark.parametrize("python_system", [False, True])
+def test_one_mpc_solved_from_several_threads_gives_the_serial_answers(python_system):
+    import threading
+
+    if python_system:
+        from test_systems import PythonUnicycle
+
+        mpc = etmpc.MPC(PythonUnicycle(), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2],
+                        u_max=[2, 2])
+    else:
+        mpc = _paper_mpc()
+    r = np.array([5.0, 8.0, np.pi])
+    starts = [np.array([x, y, 0.5]) for x in (-3.0, 0.0, 3.0) for y in (-2.0, 2.0)]
+    serial = [mpc.solve(x0, r).cost for x0 in starts]
+    results, errors = {}, []
+
+    def work(k):
+        try:
+            for _ in range(3):
+                for i, x0 in enumerate(starts):
+                    results.setdefault((k, i), []).append(mpc.solve(x0, r).cost)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors, errors
+    assert not any(t.is_alive() for t in threads)
+    for (k, i), costs in results.items():
+        assert costs == [serial[i]] * 3, (k, i)
+
+
+def test_predictions_during_refits_of_other_shapes_keep_their_shape():
+    import threading
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(40, 2))
+    y1, y2 = np.sin(X[:, 0]), np.stack([np.cos(X[:, 1]), np.sin(X[:, 0])], axis=1)
+    m = etmpc.LSSVR()
+    p1, p2 = m.fit(X, y1).predict(X[:3]), m.fit(X, y2).predict(X[:3])
+    stop, bad, errors = threading.Event(), [], []
+
+    def refit():
+        for k in range(300):
+            m.fit(X, y1 if k % 2 else y2)
+        stop.set()
+
+    def read():
+        while not stop.is_set():
+            try:
+                out = m.predict(X[:3])
+            except BaseException as exc:  # noqa: BLE001 - reported below
+                errors.append(exc)
+                return
+            # Either fit's prediction, exactly; a core paired with the other fit's output flag
+            # gives (3, 1), or the 2-output fit's first column as if it were the 1-D fit.
+            if not (np.array_equal(out, p1) or np.array_equal(out, p2)):
+                bad.append(out)
+
+    threads = [threading.Thread(target=read) for _ in range(2)] + [threading.Thread(target=refit)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not errors, errors
+    assert not bad, bad[:3]
+
+
+def test_constructors_are_keyword_only_and_flags_must_be_bools():
+    with pytest.raises(TypeError):
+        etmpc.LSSVR(0.5)
+    with pytest.raises(TypeError):
+        etmpc.OnlineLSSVR(10)
+    X, y = np.random.default_rng(0).normal(size=(10, 2)), np.zeros(10)
+    for flag in ("no", 0, 1.0, None):
+        with pytest.raises(etmpc.InvalidTypeError, match="^standardize: must be True or False"):
+            etmpc.LSSVR(standardize=flag).fit(X, y)
+        with pytest.raises(etmpc.InvalidTypeError, match="^standardize:"):
+            etmpc.LSSVR.tune(X, y, [0.5], [10.0], standardize=flag)
+    assert etmpc.LSSVR(standardize=np.bool_(False)).fit(X, y).input_scale_.tolist() == [1.0, 1.0]
+
+
+def test_load_names_bad_paths_and_bad_documents(tmp_path):
+    import json
+
+    X, y = np.random.default_rng(0).normal(size=(10, 2)), np.random.default_rng(1).normal(size=(10, 2))
+    with pytest.raises(etmpc.InvalidArgumentError, match="^path: cannot read .*Is a directory"):
+        etmpc.LSSVR.load(tmp_path)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^path: cannot read .*No such file"):
+        etmpc.LSSVR.load(tmp_path / "missing.json")
+    with pytest.raises(etmpc.InvalidTypeError, match="^path: must be a str or os.PathLike, got int"):
+        etmpc.LSSVR.load(0)
+    with pytest.raises(etmpc.InvalidTypeError, match="^path:"):
+        etmpc.LSSVR().fit(X, y).save(1)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(etmpc.ModelFormatError, match="^path: .* is not a saved etmpc model"):
+        etmpc.LSSVR.load(deep)
+    two = tmp_path / "two.json"
+    etmpc.LSSVR().fit(X, y).save(two)
+    doc = json.loads(two.read_text())
+    for flag, text in ((True, "single_output is true but the model has 2 outputs"), ("yes", "single_output must be")):
+        doc["single_output"] = flag
+        two.write_text(json.dumps(doc))
+        with pytest.raises(etmpc.ModelFormatError, match=text):
+            etmpc.LSSVR.load(two)
+    doc["single_output"] = False
+    two.write_text(json.dumps(doc))
+    assert etmpc.LSSVR.load(two).predict(X[:2]).shape == (2, 2)

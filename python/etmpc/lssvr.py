@@ -15,13 +15,27 @@ import numpy as np
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
 from ._estimator import RegressorBase
-from .errors import InvalidArgumentError, ModelFormatError, NotFittedError
+from .errors import InvalidArgumentError, InvalidTypeError, ModelFormatError, NotFittedError
 
 _FILE_FORMAT = "etmpc.LSSVR"
 
 
 def _squeeze(arr: np.ndarray, single: bool):
     return arr[..., 0] if single else arr
+
+
+def _flag(name: str, value) -> bool:
+    """A yes/no parameter: a bool (or numpy bool), not a string or a number that looks like one."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidTypeError(f"{name}: must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _path(path) -> str | os.PathLike:
+    """A file path (str or os.PathLike); an int would be taken by open() as a file descriptor."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidTypeError(f"path: must be a str or os.PathLike, got {type(path).__name__}")
+    return path
 
 
 class LSSVR(RegressorBase):
@@ -53,7 +67,7 @@ class LSSVR(RegressorBase):
     True
     """
 
-    def __init__(self, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
+    def __init__(self, *, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
         self.kernel = kernel
         self.gamma = gamma
         self.c = c
@@ -67,11 +81,15 @@ class LSSVR(RegressorBase):
         """
         X = as_matrix("X", X)
         Y, single = as_targets("y", y, X.shape[0])
-        model = _core.LssvrModel.fit(X, Y, str(self.kernel), float(self.gamma), float(self.c), bool(self.standardize))
+        model = _core.LssvrModel.fit(X, Y, str(self.kernel), float(self.gamma), float(self.c),
+                                     _flag("standardize", self.standardize))
         self._set_model(model, single)
         return self
 
     def _set_model(self, model, single: bool) -> None:
+        # One attribute for the core and its output shape: a predict in another thread during a
+        # refit sees the old pair or the new one, never a mix.
+        self._fit = (model, single)
         self.model_ = model
         self.single_output_ = single
         self.n_features_in_ = model.n_features
@@ -103,9 +121,10 @@ class LSSVR(RegressorBase):
         Y, single = as_targets("y", y, X.shape[0])
         scores = np.empty((len(gammas), len(cs)))
         best = None
+        standardize = _flag("standardize", standardize)
         for i, g in enumerate(gammas):
             for j, c in enumerate(cs):
-                model = _core.LssvrModel.fit(X, Y, str(kernel), g, c, bool(standardize))
+                model = _core.LssvrModel.fit(X, Y, str(kernel), g, c, standardize)
                 scores[i, j] = float(np.mean(model.loo_residuals() ** 2))
                 if best is None or scores[i, j] < best[0]:
                     best = (scores[i, j], g, c, model)
@@ -116,35 +135,41 @@ class LSSVR(RegressorBase):
         return est
 
     # -- using the fit ---------------------------------------------------------------------
-    def _fitted(self):
+    def _fitted_pair(self):
+        """The fitted core and whether it was fit with 1-D y, read together."""
         try:
-            return self.model_
+            return self._fit
         except AttributeError:
+            if "model_" in self.__dict__:  # a model unpickled from before `_fit` existed
+                return self.model_, self.single_output_
             raise NotFittedError(
                 f"This {type(self).__name__} instance is not fitted yet: call fit() first"
             ) from None
 
+    def _fitted(self):
+        return self._fitted_pair()[0]
+
     def predict(self, X) -> np.ndarray:
         """g at each row of X: (n,) when fit with 1-D y, else (n, n_outputs)."""
-        model = self._fitted()
+        model, single = self._fitted_pair()
         X = as_matrix("X", X)
         if X.shape[1] != model.n_features:
             raise InvalidArgumentError(
                 f"X has {X.shape[1]} features, but {type(self).__name__} is expecting "
                 f"{model.n_features} features as input"
             )
-        return _squeeze(model.predict(X), self.single_output_)
+        return _squeeze(model.predict(X), single)
 
     def predict_one(self, x):
         """g at one point x (n_features,): a float when fit with 1-D y, else (n_outputs,).
 
         The low-latency path used inside control loops.
         """
-        model = self._fitted()
+        model, single = self._fitted_pair()
         if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1:
             x = as_point("x", x)
         out = model.predict_one(x)
-        return float(out[0]) if self.single_output_ else out
+        return float(out[0]) if single else out
 
     def jacobian(self, x) -> np.ndarray:
         """Analytic ∂g/∂x at one point, always (n_outputs, n_features)."""
@@ -152,7 +177,8 @@ class LSSVR(RegressorBase):
 
     def loo_residuals(self) -> np.ndarray:
         """Closed-form leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ) from the same factor (Cawley & Talbot)."""
-        return _squeeze(self._fitted().loo_residuals(), self.single_output_)
+        model, single = self._fitted_pair()
+        return _squeeze(model.loo_residuals(), single)
 
     def lipschitz_bound(self) -> float:
         """An upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b (in original units)."""
@@ -161,35 +187,50 @@ class LSSVR(RegressorBase):
     # -- persistence -----------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Writes a portable JSON file; `LSSVR.load` restores it bit for bit."""
-        model = self._fitted()
-        doc = {
-            "format": _FILE_FORMAT,
-            "single_output": self.single_output_,
-            "model": json.loads(model.to_json()),
-        }
-        with open(path, "w", encoding="utf-8") as fh:
+        model, single = self._fitted_pair()
+        doc = {"format": _FILE_FORMAT, "single_output": single, "model": json.loads(model.to_json())}
+        with open(_path(path), "w", encoding="utf-8") as fh:
             json.dump(doc, fh)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "LSSVR":
-        """Reads a file written by :meth:`save`."""
+        """Reads a file written by :meth:`save`.
+
+        Raises
+        ------
+        ModelFormatError
+            The file is not a saved etmpc LSSVR (not JSON, nested too deeply, wrong fields).
+        InvalidArgumentError
+            ``path`` is not a path, names a folder or a file that does not exist or cannot be read.
+        """
+        path = _path(path)
         try:
             with open(path, encoding="utf-8") as fh:
                 doc = json.load(fh)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc model ({exc})") from None
+        except OSError as exc:
+            raise InvalidArgumentError(f"path: cannot read {os.fspath(path)!r} ({exc.strerror or exc})") from None
         if not isinstance(doc, dict) or doc.get("format") != _FILE_FORMAT or "model" not in doc:
             raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc LSSVR model")
+        single = doc.get("single_output", False)
+        if not isinstance(single, bool):
+            raise ModelFormatError(f"path: {os.fspath(path)!r}: single_output must be true or false, got {single!r}")
         try:
             model = _core.LssvrModel.from_json(json.dumps(doc["model"]))
         except ModelFormatError as exc:
             raise ModelFormatError(f"path: {os.fspath(path)!r}: {exc}") from None
+        if single and model.n_outputs != 1:
+            raise ModelFormatError(
+                f"path: {os.fspath(path)!r}: single_output is true but the model has {model.n_outputs} outputs"
+            )
         est = cls(kernel=model.kernel, gamma=model.gamma, c=model.c, standardize=model.standardize)
-        est._set_model(model, bool(doc.get("single_output", False)))
+        est._set_model(model, single)
         return est
 
     def __getstate__(self):
         state = self.__dict__.copy()
+        state.pop("_fit", None)
         if "model_" in state:
             state["model_"] = state["model_"].to_json()
         return state
@@ -198,6 +239,8 @@ class LSSVR(RegressorBase):
         if isinstance(state.get("model_"), str):
             state["model_"] = _core.LssvrModel.from_json(state["model_"])
         self.__dict__.update(state)
+        if "model_" in state:
+            self._fit = (self.model_, self.single_output_)
 
 
 class OnlineLSSVR:
@@ -223,6 +266,7 @@ class OnlineLSSVR:
 
     def __init__(
         self,
+        *,
         window: int = 200,
         kernel: str = "rbf",
         gamma: float = 0.5,

@@ -1,6 +1,8 @@
 //! Bindings of the MPC: problem set-up, solves with the built-in or a Python system, and the
 //! compensator taken from an LSSVR / OnlineLSSVR core object.
 
+use std::sync::{Mutex, MutexGuard, TryLockError};
+
 use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -40,11 +42,26 @@ impl System {
     }
 }
 
-/// The linearised MPC (the Python class `etmpc.MPC` wraps it).
-#[pyclass(module = "etmpc._core", name = "MpcCore")]
+/// The linearised MPC (the Python class `etmpc.MPC` wraps it). The solver (its Clarabel
+/// workspaces) sits behind a mutex: a solve from a second thread waits its turn, without the GIL,
+/// instead of failing with "Already borrowed".
+#[pyclass(module = "etmpc._core", name = "MpcCore", frozen)]
 pub(crate) struct PyMpc {
-    inner: Mpc,
+    inner: Mutex<Mpc>,
+    problem: MpcProblem,
     system: System,
+}
+
+/// The lock, waited for without the GIL (a guard cannot leave `detach`, so wait there and retry).
+fn lock<'a, T: Send>(py: Python<'_>, m: &'a Mutex<T>) -> MutexGuard<'a, T> {
+    loop {
+        match m.try_lock() {
+            Ok(g) => return g,
+            // A panic inside a solve is a bug, and the solver's state is rebuilt by every solve.
+            Err(TryLockError::Poisoned(p)) => return p.into_inner(),
+            Err(TryLockError::WouldBlock) => py.detach(|| drop(m.lock())),
+        }
+    }
 }
 
 fn parse_mode(mode: &str) -> PyResult<Mode> {
@@ -108,7 +125,8 @@ impl PyMpc {
         let mode = parse_mode(mode)?;
         let problem = MpcProblem { nx, nu, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha };
         let settings = MpcSettings { mode, max_iter, tol, line_search, ..Default::default() };
-        Ok(Self { inner: Mpc::new(problem, settings).map_err(mpc_err)?, system: sys })
+        let inner = Mpc::new(problem.clone(), settings).map_err(mpc_err)?;
+        Ok(Self { inner: Mutex::new(inner), problem, system: sys })
     }
 
     /// Solves from x0; returns a dict of the plan (the Python layer makes it a Solution).
@@ -116,7 +134,7 @@ impl PyMpc {
     #[allow(clippy::too_many_arguments)]
     #[pyo3(signature = (x0, reference, u_ref=None, warm_inputs=None, warm_states=None, warm_multipliers=None, tightening=None, compensator=None, mode=None))]
     fn solve<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         x0: Vec<f64>,
         reference: Vec<f64>,
@@ -128,17 +146,18 @@ impl PyMpc {
         compensator: Option<&Bound<'py, PyAny>>,
         mode: Option<&str>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let mut settings = *self.inner.settings();
+        let mut inner = lock(py, &self.inner);
+        let mut settings = *inner.settings();
         if let Some(m) = mode {
             settings.mode = parse_mode(m)?;
         }
-        let reference = Reference::new(self.inner.problem(), &reference, u_ref.as_deref()).map_err(mpc_err)?;
+        let reference = Reference::new(&self.problem, &reference, u_ref.as_deref()).map_err(mpc_err)?;
         let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
         if let System::Python(s) = &self.system {
             s.take_error();
         }
-        let saved = *self.inner.settings();
-        self.inner.set_settings(settings).map_err(mpc_err)?;
+        let saved = *inner.settings();
+        inner.set_settings(settings).map_err(mpc_err)?;
         let lssvr_ref;
         let online_ref;
         let expansion: Option<Expansion<'_>> = match compensator {
@@ -159,14 +178,15 @@ impl PyMpc {
         let tightening = tightening.as_deref();
         let result = match self.system {
             // A Python system needs the GIL for every call; the built-ins run without it.
-            System::Python(_) => self.inner.solve(&model, &x0, &reference, &warm, tightening),
+            System::Python(_) => inner.solve(&model, &x0, &reference, &warm, tightening),
             _ => {
-                let inner = &mut self.inner;
+                let solver = &mut *inner;
                 let (model, reference, warm) = (&model, &reference, &warm);
-                py.detach(|| inner.solve(model, &x0, reference, warm, tightening))
+                py.detach(|| solver.solve(model, &x0, reference, warm, tightening))
             }
         };
-        self.inner.set_settings(saved).map_err(mpc_err)?;
+        inner.set_settings(saved).map_err(mpc_err)?;
+        drop(inner);
         // An exception from the user's system is raised as it was (with a note saying where).
         let raised = match &self.system {
             System::Python(s) => s.take_error(),
@@ -177,7 +197,7 @@ impl PyMpc {
             (result, _) => result.map_err(mpc_err)?,
         };
         let d = PyDict::new(py);
-        let pb = self.inner.problem();
+        let pb = &self.problem;
         d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;
         d.set_item("states", super::matrix(py, sol.states, pb.horizon + 1, pb.nx))?;
         let rows = if sol.multipliers.is_empty() { 0 } else { pb.horizon };
@@ -197,14 +217,14 @@ impl PyMpc {
 
     #[getter]
     fn horizon(&self) -> usize {
-        self.inner.problem().horizon
+        self.problem.horizon
     }
     #[getter]
     fn nx(&self) -> usize {
-        self.inner.problem().nx
+        self.problem.nx
     }
     #[getter]
     fn nu(&self) -> usize {
-        self.inner.problem().nu
+        self.problem.nu
     }
 }
