@@ -18,14 +18,13 @@ import platform
 import sys
 import time
 
+import etmpc
 import numpy as np
 import scipy
 import scipy.linalg
 import sklearn
 from scipy.spatial.distance import cdist
 from sklearn.kernel_ridge import KernelRidge
-
-import etmpc
 
 D, M, GAMMA, C = 5, 3, 0.5, 1e3
 PAUSE = 0.3  # seconds between blocks, for spinning BLAS threads to park
@@ -61,7 +60,11 @@ def bench_fit(rng, n, repeats):
     ours.fit(X, Y)
     err = float(np.max(np.abs(ours.alpha_ - a_ref)) / np.max(np.abs(a_ref)))
     med = {}
-    for name, fn in (("etmpc", lambda: ours.fit(X, Y)), ("scipy", lambda: scipy_fit(X, Y)), ("sklearn", lambda: kr.fit(X, Y))):
+    for name, fn in (
+        ("etmpc", lambda: ours.fit(X, Y)),
+        ("scipy", lambda: scipy_fit(X, Y)),
+        ("sklearn", lambda: kr.fit(X, Y)),
+    ):
         time.sleep(PAUSE)
         fn()
         med[name] = median_time(fn, repeats)
@@ -91,7 +94,11 @@ def bench_window(rng, w, steps):
     ref_scipy = [median_time(lambda: scipy_fit(X[win], Y[win]), 1) for win in windows]
     fresh = etmpc.LSSVR(gamma=GAMMA, c=C, standardize=False).fit(X[-w:], Y[-w:])
     err = float(np.max(np.abs(online.alpha_ - fresh.alpha_)) / np.max(np.abs(fresh.alpha_)))
-    med = {"update": float(np.median(upd)), "refit_etmpc": float(np.median(ref)), "refit_scipy": float(np.median(ref_scipy))}
+    med = {
+        "update": float(np.median(upd)),
+        "refit_etmpc": float(np.median(ref)),
+        "refit_scipy": float(np.median(ref_scipy)),
+    }
     return {
         "window": w,
         "seconds": med,
@@ -124,8 +131,17 @@ def bench_mpc(repeats):
 
     N, T = 20, 0.2
     Q, R, P, r = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3), np.array([5, 8, np.pi])
-    mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=N, Q=Q, R=R, P=P, u_min=[-2, -2], u_max=[2, 2],
-                    x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    mpc = etmpc.MPC(
+        etmpc.Unicycle(dt=T),
+        horizon=N,
+        Q=Q,
+        R=R,
+        P=P,
+        u_min=[-2, -2],
+        u_max=[2, 2],
+        x_min=[-10, -10, -np.inf],
+        x_max=[10, 10, np.inf],
+    )
 
     def step(x, u):
         return ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1])
@@ -160,7 +176,9 @@ def bench_mpc(repeats):
         Js += ca.mtimes([(x - r).T, Q, (x - r)]) + ca.mtimes([u.T, R, u])
     Js += ca.mtimes([(Xs[:, N] - r).T, P, (Xs[:, N] - r)])
     nlp = {"x": ca.vertcat(ca.vec(Us), ca.vec(Xs)), "f": Js, "g": ca.vertcat(*g), "p": ps}
-    nlpsol = ca.nlpsol("unicycle", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8})
+    nlpsol = ca.nlpsol(
+        "unicycle", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8}
+    )
     big = np.inf
     lbw = np.r_[np.full(2 * N, -2.0), np.tile([-big, -big, -big], 1), np.tile([-10, -10, -big], N)]
     ubw = np.r_[np.full(2 * N, 2.0), np.tile([big, big, big], 1), np.tile([10, 10, big], N)]
@@ -181,18 +199,26 @@ def bench_mpc(repeats):
         t_op = median_time(lambda: opti_ipopt(x0), repeats)
         time.sleep(PAUSE)
         t_nl = median_time(lambda: nlpsol_ipopt(x0), repeats * 3)
-        out.append({
-            "x0": x0,
-            "seconds": {"etmpc": t_ours, "casadi_nlpsol_ipopt": t_nl, "casadi_opti_ipopt": t_op},
-            "nlpsol_over_etmpc": t_nl / t_ours, "opti_over_etmpc": t_op / t_ours,
-            "cost": {"etmpc": sol.cost, "casadi_nlpsol_ipopt": J_nl, "casadi_opti_ipopt": J_op},
-            "cost_rel_diff_to_nlpsol": (sol.cost - J_nl) / J_nl,
-            "status": sol.status.value,
-            "iterations": {"etmpc_sqp": sol.iterations, "etmpc_qp_interior_point": sol.qp_iterations,
-                           "ipopt_nlpsol": it_nl, "ipopt_opti": it_op},
-            "per_iteration_ms": t_ours / sol.iterations * 1e3, "per_qp_ms": sol.qp_time / sol.iterations * 1e3,
-            "share_outside_clarabel": 1 - sol.qp_time / sol.solve_time,
-        })
+        out.append(
+            {
+                "x0": x0,
+                "seconds": {"etmpc": t_ours, "casadi_nlpsol_ipopt": t_nl, "casadi_opti_ipopt": t_op},
+                "nlpsol_over_etmpc": t_nl / t_ours,
+                "opti_over_etmpc": t_op / t_ours,
+                "cost": {"etmpc": sol.cost, "casadi_nlpsol_ipopt": J_nl, "casadi_opti_ipopt": J_op},
+                "cost_rel_diff_to_nlpsol": (sol.cost - J_nl) / J_nl,
+                "status": sol.status.value,
+                "iterations": {
+                    "etmpc_sqp": sol.iterations,
+                    "etmpc_qp_interior_point": sol.qp_iterations,
+                    "ipopt_nlpsol": it_nl,
+                    "ipopt_opti": it_op,
+                },
+                "per_iteration_ms": t_ours / sol.iterations * 1e3,
+                "per_qp_ms": sol.qp_time / sol.iterations * 1e3,
+                "share_outside_clarabel": 1 - sol.qp_time / sol.solve_time,
+            }
+        )
     return out
 
 
@@ -204,7 +230,6 @@ def bench_loop():
     warnings.simplefilter("ignore")
     import casadi as ca
     import do_mpc
-
     from etmpc import paper
 
     T, N, r = 0.2, 20, np.array([5.0, 8.0, np.pi])
@@ -242,7 +267,10 @@ def bench_loop():
     return {
         "seconds_per_step_median": {"etmpc_periodic_mpc": t_ours, "do_mpc": t_do},
         "do_mpc_over_etmpc": t_do / t_ours,
-        "tracking_cost": {"etmpc_periodic_mpc": ours.summary()["tracking_cost"], "do_mpc": float(np.sum((states - r) ** 2))},
+        "tracking_cost": {
+            "etmpc_periodic_mpc": ours.summary()["tracking_cost"],
+            "do_mpc": float(np.sum((states - r) ** 2)),
+        },
     }
 
 
@@ -263,38 +291,72 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
     ocp, models = _peers_and_models()
     rng = np.random.default_rng(11)
     samplers = {
-        "cartpole": (models.cartpole, lambda: [rng.uniform(-1, 1), rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)]),
-        "bicycle": (models.bicycle, lambda: [rng.uniform(-15, 15), rng.uniform(-15, 15), rng.uniform(-np.pi, np.pi), rng.uniform(0, 6)]),
+        "cartpole": (
+            models.cartpole,
+            lambda: [rng.uniform(-1, 1), rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)],
+        ),
+        "bicycle": (
+            models.bicycle,
+            lambda: [rng.uniform(-15, 15), rng.uniform(-15, 15), rng.uniform(-np.pi, np.pi), rng.uniform(0, 6)],
+        ),
     }
     out = {}
     for name, (make, sample) in samplers.items():
         system, setup = make()
         N, n, m = setup["horizon"], system.nx, system.nu
         mpc = etmpc.MPC(system, **setup)
-        args = (system._f, n, m, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+        args = (
+            system._f,
+            n,
+            m,
+            N,
+            setup["Q"],
+            setup["R"],
+            setup["P"],
+            setup["u_min"],
+            setup["u_max"],
+            setup["x_min"],
+            setup["x_max"],
+        )
         peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
         rows = []
         for _ in range(starts_per_system):
             x0 = np.array(sample())
             X0, U0 = np.tile(x0, (N + 1, 1)), np.zeros((N, m))
             sol = mpc.solve(x0, np.zeros(n))
-            row = {"x0": x0.round(4).tolist(), "etmpc": {"cost": sol.cost, "status": sol.status.value, "iterations": sol.iterations,
-                                                      "seconds": median_time(lambda: mpc.solve(x0, np.zeros(n)), repeats)}}
+            row = {
+                "x0": x0.round(4).tolist(),
+                "etmpc": {
+                    "cost": sol.cost,
+                    "status": sol.status.value,
+                    "iterations": sol.iterations,
+                    "seconds": median_time(lambda: mpc.solve(x0, np.zeros(n)), repeats),
+                },
+            }
             for pname, p in peers.items():
                 J, _, _, ok = p.solve(x0, X0, U0, np.zeros(n))
                 time.sleep(0.05)
                 t = median_time(lambda: p.solve(x0, X0, U0, np.zeros(n)), repeats)
                 row[pname] = {"cost": J, "success": ok, "seconds": t}
             rows.append(row)
-        best = [min(r[p]["cost"] for p in ("ipopt", "fatrop") if r[p]["success"]) if any(r[p]["success"] for p in ("ipopt", "fatrop")) else np.nan for r in rows]
+        best = [
+            min(r[p]["cost"] for p in ("ipopt", "fatrop") if r[p]["success"])
+            if any(r[p]["success"] for p in ("ipopt", "fatrop"))
+            else np.nan
+            for r in rows
+        ]
         med = {k: float(np.median([r[k]["seconds"] for r in rows])) for k in ("etmpc", "ipopt", "fatrop")}
         out[name] = {
             "starts": len(rows),
             "median_seconds": med,
             "ipopt_over_etmpc_median": med["ipopt"] / med["etmpc"],
             "fatrop_over_etmpc_median": med["fatrop"] / med["etmpc"],
-            "etmpc_failed_where_ipopt_succeeded": sum(r["ipopt"]["success"] and r["etmpc"]["status"] != "converged" for r in rows),
-            "cost_equal_to_ipopt_1e-6": sum(abs(r["etmpc"]["cost"] - r["ipopt"]["cost"]) <= 1e-6 * abs(r["ipopt"]["cost"]) for r in rows),
+            "etmpc_failed_where_ipopt_succeeded": sum(
+                r["ipopt"]["success"] and r["etmpc"]["status"] != "converged" for r in rows
+            ),
+            "cost_equal_to_ipopt_1e-6": sum(
+                abs(r["etmpc"]["cost"] - r["ipopt"]["cost"]) <= 1e-6 * abs(r["ipopt"]["cost"]) for r in rows
+            ),
             "cost_at_most_best_peer_1e-6": sum(r["etmpc"]["cost"] <= b * (1 + 1e-6) for r, b in zip(rows, best)),
             "worst_time_over_fatrop": max(r["etmpc"]["seconds"] / r["fatrop"]["seconds"] for r in rows),
             "rows": rows,
@@ -308,8 +370,16 @@ def _unicycle_problem():
     T = 0.2
     x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("unicycle", [x, u], [x + T * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])])
-    setup = dict(horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2], u_max=[2, 2],
-                 x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    setup = dict(
+        horizon=20,
+        Q=2 * np.eye(3),
+        R=0.5 * np.eye(2),
+        P=np.eye(3),
+        u_min=[-2, -2],
+        u_max=[2, 2],
+        x_min=[-10, -10, -np.inf],
+        x_max=[10, 10, np.inf],
+    )
     return f, setup, np.array([5.0, 8.0, np.pi])
 
 
@@ -320,7 +390,19 @@ def bench_paper_ocp(repeats: int, n_random: int):
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
-    args = (f, 3, 2, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+    args = (
+        f,
+        3,
+        2,
+        N,
+        setup["Q"],
+        setup["R"],
+        setup["P"],
+        setup["u_min"],
+        setup["u_max"],
+        setup["x_min"],
+        setup["x_max"],
+    )
     peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
     rng = np.random.default_rng(7)
     starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
@@ -330,8 +412,15 @@ def bench_paper_ocp(repeats: int, n_random: int):
         x0 = np.array(x0, float)
         X0, U0 = np.tile(x0, (N + 1, 1)), np.zeros((N, 2))
         sol = mpc.solve(x0, r)
-        row = {"x0": x0.round(4).tolist(), "etmpc": {"cost": sol.cost, "status": sol.status.value, "iterations": sol.iterations,
-                                                  "seconds": median_time(lambda: mpc.solve(x0, r), repeats)}}
+        row = {
+            "x0": x0.round(4).tolist(),
+            "etmpc": {
+                "cost": sol.cost,
+                "status": sol.status.value,
+                "iterations": sol.iterations,
+                "seconds": median_time(lambda: mpc.solve(x0, r), repeats),
+            },
+        }
         for name, p in peers.items():
             J, _, _, ok = p.solve(x0, X0, U0, r)
             row[name] = {"cost": J, "success": ok, "seconds": median_time(lambda: p.solve(x0, X0, U0, r), repeats)}
@@ -360,7 +449,19 @@ def bench_paper_loop(steps: int = 60):
     ocp, _ = _peers_and_models()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
-    args = (f, 3, 2, N, setup["Q"], setup["R"], setup["P"], setup["u_min"], setup["u_max"], setup["x_min"], setup["x_max"])
+    args = (
+        f,
+        3,
+        2,
+        N,
+        setup["Q"],
+        setup["R"],
+        setup["P"],
+        setup["u_min"],
+        setup["u_max"],
+        setup["x_min"],
+        setup["x_max"],
+    )
     plant = etmpc.Unicycle(dt=0.2, delta=0.4)
     out = {}
 
@@ -396,15 +497,22 @@ def bench_paper_loop(steps: int = 60):
                 x = plant.f(x, U[0])
                 states.append(x)
         states = np.array(states)
-        out[name] = {"seconds_per_step_median": float(np.median(times)), "tracking_cost": float(np.sum((states - r) ** 2))}
+        out[name] = {
+            "seconds_per_step_median": float(np.median(times)),
+            "tracking_cost": float(np.sum((states - r) ** 2)),
+        }
         if iters:
             out[name]["iterations_per_step_median"] = float(np.median(iters))
             out[name]["iterations_per_step_max"] = int(max(iters))
     t = {k: v["seconds_per_step_median"] for k, v in out.items()}
     out["fatrop_over_etmpc_sqp"] = t["fatrop"] / t["etmpc_sqp"]
     out["ipopt_over_etmpc_sqp"] = t["ipopt"] / t["etmpc_sqp"]
-    out["tracking_cost_rel_diff_etmpc_sqp_vs_fatrop"] = out["etmpc_sqp"]["tracking_cost"] / out["fatrop"]["tracking_cost"] - 1
-    out["tracking_cost_rel_diff_etmpc_rti_vs_sqp"] = out["etmpc_rti"]["tracking_cost"] / out["etmpc_sqp"]["tracking_cost"] - 1
+    out["tracking_cost_rel_diff_etmpc_sqp_vs_fatrop"] = (
+        out["etmpc_sqp"]["tracking_cost"] / out["fatrop"]["tracking_cost"] - 1
+    )
+    out["tracking_cost_rel_diff_etmpc_rti_vs_sqp"] = (
+        out["etmpc_rti"]["tracking_cost"] / out["etmpc_sqp"]["tracking_cost"] - 1
+    )
     return out
 
 

@@ -13,12 +13,11 @@ import json
 from pathlib import Path
 
 import casadi as ca
+import etmpc
 import numpy as np
 
-import etmpc
-
 DT, N = 0.05, 25
-X_BOX = ([-1.5, -0.4, -3.0, -3.0], [1.5, 0.4, 3.0, 3.0])   # p, θ (0 upright), ṗ, θ̇
+X_BOX = ([-1.5, -0.4, -3.0, -3.0], [1.5, 0.4, 3.0, 3.0])  # p, θ (0 upright), ṗ, θ̇
 U_MAX = 15.0
 
 
@@ -38,8 +37,18 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     model, plant = cartpole(0.2, 0.5), cartpole(0.3, 0.6)
     Q, R, P = np.diag([1.0, 20.0, 0.1, 0.5]), np.array([[0.01]]), np.diag([10.0, 200.0, 1.0, 5.0])
-    mpc = etmpc.MPC(model, horizon=N, Q=Q, R=R, P=P, u_min=[-U_MAX], u_max=[U_MAX],
-                    x_min=[-2.0, -1.0, -6.0, -8.0], x_max=[2.0, 1.0, 6.0, 8.0], max_iter=30)
+    mpc = etmpc.MPC(
+        model,
+        horizon=N,
+        Q=Q,
+        R=R,
+        P=P,
+        u_min=[-U_MAX],
+        u_max=[U_MAX],
+        x_min=[-2.0, -1.0, -6.0, -8.0],
+        x_max=[2.0, 1.0, 6.0, 8.0],
+        max_iter=30,
+    )
     ref, x0 = np.zeros(4), np.array([0.5, 0.15, 0.0, 0.0])
 
     # The compensator learns d = plant − model, pre-trained on samples over the box.
@@ -53,34 +62,66 @@ def main(argv=None) -> dict:
 
     g = learner()
     g.extend(Z, D)
-    consts = etmpc.Constants.compute(model, Q=Q, R=R, P=P, x_min=X_BOX[0], x_max=X_BOX[1], u_min=[-U_MAX], u_max=[U_MAX],
-                                     reference=ref, horizon=N, compensator=g, lg="sampled", lg_samples=Z)
+    consts = etmpc.Constants.compute(
+        model,
+        Q=Q,
+        R=R,
+        P=P,
+        x_min=X_BOX[0],
+        x_max=X_BOX[1],
+        u_min=[-U_MAX],
+        u_max=[U_MAX],
+        reference=ref,
+        horizon=N,
+        compensator=g,
+        lg="sampled",
+        lg_samples=Z,
+    )
     gamma = float(np.max(np.linalg.norm(D, axis=1)))
 
     def controller(kind, kappa, safety=True):
-        c = etmpc.Constants(**{**{k: getattr(consts, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "sources")}, "kappa": kappa})
+        c = etmpc.Constants(
+            **{
+                **{k: getattr(consts, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "sources")},
+                "kappa": kappa,
+            }
+        )
         if kind == "periodic_mpc":
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)
         if kind == "standard_etmpc":
             return etmpc.EventTriggeredMPC(mpc, trig, constants=c, name=kind, safety_box=X_BOX, safety=safety)
-        return etmpc.EventTriggeredMPC(mpc, trig, learner=learner(), pretrain=(Z, D), constants=c, name=kind, safety_box=X_BOX)
+        return etmpc.EventTriggeredMPC(
+            mpc, trig, learner=learner(), pretrain=(Z, D), constants=c, name=kind, safety_box=X_BOX
+        )
 
-    kappa = etmpc.calibrate_kappa(lambda k: controller("standard_etmpc", k, safety=False), plant, x0, args.steps, ref,
-                                  target=0.25, iters=10)
-    runs = {kind: etmpc.simulate(plant, controller(kind, kappa), x0, args.steps, ref)
-            for kind in ("standard_etmpc", "lssvr_etmpc", "periodic_mpc")}
+    kappa = etmpc.calibrate_kappa(
+        lambda k: controller("standard_etmpc", k, safety=False), plant, x0, args.steps, ref, target=0.25, iters=10
+    )
+    runs = {
+        kind: etmpc.simulate(plant, controller(kind, kappa), x0, args.steps, ref)
+        for kind in ("standard_etmpc", "lssvr_etmpc", "periodic_mpc")
+    }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    etmpc.plot.compare(runs, out / "cartpole.png", state_names=["p [m]", "θ [rad]", "ṗ [m/s]", "θ̇ [rad/s]"], input_names=["F [N]"])
-    summary = {"kappa": kappa, "gamma": gamma, "constants": consts.to_dict(),
-               "runs": {k: r.summary() for k, r in runs.items()}}
+    etmpc.plot.compare(
+        runs, out / "cartpole.png", state_names=["p [m]", "θ [rad]", "ṗ [m/s]", "θ̇ [rad/s]"], input_names=["F [N]"]
+    )
+    summary = {
+        "kappa": kappa,
+        "gamma": gamma,
+        "constants": consts.to_dict(),
+        "runs": {k: r.summary() for k, r in runs.items()},
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(f"cart-pole, plant's pole 50 % heavier and 20 % longer, κ = {kappa:.3g} (calibrated), γ = {gamma:.3g}")
     for k, r in runs.items():
         s = r.summary()
-        print(f"  {k:<16} solves {s['triggers']:>3} (safety {s['safety_solves']:>2})  closed-loop cost {s['closed_loop_cost']:9.3f}"
-              f"  max |θ| {np.abs(r.states[:, 1]).max():.3f}")
+        print(
+            f"  {k:<16} solves {s['triggers']:>3} (safety {s['safety_solves']:>2})"
+            f"  closed-loop cost {s['closed_loop_cost']:9.3f}"
+            f"  max |θ| {np.abs(r.states[:, 1]).max():.3f}"
+        )
     print(f"wrote {out}/cartpole.png and summary.json")
     return summary
 

@@ -3,6 +3,10 @@
 //! The pure Rust core. Python bindings live behind the `python` feature in
 //! [`python`] and contain no numerical logic.
 
+// Stage loops index several arrays (A, B, offsets, bounds) by one stage index; iterator
+// chains over four zipped slices read worse than the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bounds;
 pub mod error;
 pub mod lssvr;

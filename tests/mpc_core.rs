@@ -30,7 +30,9 @@ fn rti_takes_exactly_one_qp() {
     let model = Compensated::new(&sys, None).unwrap();
     let settings = MpcSettings { mode: Mode::Rti, ..Default::default() };
     let mut mpc = Mpc::new(paper_problem(), settings).unwrap();
-    let sol = mpc.solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, 3.14]), &WarmStart::default(), None).unwrap();
+    let sol = mpc
+        .solve(&model, &[0.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, std::f64::consts::PI]), &WarmStart::default(), None)
+        .unwrap();
     assert_eq!((sol.status, sol.iterations), (Status::RealTimeIteration, 1));
 }
 
@@ -43,7 +45,9 @@ fn an_infeasible_problem_reports_and_leaves_the_mpc_usable() {
     let mut mpc = Mpc::new(pb, MpcSettings::default()).unwrap();
     // x0 outside the state box: x₁ cannot get back inside with |v| ≤ 2 in one step, so the
     // QPs soften the box and the plan says by how much it leaves it (0.4 per step at best).
-    let bad = mpc.solve(&model, &[15.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, 3.14]), &WarmStart::default(), None).unwrap();
+    let bad = mpc
+        .solve(&model, &[15.0, 0.0, 0.0], &reference(mpc.problem(), &[5.0, 8.0, std::f64::consts::PI]), &WarmStart::default(), None)
+        .unwrap();
     let Status::StateBoxViolated(v) = bad.status else { panic!("{:?}", bad.status) };
     assert!((v - bad.constraint_violation).abs() < 1e-12 && (v - (4.6 + 4.2 + 3.8)).abs() < 1e-4, "violation {v}");
     assert!(bad.inputs.iter().all(|v| v.is_finite() && v.abs() <= 2.0));

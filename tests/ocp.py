@@ -60,8 +60,8 @@ def ocp_nlp(f, n, m, N, Q, R, P, u_min, u_max, x_min, x_max, terminal_alpha=None
     def split(wv):
         """(X (N+1, n), U (N, m)) from w."""
         wv = np.asarray(wv).reshape(-1)
-        X = np.array([wv[k * (n + m): k * (n + m) + n] for k in range(N + 1)])
-        U = np.array([wv[k * (n + m) + n: (k + 1) * (n + m)] for k in range(N)])
+        X = np.array([wv[k * (n + m) : k * (n + m) + n] for k in range(N + 1)])
+        U = np.array([wv[k * (n + m) + n : (k + 1) * (n + m)] for k in range(N)])
         return X, U
 
     return nlp, bounds, guess, params, split, n_eq
@@ -74,12 +74,17 @@ class Peer:
         import casadi as ca
 
         nlp, self._bounds, self._guess, self._params, self.split, n_eq = ocp_nlp(
-            f, n, m, N, Q, R, P, u_min, u_max, x_min, x_max, terminal_alpha)
+            f, n, m, N, Q, R, P, u_min, u_max, x_min, x_max, terminal_alpha
+        )
         if solver == "ipopt":
             opts = {"print_time": False, "ipopt": {"print_level": 0, "tol": tol, "sb": "yes"}}
         else:
-            opts = {"print_time": False, "structure_detection": "auto", "equality": [True] * n_eq
-                    + [False] * (terminal_alpha is not None), "fatrop": {"print_level": 0, "tol": tol}}
+            opts = {
+                "print_time": False,
+                "structure_detection": "auto",
+                "equality": [True] * n_eq + [False] * (terminal_alpha is not None),
+                "fatrop": {"print_level": 0, "tol": tol},
+            }
         self.solver = ca.nlpsol("peer", solver, nlp, opts)
 
     def solve(self, x0, X, U, x_ref, u_ref=0.0):

@@ -2,13 +2,12 @@
 
 import math
 
+import etmpc
 import numpy as np
 import pytest
+from etmpc import bounds
 from hypothesis import given
 from hypothesis import strategies as st
-
-import etmpc
-from etmpc import bounds
 
 DT, V_MAX, W_MAX = 0.2, 2.0, 2.0
 Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)
@@ -117,13 +116,16 @@ def test_sampled_lf_never_exceeds_exact_and_approaches_it():
     for delta in (0.0, 0.4):
         sys = etmpc.Unicycle(DT, delta)
         exact = bounds.unicycle_state_lipschitz(DT, V_MAX, delta)
-        est = [bounds.sampled_state_lipschitz(sys, [-1, -1, -np.pi], [1, 1, np.pi], U_MIN, U_MAX, samples=n, seed=3)
-               for n in (10, 100, 3000)]
+        est = [
+            bounds.sampled_state_lipschitz(sys, [-1, -1, -np.pi], [1, 1, np.pi], U_MIN, U_MAX, samples=n, seed=3)
+            for n in (10, 100, 3000)
+        ]
         assert all(e <= exact * (1 + 1e-12) for e in est)
         assert est[0] <= est[1] <= est[2]
         assert est[2] >= 0.995 * exact
-        assert bounds.sampled_state_lipschitz(sys, [-1, -1, -np.pi], [1, 1, np.pi], U_MIN, U_MAX,
-                                              samples=10, safety=2.0, seed=3) == pytest.approx(2 * est[0])
+        assert bounds.sampled_state_lipschitz(
+            sys, [-1, -1, -np.pi], [1, 1, np.pi], U_MIN, U_MAX, samples=10, safety=2.0, seed=3
+        ) == pytest.approx(2 * est[0])
 
 
 def test_finite_difference_slopes_never_exceed_exact_lf(rng):
@@ -185,14 +187,16 @@ def reference_paper_rule(lz, lf, alpha, w, sigma, bound, x_solve, norms, e):
     return out
 
 
-trigger_cases = st.fixed_dictionaries({
-    "seed": st.integers(0, 2**31),
-    "n": st.integers(1, 8),
-    "lf": st.floats(0.5, 1.6),
-    "sigma": st.floats(0.05, 0.95),
-    "bound": st.floats(0.0, 0.3),
-    "steps": st.integers(1, 12),
-})
+trigger_cases = st.fixed_dictionaries(
+    {
+        "seed": st.integers(0, 2**31),
+        "n": st.integers(1, 8),
+        "lf": st.floats(0.5, 1.6),
+        "sigma": st.floats(0.05, 0.95),
+        "bound": st.floats(0.0, 0.3),
+        "steps": st.integers(1, 12),
+    }
+)
 
 
 @given(trigger_cases)
@@ -207,8 +211,9 @@ def test_paper_trigger_agrees_with_numpy(p):
     assert trig.check(x_solve, 0.0).rule == "initial"
     trig.solved(x_solve)
     got = [trig.check(x, e) for x, e in zip(xs, es)]
-    ref = reference_paper_rule(lz, p["lf"], alpha, w, p["sigma"], p["bound"], np.linalg.norm(x_solve),
-                               np.linalg.norm(xs, axis=1), es)
+    ref = reference_paper_rule(
+        lz, p["lf"], alpha, w, p["sigma"], p["bound"], np.linalg.norm(x_solve), np.linalg.norm(xs, axis=1), es
+    )
     for d, (solve, rule, lhs, rhs) in zip(got, ref):
         assert (d.solve, d.rule) == (solve, rule)
         if not math.isnan(lhs):
@@ -278,8 +283,9 @@ def test_paper_trigger_lapses_after_the_horizon():
 
 
 def test_constants_for_the_paper_setting():
-    c = etmpc.Constants.compute(etmpc.Unicycle(DT), Q=Q, R=R, P=P, x_min=X_MIN, x_max=X_MAX,
-                                u_min=U_MIN, u_max=U_MAX, reference=REF, horizon=20)
+    c = etmpc.Constants.compute(
+        etmpc.Unicycle(DT), Q=Q, R=R, P=P, x_min=X_MIN, x_max=X_MAX, u_min=U_MIN, u_max=U_MAX, reference=REF, horizon=20
+    )
     assert c.lf == pytest.approx((0.4 + math.sqrt(4.16)) / 2)
     assert c.lg == 0.0 and c.lfhat == c.lf
     # L_V = max over the box of ‖2(x − r)‖: the far corner (−10, −10, −π) from (5, 8, π)
@@ -288,8 +294,20 @@ def test_constants_for_the_paper_setting():
     assert c.lz.shape == (20,) and c.lz[-1] == pytest.approx(c.lv)
     np.testing.assert_allclose(c.lz, [c.lv * c.lf ** (19 - j) + c.lc * bounds.growth(c.lf, 19 - j) for j in range(20)])
     assert set(c.sources.values()) == {"computed"}
-    scaled = etmpc.Constants.compute(etmpc.Unicycle(DT), Q=Q, R=R, P=P, x_min=X_MIN, x_max=X_MAX, u_min=U_MIN,
-                                     u_max=U_MAX, reference=REF, horizon=20, kappa=1e-3, lg=0.5)
+    scaled = etmpc.Constants.compute(
+        etmpc.Unicycle(DT),
+        Q=Q,
+        R=R,
+        P=P,
+        x_min=X_MIN,
+        x_max=X_MAX,
+        u_min=U_MIN,
+        u_max=U_MAX,
+        reference=REF,
+        horizon=20,
+        kappa=1e-3,
+        lg=0.5,
+    )
     np.testing.assert_allclose(scaled.lz, 1e-3 * bounds.lz(c.lf + 0.5, c.lv, c.lc, 20))
     assert scaled.sources["lg"] == "given"
     lo, hi = c.tightened_box(3, 0.1, X_MIN, X_MAX)

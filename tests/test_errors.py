@@ -1,9 +1,8 @@
 """Bad input raises a named ValueError subclass and leaves the model as it was."""
 
+import etmpc
 import numpy as np
 import pytest
-
-import etmpc
 from etmpc import InvalidArgumentError, ModelFormatError, NotFittedError
 
 
@@ -47,8 +46,15 @@ def test_bad_training_data(fitted, X, y, arg):
 
 @pytest.mark.parametrize(
     "params, arg",
-    [({"gamma": 0.0}, "gamma"), ({"gamma": -1.0}, "gamma"), ({"gamma": np.nan}, "gamma"),
-     ({"c": 0.0}, "c"), ({"c": -5.0}, "c"), ({"c": np.inf}, "c"), ({"kernel": "poly"}, "kernel")],
+    [
+        ({"gamma": 0.0}, "gamma"),
+        ({"gamma": -1.0}, "gamma"),
+        ({"gamma": np.nan}, "gamma"),
+        ({"c": 0.0}, "c"),
+        ({"c": -5.0}, "c"),
+        ({"c": np.inf}, "c"),
+        ({"kernel": "poly"}, "kernel"),
+    ],
 )
 def test_bad_hyperparameters(fitted, params, arg):
     model, X, y = fitted
@@ -77,13 +83,24 @@ def test_bad_predict_input(fitted):
 
 def test_use_before_fit():
     m = etmpc.LSSVR()
-    for call in (lambda: m.predict(np.ones((1, 2))), lambda: m.predict_one([1.0]), m.loo_residuals,
-                 m.lipschitz_bound, lambda: m.jacobian([1.0]), lambda: m.save("x.json")):
+    for call in (
+        lambda: m.predict(np.ones((1, 2))),
+        lambda: m.predict_one([1.0]),
+        m.loo_residuals,
+        m.lipschitz_bound,
+        lambda: m.jacobian([1.0]),
+        lambda: m.save("x.json"),
+    ):
         with pytest.raises(NotFittedError):
             call()
     w = etmpc.OnlineLSSVR(window=5)
-    for call in (lambda: w.predict(np.ones((1, 2))), lambda: w.predict_one([1.0]), w.loo_residuals,
-                 w.lipschitz_bound, w.refit):
+    for call in (
+        lambda: w.predict(np.ones((1, 2))),
+        lambda: w.predict_one([1.0]),
+        w.loo_residuals,
+        w.lipschitz_bound,
+        w.refit,
+    ):
         with pytest.raises(NotFittedError):
             call()
     assert issubclass(NotFittedError, ValueError)
@@ -98,9 +115,16 @@ def test_loo_needs_two_samples():
 
 @pytest.mark.parametrize(
     "kwargs, arg",
-    [({"window": 1}, "window"), ({"window": 0}, "window"), ({"window": 2.5}, "window"),
-     ({"gamma": 0.0}, "gamma"), ({"c": -1.0}, "c"), ({"input_scale": [1.0, -2.0]}, "input_scale"),
-     ({"input_scale": [np.nan]}, "input_scale"), ({"kernel": "linear"}, "kernel")],
+    [
+        ({"window": 1}, "window"),
+        ({"window": 0}, "window"),
+        ({"window": 2.5}, "window"),
+        ({"gamma": 0.0}, "gamma"),
+        ({"c": -1.0}, "c"),
+        ({"input_scale": [1.0, -2.0]}, "input_scale"),
+        ({"input_scale": [np.nan]}, "input_scale"),
+        ({"kernel": "linear"}, "kernel"),
+    ],
 )
 def test_bad_online_parameters(kwargs, arg):
     with pytest.raises(InvalidArgumentError, match=f"^{arg}:"):
@@ -114,8 +138,13 @@ def test_failed_update_changes_nothing(rng):
     for x, y in zip(rng.normal(size=(6, 2)), rng.normal(size=6)):
         w.update(x, y)
     before = (w.alpha_.copy(), w.bias_, w.window_X_.copy(), w.n_updates_)
-    for x, y, arg in [([1.0], 0.0, "x"), ([1.0, np.nan], 0.0, "x"), ([1.0, 2.0], np.inf, "y"),
-                      ([1.0, 2.0], [1.0, 2.0], "y"), ("ab", 0.0, "x")]:
+    for x, y, arg in [
+        ([1.0], 0.0, "x"),
+        ([1.0, np.nan], 0.0, "x"),
+        ([1.0, 2.0], np.inf, "y"),
+        ([1.0, 2.0], [1.0, 2.0], "y"),
+        ("ab", 0.0, "x"),
+    ]:
         with pytest.raises(InvalidArgumentError, match=f"^{arg}:"):
             w.update(x, y)
     np.testing.assert_array_equal(w.alpha_, before[0])
@@ -125,8 +154,13 @@ def test_failed_update_changes_nothing(rng):
 
 @pytest.mark.parametrize(
     "content",
-    [b"not json at all", b"\x89PNG\r\n\x1a\n\x00\x00", b'{"format": "something.else", "model": {}}', b"[1, 2, 3]",
-     b'{"format": "etmpc.LSSVR", "model": {"format": "etmpc.lssvr", "version": 1}}'],
+    [
+        b"not json at all",
+        b"\x89PNG\r\n\x1a\n\x00\x00",
+        b'{"format": "something.else", "model": {}}',
+        b"[1, 2, 3]",
+        b'{"format": "etmpc.LSSVR", "model": {"format": "etmpc.lssvr", "version": 1}}',
+    ],
 )
 def test_load_rejects_files_that_are_not_saved_models(tmp_path, content):
     path = tmp_path / "bad.json"

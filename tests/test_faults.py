@@ -1,9 +1,8 @@
 """Hostile sizes: an error that names the argument instead of an aborted interpreter."""
 
+import etmpc
 import numpy as np
 import pytest
-
-import etmpc
 from etmpc.cli import main
 
 
@@ -59,7 +58,9 @@ def test_bounds_take_huge_horizons_in_closed_form_and_name_overflow():
 
 def test_definiteness_checks_are_relative_to_the_weights_scale():
     base = dict(horizon=10, u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
-    ref = etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), **base).solve([4, 7, 3], [5, 8, 3])
+    ref = etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), **base).solve(
+        [4, 7, 3], [5, 8, 3]
+    )
     tiny = etmpc.MPC(etmpc.Unicycle(dt=0.2), Q=2e-12 * np.eye(3), R=0.5e-12 * np.eye(2), P=1e-12 * np.eye(3), **base)
     sol = tiny.solve([4, 7, 3], [5, 8, 3])
     np.testing.assert_allclose(sol.inputs, ref.inputs, atol=1e-5)  # the optimum does not depend on the scale
@@ -74,8 +75,10 @@ def test_linear_system_names_the_matrix_with_a_non_finite_entry():
         etmpc.LinearSystem([[1.0, np.nan], [0.0, 1.0]], [[0.0], [1.0]])
 
 
-@pytest.mark.parametrize("args, text", [(["--out", ""], "--out: is empty"), (["--seed", "-1"], "--seed"),
-                                        (["--steps", str(10**32)], "--steps")])
+@pytest.mark.parametrize(
+    "args, text",
+    [(["--out", ""], "--out: is empty"), (["--seed", "-1"], "--seed"), (["--steps", str(10**32)], "--steps")],
+)
 def test_the_cli_rejects_silly_arguments_before_running(tmp_path, capsys, args, text):
     with pytest.raises(SystemExit) as info:
         if args[0] == "--out":
@@ -130,8 +133,15 @@ def test_a_forked_child_fits_after_the_parent_used_threads():
 
 
 def _paper_mpc():
-    return etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
-                     u_min=[-2, -2], u_max=[2, 2])
+    return etmpc.MPC(
+        etmpc.Unicycle(dt=0.2),
+        horizon=10,
+        Q=2 * np.eye(3),
+        R=0.5 * np.eye(2),
+        P=np.eye(3),
+        u_min=[-2, -2],
+        u_max=[2, 2],
+    )
 
 
 @pytest.mark.parametrize("python_system", [False, True])
@@ -141,8 +151,9 @@ def test_one_mpc_solved_from_several_threads_gives_the_serial_answers(python_sys
     if python_system:
         from test_systems import PythonUnicycle
 
-        mpc = etmpc.MPC(PythonUnicycle(), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2],
-                        u_max=[2, 2])
+        mpc = etmpc.MPC(
+            PythonUnicycle(), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2], u_max=[2, 2]
+        )
     else:
         mpc = _paper_mpc()
     r = np.array([5.0, 8.0, np.pi])

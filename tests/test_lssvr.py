@@ -2,13 +2,12 @@
 
 import pickle
 
+import etmpc
 import numpy as np
 import pytest
+from conftest import KERNELS, dense_kkt, standardize
 from hypothesis import given
 from hypothesis import strategies as st
-
-import etmpc
-from conftest import KERNELS, dense_kkt, standardize
 
 problems = st.fixed_dictionaries(
     {
@@ -170,7 +169,10 @@ def test_tune_picks_least_leave_one_out_error_by_explicit_refits(rng):
     for i, g in enumerate(gammas):
         for j, c in enumerate(cs):
             res = [
-                y[k] - etmpc.LSSVR(gamma=g, c=c, standardize=False).fit(np.delete(Z, k, 0), np.delete(y, k)).predict_one(Z[k])
+                y[k]
+                - etmpc.LSSVR(gamma=g, c=c, standardize=False)
+                .fit(np.delete(Z, k, 0), np.delete(y, k))
+                .predict_one(Z[k])
                 for k in range(15)
             ]
             explicit[i, j] = np.mean(np.square(res))

@@ -1,9 +1,8 @@
 """The linearised MPC against CasADi + IPOPT, a Riccati recursion, and numpy rollouts."""
 
+import etmpc
 import numpy as np
 import pytest
-
-import etmpc
 
 N, T = 20, 0.2
 Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)
@@ -36,7 +35,9 @@ def ipopt(x0, U0, terminal_alpha=None):
     J = 0
     for i in range(N):
         x, u = X[:, i], U[:, i]
-        opti.subject_to(X[:, i + 1] == ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1]))
+        opti.subject_to(
+            X[:, i + 1] == ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1])
+        )
         J += ca.mtimes([(x - REF).T, Q, (x - REF)]) + ca.mtimes([u.T, R, u])
         opti.subject_to(opti.bounded(-2, u, 2))
         opti.subject_to(opti.bounded(-10, X[0:2, i + 1], 10))
@@ -313,8 +314,16 @@ def pendulum():
     ca = pytest.importorskip("casadi")
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     system = etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], 19.62 * ca.sin(x[0]) - 0.1 * x[1] + 4 * u[0]), dt=0.05)
-    setup = dict(horizon=30, Q=np.diag([10.0, 1.0]), R=np.array([[0.1]]), P=np.diag([100.0, 10.0]), u_min=[-2], u_max=[2],
-                 x_min=[-0.5, -5], x_max=[0.5, 5])
+    setup = dict(
+        horizon=30,
+        Q=np.diag([10.0, 1.0]),
+        R=np.array([[0.1]]),
+        P=np.diag([100.0, 10.0]),
+        u_min=[-2],
+        u_max=[2],
+        x_min=[-0.5, -5],
+        x_max=[0.5, 5],
+    )
     return system, setup
 
 
@@ -325,7 +334,9 @@ def test_an_unstable_plant_with_a_state_box_solves_from_a_falling_guess_like_ipo
 
     system, s = pendulum()
     mpc = etmpc.MPC(system, **s)
-    ipopt = Peer("ipopt", system._f, 2, 1, 30, s["Q"], s["R"], s["P"], s["u_min"], s["u_max"], s["x_min"], s["x_max"], tol=1e-10)
+    ipopt = Peer(
+        "ipopt", system._f, 2, 1, 30, s["Q"], s["R"], s["P"], s["u_min"], s["u_max"], s["x_min"], s["x_max"], tol=1e-10
+    )
     for th in (0.1, 0.2, 0.3, 0.4):
         U0 = np.zeros((30, 1))
         X0 = system.rollout([th, 0.0], U0)

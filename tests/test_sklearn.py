@@ -1,9 +1,8 @@
 """scikit-learn conventions: clone, pipelines, grid search, the estimator checks."""
 
+import etmpc
 import numpy as np
 import pytest
-
-import etmpc
 
 sklearn = pytest.importorskip("sklearn")
 from sklearn.base import clone  # noqa: E402
@@ -64,9 +63,7 @@ EXPECTED_FAILED_CHECKS = {
 def test_check_estimator():
     from sklearn.utils.estimator_checks import check_estimator
 
-    results = check_estimator(
-        etmpc.LSSVR(), expected_failed_checks=EXPECTED_FAILED_CHECKS, on_fail=None
-    )
+    results = check_estimator(etmpc.LSSVR(), expected_failed_checks=EXPECTED_FAILED_CHECKS, on_fail=None)
     failed = {r["check_name"]: str(r["exception"]) for r in results if r["status"] == "failed"}
     assert failed == {}
     xfailed = {r["check_name"] for r in results if r["status"] == "xfail"}

@@ -1,10 +1,9 @@
 """Any system in the MPC: CasADi models against IPOPT, Python systems (batched, checked, with
 exact curvature), linear problems against an exact QP solve, references and the status enum."""
 
+import etmpc
 import numpy as np
 import pytest
-
-import etmpc
 
 ca = pytest.importorskip("casadi")
 
@@ -14,8 +13,22 @@ from ocp import Peer  # noqa: E402
 
 def peer(solver, system, setup, terminal_alpha=None):
     s = setup
-    return Peer(solver, system._f, system.nx, system.nu, s["horizon"], s["Q"], s["R"], s["P"], s["u_min"], s["u_max"],
-                s["x_min"], s["x_max"], terminal_alpha=terminal_alpha, tol=1e-10)
+    return Peer(
+        solver,
+        system._f,
+        system.nx,
+        system.nu,
+        s["horizon"],
+        s["Q"],
+        s["R"],
+        s["P"],
+        s["u_min"],
+        s["u_max"],
+        s["x_min"],
+        s["x_max"],
+        terminal_alpha=terminal_alpha,
+        tol=1e-10,
+    )
 
 
 def cold_guess(x0, N, m):
@@ -72,10 +85,13 @@ def test_from_ode_integrates_like_rk4_and_euler():
     assert rk4.dt == 0.1
 
 
-@pytest.mark.parametrize("make, starts", [
-    (cartpole, [[0.3, -0.3, 0, 0], [-0.9, -0.55, 0, 0], [0.6, 0.5, 0, 0], [0.1, 0.5, 0.5, -1.0]]),
-    (bicycle, [[0, 0, 0, 0], [-10, 5, 1.0, 2.0], [12, -8, -2.5, 0], [5, 15, 3.0, 5.0]]),
-])
+@pytest.mark.parametrize(
+    "make, starts",
+    [
+        (cartpole, [[0.3, -0.3, 0, 0], [-0.9, -0.55, 0, 0], [0.6, 0.5, 0, 0], [0.1, 0.5, 0.5, -1.0]]),
+        (bicycle, [[0, 0, 0, 0], [-10, 5, 1.0, 2.0], [12, -8, -2.5, 0], [5, 15, 3.0, 5.0]]),
+    ],
+)
 def test_casadi_cold_start_reaches_the_ipopt_cost(make, starts):
     system, setup = make()
     mpc = etmpc.MPC(system, **setup)
@@ -148,7 +164,7 @@ def test_a_per_stage_python_system_gives_the_batched_result_and_evaluates_no_poi
     assert sol.iterations == batched.iterations
     np.testing.assert_allclose(sol.inputs, batched.inputs, atol=1e-10)
     # the final rollout revisits plan points; the SQP itself evaluated none twice
-    assert_no_point_in_two_calls(per_stage.points[:-setup["horizon"]])
+    assert_no_point_in_two_calls(per_stage.points[: -setup["horizon"]])
 
 
 class PythonUnicycle:
@@ -161,7 +177,9 @@ class PythonUnicycle:
 
     def jacobians(self, x, u):
         t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
-        return np.array([[1, 0, -t * u[0] * s], [0, 1, t * u[0] * c], [0, 0, 1]]), np.array([[t * c, 0], [t * s, 0], [0, t]])
+        return np.array([[1, 0, -t * u[0] * s], [0, 1, t * u[0] * c], [0, 0, 1]]), np.array(
+            [[t * c, 0], [t * s, 0], [0, t]]
+        )
 
     def hessian(self, x, u, lam):
         t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
@@ -171,8 +189,16 @@ class PythonUnicycle:
         return H
 
 
-UNICYCLE = dict(horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2], u_max=[2, 2],
-                x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+UNICYCLE = dict(
+    horizon=20,
+    Q=2 * np.eye(3),
+    R=0.5 * np.eye(2),
+    P=np.eye(3),
+    u_min=[-2, -2],
+    u_max=[2, 2],
+    x_min=[-10, -10, -np.inf],
+    x_max=[10, 10, np.inf],
+)
 
 
 def test_a_python_system_with_hessian_takes_the_built_in_systems_exact_newton_steps():
@@ -182,13 +208,16 @@ def test_a_python_system_with_hessian_takes_the_built_in_systems_exact_newton_st
         py = etmpc.MPC(PythonUnicycle(), **UNICYCLE).solve(x0, ref)
         assert py.iterations == built_in.iterations
         np.testing.assert_allclose(py.inputs, built_in.inputs, atol=1e-9)
+
     # without hessian the Python system is Gauss–Newton: same optimum, more iterations
     class NoHessian(PythonUnicycle):
         hessian = None
 
     del NoHessian.hessian
-    gn = etmpc.MPC(type("GN", (), {"nx": 3, "nu": 2, "f": PythonUnicycle.f, "jacobians": PythonUnicycle.jacobians, "dt": 0.2})(),
-                   **UNICYCLE).solve([4, 7, 3], ref)
+    gn = etmpc.MPC(
+        type("GN", (), {"nx": 3, "nu": 2, "f": PythonUnicycle.f, "jacobians": PythonUnicycle.jacobians, "dt": 0.2})(),
+        **UNICYCLE,
+    ).solve([4, 7, 3], ref)
     assert gn.iterations > built_in.iterations
 
 
@@ -209,19 +238,21 @@ class WrongShapes(PythonUnicycle):
         return H[:4, :4] if self.which == "hessian" else H
 
 
-
 class WrongBatch(WrongShapes):
     def f_batch(self, X, U):
         return np.array([self.f(x, u) for x, u in zip(X, U)]).T
 
 
-@pytest.mark.parametrize("which, expected", [
-    ("f", r"system\.f returned shape \[2\], expected \[3\]"),
-    ("jacobians", r"output 0 of system\.jacobians returned shape \[9\], expected \[3, 3\]"),
-    ("B", r"output 1 of system\.jacobians returned shape \[3, 1\], expected \[3, 2\]"),
-    ("hessian", r"system\.hessian returned shape \[4, 4\], expected \[5, 5\]"),
-    ("f_batch", r"system\.f_batch returned shape \[3, 20\], expected \[20, 3\]"),
-])
+@pytest.mark.parametrize(
+    "which, expected",
+    [
+        ("f", r"system\.f returned shape \[2\], expected \[3\]"),
+        ("jacobians", r"output 0 of system\.jacobians returned shape \[9\], expected \[3, 3\]"),
+        ("B", r"output 1 of system\.jacobians returned shape \[3, 1\], expected \[3, 2\]"),
+        ("hessian", r"system\.hessian returned shape \[4, 4\], expected \[5, 5\]"),
+        ("f_batch", r"system\.f_batch returned shape \[3, 20\], expected \[20, 3\]"),
+    ],
+)
 def test_wrong_shapes_from_a_python_system_name_the_method_and_the_shape(which, expected):
     mpc = etmpc.MPC((WrongBatch if which == "f_batch" else WrongShapes)(which), **UNICYCLE)
     with pytest.raises(etmpc.InvalidArgumentError, match=expected):
@@ -262,18 +293,20 @@ def exact_lq(A, B, Q, R, P, N, x0, r, u_lim):
     Aeq = sparse.lil_matrix((nxv, nu + nxv))
     beq = np.zeros(nxv)
     for i in range(N):
-        Aeq[i * n:(i + 1) * n, nu + i * n:nu + (i + 1) * n] = np.eye(n)
-        Aeq[i * n:(i + 1) * n, i * m:(i + 1) * m] = -B
+        Aeq[i * n : (i + 1) * n, nu + i * n : nu + (i + 1) * n] = np.eye(n)
+        Aeq[i * n : (i + 1) * n, i * m : (i + 1) * m] = -B
         if i == 0:
             beq[:n] = A @ x0
         else:
-            Aeq[i * n:(i + 1) * n, nu + (i - 1) * n:nu + i * n] = -A
+            Aeq[i * n : (i + 1) * n, nu + (i - 1) * n : nu + i * n] = -A
     Abox = sparse.hstack([sparse.vstack([sparse.eye(nu), -sparse.eye(nu)]), sparse.csc_matrix((2 * nu, nxv))])
     Acon = sparse.vstack([Aeq.tocsc(), Abox]).tocsc()
     b = np.concatenate([beq, np.full(2 * nu, u_lim)])
     s = clarabel.DefaultSettings()
     s.verbose, s.tol_gap_abs, s.tol_gap_rel, s.tol_feas = False, 1e-12, 1e-12, 1e-12
-    solver = clarabel.DefaultSolver(sparse.triu(H).tocsc(), q, Acon, b, [clarabel.ZeroConeT(nxv), clarabel.NonnegativeConeT(2 * nu)], s)
+    solver = clarabel.DefaultSolver(
+        sparse.triu(H).tocsc(), q, Acon, b, [clarabel.ZeroConeT(nxv), clarabel.NonnegativeConeT(2 * nu)], s
+    )
     out = solver.solve()
     assert str(out.status) == "Solved"
     return np.array(out.x[:nu]).reshape(N, m)
@@ -306,29 +339,40 @@ def test_linear_problems_with_active_bounds_are_solved_exactly():
     assert worst < 1e-6
 
 
-@pytest.mark.parametrize("convert", [
-    np.asfortranarray,
-    lambda M: M.T.copy().T,
-    lambda M: M.tolist(),
-    lambda M: M.astype(np.float32) if np.all(M == M.astype(np.float32)) else M,
-    lambda M: np.repeat(np.repeat(M, 2, axis=0), 2, axis=1)[::2, ::2],  # a strided view
-])
+@pytest.mark.parametrize(
+    "convert",
+    [
+        np.asfortranarray,
+        lambda M: M.T.copy().T,
+        lambda M: M.tolist(),
+        lambda M: M.astype(np.float32) if np.all(M == M.astype(np.float32)) else M,
+        lambda M: np.repeat(np.repeat(M, 2, axis=0), 2, axis=1)[::2, ::2],  # a strided view
+    ],
+)
 def test_matrix_arguments_are_read_by_value_whatever_their_layout(convert):
     A = np.array([[1.0, 0.25, 0.0], [0.0, 1.0, 0.5], [0.0, -0.25, 1.0]])
     B = np.array([[0.0], [0.0], [0.5]])
     Q, R, P = np.diag([2.0, 1.0, 0.5]), np.array([[0.5]]), np.diag([4.0, 2.0, 1.0])
-    ref = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=Q, R=R, P=P, u_min=[-1], u_max=[1]).solve([3, -1, 2], [0, 0, 0])
+    ref = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=Q, R=R, P=P, u_min=[-1], u_max=[1]).solve(
+        [3, -1, 2], [0, 0, 0]
+    )
     sys = etmpc.LinearSystem(convert(A), convert(B))
     np.testing.assert_array_equal(sys.A, A)
-    got = etmpc.MPC(sys, horizon=10, Q=convert(Q), R=convert(R), P=convert(P), u_min=[-1], u_max=[1]).solve([3, -1, 2], [0, 0, 0])
+    got = etmpc.MPC(sys, horizon=10, Q=convert(Q), R=convert(R), P=convert(P), u_min=[-1], u_max=[1]).solve(
+        [3, -1, 2], [0, 0, 0]
+    )
     assert got.cost == pytest.approx(ref.cost, rel=1e-12)
 
 
 def test_linear_system_takes_ints_and_a_vector_b_and_names_bad_shapes():
     sys = etmpc.LinearSystem([[1, 1], [0, 1]], [0, 1])
     assert (sys.nx, sys.nu) == (2, 1) and sys.B.shape == (2, 1)
-    for a, b, arg in [(np.ones((2, 3)), np.ones((2, 1)), "A"), (np.eye(2), np.ones((3, 1)), "B"),
-                      (np.eye(2), np.ones((2, 1, 1)), "B"), ("x", np.ones(2), "A")]:
+    for a, b, arg in [
+        (np.ones((2, 3)), np.ones((2, 1)), "A"),
+        (np.eye(2), np.ones((3, 1)), "B"),
+        (np.eye(2), np.ones((2, 1, 1)), "B"),
+        ("x", np.ones(2), "A"),
+    ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
             etmpc.LinearSystem(a, b)
 
@@ -379,9 +423,13 @@ def test_a_target_needing_nonzero_input_is_reached_with_u_ref():
 
 def test_bad_references_name_the_argument():
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **UNICYCLE)
-    for kwargs, arg in [({"reference": np.zeros((20, 3))}, "reference"), ({"reference": [0, 0]}, "reference"),
-                        ({"reference": [0, np.nan, 0]}, "reference"), ({"u_ref": np.zeros((21, 2))}, "u_ref"),
-                        ({"u_ref": [1.0]}, "u_ref")]:
+    for kwargs, arg in [
+        ({"reference": np.zeros((20, 3))}, "reference"),
+        ({"reference": [0, 0]}, "reference"),
+        ({"reference": [0, np.nan, 0]}, "reference"),
+        ({"u_ref": np.zeros((21, 2))}, "u_ref"),
+        ({"u_ref": [1.0]}, "u_ref"),
+    ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
             mpc.solve([0, 0, 0], **{"reference": [5, 8, 3], **kwargs})
 
@@ -392,8 +440,14 @@ def test_bad_references_name_the_argument():
 def test_status_is_a_str_enum_with_the_old_strings_and_details_go_to_message():
     assert issubclass(etmpc.Status, str)
     assert etmpc.Status.CONVERGED == "converged" and etmpc.Status("qp_failed") is etmpc.Status.QP_FAILED
-    assert {s.value for s in etmpc.Status} == {"converged", "max_iterations", "rti", "qp_failed", "terminal_set_not_reached",
-                                               "state_box_violated"}
+    assert {s.value for s in etmpc.Status} == {
+        "converged",
+        "max_iterations",
+        "rti",
+        "qp_failed",
+        "terminal_set_not_reached",
+        "state_box_violated",
+    }
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, "horizon": 3})
     bad = mpc.solve([15, 0, 0], [5, 8, 3])
     assert bad.status is etmpc.Status.STATE_BOX_VIOLATED and abs(bad.constraint_violation - (4.6 + 4.2 + 3.8)) < 1e-4
@@ -457,8 +511,15 @@ def test_built_in_systems_take_scalars_and_columns_and_reject_complex():
         etmpc.LinearSystem(np.eye(2) + 0j, np.ones(2))
 
 
-@pytest.mark.parametrize("kwargs, arg", [({"max_iter": -1}, "max_iter"), ({"max_iter": 2.5}, "max_iter"),
-                                         ({"line_search": "no"}, "line_search"), ({"tol": "small"}, "tol")])
+@pytest.mark.parametrize(
+    "kwargs, arg",
+    [
+        ({"max_iter": -1}, "max_iter"),
+        ({"max_iter": 2.5}, "max_iter"),
+        ({"line_search": "no"}, "line_search"),
+        ({"tol": "small"}, "tol"),
+    ],
+)
 def test_constructor_arguments_of_the_wrong_type_are_named(kwargs, arg):
     with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
         etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, **kwargs})

@@ -15,6 +15,16 @@ All numerics run in the Rust core (``etmpc._core``).
 from . import bounds, errors, plot
 from ._core import LinearSystem, Unicycle, __version__
 from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger, Trigger
+from .closedloop import (
+    EventTriggeredMPC,
+    SafetyDecision,
+    SimulationError,
+    SimulationResult,
+    calibrate_kappa,
+    lqr_terminal_controller,
+    simulate,
+    unicycle_terminal_controller,
+)
 from .errors import (
     EtmpcError,
     InvalidArgumentError,
@@ -26,16 +36,6 @@ from .errors import (
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
 from .systems import CasadiSystem
-from .closedloop import (
-    EventTriggeredMPC,
-    SafetyDecision,
-    SimulationError,
-    SimulationResult,
-    calibrate_kappa,
-    lqr_terminal_controller,
-    simulate,
-    unicycle_terminal_controller,
-)
 
 __all__ = [
     "__version__",

@@ -66,7 +66,5 @@ def as_targets(name: str, value, n_samples: int) -> tuple[np.ndarray, bool]:
     if arr.ndim != 2:
         raise InvalidArgumentError(f"{name}: expected shape (n_samples,) or (n_samples, n_outputs), got {arr.shape}")
     if arr.shape[0] != n_samples:
-        raise InvalidArgumentError(
-            f"{name}: has {arr.shape[0]} samples but X has {n_samples}: one target per sample"
-        )
+        raise InvalidArgumentError(f"{name}: has {arr.shape[0]} samples but X has {n_samples}: one target per sample")
     return np.ascontiguousarray(arr), single

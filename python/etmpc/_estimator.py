@@ -46,6 +46,9 @@ class RegressorBase:
                 shown.append(f"{name}={value!r}")
         return f"{type(self).__name__}({', '.join(shown)})"
 
+    def predict(self, X) -> np.ndarray:
+        raise NotImplementedError
+
     def score(self, X, y, sample_weight=None) -> float:
         """Coefficient of determination R² of the prediction (averaged uniformly over outputs)."""
         y = np.asarray(y, dtype=np.float64)

@@ -95,8 +95,9 @@ def cost_alpha_w(Q, R) -> tuple[float, float]:
     return float(lam), 2.0
 
 
-def sampled_state_lipschitz(system, x_min, x_max, u_min, u_max, samples: int = 2000,
-                            safety: float = 1.0, seed: int = 0) -> float:
+def sampled_state_lipschitz(
+    system, x_min, x_max, u_min, u_max, samples: int = 2000, safety: float = 1.0, seed: int = 0
+) -> float:
     """An estimate of L_f: ``safety`` × the largest ‖∂f/∂x‖₂ over ``samples`` uniform points of
     the (finite) box X × U. Works for any object with ``jacobians(x, u) -> (A, B)``.
 
@@ -117,7 +118,9 @@ def sampled_state_lipschitz(system, x_min, x_max, u_min, u_max, samples: int = 2
     return float(safety * best)
 
 
-def sampled_lipschitz(compensator, samples, n_states: int | None = None, max_pairs: int = 20000, seed: int = 0) -> float:
+def sampled_lipschitz(
+    compensator, samples, n_states: int | None = None, max_pairs: int = 20000, seed: int = 0
+) -> float:
     """A sampled Lipschitz constant of the compensator in x, L_g ≈ sup ‖g(x, u) − g(x', u)‖ / ‖x − x'‖,
     over ``samples`` z = (x, u) (l, n + m): the largest of ‖∂g/∂x‖₂ at every sample and of the
     slopes between the samples' states (each pair with one sample's input; at most ``max_pairs``
@@ -220,11 +223,32 @@ class Constants:
         return d
 
     @classmethod
-    def compute(cls, system, *, Q, R, P, x_min, x_max, u_min, u_max, reference, horizon: int,
-                compensator=None, kappa: float = 1.0, lf: float | None = None, lg: float | str | None = None,
-                lg_samples=None,
-                lv: float | None = None, lc: float | None = None, alpha: float | None = None,
-                w: float | None = None, samples: int = 2000, safety: float = 1.0, seed: int = 0) -> "Constants":
+    def compute(
+        cls,
+        system,
+        *,
+        Q,
+        R,
+        P,
+        x_min,
+        x_max,
+        u_min,
+        u_max,
+        reference,
+        horizon: int,
+        compensator=None,
+        kappa: float = 1.0,
+        lf: float | None = None,
+        lg: float | str | None = None,
+        lg_samples=None,
+        lv: float | None = None,
+        lc: float | None = None,
+        alpha: float | None = None,
+        w: float | None = None,
+        samples: int = 2000,
+        safety: float = 1.0,
+        seed: int = 0,
+    ) -> Constants:
         """Computes every constant not given. L_f: exact for :class:`~etmpc.Unicycle` (over
         |v| ≤ max(|u_min[0]|, |u_max[0]|)), else sampled over the box. L_g: the compensator's
         ``lipschitz_bound()`` (0 without one; valid everywhere, loose), or with ``lg="sampled"``
@@ -270,8 +294,17 @@ class Constants:
             sources["alpha_w"] = "computed"
         else:
             sources["alpha_w"] = "given"
-        return cls(lf=float(lf), lg=float(lg), lv=float(lv), lc=float(lc), alpha=float(alpha),
-                   w=float(w), horizon=int(horizon), kappa=float(kappa), sources=sources)
+        return cls(
+            lf=float(lf),
+            lg=float(lg),
+            lv=float(lv),
+            lc=float(lc),
+            alpha=float(alpha),
+            w=float(w),
+            horizon=int(horizon),
+            kappa=float(kappa),
+            sources=sources,
+        )
 
 
 def _vec(name, v) -> list[float]:

@@ -11,12 +11,13 @@ import math
 import warnings
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
-from .mpc import Status
+from .mpc import Solution, Status
 
 
 def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, v_max: float = 2.0, w_max: float = 2.0):
@@ -62,8 +63,10 @@ def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_m
             hi = np.inf if u_max is None else np.asarray(u_max, dtype=float)
             return _Lqr(K, r, ur, lo, hi)
         P = P_next
-    raise InvalidArgumentError("system: its linearisation at the reference is not stabilisable (the Riccati iteration "
-                               "does not converge); give a terminal_controller")
+    raise InvalidArgumentError(
+        "system: its linearisation at the reference is not stabilisable (the Riccati iteration "
+        "does not converge); give a terminal_controller"
+    )
 
 
 @dataclass(frozen=True)
@@ -73,8 +76,8 @@ class _Lqr:
     K: np.ndarray
     reference: np.ndarray
     u_ref: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    lo: np.ndarray | float
+    hi: np.ndarray | float
 
     def __call__(self, x):
         return np.clip(self.u_ref - self.K @ (np.asarray(x, dtype=float) - self.reference), self.lo, self.hi)
@@ -151,9 +154,21 @@ class EventTriggeredMPC:
         Used in results.
     """
 
-    def __init__(self, mpc, trigger, learner: OnlineLSSVR | None = None, terminal_controller=None,
-                 eps_safety: float = 1.5, eps_window: int = 20, tighten: bool = False, pretrain=None,
-                 constants=None, name: str | None = None, safety: bool = True, safety_box=None):
+    def __init__(
+        self,
+        mpc,
+        trigger,
+        learner: OnlineLSSVR | None = None,
+        terminal_controller=None,
+        eps_safety: float = 1.5,
+        eps_window: int = 20,
+        tighten: bool = False,
+        pretrain=None,
+        constants=None,
+        name: str | None = None,
+        safety: bool = True,
+        safety_box=None,
+    ):
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
         if int(eps_window) < 1:
@@ -164,7 +179,9 @@ class EventTriggeredMPC:
 
         if not isinstance(trigger, Trigger):
             missing = [m for m in ("reset", "solved", "check") if not callable(getattr(trigger, m, None))]
-            raise InvalidArgumentError(f"trigger: must implement etmpc.Trigger (reset, solved, check); missing {', '.join(missing)}")
+            raise InvalidArgumentError(
+                f"trigger: must implement etmpc.Trigger (reset, solved, check); missing {', '.join(missing)}"
+            )
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
@@ -175,15 +192,19 @@ class EventTriggeredMPC:
             safety_box = (mpc.x_min, mpc.x_max)
         lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
         if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
-            raise InvalidArgumentError(f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max")
+            raise InvalidArgumentError(
+                f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max"
+            )
         self.safety_box = (lo, hi)
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
             Z, D = (np.asarray(a, dtype=float) for a in pretrain)
             if Z.ndim != 2 or Z.shape[1] != mpc.nx + mpc.nu or D.shape != (Z.shape[0], mpc.nx):
-                raise InvalidArgumentError(f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
-                                           f"(l, {mpc.nx}), got {Z.shape} and {D.shape}")
+                raise InvalidArgumentError(
+                    f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
+                    f"(l, {mpc.nx}), got {Z.shape} and {D.shape}"
+                )
             learner.extend(Z, D)
             pretrain = (Z, D)
         self._pretrain = pretrain
@@ -255,7 +276,11 @@ class EventTriggeredMPC:
         f_nom = np.asarray(self.mpc.system.f(x_prev, u_prev), dtype=float)
         z = np.concatenate([x_prev, u_prev])
         learner = self.learner
-        g_k = np.zeros(self.mpc.nx) if learner is None or learner.n_samples_ == 0 else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
+        g_k = (
+            np.zeros(self.mpc.nx)
+            if learner is None or learner.n_samples_ == 0
+            else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
+        )
         d_k = x - f_nom
         # the one-step error of the prediction model, and the bound the last step assumed it under
         run.model_error = float(np.linalg.norm(d_k - g_k))
@@ -285,7 +310,9 @@ class EventTriggeredMPC:
             return None
         bound = float(bound)
         j = run.since
-        allowed = float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
+        allowed = (
+            float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
+        )
         if j > 0 and e > allowed:
             return SafetyDecision("bound_exceeded", e, allowed, j)
         return None
@@ -300,8 +327,10 @@ class EventTriggeredMPC:
         else:
             given = np.asarray(x, dtype=float).reshape(-1)
             if given.shape != run.states[-1].shape or not np.array_equal(given, run.states[-1]):
-                raise InvalidArgumentError("x: differs from the state observed last; step(x) acts on the newest measurement, "
-                                           "observe(x) records the final one of a run")
+                raise InvalidArgumentError(
+                    "x: differs from the state observed last; step(x) acts on the newest measurement, "
+                    "observe(x) records the final one of a run"
+                )
         x = run.states[-1]
         mpc, trig, learner = self.mpc, self.trigger, self.learner
         x_err = x - run.reference
@@ -332,6 +361,7 @@ class EventTriggeredMPC:
                 run.plan, run.since = sol, 0
             trig.solved(x_err)
         # control law (13): the rest of the plan, then the terminal controller
+        assert run.plan is not None  # the first step always solves
         plan_u = run.plan.inputs
         u = plan_u[run.since] if run.since < len(plan_u) else np.asarray(run.h(x), dtype=float)
         u = np.clip(u, mpc.u_min, mpc.u_max)
@@ -340,7 +370,7 @@ class EventTriggeredMPC:
         run.pending = True
         return u.copy()
 
-    def result(self) -> "SimulationResult":
+    def result(self) -> SimulationResult:
         """The run so far as a :class:`SimulationResult` (states up to the last observed one)."""
         run = self._require_run()
         n, m = self.mpc.nx, self.mpc.nu
@@ -369,8 +399,11 @@ class EventTriggeredMPC:
             qp_failures=run.qp_failures,
             tightening_skipped=run.tightening_skipped,
             constants=self.constants.to_dict() if self.constants is not None else {},
-            Q=self.mpc.Q, R=self.mpc.R, P=self.mpc.P,
-            u_min=np.asarray(self.mpc.u_min, dtype=float), u_max=np.asarray(self.mpc.u_max, dtype=float),
+            Q=self.mpc.Q,
+            R=self.mpc.R,
+            P=self.mpc.P,
+            u_min=np.asarray(self.mpc.u_min, dtype=float),
+            u_max=np.asarray(self.mpc.u_max, dtype=float),
         )
 
 
@@ -379,10 +412,10 @@ class _Run:
     """The state of one run of a controller."""
 
     reference: np.ndarray
-    h: object
+    h: Callable[[np.ndarray], np.ndarray]
     eps: float
     recent: deque
-    plan: object = None
+    plan: Solution | None = None
     since: int = 0
     pending: bool = False
     qp_failures: int = 0
@@ -406,6 +439,7 @@ class _Run:
 
     def predicted(self) -> np.ndarray:
         """x̂(k|s) from the plan in force (its last state once the plan is spent)."""
+        assert self.plan is not None  # predictions start with the first plan
         xs = self.plan.states
         return xs[self.since] if self.since < len(xs) else xs[-1]
 
@@ -441,27 +475,27 @@ class SimulationResult:
 
     name: str
     reference: np.ndarray
-    time: np.ndarray                    # (steps+1,)
-    states: np.ndarray                  # (steps+1, n)
-    inputs: np.ndarray                  # (steps, m)
-    triggered: np.ndarray               # (steps,) bool: an optimal control problem was solved at k
-    trigger_rules: tuple                # (steps,) the rule that decided
-    trigger_sides: np.ndarray           # (steps, 2) its left and right sides (NaN where none)
-    predicted_states: np.ndarray        # (steps+1, n) x̂(k|s) from the plan in force
-    prediction_errors: np.ndarray       # (steps,) ‖x_k − x̂(k|s)‖
-    eps: np.ndarray                     # (steps,) the bound given to the trigger at k
-    solve_times: np.ndarray             # (steps,) seconds, NaN where no solve
-    solve_iterations: np.ndarray        # (steps,) SQP iterations (QPs) of the solve at k, 0 where none
-    solve_status: tuple                 # (steps,) the solve's etmpc.Status at k, None where none
-    disturbance: np.ndarray             # (steps, n) true d(x_k, u_k) = x_{k+1} − f(x_k, u_k)
-    disturbance_predicted: np.ndarray   # (steps, n) g(x_k, u_k) before the update (0 without learner)
+    time: np.ndarray  # (steps+1,)
+    states: np.ndarray  # (steps+1, n)
+    inputs: np.ndarray  # (steps, m)
+    triggered: np.ndarray  # (steps,) bool: an optimal control problem was solved at k
+    trigger_rules: tuple  # (steps,) the rule that decided
+    trigger_sides: np.ndarray  # (steps, 2) its left and right sides (NaN where none)
+    predicted_states: np.ndarray  # (steps+1, n) x̂(k|s) from the plan in force
+    prediction_errors: np.ndarray  # (steps,) ‖x_k − x̂(k|s)‖
+    eps: np.ndarray  # (steps,) the bound given to the trigger at k
+    solve_times: np.ndarray  # (steps,) seconds, NaN where no solve
+    solve_iterations: np.ndarray  # (steps,) SQP iterations (QPs) of the solve at k, 0 where none
+    solve_status: tuple  # (steps,) the solve's etmpc.Status at k, None where none
+    disturbance: np.ndarray  # (steps, n) true d(x_k, u_k) = x_{k+1} − f(x_k, u_k)
+    disturbance_predicted: np.ndarray  # (steps, n) g(x_k, u_k) before the update (0 without learner)
     qp_failures: int
     tightening_skipped: int
     constants: dict = field(default_factory=dict)
-    Q: np.ndarray | None = None           # the MPC's weights, for closed_loop_cost
+    Q: np.ndarray | None = None  # the MPC's weights, for closed_loop_cost
     R: np.ndarray | None = None
     P: np.ndarray | None = None
-    u_min: np.ndarray | None = None       # the input box, for plots
+    u_min: np.ndarray | None = None  # the input box, for plots
     u_max: np.ndarray | None = None
 
     def plot(self, path=None, state_names=None, input_names=None):
@@ -499,12 +533,16 @@ class SimulationResult:
             "final_error": float(np.linalg.norm(err[-1])),
             "input_variation": float(np.sum(np.abs(np.diff(self.inputs, axis=0)))),
             "solve_time_median_ms": float(np.median(st) * 1e3) if st.size else 0.0,
-            "solve_iterations_median": float(np.median(self.solve_iterations[self.triggered])) if self.triggered.any() else 0.0,
+            "solve_iterations_median": float(np.median(self.solve_iterations[self.triggered]))
+            if self.triggered.any()
+            else 0.0,
             "qp_failures": int(self.qp_failures),
         }
 
 
-def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False) -> SimulationResult:
+def simulate(
+    plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False
+) -> SimulationResult:
     """Runs ``controller`` against ``plant`` (an etmpc system, or any object with ``f(x, u)`` or
     ``step(x, u)``, or a callable) for ``steps`` steps from ``x0`` towards ``reference``: a thin
     loop over :meth:`EventTriggeredMPC.step`. It resets the controller first, so a reused
@@ -531,14 +569,24 @@ def simulate(plant, controller: EventTriggeredMPC, x0, steps: int, reference, pr
         except Exception as exc:
             raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", controller.result()) from exc
         if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
-            raise SimulationError(f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
-                                  controller.result())
+            raise SimulationError(
+                f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
+                controller.result(),
+            )
         controller.observe(x)
     return controller.result()
 
 
-def calibrate_kappa(make_controller, plant, x0, steps: int, reference, target, iters: int = 14,
-                    log10_range: tuple[float, float] = (-30.0, 5.0)) -> float:
+def calibrate_kappa(
+    make_controller,
+    plant,
+    x0,
+    steps: int,
+    reference,
+    target,
+    iters: int = 14,
+    log10_range: tuple[float, float] = (-30.0, 5.0),
+) -> float:
     """The scale κ of the constants L_Z_j (see :class:`~etmpc.Constants`) whose closed loop
     triggers closest to ``target``: a trigger count (int), or a fraction of ``steps`` (a float in
     (0, 1)). Bisection on log₁₀ κ over ``log10_range``; a larger κ makes the rules (19)–(21)

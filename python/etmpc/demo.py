@@ -84,7 +84,12 @@ def run(samples: int = 400, seed: int = 0, window: int = 200, out: str | Path | 
     online_err = online.predict(Zt) - dt_true
 
     summary = DemoSummary(
-        samples=samples, seed=seed, delta=DELTA, dt=DT, gamma=model.gamma, c=model.c,
+        samples=samples,
+        seed=seed,
+        delta=DELTA,
+        dt=DT,
+        gamma=model.gamma,
+        c=model.c,
         fit_seconds=fit_s,
         test_rmse=float(np.sqrt(np.mean(err**2))),
         test_max_abs_error=float(np.max(np.abs(err))),
@@ -115,8 +120,9 @@ def _figure(model, online, Zt, d_true, pred, path):
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
     theta = np.linspace(-np.pi, np.pi, 300)
     for v, color in ((1.5, "C0"), (-1.0, "C1")):
-        Zl = np.column_stack([np.full_like(theta, 2.0), np.full_like(theta, -3.0), theta,
-                              np.full_like(theta, v), np.zeros_like(theta)])
+        Zl = np.column_stack(
+            [np.full_like(theta, 2.0), np.full_like(theta, -3.0), theta, np.full_like(theta, v), np.zeros_like(theta)]
+        )
         ax[0].plot(theta, disturbance(Zl), color=color, lw=2, label=f"true d, v = {v}")
         ax[0].plot(theta, model.predict(Zl), "--", color="k", lw=1)
         ax[0].plot(theta, online.predict(Zl), ":", color="r", lw=1)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -67,6 +67,9 @@ class LSSVR(RegressorBase):
     True
     """
 
+    #: Set by :meth:`tune`: the grid ("gammas", "cs") and its leave-one-out MSE ("loo_mse").
+    tune_results_: dict
+
     def __init__(self, *, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
         self.kernel = kernel
         self.gamma = gamma
@@ -74,15 +77,16 @@ class LSSVR(RegressorBase):
         self.standardize = standardize
 
     # -- fitting ---------------------------------------------------------------------------
-    def fit(self, X, y) -> "LSSVR":
+    def fit(self, X, y) -> LSSVR:
         """Fits on X (n_samples, n_features) and y (n_samples,) or (n_samples, n_outputs).
 
         A failed fit raises and leaves a previous fit in place.
         """
         X = as_matrix("X", X)
         Y, single = as_targets("y", y, X.shape[0])
-        model = _core.LssvrModel.fit(X, Y, str(self.kernel), float(self.gamma), float(self.c),
-                                     _flag("standardize", self.standardize))
+        model = _core.LssvrModel.fit(
+            X, Y, str(self.kernel), float(self.gamma), float(self.c), _flag("standardize", self.standardize)
+        )
         self._set_model(model, single)
         return self
 
@@ -108,7 +112,7 @@ class LSSVR(RegressorBase):
         cs: Sequence[float],
         kernel: str = "rbf",
         standardize: bool = True,
-    ) -> "LSSVR":
+    ) -> LSSVR:
         """Fits every (gamma, c) of the grid and returns the one with the least leave-one-out
         mean squared error, fitted. ``tune_results_`` holds the grid and its LOO errors."""
         gammas = [float(g) for g in np.atleast_1d(gammas)]
@@ -128,6 +132,7 @@ class LSSVR(RegressorBase):
                 scores[i, j] = float(np.mean(model.loo_residuals() ** 2))
                 if best is None or scores[i, j] < best[0]:
                     best = (scores[i, j], g, c, model)
+        assert best is not None  # the grid is not empty
         _, g, c, model = best
         est = cls(kernel=kernel, gamma=g, c=c, standardize=standardize)
         est._set_model(model, single)
@@ -142,9 +147,7 @@ class LSSVR(RegressorBase):
         except AttributeError:
             if "model_" in self.__dict__:  # a model unpickled from before `_fit` existed
                 return self.model_, self.single_output_
-            raise NotFittedError(
-                f"This {type(self).__name__} instance is not fitted yet: call fit() first"
-            ) from None
+            raise NotFittedError(f"This {type(self).__name__} instance is not fitted yet: call fit() first") from None
 
     def _fitted(self):
         return self._fitted_pair()[0]
@@ -193,7 +196,7 @@ class LSSVR(RegressorBase):
             json.dump(doc, fh)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "LSSVR":
+    def load(cls, path: str | os.PathLike) -> LSSVR:
         """Reads a file written by :meth:`save`.
 
         Raises
@@ -311,15 +314,18 @@ class OnlineLSSVR:
             raise InvalidArgumentError(f"Y: has shape {Y_arr.shape} but X has {X.shape[0]} rows")
         single = Y_arr.ndim == 1
         if self._single is not None and single != self._single:
-            raise InvalidArgumentError(f"Y: this model was started with {'scalar' if self._single else 'vector'} targets")
+            raise InvalidArgumentError(
+                f"Y: this model was started with {'scalar' if self._single else 'vector'} targets"
+            )
         self._core.extend(X, np.ascontiguousarray(Y_arr.reshape(X.shape[0], -1)))
         self._single = single
 
     def clear(self) -> None:
         """Empties the window: the model as constructed, with its parameters."""
         scale = None if self.input_scale is None else [float(v) for v in np.atleast_1d(self.input_scale)]
-        self._core = _core.OnlineLssvrModel(self.window, str(self.kernel), float(self.gamma), float(self.c), scale,
-                                            float(self.drift_tol))
+        self._core = _core.OnlineLssvrModel(
+            self.window, str(self.kernel), float(self.gamma), float(self.c), scale, float(self.drift_tol)
+        )
         self._single = None
 
     def refit(self) -> None:
@@ -334,7 +340,7 @@ class OnlineLSSVR:
     def predict(self, X) -> np.ndarray:
         core = self._check_fitted()
         X = as_matrix("X", X)
-        return _squeeze(core.predict(X), self._single)
+        return _squeeze(core.predict(X), bool(self._single))
 
     def predict_one(self, x):
         core = self._check_fitted()
@@ -348,14 +354,14 @@ class OnlineLSSVR:
         return self._check_fitted().jacobian(as_point("x", x))
 
     def loo_residuals(self) -> np.ndarray:
-        return _squeeze(self._check_fitted().loo_residuals(), self._single)
+        return _squeeze(self._check_fitted().loo_residuals(), bool(self._single))
 
     def lipschitz_bound(self) -> float:
         return self._check_fitted().lipschitz_bound()
 
     @property
     def alpha_(self) -> np.ndarray:
-        return _squeeze(self._check_fitted().alpha, self._single)
+        return _squeeze(self._check_fitted().alpha, bool(self._single))
 
     @property
     def bias_(self):

@@ -162,7 +162,8 @@ def _check_compensator(comp, n, m):
     if d != n + m or outputs != n:
         raise InvalidArgumentError(
             f"compensator: maps {d} features to {outputs} outputs, but the system needs z = (x, u) with {n + m} "
-            f"features and {n} outputs (fit it with y of shape (n_samples, {n}))")
+            f"features and {n} outputs (fit it with y of shape (n_samples, {n}))"
+        )
 
 
 class MPC:
@@ -199,9 +200,24 @@ class MPC:
     (True, (20, 2))
     """
 
-    def __init__(self, system, horizon: int, Q, R, P, u_min=None, u_max=None, x_min=None, x_max=None,
-                 compensator=None, terminal_alpha: float | None = None, mode: str = "sqp",
-                 max_iter: int = 100, tol: float = 1e-8, line_search: bool = True):
+    def __init__(
+        self,
+        system,
+        horizon: int,
+        Q,
+        R,
+        P,
+        u_min=None,
+        u_max=None,
+        x_min=None,
+        x_max=None,
+        compensator=None,
+        terminal_alpha: float | None = None,
+        mode: str = "sqp",
+        max_iter: int = 100,
+        tol: float = 1e-8,
+        line_search: bool = True,
+    ):
         for name, value in (("horizon", horizon), ("max_iter", max_iter)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise InvalidArgumentError(f"{name}: must be an integer >= 1, got {value!r}")
@@ -223,9 +239,22 @@ class MPC:
         _check_compensator(compensator, n, m)
         self.compensator = compensator
         self.terminal_alpha = terminal_alpha
-        self._core = _core.MpcCore(system, self.horizon, Q, R, P, self.u_min, self.u_max, self.x_min, self.x_max,
-                                   None if terminal_alpha is None else float(terminal_alpha), str(mode),
-                                   int(max_iter), float(tol), bool(line_search))
+        self._core = _core.MpcCore(
+            system,
+            self.horizon,
+            Q,
+            R,
+            P,
+            self.u_min,
+            self.u_max,
+            self.x_min,
+            self.x_max,
+            None if terminal_alpha is None else float(terminal_alpha),
+            str(mode),
+            int(max_iter),
+            float(tol),
+            bool(line_search),
+        )
         self.mode = mode
 
     @property
@@ -258,8 +287,17 @@ class MPC:
             out.append(arr.reshape(-1).tolist())
         return tuple(out)
 
-    def solve(self, x0, reference, warm_start=None, tightening=None, raise_on_failure: bool = False,
-              mode: str | None = None, compensator="default", u_ref=None) -> Solution:
+    def solve(
+        self,
+        x0,
+        reference,
+        warm_start=None,
+        tightening=None,
+        raise_on_failure: bool = False,
+        mode: str | None = None,
+        compensator="default",
+        u_ref=None,
+    ) -> Solution:
         """Solves from ``x0`` (n,) towards ``reference``: (n,), or (N+1, n) for one reference
         per step; ``u_ref`` (m,) or (N, m) is the input reference of ‖u − u_ref‖²_R (zeros by
         default).
@@ -289,8 +327,9 @@ class MPC:
         if tightening is not None:
             tightening = to_float("tightening", tightening).reshape(-1).tolist()
         comp = self.compensator if compensator == "default" else compensator
-        out = self._core.solve(x0, reference, u_ref, warm_inputs, warm_states, warm_multipliers, tightening,
-                               _compensator_core(comp), mode)
+        out = self._core.solve(
+            x0, reference, u_ref, warm_inputs, warm_states, warm_multipliers, tightening, _compensator_core(comp), mode
+        )
         out["status"] = Status(out["status"])
         sol = Solution(**out)
         if raise_on_failure and not sol.success:

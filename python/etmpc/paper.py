@@ -70,18 +70,39 @@ class Setting:
 
     def as_dict(self) -> dict:
         return {
-            "dt": self.dt, "horizon": self.horizon, "delta": self.delta, "v_max": self.v_max,
-            "w_max": self.w_max, "pos_max": self.pos_max, "x0": list(self.x0),
-            "reference": list(self.reference), "steps": self.steps, "sigma": self.sigma,
-            "Q": self.Q.tolist(), "R": self.R.tolist(), "P": self.P.tolist(),
-            "pretrain_samples": self.pretrain_samples, "window": self.window,
-            "kernel_gamma": self.gamma_kernel, "c": self.c, "seed": self.seed,
+            "dt": self.dt,
+            "horizon": self.horizon,
+            "delta": self.delta,
+            "v_max": self.v_max,
+            "w_max": self.w_max,
+            "pos_max": self.pos_max,
+            "x0": list(self.x0),
+            "reference": list(self.reference),
+            "steps": self.steps,
+            "sigma": self.sigma,
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+            "P": self.P.tolist(),
+            "pretrain_samples": self.pretrain_samples,
+            "window": self.window,
+            "kernel_gamma": self.gamma_kernel,
+            "c": self.c,
+            "seed": self.seed,
         }
 
 
 def _mpc(s: Setting) -> MPC:
-    return MPC(Unicycle(dt=s.dt), horizon=s.horizon, Q=s.Q, R=s.R, P=s.P, u_min=[-s.v_max, -s.w_max],
-               u_max=[s.v_max, s.w_max], x_min=[-s.pos_max, -s.pos_max, -np.inf], x_max=[s.pos_max, s.pos_max, np.inf])
+    return MPC(
+        Unicycle(dt=s.dt),
+        horizon=s.horizon,
+        Q=s.Q,
+        R=s.R,
+        P=s.P,
+        u_min=[-s.v_max, -s.w_max],
+        u_max=[s.v_max, s.w_max],
+        x_min=[-s.pos_max, -s.pos_max, -np.inf],
+        x_max=[s.pos_max, s.pos_max, np.inf],
+    )
 
 
 def pretraining_data(s: Setting):
@@ -107,10 +128,19 @@ def constants_for(s: Setting, kappa: float = 1.0):
     g.extend(Z, D)
     lg = max(np.linalg.norm(g.jacobian(z)[:, :3], 2) for z in Z)
     c = bounds.Constants.compute(
-        Unicycle(dt=s.dt), Q=s.Q, R=s.R, P=s.P,
-        x_min=[-s.pos_max, -s.pos_max, -math.pi], x_max=[s.pos_max, s.pos_max, 2 * math.pi],
-        u_min=[-s.v_max, -s.w_max], u_max=[s.v_max, s.w_max], reference=list(s.reference),
-        horizon=s.horizon, lg=float(lg), kappa=kappa)
+        Unicycle(dt=s.dt),
+        Q=s.Q,
+        R=s.R,
+        P=s.P,
+        x_min=[-s.pos_max, -s.pos_max, -math.pi],
+        x_max=[s.pos_max, s.pos_max, 2 * math.pi],
+        u_min=[-s.v_max, -s.w_max],
+        u_max=[s.v_max, s.w_max],
+        reference=list(s.reference),
+        horizon=s.horizon,
+        lg=float(lg),
+        kappa=kappa,
+    )
     return c
 
 
@@ -123,13 +153,20 @@ def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
     if name not in CONTROLLERS:
         raise InvalidArgumentError(f"controller: unknown name {name!r}; expected one of {', '.join(CONTROLLERS)}")
     learned = "lssvr" in name
+    trig: PeriodicTrigger | PaperTrigger
     if name.startswith("periodic"):
         trig = PeriodicTrigger(every=1)
     else:
         trig = PaperTrigger(list(constants.lz), constants.lfhat, constants.alpha, constants.w, s.sigma, gamma_bound(s))
-    return EventTriggeredMPC(_mpc(s), trig, learner=_learner(s) if learned else None,
-                             pretrain=pretraining_data(s) if learned else None, constants=constants, name=name,
-                             safety=s.safety)
+    return EventTriggeredMPC(
+        _mpc(s),
+        trig,
+        learner=_learner(s) if learned else None,
+        pretrain=pretraining_data(s) if learned else None,
+        constants=constants,
+        name=name,
+        safety=s.safety,
+    )
 
 
 def run_one(name: str, s: Setting, constants, progress: bool = False):
@@ -145,16 +182,24 @@ def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: in
     def make(kappa):
         return controller("standard_etmpc", s, bounds.Constants(**{**_fields(base), "kappa": kappa}))
 
-    return _calibrate(make, Unicycle(dt=s.dt, delta=s.delta), s.x0, s.steps, s.reference,
-                      target=round(target * s.steps / 60), iters=iters)
+    return _calibrate(
+        make,
+        Unicycle(dt=s.dt, delta=s.delta),
+        s.x0,
+        s.steps,
+        s.reference,
+        target=round(target * s.steps / 60),
+        iters=iters,
+    )
 
 
 def _fields(c) -> dict:
     return {k: getattr(c, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "kappa", "sources")}
 
 
-def run_paper(steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False,
-              safety: bool = True):
+def run_paper(
+    steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False, safety: bool = True
+):
     """Runs the four controllers; returns (summary dict, {name: SimulationResult}). ``safety=False``
     runs the paper's trigger rules alone (without etmpc's safety rule)."""
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
@@ -173,8 +218,12 @@ def run_paper(steps: int = 60, kappa: float | None = None, sigma: float = 0.5, p
     summary = {
         "steps": s.steps,
         "setting": s.as_dict(),
-        "constants": {**consts.to_dict(), "gamma_d": gamma_bound(s), "kappa_calibrated": calibrated,
-                      "kappa_target_triggers": round(PAPER_BASELINE_TRIGGERS * s.steps / 60)},
+        "constants": {
+            **consts.to_dict(),
+            "gamma_d": gamma_bound(s),
+            "kappa_calibrated": calibrated,
+            "kappa_target_triggers": round(PAPER_BASELINE_TRIGGERS * s.steps / 60),
+        },
         "controllers": {name: r.summary() for name, r in results.items()},
         "wall_seconds": time.perf_counter() - t0,
     }
@@ -218,7 +267,7 @@ def figure(results: dict, path, s: Setting | None = None) -> None:
         a.plot(t, learned.disturbance_predicted[:, 0], "C0--", label="LSSVR g_x (before update)")
         a.legend(fontsize=8)
     a.set(xlabel="time [s]", ylabel="[m]", title="(f) uncertainty and its prediction")
-    for a in ax.flat[len(event) + 1:3]:
+    for a in ax.flat[len(event) + 1 : 3]:
         a.axis("off")
     fig.savefig(path, dpi=110)
     plt.close(fig)

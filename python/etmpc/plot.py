@@ -15,8 +15,15 @@ from .errors import InvalidArgumentError
 
 #: Colours of the trigger rules in :func:`triggers`.
 RULE_COLOURS = {
-    "initial": "k", "eq19": "C0", "eq20": "C1", "eq21": "C2", "measured_error": "C4", "horizon_lapse": "C5",
-    "periodic": "C7", "bound_exceeded": "C3", "left_box": "C6",
+    "initial": "k",
+    "eq19": "C0",
+    "eq20": "C1",
+    "eq21": "C2",
+    "measured_error": "C4",
+    "horizon_lapse": "C5",
+    "periodic": "C7",
+    "bound_exceeded": "C3",
+    "left_box": "C6",
 }
 
 
@@ -33,7 +40,7 @@ def states(ax, result, names=None, which=None):
     n = result.states.shape[1]
     names = _names("x", n, names)
     for i in range(n) if which is None else which:
-        line, = ax.plot(result.time[: len(result.states)], result.states[:, i], label=names[i])
+        (line,) = ax.plot(result.time[: len(result.states)], result.states[:, i], label=names[i])
         ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
     ax.set(xlabel="time", title=f"states, {result.name} (dotted: reference)")
     ax.legend(fontsize=8)
@@ -45,7 +52,7 @@ def inputs(ax, result, names=None):
     names = _names("u", m, names)
     t = result.time[: len(result.inputs)]
     for i in range(m):
-        line, = ax.step(t, result.inputs[:, i], where="post", label=names[i])
+        (line,) = ax.step(t, result.inputs[:, i], where="post", label=names[i])
         for b in (result.u_min, result.u_max):
             if b is not None and np.isfinite(b[i]):
                 ax.axhline(b[i], color=line.get_color(), ls="--", lw=0.8)
@@ -60,9 +67,20 @@ def triggers(ax, result):
     rules = np.array(result.trigger_rules, dtype=object)
     for rule in dict.fromkeys(r for r, t in zip(rules, result.triggered) if t):
         sel = result.triggered & (rules == rule)
-        ax.stem(k[sel], np.ones(sel.sum()), linefmt=RULE_COLOURS.get(rule, "C9"), markerfmt="o", basefmt=" ",
-                label=f"{rule} ({int(sel.sum())})")
-    ax.set(xlabel="step k", yticks=[], ylim=(0, 1.4), title=f"solves, {result.name}: {int(result.triggered.sum())} of {len(k)}")
+        ax.stem(
+            k[sel],
+            np.ones(sel.sum()),
+            linefmt=RULE_COLOURS.get(rule, "C9"),
+            markerfmt="o",
+            basefmt=" ",
+            label=f"{rule} ({int(sel.sum())})",
+        )
+    ax.set(
+        xlabel="step k",
+        yticks=[],
+        ylim=(0, 1.4),
+        title=f"solves, {result.name}: {int(result.triggered.sum())} of {len(k)}",
+    )
     ax.legend(fontsize=7, ncol=2)
 
 
@@ -84,7 +102,7 @@ def disturbance(ax, result, names=None):
     names = _names("d", n, names)
     t = result.time[: len(result.disturbance)]
     for i in range(n):
-        line, = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
+        (line,) = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
     ax.set(xlabel="time", title=f"disturbance and its prediction, {result.name}")
     ax.legend(fontsize=7, ncol=2)

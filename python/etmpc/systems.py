@@ -31,7 +31,9 @@ def _casadi():
     try:
         import casadi
     except ImportError:  # pragma: no cover - depends on the environment
-        raise ImportError("etmpc.CasadiSystem needs CasADi: pip install 'etmpc[casadi]' (or pip install casadi)") from None
+        raise ImportError(
+            "etmpc.CasadiSystem needs CasADi: pip install 'etmpc[casadi]' (or pip install casadi)"
+        ) from None
     return casadi
 
 
@@ -39,7 +41,9 @@ def _check_symbols(ca, x, u):
     """x and u: columns of CasADi symbols of one kind (both SX or both MX)."""
     for arg, sym in (("x", x), ("u", u)):
         if not isinstance(sym, (ca.SX, ca.MX)) or not sym.is_valid_input():
-            raise InvalidArgumentError(f"{arg}: must be a CasADi SX or MX symbol (e.g. ca.SX.sym('{arg}', n)), got {type(sym).__name__}")
+            raise InvalidArgumentError(
+                f"{arg}: must be a CasADi SX or MX symbol (e.g. ca.SX.sym('{arg}', n)), got {type(sym).__name__}"
+            )
         if sym.shape[1] != 1 or sym.shape[0] < 1:
             raise InvalidArgumentError(f"{arg}: must be a column of symbols, got shape {sym.shape}")
     if type(x) is not type(u):
@@ -84,14 +88,24 @@ class CasadiSystem:
         z = ca.vertcat(x, u)
         # Common subexpressions shared: the Jacobians and the Hessian evaluated together cost
         # about what the Hessian alone does.
-        opts = {"cse": True} if isinstance(x, ca.SX) else {}
+        opts: dict[str, object] = {"cse": True} if isinstance(x, ca.SX) else {}
         if jit:
             # CasADi writes its C source and objects to jit_options.directory (the working
             # directory by default): keep them in a folder of their own under the system's temp.
             import tempfile
 
-            opts.update({"jit": True, "compiler": "shell", "jit_cleanup": True,
-                         "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.mkdtemp(prefix="etmpc-jit-")}})
+            opts.update(
+                {
+                    "jit": True,
+                    "compiler": "shell",
+                    "jit_cleanup": True,
+                    "jit_options": {
+                        "flags": ["-O2"],
+                        "verbose": False,
+                        "directory": tempfile.mkdtemp(prefix="etmpc-jit-"),
+                    },
+                }
+            )
         try:
             jac = [ca.jacobian(x_next, x), ca.jacobian(x_next, u)]
             hess = ca.hessian(ca.dot(lam, x_next), z)[0]
@@ -101,7 +115,9 @@ class CasadiSystem:
             self._derivatives = ca.Function(f"{name}_derivatives", [x, u, lam], [*jac, hess], opts)
         except RuntimeError as exc:
             if jit and "jit" in str(exc).lower():
-                raise InvalidArgumentError(f"jit: compiling the model failed (is a C compiler on PATH?): {exc}") from None
+                raise InvalidArgumentError(
+                    f"jit: compiling the model failed (is a C compiler on PATH?): {exc}"
+                ) from None
             raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
         self._n, self._m = n, m
         self._batched: dict[int, tuple] = {}
@@ -109,12 +125,18 @@ class CasadiSystem:
         self.is_affine = not ca.depends_on(ca.jacobian(x_next, z), z)
 
     @classmethod
-    def from_ode(cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f",
-                 jit: bool = False) -> "CasadiSystem":
+    def from_ode(
+        cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f", jit: bool = False
+    ) -> CasadiSystem:
         """Discretises ẋ = ``xdot``(x, u) over one sample ``dt`` with ``substeps`` steps of
         ``method`` ("rk4" or "euler"), the input held constant (zero-order hold)."""
         ca = _casadi()
-        if not (isinstance(dt, (int, float, np.floating, np.integer)) and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
+        if not (
+            isinstance(dt, (int, float, np.floating, np.integer))
+            and not isinstance(dt, bool)
+            and np.isfinite(dt)
+            and dt > 0
+        ):
             raise InvalidArgumentError(f"dt: must be a finite number > 0, got {dt!r}")
         if method not in _METHODS:
             raise InvalidArgumentError(f"method: must be one of {_METHODS}, got {method!r}")
@@ -122,7 +144,8 @@ class CasadiSystem:
             raise InvalidArgumentError(f"substeps: must be an integer >= 1, got {substeps!r}")
         _check_symbols(ca, x, u)
         if not isinstance(xdot, (ca.SX, ca.MX, ca.DM)) or xdot.shape != x.shape:
-            raise InvalidArgumentError(f"xdot: must be a CasADi expression of the shape of x {x.shape}, got {getattr(xdot, 'shape', type(xdot).__name__)}")
+            got = getattr(xdot, "shape", type(xdot).__name__)
+            raise InvalidArgumentError(f"xdot: must be a CasADi expression of the shape of x {x.shape}, got {got}")
         try:
             rhs = ca.Function("ode", [x, u], [xdot])
         except RuntimeError as exc:
@@ -183,7 +206,13 @@ class CasadiSystem:
     def _maps(self, N: int):
         """f, the Jacobians and the Hessian mapped over N stages, and the N-step rollout."""
         if N not in self._batched:
-            self._batched[N] = (self._f.map(N), self._jac.map(N), self._hess.map(N), self._f.mapaccum(N), self._derivatives.map(N))
+            self._batched[N] = (
+                self._f.map(N),
+                self._jac.map(N),
+                self._hess.map(N),
+                self._f.mapaccum(N),
+                self._derivatives.map(N),
+            )
         return self._batched[N]
 
     def f_batch(self, X, U) -> np.ndarray:
@@ -213,8 +242,11 @@ class CasadiSystem:
         N, n, m = X.shape[0], self._n, self._m
         d = n + m
         A, B, H = self._maps(N)[4](X.T, U.T, LAM.T)
-        return (A.full().reshape(n, N, n).transpose(1, 0, 2), B.full().reshape(n, N, m).transpose(1, 0, 2),
-                H.full().reshape(d, N, d).transpose(1, 0, 2))
+        return (
+            A.full().reshape(n, N, n).transpose(1, 0, 2),
+            B.full().reshape(n, N, m).transpose(1, 0, 2),
+            H.full().reshape(d, N, d).transpose(1, 0, 2),
+        )
 
     def rollout(self, x0, U) -> np.ndarray:
         """x0, f(x0, u0), … for U (N, m) → (N+1, n)."""

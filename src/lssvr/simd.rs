@@ -82,6 +82,7 @@ fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
 #[inline(always)]
 fn exp_nonpositive<const FMA: bool>(x: f64) -> f64 {
     const LN2_HI: f64 = 0.693_145_751_953_125;
+    #[allow(clippy::excessive_precision)] // the Cody–Waite constant as published
     const LN2_LO: f64 = 1.428_606_820_309_417_232_1e-6;
     // 1.5·2⁵²: adding it rounds to an integer held in the low mantissa bits.
     const SHIFT: f64 = 6_755_399_441_055_744.0;

@@ -194,7 +194,7 @@ impl OnlineLssvr {
     /// Adds the rows of `xs` (n × d) and `ys` (n × m) in order; all or nothing: on an error
     /// (naming the row) the model is exactly as before.
     pub fn extend(&mut self, xs: &[f64], ys: &[f64], n: usize) -> Result<()> {
-        if n == 0 || xs.len() % n != 0 || ys.len() % n != 0 {
+        if n == 0 || !xs.len().is_multiple_of(n) || !ys.len().is_multiple_of(n) {
             return Err(LssvrError::invalid(
                 "X",
                 format!("expected {n} rows of inputs and targets, got {} and {} values", xs.len(), ys.len()),
@@ -422,7 +422,10 @@ impl OnlineLssvr {
         h[r] += 1.0 / self.params.c;
         let hr_eta = simd::dot(&h, &self.dual.eta);
         let scale: f64 = h.iter().zip(&self.dual.eta).map(|(a, b)| (a * b).abs()).sum();
-        !((hr_eta - 1.0).abs() <= self.params.drift_tol * scale)
+        // Negated so that a NaN residual counts as drift.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        let drifted = !((hr_eta - 1.0).abs() <= self.params.drift_tol * scale);
+        drifted
     }
 
     fn refactor(&mut self) -> Result<()> {

@@ -276,6 +276,8 @@ impl Mpc {
         Ok(Self { given, problem, cost_scale, settings, qp, elastic: None })
     }
 
+    /// The problem as given (the SQP works on a copy with its weights normalised).
+    #[allow(clippy::misnamed_getters)]
     pub fn problem(&self) -> &MpcProblem {
         &self.given
     }
