@@ -18,13 +18,14 @@ import platform
 import sys
 import time
 
-import etmpc
 import numpy as np
 import scipy
 import scipy.linalg
 import sklearn
 from scipy.spatial.distance import cdist
 from sklearn.kernel_ridge import KernelRidge
+
+import etmpc
 
 D, M, GAMMA, C = 5, 3, 0.5, 1e3
 PAUSE = 0.3  # seconds between blocks, for spinning BLAS threads to park
@@ -230,6 +231,7 @@ def bench_loop():
     warnings.simplefilter("ignore")
     import casadi as ca
     import do_mpc
+
     from etmpc import paper
 
     T, N, r = 0.2, 20, np.array([5.0, 8.0, np.pi])

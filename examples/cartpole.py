@@ -13,8 +13,9 @@ import json
 from pathlib import Path
 
 import casadi as ca
-import etmpc
 import numpy as np
+
+import etmpc
 
 DT, N = 0.05, 25
 X_BOX = ([-1.5, -0.4, -3.0, -3.0], [1.5, 0.4, 3.0, 3.0])  # p, θ (0 upright), ṗ, θ̇

@@ -13,8 +13,9 @@ import json
 from pathlib import Path
 
 import casadi as ca
-import etmpc
 import numpy as np
+
+import etmpc
 
 DT, N = 0.05, 20
 X_BOX = ([-0.4, -3.0], [0.4, 3.0])  # the box the constants are computed over (recoverable: 1.3 g l sin 0.4 < 3)

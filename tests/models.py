@@ -20,6 +20,7 @@ def cartpole_ode(x, u, mc=1.0, mp=0.1, length=0.5, g=9.81):
 def cartpole(dt=0.05, substeps=2, jit=False, **params):
     """The cart-pole from its ODE (RK4), with its MPC set-up: N = 40, |u| ≤ 20, |p| ≤ 2."""
     import casadi as ca
+
     import etmpc
 
     x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
@@ -44,6 +45,7 @@ def bicycle(dt=0.1, wheelbase=2.5, jit=False):
     """A kinematic bicycle in discrete time (forward Euler), x = (p_x, p_y, ψ, v), u = (a, δ),
     with its MPC set-up: N = 30, |a| ≤ 3, |δ| ≤ 0.5, |v| ≤ 10, a 40 m square."""
     import casadi as ca
+
     import etmpc
 
     x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)

@@ -2,12 +2,13 @@
 
 import math
 
-import etmpc
 import numpy as np
 import pytest
-from etmpc import bounds
 from hypothesis import given
 from hypothesis import strategies as st
+
+import etmpc
+from etmpc import bounds
 
 DT, V_MAX, W_MAX = 0.2, 2.0, 2.0
 Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)

@@ -1,8 +1,9 @@
 """Bad input raises a named ValueError subclass and leaves the model as it was."""
 
-import etmpc
 import numpy as np
 import pytest
+
+import etmpc
 from etmpc import InvalidArgumentError, ModelFormatError, NotFittedError
 
 

@@ -1,8 +1,9 @@
 """Hostile sizes: an error that names the argument instead of an aborted interpreter."""
 
-import etmpc
 import numpy as np
 import pytest
+
+import etmpc
 from etmpc.cli import main
 
 

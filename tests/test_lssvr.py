@@ -2,12 +2,13 @@
 
 import pickle
 
-import etmpc
 import numpy as np
 import pytest
 from conftest import KERNELS, dense_kkt, standardize
 from hypothesis import given
 from hypothesis import strategies as st
+
+import etmpc
 
 problems = st.fixed_dictionaries(
     {

@@ -1,8 +1,9 @@
 """The linearised MPC against CasADi + IPOPT, a Riccati recursion, and numpy rollouts."""
 
-import etmpc
 import numpy as np
 import pytest
+
+import etmpc
 
 N, T = 20, 0.2
 Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)

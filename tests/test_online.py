@@ -1,10 +1,11 @@
 """The sliding window against fresh batch fits on the same window."""
 
-import etmpc
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
+import etmpc
 
 
 def rel_err(a, b):

@@ -1,8 +1,9 @@
 """scikit-learn conventions: clone, pipelines, grid search, the estimator checks."""
 
-import etmpc
 import numpy as np
 import pytest
+
+import etmpc
 
 sklearn = pytest.importorskip("sklearn")
 from sklearn.base import clone  # noqa: E402

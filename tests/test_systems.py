@@ -1,9 +1,10 @@
 """Any system in the MPC: CasADi models against IPOPT, Python systems (batched, checked, with
 exact curvature), linear problems against an exact QP solve, references and the status enum."""
 
-import etmpc
 import numpy as np
 import pytest
+
+import etmpc
 
 ca = pytest.importorskip("casadi")
 
