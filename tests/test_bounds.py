@@ -1,6 +1,7 @@
 """The bounds of Sections III–IV on real rollouts, and the trigger rules against numpy."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -111,6 +112,65 @@ def test_lemma2_with_the_nominal_model_uses_the_exact_constant(rng):
         assert ratio <= lf * (1 + 1e-12)
         worst = max(worst, ratio)
     assert worst > 1.0  # a slope above 1 exists, so L = 1 would be wrong
+
+
+# An unstable linear plant x⁺ = a·x + B·u + d(x) with a smooth disturbance: its exact L_f = a,
+# and the compensator's sampled L_g (not the global bound, 10³× larger) make Lemmas 1 and 2
+# tight, so a constant slightly too small must fail on the same rollouts.
+A_LIN, B_LIN = 1.1 * np.eye(2), 0.1 * np.eye(2)
+
+
+def _disturbance(x):
+    return np.array([0.05 + 0.02 * np.sin(x[1]), -0.03 + 0.02 * np.cos(x[0])])
+
+
+def _tight_case():
+    rng = np.random.default_rng(0)
+    Z = np.column_stack([rng.uniform(-3, 3, (400, 2)), rng.uniform(-1, 1, (400, 2))])
+    g = etmpc.LSSVR(gamma=0.3, c=1e3).fit(Z, np.array([_disturbance(z[:2]) for z in Z]))
+    lfhat = 1.1 + bounds.sampled_lipschitz(g, Z, n_states=2)
+
+    def plant(x, u):
+        return A_LIN @ x + B_LIN @ u + _disturbance(x)
+
+    def fhat(x, u):
+        return A_LIN @ x + B_LIN @ u + g.predict_one(np.concatenate([x, u]))
+
+    return plant, fhat, lfhat, rng
+
+
+def test_lemma1_with_sampled_constants_is_tight_and_fails_with_a_smaller_one():
+    plant, fhat, lfhat, rng = _tight_case()
+    assert lfhat < 1.2  # the global bound would give L_f̂ ≈ 25
+    worst, violated = 0.0, False
+    for _ in range(20):
+        x0, U = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, (8, 2))
+        e, eps_i = rollout_errors(SimpleNamespace(f=plant), fhat, x0, U)
+        eps = eps_i.max()
+        for j in range(1, 9):
+            bound = bounds.growth(lfhat, j) * eps
+            assert e[j] <= bound * (1 + 1e-9)
+            worst = max(worst, e[j] / bound)
+            violated |= e[j] > bounds.growth(0.9, j) * eps
+    assert worst > 0.5, f"the bound is {1 / worst:.1f}× the worst observed error: not tight"
+    assert violated
+
+
+def test_lemma2_with_sampled_constants_is_tight_and_fails_with_a_smaller_one():
+    _, fhat, lfhat, rng = _tight_case()
+    worst, violated = 0.0, False
+    for _ in range(20):
+        x1 = rng.uniform(-1, 1, 2)
+        x2 = x1 + rng.normal(scale=0.05, size=2)
+        e0 = np.linalg.norm(x1 - x2)
+        for j, u in enumerate(rng.uniform(-1, 1, (8, 2)), start=1):
+            x1, x2 = fhat(x1, u), fhat(x2, u)
+            gap = np.linalg.norm(x1 - x2)
+            assert gap <= lfhat**j * e0 * (1 + 1e-9)
+            worst = max(worst, gap / (lfhat**j * e0))
+            violated |= gap > 1.05**j * e0
+    assert worst > 0.7
+    assert violated
 
 
 def test_sampled_lf_never_exceeds_exact_and_approaches_it():
