@@ -258,3 +258,21 @@ def test_load_names_bad_paths_and_bad_documents(tmp_path):
     doc["single_output"] = False
     two.write_text(json.dumps(doc))
     assert etmpc.LSSVR.load(two).predict(X[:2]).shape == (2, 2)
+
+
+@pytest.mark.parametrize(
+    "call, error, text",
+    [
+        (lambda: etmpc.bounds.growth(1.1, 0.5), etmpc.InvalidTypeError, "^j: must be an integer, got float 0.5"),
+        (lambda: etmpc.bounds.growth(1.1, -1), etmpc.InvalidArgumentError, "^j: must be >= 0, got -1"),
+        (lambda: etmpc.bounds.growth(1.1, 2**70), etmpc.InvalidArgumentError, "^j: .* is too large"),
+        (lambda: etmpc.bounds.growth("x", 2), etmpc.InvalidTypeError, "^l: must be a real number, got str"),
+        (lambda: etmpc.bounds.lz(1.1, 1.0, 1.0, True), etmpc.InvalidTypeError, "^horizon: must be an integer"),
+        (lambda: etmpc.bounds.tightening_radii(1.1, 1j, 3), etmpc.InvalidTypeError, "^eps: must be a real number"),
+        (lambda: etmpc.PeriodicTrigger(every=2.0), etmpc.InvalidTypeError, "^every: must be an integer"),
+    ],
+)
+def test_scalar_arguments_of_the_wrong_kind_are_named(call, error, text):
+    with pytest.raises(error, match=text):
+        call()
+    assert etmpc.bounds.growth(1.1, np.int64(3)) == pytest.approx(1 + 1.1 + 1.21)

@@ -172,7 +172,7 @@ impl<'a> Expansion<'a> {
         for j in 0..m {
             let w: Vec<f64> = coef.iter().zip(&self.alpha_t[j * l..(j + 1) * l]).map(|(s, a)| s * a).collect();
             for kf in 0..d {
-                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| wi * (zs[kf] - c)).sum();
+                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| vanishing(*wi, zs[kf] - c)).sum();
                 jac[j * d + kf] = g / self.scaling.scale[kf];
             }
         }
@@ -204,9 +204,9 @@ impl<'a> Expansion<'a> {
         let mut h = vec![0.0; d * d];
         let mut weighted = vec![0.0; l];
         for a in 0..d {
-            weighted.iter_mut().zip(&wo).zip(&v[a]).for_each(|((t, c), va)| *t = c * va);
+            weighted.iter_mut().zip(&wo).zip(&v[a]).for_each(|((t, c), va)| *t = vanishing(*c, *va));
             for b in 0..=a {
-                h[a * d + b] = weighted.iter().zip(&v[b]).map(|(t, vb)| t * vb).sum();
+                h[a * d + b] = weighted.iter().zip(&v[b]).map(|(t, vb)| vanishing(*t, *vb)).sum();
             }
         }
         for a in 0..d {
@@ -226,5 +226,16 @@ impl<'a> Expansion<'a> {
         let l = self.n_centers().max(1);
         let norm = self.alpha_t.chunks_exact(l).map(|a| a.iter().map(|v| v.abs()).sum::<f64>().powi(2)).sum::<f64>().sqrt();
         self.kernel.lipschitz() * norm / self.scaling.min_scale()
+    }
+}
+
+/// w·v, with 0 where the weight is 0: a center whose kernel value underflowed to 0 adds nothing,
+/// even when the point is so far out that its scaled distance is infinite (0·∞ would be NaN).
+#[inline]
+fn vanishing(w: f64, v: f64) -> f64 {
+    if w == 0.0 {
+        0.0
+    } else {
+        w * v
     }
 }

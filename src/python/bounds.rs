@@ -3,7 +3,7 @@
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use super::{bounds_err, shape2, values2};
+use super::{bounds_err, count, real, shape2, values2};
 use crate::bounds::{self, Decision, TriggerParams};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -22,28 +22,52 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPeriodicTrigger>()
 }
 
+// Scalars arrive as Python objects so that a wrong type or a negative count is named (`count`,
+// `real`) instead of pyo3's unnamed TypeError / OverflowError.
+
 #[pyfunction]
-fn growth(l: f64, j: usize) -> PyResult<f64> {
-    bounds::checked_growth(l, j).map_err(bounds_err)
+fn growth(l: &Bound<'_, PyAny>, j: &Bound<'_, PyAny>) -> PyResult<f64> {
+    bounds::checked_growth(real("l", l)?, count("j", j)?).map_err(bounds_err)
 }
 
 #[pyfunction]
-fn lz<'py>(py: Python<'py>, lfhat: f64, lv: f64, lc: f64, horizon: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn lz<'py>(
+    py: Python<'py>,
+    lfhat: &Bound<'py, PyAny>,
+    lv: &Bound<'py, PyAny>,
+    lc: &Bound<'py, PyAny>,
+    horizon: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (lfhat, lv, lc, horizon) = (real("lfhat", lfhat)?, real("lv", lv)?, real("lc", lc)?, count("horizon", horizon)?);
     Ok(bounds::lz(lfhat, lv, lc, horizon).map_err(bounds_err)?.into_pyarray(py))
 }
 
 #[pyfunction]
-fn tightening_radii<'py>(py: Python<'py>, lfhat: f64, eps: f64, horizon: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn tightening_radii<'py>(
+    py: Python<'py>,
+    lfhat: &Bound<'py, PyAny>,
+    eps: &Bound<'py, PyAny>,
+    horizon: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (lfhat, eps, horizon) = (real("lfhat", lfhat)?, real("eps", eps)?, count("horizon", horizon)?);
     Ok(bounds::tightening_radii(lfhat, eps, horizon).map_err(bounds_err)?.into_pyarray(py))
 }
 
 #[pyfunction]
-fn tighten_box(x_min: Vec<f64>, x_max: Vec<f64>, radius: f64, j: usize) -> PyResult<(Vec<f64>, Vec<f64>)> {
-    bounds::tighten_box(&x_min, &x_max, radius, j).map_err(bounds_err)
+fn tighten_box(x_min: Vec<f64>, x_max: Vec<f64>, radius: &Bound<'_, PyAny>, j: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    bounds::tighten_box(&x_min, &x_max, real("radius", radius)?, count("j", j)?).map_err(bounds_err)
 }
 
 #[pyfunction]
-fn feasibility_eps_bound(alpha_phi: f64, alpha_v: f64, lv: f64, lfhat: f64, horizon: usize) -> PyResult<f64> {
+fn feasibility_eps_bound(
+    alpha_phi: &Bound<'_, PyAny>,
+    alpha_v: &Bound<'_, PyAny>,
+    lv: &Bound<'_, PyAny>,
+    lfhat: &Bound<'_, PyAny>,
+    horizon: &Bound<'_, PyAny>,
+) -> PyResult<f64> {
+    let (alpha_phi, alpha_v) = (real("alpha_phi", alpha_phi)?, real("alpha_v", alpha_v)?);
+    let (lv, lfhat, horizon) = (real("lv", lv)?, real("lfhat", lfhat)?, count("horizon", horizon)?);
     bounds::feasibility_eps_bound(alpha_phi, alpha_v, lv, lfhat, horizon).map_err(bounds_err)
 }
 
@@ -198,8 +222,9 @@ pub(crate) struct PyPeriodicTrigger {
 #[pymethods]
 impl PyPeriodicTrigger {
     #[new]
-    #[pyo3(signature = (every=1))]
-    fn new(every: usize) -> PyResult<Self> {
+    #[pyo3(signature = (every=None))]
+    fn new(every: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let every = every.map(|e| count("every", e)).transpose()?.unwrap_or(1);
         Ok(Self { inner: bounds::PeriodicTrigger::new(every).map_err(bounds_err)? })
     }
     /// Forgets every solve: the state of a new run.

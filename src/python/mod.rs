@@ -17,6 +17,43 @@ pyo3::import_exception!(etmpc.errors, InvalidArgumentError);
 pyo3::import_exception!(etmpc.errors, NotFittedError);
 pyo3::import_exception!(etmpc.errors, ModelFormatError);
 pyo3::import_exception!(etmpc.errors, NumericalError);
+pyo3::import_exception!(etmpc.errors, InvalidTypeError);
+
+/// A count (horizon, step index, window): a Python or numpy integer ≥ 0. A float, even 3.0, is
+/// refused rather than truncated; the error names the argument.
+pub(crate) fn count(arg: &str, obj: &Bound<'_, PyAny>) -> PyResult<usize> {
+    if obj.is_instance_of::<pyo3::types::PyBool>() || !obj.hasattr("__index__")? {
+        return Err(InvalidTypeError::new_err(format!("{arg}: must be an integer, got {}", describe(obj))));
+    }
+    let value: i128 = obj
+        .call_method0("__index__")?
+        .extract()
+        .map_err(|_| InvalidArgumentError::new_err(format!("{arg}: {} is too large", describe(obj))))?;
+    if value < 0 {
+        return Err(InvalidArgumentError::new_err(format!("{arg}: must be >= 0, got {value}")));
+    }
+    usize::try_from(value).map_err(|_| InvalidArgumentError::new_err(format!("{arg}: {value} is too large")))
+}
+
+/// A real number (Python or numpy int or float); the error names the argument.
+pub(crate) fn real(arg: &str, obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    if obj.is_instance_of::<pyo3::types::PyBool>() || obj.is_instance_of::<pyo3::types::PyComplex>() {
+        return Err(InvalidTypeError::new_err(format!("{arg}: must be a real number, got {}", describe(obj))));
+    }
+    obj.extract::<f64>().map_err(|_| InvalidTypeError::new_err(format!("{arg}: must be a real number, got {}", describe(obj))))
+}
+
+fn describe(obj: &Bound<'_, PyAny>) -> String {
+    let kind = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
+    match obj.repr() {
+        Ok(r) => {
+            let r = r.to_string();
+            let short: String = r.chars().take(40).collect();
+            format!("{kind} {short}")
+        }
+        Err(_) => kind,
+    }
+}
 
 pub(crate) fn to_py(e: LssvrError) -> PyErr {
     let msg = e.to_string();
