@@ -1,7 +1,10 @@
 """The closed loop, the paper experiment and its command line."""
 
+import concurrent.futures
+import csv
 import json
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -134,6 +137,118 @@ def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
     assert agg1["periodic_mpc"]["0.0"]["triggers"] == 25
     with pytest.raises(etmpc.InvalidArgumentError, match="^deltas:"):
         sweep.run_sweep([], kappa=kappa)
+    assert {r["status"] for r in rows1} == {"ok"} and all(r["error"] == "" for r in rows1)
+
+
+KAPPA = 5.7e-5
+
+
+def untimed(rows):
+    """The rows without solve_time_median_ms, a measured wall time (every other field is exact)."""
+    return [{k: v for k, v in r.items() if k != "solve_time_median_ms"} for r in rows]
+
+
+class ReverseExecutor(concurrent.futures.ThreadPoolExecutor):
+    """Runs its n tasks one at a time, the last submitted first (each waits for the one after it),
+    records which tasks it got, and fails the indices in ``lose`` as a lost worker would."""
+
+    def __init__(self, n, lose=()):
+        super().__init__(max_workers=max(n, 1))
+        self.after = [threading.Event() for _ in range(n)]
+        self.tasks, self.order, self.lose = [], [], set(lose)
+
+    def submit(self, fn, task):
+        self.tasks.append(task)
+        return super().submit(self._run, len(self.tasks) - 1, fn, task)
+
+    def _run(self, i, fn, task):
+        try:
+            if i + 1 < len(self.after):
+                self.after[i + 1].wait(timeout=120)
+            self.order.append(i)
+            if i in self.lose:
+                raise ConnectionResetError("worker lost")
+            return fn(task)
+        finally:
+            self.after[i].set()
+
+
+def test_sweep_on_any_executor_keeps_task_order_and_a_lost_task_becomes_failed_rows(tmp_path):
+    from etmpc import sweep
+
+    deltas = [0.0, 0.3, 0.6]
+    serial, serial_agg, _ = sweep.run_sweep(deltas, trials=1, steps=20, kappa=KAPPA, progress=False)
+    with ReverseExecutor(3, lose={1}) as ex:
+        rows, agg, _ = sweep.run_sweep(deltas, trials=1, steps=20, kappa=KAPPA, progress=False, executor=ex, out=tmp_path)
+    assert ex.order == [2, 1, 0]  # they finished in reverse ...
+    assert [r["delta"] for r in rows] == [d for d in deltas for _ in paper.CONTROLLERS]  # ... and come back in order
+    assert [r["controller"] for r in rows[:4]] == list(paper.CONTROLLERS)
+    lost = [r for r in rows if r["delta"] == 0.3]
+    assert all(r["status"] == "failed" and r["error"] == "ConnectionResetError: worker lost" and r["triggers"] is None
+               for r in lost)
+    assert lost[0]["x0"] == serial[4]["x0"]  # a failed row still says which start it was
+    kept = [r for r in rows if r["delta"] != 0.3]
+    assert untimed(kept) == untimed([r for r in serial if r["delta"] != 0.3])
+    for name in paper.CONTROLLERS:
+        assert agg[name]["0.3"] == {**dict.fromkeys(sweep.MEANS), "n": 0}
+        assert agg[name]["0.0"] == serial_agg[name]["0.0"] and agg[name]["0.6"] == serial_agg[name]["0.6"]
+    assert sweep.failed_tasks(rows) == [{"delta": 0.3, "trial": 0, "error": "ConnectionResetError: worker lost"}]
+    with open(tmp_path / "sweep.csv", newline="") as fh:
+        saved = list(csv.DictReader(fh))
+    assert [r["status"] for r in saved] == ["ok"] * 4 + ["failed"] * 4 + ["ok"] * 4
+    # an executor and jobs > 1 contradict each other
+    with pytest.raises(etmpc.InvalidArgumentError, match="^jobs:"):
+        sweep.run_sweep(deltas, kappa=KAPPA, jobs=2, executor=ex)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^executor:"):
+        sweep.run_sweep(deltas, kappa=KAPPA, executor=object())
+
+
+def test_a_resumed_sweep_runs_only_the_missing_tasks_and_ends_as_a_full_run(tmp_path):
+    from etmpc import sweep
+
+    full, part = tmp_path / "full", tmp_path / "part"
+    args = {"deltas": [0.0, 0.6], "trials": 2, "steps": 20, "kappa": KAPPA, "progress": False}
+    rows, agg, _ = sweep.run_sweep(**args, out=full)
+    lines = (full / "sweep.csv").read_text().splitlines(keepends=True)
+    assert len(lines) == 1 + 16
+    # tasks 0 and 2 finished; task 1 half-written (two of four rows, the second cut mid-row); task 3 never started
+    part.mkdir()
+    (part / "sweep.csv").write_text("".join(lines[:5] + lines[9:13] + lines[5:7]) + lines[7][:40])
+    with ReverseExecutor(2) as ex:
+        resumed, resumed_agg, _ = sweep.run_sweep(**args, executor=ex, out=part, resume=True)
+    assert ex.tasks == [(0.0, 1, 0, 20, KAPPA, 0.5), (0.6, 1, 0, 20, KAPPA, 0.5)]  # (δ, trial, seed, steps, κ, σ)
+    assert untimed(resumed) == untimed(rows) and resumed_agg == agg
+
+    def table(path):
+        with open(path, newline="") as fh:
+            return [{k: v for k, v in r.items() if k != "solve_time_median_ms"} for r in csv.DictReader(fh)]
+
+    assert table(part / "sweep.csv") == table(full / "sweep.csv")
+    # resuming a finished sweep runs nothing; a sweep with other parameters is refused, not mixed in
+    with ReverseExecutor(0) as ex:
+        again, _, _ = sweep.run_sweep(**args, executor=ex, out=part, resume=True)
+    assert ex.tasks == [] and again == resumed
+    with pytest.raises(etmpc.InvalidArgumentError, match="^resume: .*another run"):
+        sweep.run_sweep(**{**args, "deltas": [0.0]}, out=part, resume=True)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^resume: needs out"):
+        sweep.run_sweep(**args, resume=True)
+
+
+def test_the_csv_log_drops_a_row_cut_off_mid_write_before_appending(tmp_path):
+    from etmpc._engine import CsvLog
+
+    fields = {"a": int, "status": str, "b": list, "error": str}
+    path = tmp_path / "log.csv"
+    path.write_bytes(b'a,status,b,error\r\n1,ok,"[0.5, 2.0]",\r\n2,ok,"[1.2')
+    log = CsvLog(path, fields, resume=True)
+    assert log.previous == [{"a": 1, "status": "ok", "b": [0.5, 2.0], "error": ""}]
+    log.append([{"a": 3, "status": "failed", "error": "E: x"}])
+    log.close()
+    assert path.read_bytes() == b'a,status,b,error\r\n1,ok,"[0.5, 2.0]",\r\n3,failed,,E: x\r\n'
+    with pytest.raises(etmpc.InvalidArgumentError, match="^resume: .*columns"):
+        CsvLog(path, {**fields, "c": float}, resume=True)
+    CsvLog(path, fields, resume=False).close()  # a fresh run starts the file over
+    assert path.read_bytes() == b"a,status,b,error\r\n"
 
 
 # --- the stateful controller ----------------------------------------------------------------------
@@ -339,6 +454,22 @@ def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
 
     rows = [{"triggers": 3, "closed_loop_cost": 10.0}, {"triggers": 5, "closed_loop_cost": 12.0}, {"triggers": 6, "closed_loop_cost": 8.0}]
     assert [r["triggers"] for r in front(rows)] == [3, 6]
+
+
+def test_a_lost_tradeoff_task_is_listed_as_failed_and_left_out_of_its_front(tmp_path):
+    from etmpc import tradeoff
+
+    with ReverseExecutor(4, lose={2}) as ex:
+        result = tradeoff.run_tradeoff([1e-6, 1.0], [0.5], steps=12, progress=False, executor=ex, out=tmp_path)
+    assert ex.order == [3, 2, 1, 0]
+    assert result["failed"] == [{"controller": "lssvr_etmpc", "kappa": 1e-6, "sigma": 0.5, "error": "ConnectionResetError: worker lost"}]
+    assert [r["kappa"] for r in result["controllers"]["standard_etmpc"]] == [1e-6, 1.0]
+    assert [r["kappa"] for r in result["controllers"]["lssvr_etmpc"]] == [1.0]
+    assert [r["kappa"] for r in result["fronts"]["lssvr_etmpc"]] == [1.0]
+    serial = tradeoff.run_tradeoff([1e-6, 1.0], [0.5], steps=12, progress=False)
+    assert result["controllers"]["standard_etmpc"] == serial["controllers"]["standard_etmpc"]
+    with open(tmp_path / "tradeoff.csv", newline="") as fh:
+        assert [r["status"] for r in csv.DictReader(fh)] == ["ok", "ok", "failed", "ok"]
 
 
 def test_an_unwritable_out_folder_is_reported_before_any_work(tmp_path, capsys):

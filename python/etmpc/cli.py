@@ -118,41 +118,100 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _connect(args):
+    """The Dask client for ``--scheduler``, or None; argument errors come before any connection."""
+    if args.scheduler is None:
+        return None
+    target = args.scheduler.strip()
+    if not target:
+        raise InvalidArgumentError("--scheduler: is empty; give an address (tcp://host:8786) or a scheduler JSON file")
+    try:
+        import distributed
+    except ImportError:
+        raise InvalidArgumentError("--scheduler: needs dask.distributed, which is not installed; pip install 'etmpc[dask]'") from None
+    is_file = Path(target).is_file()
+    if not is_file and "://" not in target and target.endswith(".json"):
+        raise InvalidArgumentError(f"--scheduler: no scheduler file {target!r}")
+    if is_file:
+        # Client(scheduler_file=...) retries a file without an address and then fails obscurely
+        try:
+            info = json.loads(Path(target).read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise InvalidArgumentError(f"--scheduler: cannot read the scheduler file {target!r} ({exc})") from None
+        if not isinstance(info, dict) or not isinstance(info.get("address"), str):
+            raise InvalidArgumentError(f"--scheduler: {target!r} is not a scheduler file (no \"address\")")
+    try:
+        return distributed.Client(scheduler_file=target) if is_file else distributed.Client(target)
+    except (OSError, ValueError) as exc:  # refused or timed out (OSError), a malformed address or file (ValueError)
+        raise InvalidArgumentError(f"--scheduler: cannot connect to {target!r} ({' '.join(str(exc).split())})") from None
+
+
+def _report_failures(failed: list, csv_path) -> int:
+    """Prints the failed tasks' count (and the first error) to stderr; the exit status."""
+    if not failed:
+        return 0
+    print(f"{len(failed)} task(s) failed and are left out of the aggregates (see the error column of {csv_path}); "
+          f"first: {failed[0]['error']}", file=sys.stderr)
+    return 1
+
+
 def _sweep(args) -> int:
     from . import sweep
 
+    _check_engine_args(args)
     _check_out(args.out)
-    rows, aggregate, kappa = sweep.run_sweep(args.deltas, trials=args.trials, steps=args.steps, jobs=args.jobs,
-                                             kappa=args.kappa, sigma=args.sigma, seed=args.seed, progress=not args.json)
+    client = _connect(args)
+    try:
+        rows, aggregate, kappa = sweep.run_sweep(args.deltas, trials=args.trials, steps=args.steps, jobs=args.jobs,
+                                                 kappa=args.kappa, sigma=args.sigma, seed=args.seed,
+                                                 progress=not args.json, executor=client, out=args.out,
+                                                 resume=args.resume)
+    finally:
+        if client is not None:
+            client.close()
     sweep.write(rows, aggregate, kappa, args.out)
+    failed = sweep.failed_tasks(rows)
     if args.json:
-        print(json.dumps({"kappa": kappa, "mean_by_delta": aggregate}, indent=2))
-        return 0
+        print(json.dumps({"kappa": kappa, "mean_by_delta": aggregate, "failed": failed}, indent=2))
+        return _report_failures(failed, Path(args.out) / "sweep.csv")
     print(f"sweep over δ = {args.deltas}, {args.trials} random start/goal pairs each, κ = {kappa:.4g}")
     for name, per in aggregate.items():
-        cells = ", ".join(f"δ={d}: {v['triggers']:.1f} triggers / cost {v['tracking_cost']:.0f}" for d, v in per.items())
+        cells = ", ".join(f"δ={d}: {v['triggers']:.1f} triggers / cost {v['tracking_cost']:.0f}" if v["n"] else f"δ={d}: no finished trial"
+                          for d, v in per.items())
         print(f"  {name:<20} {cells}")
     print(f"wrote {args.out}/sweep.csv, sweep.json and sweep.png")
-    return 0
+    return _report_failures(failed, Path(args.out) / "sweep.csv")
 
 
 def _tradeoff(args) -> int:
     from . import tradeoff
 
+    _check_engine_args(args)
     _check_out(args.out)
-    result = tradeoff.run_tradeoff(args.kappas, args.sigmas, steps=args.steps, jobs=args.jobs, progress=not args.json)
+    client = _connect(args)
+    try:
+        result = tradeoff.run_tradeoff(args.kappas, args.sigmas, steps=args.steps, jobs=args.jobs, progress=not args.json,
+                                       executor=client, out=args.out, resume=args.resume)
+    finally:
+        if client is not None:
+            client.close()
     tradeoff.write(result, args.out)
     table = tradeoff.compare_fronts(result)
     if args.json:
-        print(json.dumps({"controllers": result["controllers"], "fronts": result["fronts"]}, indent=2))
-        return 0
+        print(json.dumps({"controllers": result["controllers"], "fronts": result["fronts"], "failed": result["failed"]}, indent=2))
+        return _report_failures(result["failed"], Path(args.out) / "tradeoff.csv")
     print(f"trade-off over {len(args.kappas)} κ × {len(args.sigmas)} σ, {args.steps} steps; best closed-loop cost with at most n solves:")
     names = list(result["fronts"])
     print("  " + f"{'n':>4}" + "".join(f"{name:>18}" for name in names))
     for row in table:
         print("  " + f"{row['max_triggers']:>4}" + "".join(f"{row[name]:>18.1f}" for name in names))
-    print(f"wrote {args.out}/tradeoff.json and tradeoff.png")
-    return 0
+    print(f"wrote {args.out}/tradeoff.csv, tradeoff.json and tradeoff.png")
+    return _report_failures(result["failed"], Path(args.out) / "tradeoff.csv")
+
+
+def _check_engine_args(args) -> None:
+    if args.scheduler is not None and args.jobs > 1:
+        raise InvalidArgumentError(f"--scheduler: cannot be combined with --jobs {args.jobs} (the cluster's workers run the tasks)")
 
 
 def _check_out(out: str) -> None:
@@ -167,6 +226,13 @@ def _check_out(out: str) -> None:
         probe.unlink()
     except OSError as exc:
         raise InvalidArgumentError(f"--out: cannot write to {out!r} ({exc.strerror or exc})") from None
+
+
+def _engine_arguments(p, csv_name: str) -> None:
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the tasks on a Dask cluster: its scheduler's address (tcp://host:8786) or scheduler JSON file")
+    p.add_argument("--resume", action="store_true",
+                   help=f"keep the finished tasks in OUT/{csv_name} of an interrupted run with the same parameters; run the rest")
 
 
 def main(argv=None) -> int:
@@ -198,6 +264,7 @@ def main(argv=None) -> int:
     p.add_argument("--sigma", type=float, default=0.5, help="σ in (0, 1) (default: 0.5)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: 0)")
     p.add_argument("--out", default="results/sweep", help="output folder (default: results/sweep)")
+    _engine_arguments(p, "sweep.csv")
     p.add_argument("--json", action="store_true", help="print the aggregate as JSON (no progress bar)")
     p.set_defaults(func=_sweep)
     p = sub.add_parser("tradeoff", help="closed-loop cost against solves for both event-triggered controllers, over κ and σ")
@@ -206,6 +273,7 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
     p.add_argument("--out", default="results/tradeoff", help="output folder (default: results/tradeoff)")
+    _engine_arguments(p, "tradeoff.csv")
     p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
     p.set_defaults(func=_tradeoff)
     args = parser.parse_args(argv)

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from . import bounds, paper
+from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
 from .errors import InvalidArgumentError
 
 #: κ from 1e-6 (only the horizon lapse triggers) to 1 (every step triggers), 19 values.
@@ -25,14 +24,35 @@ DEFAULT_KAPPAS = tuple(float(k) for k in np.logspace(-6, 0, 19))
 DEFAULT_SIGMAS = (0.3, 0.5, 0.8)
 EVENT_TRIGGERED = ("standard_etmpc", "lssvr_etmpc")
 
+#: The columns of ``tradeoff.csv`` and their types; a row of a failed task has empty outcomes.
+FIELDS = {"controller": str, "kappa": float, "sigma": float, "steps": int, "status": str, "triggers": int,
+          "closed_loop_cost": float, "tracking_cost": float, "error": str}
+OUTCOMES = ("triggers", "closed_loop_cost", "tracking_cost")
+
 
 def _task(args):
+    # plain numbers in, plain numbers out: this tuple is all a worker receives
     name, kappa, sigma, steps = args
     s = paper.Setting(steps=steps, sigma=sigma)
     consts = bounds.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": kappa})
     summ = paper.run_one(name, s, consts).summary()
     return name, {"kappa": kappa, "sigma": sigma, "triggers": summ["triggers"],
                   "closed_loop_cost": summ["closed_loop_cost"], "tracking_cost": summ["tracking_cost"]}
+
+
+def _key(row_or_task) -> tuple:
+    if isinstance(row_or_task, dict):
+        r = row_or_task
+        return (r["controller"], r["kappa"], r["sigma"], r["steps"])
+    return tuple(row_or_task)
+
+
+def _row(task, value, error) -> dict:
+    name, kappa, sigma, steps = task
+    row = {**dict.fromkeys(FIELDS), "controller": name, "kappa": kappa, "sigma": sigma, "steps": steps}
+    if error is not None:
+        return {**row, "status": "failed", "error": error}
+    return {**row, **{k: FIELDS[k](value[1][k]) for k in OUTCOMES}, "status": "ok", "error": ""}
 
 
 def front(rows) -> list[dict]:
@@ -45,33 +65,90 @@ def front(rows) -> list[dict]:
     return out
 
 
-def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, jobs: int = 1, progress: bool = True) -> dict:
-    """Both event-triggered controllers of the paper over κ × σ: ``{"controllers": {name: [{"kappa",
-    "sigma", "triggers", "closed_loop_cost", "tracking_cost"}, ...]}, "fronts": {...}}``."""
+def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, jobs: int = 1, progress: bool = True,
+                 executor=None, out=None, resume: bool = False) -> dict:
+    """Both event-triggered controllers of the paper over κ × σ, one task per (controller, κ, σ).
+
+    Parameters
+    ----------
+    kappas : sequence of float
+        Scales on the L_Z_j (finite, > 0, no repeats).
+    sigmas : sequence of float
+        σ of the trigger rules, in (0, 1), no repeats.
+    steps : int
+        Closed-loop steps.
+    jobs : int
+        Without ``executor``: 1 runs the tasks in this process, more a local pool of spawned processes.
+    progress : bool
+        A tqdm bar over finished tasks.
+    executor : concurrent.futures.Executor or distributed.Client, optional
+        Runs the tasks instead of ``jobs`` (see :func:`etmpc.sweep.run_sweep`).
+    out : path-like, optional
+        A folder: each task's row is appended to ``out/tradeoff.csv`` as it finishes, and the
+        file is rewritten in task order at the end.
+    resume : bool
+        Keep the finished tasks of an earlier, interrupted run with the same parameters in
+        ``out/tradeoff.csv`` and run only the others (failed tasks run again). Needs ``out``.
+
+    Returns
+    -------
+    dict
+        ``{"controllers": {name: [{"kappa", "sigma", "triggers", "closed_loop_cost",
+        "tracking_cost"}, ...]}, "fronts": {name: front(rows)}, "failed": [{"controller",
+        "kappa", "sigma", "error"}, ...], "steps": steps}``, rows in task order (σ, then κ);
+        failed tasks are only in ``"failed"``.
+
+    Raises
+    ------
+    InvalidArgumentError
+        For a bad argument, or with ``resume`` a CSV of another run. A task that raises does not:
+        it becomes a failed row.
+    """
     kappas, sigmas = [float(k) for k in kappas], [float(s) for s in sigmas]
     if not kappas or any(not (math.isfinite(k) and k > 0) for k in kappas):
         raise InvalidArgumentError(f"kappas: need finite values > 0, got {kappas}")
+    if len(set(kappas)) != len(kappas):
+        raise InvalidArgumentError(f"kappas: has repeated values, got {kappas}")
     if not sigmas or any(not 0 < s < 1 for s in sigmas):
         raise InvalidArgumentError(f"sigmas: need values in (0, 1), got {sigmas}")
-    if jobs < 1:
-        raise InvalidArgumentError(f"jobs: must be at least 1, got {jobs}")
+    if len(set(sigmas)) != len(sigmas):
+        raise InvalidArgumentError(f"sigmas: has repeated values, got {sigmas}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    check_engine(executor, jobs)
+    if resume and out is None:
+        raise InvalidArgumentError("resume: needs out, the folder holding the interrupted run's tradeoff.csv")
     tasks = [(name, k, s, int(steps)) for name in EVENT_TRIGGERED for s in sigmas for k in kappas]
-    if jobs == 1:
-        it = map(_task, tasks)
-        pool = None
-    else:
-        # "spawn": forking a process whose Rust worker threads already exist deadlocks the child.
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
-        it = pool.map(_task, tasks)
-    if progress:
-        from tqdm import tqdm
+    log = None
+    done: dict = {}
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        log = CsvLog(Path(out) / "tradeoff.csv", FIELDS, resume)
+        done = {k: rows[0] for k, rows in finished_tasks(log.previous, [_key(t) for t in tasks], _key, 1,
+                                                            str(log.path)).items()}
+    todo = [i for i, t in enumerate(tasks) if _key(t) not in done]
+    fresh: dict = {}
 
-        it = tqdm(it, total=len(tasks), desc="tradeoff")
-    result: dict = {"controllers": {name: [] for name in EVENT_TRIGGERED}}
-    for name, row in it:
-        result["controllers"][name].append(row)
-    if pool is not None:
-        pool.shutdown()
+    def on_done(j, value, error):
+        fresh[todo[j]] = row = _row(tasks[todo[j]], value, error)
+        if log is not None:
+            log.append([row])
+
+    try:
+        run_tasks(_task, [tasks[i] for i in todo], executor=executor, jobs=jobs, progress=progress, desc="tradeoff",
+                  already_done=len(tasks) - len(todo), on_done=on_done)
+    finally:
+        if log is not None:
+            log.close()
+    rows = [fresh[i] if i in fresh else done[_key(t)] for i, t in enumerate(tasks)]
+    if log is not None:
+        write_csv(log.path, FIELDS, rows)
+    result: dict = {"controllers": {name: [] for name in EVENT_TRIGGERED}, "failed": []}
+    for r in rows:
+        if r["status"] == "ok":
+            result["controllers"][r["controller"]].append({k: r[k] for k in ("kappa", "sigma", *OUTCOMES)})
+        else:
+            result["failed"].append({k: r[k] for k in ("controller", "kappa", "sigma", "error")})
     result["fronts"] = {name: front(rows) for name, rows in result["controllers"].items()}
     result["steps"] = int(steps)
     return result
@@ -93,6 +170,8 @@ def compare_fronts(result: dict) -> list[dict]:
 
 
 def write(result: dict, out) -> None:
+    """Writes ``out/tradeoff.json`` (the result) and ``out/tradeoff.png`` (cost against solves
+    with each controller's front); ``out/tradeoff.csv`` is :func:`run_tradeoff`'s."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tradeoff.json").write_text(json.dumps(result, indent=2) + "\n")
