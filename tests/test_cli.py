@@ -14,7 +14,11 @@ def test_demo_writes_figure_and_summary(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--samples", "150", "--window", "60", "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((tmp_path / "summary.json").read_text())
-    assert printed == {**saved, "fit_seconds": printed["fit_seconds"], "predict_one_microseconds": printed["predict_one_microseconds"]}
+    assert printed == {
+        **saved,
+        "fit_seconds": printed["fit_seconds"],
+        "predict_one_microseconds": printed["predict_one_microseconds"],
+    }
     assert (tmp_path / "compensator.png").stat().st_size > 10_000
     # a working compensator explains most of the disturbance on fresh points
     assert saved["test_rmse"] < 0.25 * saved["disturbance_max_abs"]
@@ -53,12 +57,29 @@ def test_scheduler_without_dask_says_how_to_install_it(tmp_path, capsys, monkeyp
     monkeypatch.setitem(sys.modules, "distributed", None)  # what `import distributed` meets without dask
     assert main(["sweep", "--scheduler", "tcp://127.0.0.1:8786", "--kappa", "5.7e-5", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("etmpc sweep: error: --scheduler:") and "pip install 'etmpc[dask]'" in err[0]
+    assert (
+        len(err) == 1
+        and err[0].startswith("etmpc sweep: error: --scheduler:")
+        and "pip install 'etmpc[dask]'" in err[0]
+    )
 
 
 def test_a_failing_task_is_a_failed_row_and_the_sweep_exits_with_1(tmp_path, capsys):
     # δ = 1e300 is a valid argument whose task raises (its Lipschitz bound L_f̂^19 overflows)
-    argv = ["sweep", "--deltas", "0,1e300", "--trials", "1", "--steps", "5", "--kappa", "5.7e-5", "--out", str(tmp_path), "--json"]
+    argv = [
+        "sweep",
+        "--deltas",
+        "0,1e300",
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--kappa",
+        "5.7e-5",
+        "--out",
+        str(tmp_path),
+        "--json",
+    ]
     assert main(argv) == 1
     captured = capsys.readouterr()
     err = captured.err.strip().splitlines()
@@ -86,8 +107,12 @@ def test_tradeoff_resume_keeps_the_finished_rows_and_runs_the_rest(tmp_path, cap
             return list(csv.DictReader(fh))
 
     rows = table(full / "tradeoff.csv")
-    assert [(r["controller"], r["kappa"]) for r in rows] == [("standard_etmpc", "1e-06"), ("standard_etmpc", "1.0"),
-                                                              ("lssvr_etmpc", "1e-06"), ("lssvr_etmpc", "1.0")]
+    assert [(r["controller"], r["kappa"]) for r in rows] == [
+        ("standard_etmpc", "1e-06"),
+        ("standard_etmpc", "1.0"),
+        ("lssvr_etmpc", "1e-06"),
+        ("lssvr_etmpc", "1.0"),
+    ]
     # tasks 0 and 3 finished before the interruption; task 0's cost is marked, so a re-run would show
     kept = [{**rows[0], "tracking_cost": "12345.5"}, rows[3]]
     part.mkdir()

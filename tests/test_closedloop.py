@@ -18,8 +18,18 @@ REF = [5.0, 8.0, math.pi]
 
 
 def nominal_mpc(**kw):
-    return etmpc.MPC(etmpc.Unicycle(dt=T), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
-                     u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf], **kw)
+    return etmpc.MPC(
+        etmpc.Unicycle(dt=T),
+        horizon=10,
+        Q=2 * np.eye(3),
+        R=0.5 * np.eye(2),
+        P=np.eye(3),
+        u_min=[-2, -2],
+        u_max=[2, 2],
+        x_min=[-10, -10, -np.inf],
+        x_max=[10, 10, np.inf],
+        **kw,
+    )
 
 
 def test_periodic_loop_solves_every_step_and_records_a_consistent_history():
@@ -29,7 +39,9 @@ def test_periodic_loop_solves_every_step_and_records_a_consistent_history():
     plant = etmpc.Unicycle(dt=T, delta=0.4)
     for k in range(15):
         np.testing.assert_allclose(res.states[k + 1], plant.f(res.states[k], res.inputs[k]), atol=1e-14)
-        np.testing.assert_allclose(res.disturbance[k], res.states[k + 1] - etmpc.Unicycle(dt=T).f(res.states[k], res.inputs[k]), atol=1e-14)
+        np.testing.assert_allclose(
+            res.disturbance[k], res.states[k + 1] - etmpc.Unicycle(dt=T).f(res.states[k], res.inputs[k]), atol=1e-14
+        )
     s = res.summary()
     assert s["triggers"] == 15
     assert s["tracking_cost"] == pytest.approx(float(np.sum((res.states - np.array(REF)) ** 2)))
@@ -179,13 +191,17 @@ def test_sweep_on_any_executor_keeps_task_order_and_a_lost_task_becomes_failed_r
     deltas = [0.0, 0.3, 0.6]
     serial, serial_agg, _ = sweep.run_sweep(deltas, trials=1, steps=20, kappa=KAPPA, progress=False)
     with ReverseExecutor(3, lose={1}) as ex:
-        rows, agg, _ = sweep.run_sweep(deltas, trials=1, steps=20, kappa=KAPPA, progress=False, executor=ex, out=tmp_path)
+        rows, agg, _ = sweep.run_sweep(
+            deltas, trials=1, steps=20, kappa=KAPPA, progress=False, executor=ex, out=tmp_path
+        )
     assert ex.order == [2, 1, 0]  # they finished in reverse ...
     assert [r["delta"] for r in rows] == [d for d in deltas for _ in paper.CONTROLLERS]  # ... and come back in order
     assert [r["controller"] for r in rows[:4]] == list(paper.CONTROLLERS)
     lost = [r for r in rows if r["delta"] == 0.3]
-    assert all(r["status"] == "failed" and r["error"] == "ConnectionResetError: worker lost" and r["triggers"] is None
-               for r in lost)
+    assert all(
+        r["status"] == "failed" and r["error"] == "ConnectionResetError: worker lost" and r["triggers"] is None
+        for r in lost
+    )
     assert lost[0]["x0"] == serial[4]["x0"]  # a failed row still says which start it was
     kept = [r for r in rows if r["delta"] != 0.3]
     assert untimed(kept) == untimed([r for r in serial if r["delta"] != 0.3])
@@ -291,7 +307,9 @@ def test_closed_loop_cost_is_the_mpcs_own_cost_along_the_run():
     ctrl, s = paper_controller("standard_etmpc")
     res = etmpc.simulate(etmpc.Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference)
     e = res.states - np.asarray(s.reference)
-    hand = sum(e[k] @ (2 * np.eye(3)) @ e[k] + res.inputs[k] @ (0.5 * np.eye(2)) @ res.inputs[k] for k in range(s.steps))
+    hand = sum(
+        e[k] @ (2 * np.eye(3)) @ e[k] + res.inputs[k] @ (0.5 * np.eye(2)) @ res.inputs[k] for k in range(s.steps)
+    )
     hand += e[-1] @ np.eye(3) @ e[-1]
     assert res.summary()["closed_loop_cost"] == pytest.approx(hand, rel=1e-12)
     assert res.summary()["tracking_cost"] == pytest.approx(float(np.sum(e**2)), rel=1e-12)
@@ -301,11 +319,23 @@ def runaway(safety):
     """A double integrator whose plant has an unmodelled unstable drift, under the paper's rule
     with a tiny κ: only the horizon lapse would trigger."""
     A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
-    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=30, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-2], u_max=[2],
-                    x_min=[-5, -5], x_max=[5, 5])
-    consts = etmpc.Constants(lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=30, kappa=1e-12)
-    ctrl = etmpc.EventTriggeredMPC(mpc, consts.paper_trigger(sigma=0.5, bound=0.01), constants=consts, safety=safety,
-                                   safety_box=([-2, -2], [2, 2]))
+    mpc = etmpc.MPC(
+        etmpc.LinearSystem(A, B),
+        horizon=30,
+        Q=np.eye(2),
+        R=[[0.1]],
+        P=np.eye(2),
+        u_min=[-2],
+        u_max=[2],
+        x_min=[-5, -5],
+        x_max=[5, 5],
+    )
+    consts = etmpc.Constants(
+        lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=30, kappa=1e-12
+    )
+    ctrl = etmpc.EventTriggeredMPC(
+        mpc, consts.paper_trigger(sigma=0.5, bound=0.01), constants=consts, safety=safety, safety_box=([-2, -2], [2, 2])
+    )
     drift = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.1, 1.02]]), B)
     return etmpc.simulate(drift, ctrl, [1.0, 0.0], 30, [0.0, 0.0])
 
@@ -351,12 +381,14 @@ def test_the_lqr_default_stabilises_the_linearisation_and_matches_scipy():
     assert clipped([10.0, 0.0])[0] == -0.5
     # an uncontrollable unstable mode is reported
     with pytest.raises(etmpc.InvalidArgumentError, match="^system:"):
-        etmpc.lqr_terminal_controller(etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]])), Q, R, [0.0, 0.0])
+        etmpc.lqr_terminal_controller(
+            etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]])), Q, R, [0.0, 0.0]
+        )
 
 
 def test_the_sampled_lipschitz_constant_bounds_every_observed_slope_and_is_below_the_global_bound():
     rng = np.random.default_rng(3)
-    Z = rng.uniform(-2, 2, size=(150, 3))                      # z = (x1, x2, u)
+    Z = rng.uniform(-2, 2, size=(150, 3))  # z = (x1, x2, u)
     D = np.column_stack([np.sin(Z[:, 0]) * Z[:, 2], 0.5 * np.cos(Z[:, 1])])
     g = etmpc.LSSVR(gamma=0.5, c=1e3).fit(Z, D)
     lg = etmpc.bounds.sampled_lipschitz(g, Z)
@@ -364,17 +396,42 @@ def test_the_sampled_lipschitz_constant_bounds_every_observed_slope_and_is_below
         for j in range(1, 150, 11):
             if i != j:
                 swapped = np.r_[Z[j, :2], Z[i, 2]]
-                slope = np.linalg.norm(g.predict_one(Z[i]) - g.predict_one(swapped)) / np.linalg.norm(Z[i, :2] - Z[j, :2])
+                slope = np.linalg.norm(g.predict_one(Z[i]) - g.predict_one(swapped)) / np.linalg.norm(
+                    Z[i, :2] - Z[j, :2]
+                )
                 assert slope <= lg * (1 + 1e-12)
     assert all(np.linalg.norm(g.jacobian(z)[:, :2], 2) <= lg * (1 + 1e-12) for z in Z)
     assert lg < g.lipschitz_bound()
-    c = etmpc.Constants.compute(etmpc.LinearSystem(np.eye(2), np.ones((2, 1))), Q=np.eye(2), R=[[1.0]], P=np.eye(2),
-                                x_min=[-2, -2], x_max=[2, 2], u_min=[-2], u_max=[2], reference=[0, 0], horizon=5,
-                                compensator=g, lg="sampled", lg_samples=Z)
+    c = etmpc.Constants.compute(
+        etmpc.LinearSystem(np.eye(2), np.ones((2, 1))),
+        Q=np.eye(2),
+        R=[[1.0]],
+        P=np.eye(2),
+        x_min=[-2, -2],
+        x_max=[2, 2],
+        u_min=[-2],
+        u_max=[2],
+        reference=[0, 0],
+        horizon=5,
+        compensator=g,
+        lg="sampled",
+        lg_samples=Z,
+    )
     assert c.lg == pytest.approx(lg) and c.sources["lg"] == "sampled"
     with pytest.raises(etmpc.InvalidArgumentError, match="^lg:"):
-        etmpc.Constants.compute(etmpc.LinearSystem(np.eye(2), np.ones((2, 1))), Q=np.eye(2), R=[[1.0]], P=np.eye(2),
-                                x_min=[-2, -2], x_max=[2, 2], u_min=[-2], u_max=[2], reference=[0, 0], horizon=5, lg="sampled")
+        etmpc.Constants.compute(
+            etmpc.LinearSystem(np.eye(2), np.ones((2, 1))),
+            Q=np.eye(2),
+            R=[[1.0]],
+            P=np.eye(2),
+            x_min=[-2, -2],
+            x_max=[2, 2],
+            u_min=[-2],
+            u_max=[2],
+            reference=[0, 0],
+            horizon=5,
+            lg="sampled",
+        )
 
 
 def test_calibrate_kappa_reaches_its_target_on_another_system():
@@ -387,8 +444,12 @@ def test_calibrate_kappa_reaches_its_target_on_another_system():
     mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=20, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-2], u_max=[2])
 
     def make(kappa):
-        consts = etmpc.Constants(lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=20, kappa=kappa)
-        return etmpc.EventTriggeredMPC(mpc, consts.measured_error_trigger(sigma=0.5, bound=0.002), constants=consts, safety=False)
+        consts = etmpc.Constants(
+            lf=float(np.linalg.norm(A, 2)), lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=20, kappa=kappa
+        )
+        return etmpc.EventTriggeredMPC(
+            mpc, consts.measured_error_trigger(sigma=0.5, bound=0.002), constants=consts, safety=False
+        )
 
     def count(kappa):
         return etmpc.simulate(plant, make(kappa), [3.0, 0.0], 30, [0.0, 0.0]).triggered.sum()
@@ -407,16 +468,19 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
     rng = np.random.default_rng(n)
     A = np.eye(n) + 0.1 * np.diag(np.ones(n - 1), 1)
     B = 0.1 * rng.normal(size=(n, m))
-    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(n), R=0.1 * np.eye(m), P=np.eye(n),
-                    u_min=[-1] * m, u_max=[1] * m)
+    mpc = etmpc.MPC(
+        etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(n), R=0.1 * np.eye(m), P=np.eye(n), u_min=[-1] * m, u_max=[1] * m
+    )
 
     def plant(x, u):
         return A @ x + B @ u + 0.01 * np.sin(x)
 
     learner = etmpc.OnlineLSSVR(window=30, gamma=0.5, c=1e3)
     results = []
-    for ctrl in (etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name="periodic"),
-                 etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3), learner=learner, name="learned")):
+    for ctrl in (
+        etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name="periodic"),
+        etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3), learner=learner, name="learned"),
+    ):
         results.append(etmpc.simulate(plant, ctrl, np.ones(n), 12, np.zeros(n)))
     for r in results:
         r.plot(tmp_path / f"{r.name}.png")
@@ -439,20 +503,29 @@ def test_the_paper_figure_takes_any_subset_of_its_runs(tmp_path):
 
 def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
     out = tmp_path / "t"
-    assert main(["tradeoff", "--kappas", "1e-6,1", "--sigmas", "0.5", "--steps", "12", "--out", str(out), "--json"]) == 0
+    assert (
+        main(["tradeoff", "--kappas", "1e-6,1", "--sigmas", "0.5", "--steps", "12", "--out", str(out), "--json"]) == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((out / "tradeoff.json").read_text())
     assert (out / "tradeoff.png").stat().st_size > 10_000
     for data in (printed, saved):
         rows = data["controllers"]["standard_etmpc"]
-        assert {r["kappa"] for r in rows} == {1e-6, 1.0} and set(data["controllers"]) == {"standard_etmpc", "lssvr_etmpc"}
+        assert {r["kappa"] for r in rows} == {1e-6, 1.0} and set(data["controllers"]) == {
+            "standard_etmpc",
+            "lssvr_etmpc",
+        }
         assert all(set(r) == {"kappa", "sigma", "triggers", "closed_loop_cost", "tracking_cost"} for r in rows)
     by_kappa = {r["kappa"]: r["triggers"] for r in saved["controllers"]["standard_etmpc"]}
     assert by_kappa[1.0] == 12 and by_kappa[1e-6] < 12  # every step at κ = 1, few solves at 1e-6
     # the front keeps only rows no other row beats in both solves and cost
     from etmpc.tradeoff import front
 
-    rows = [{"triggers": 3, "closed_loop_cost": 10.0}, {"triggers": 5, "closed_loop_cost": 12.0}, {"triggers": 6, "closed_loop_cost": 8.0}]
+    rows = [
+        {"triggers": 3, "closed_loop_cost": 10.0},
+        {"triggers": 5, "closed_loop_cost": 12.0},
+        {"triggers": 6, "closed_loop_cost": 8.0},
+    ]
     assert [r["triggers"] for r in front(rows)] == [3, 6]
 
 
@@ -462,7 +535,9 @@ def test_a_lost_tradeoff_task_is_listed_as_failed_and_left_out_of_its_front(tmp_
     with ReverseExecutor(4, lose={2}) as ex:
         result = tradeoff.run_tradeoff([1e-6, 1.0], [0.5], steps=12, progress=False, executor=ex, out=tmp_path)
     assert ex.order == [3, 2, 1, 0]
-    assert result["failed"] == [{"controller": "lssvr_etmpc", "kappa": 1e-6, "sigma": 0.5, "error": "ConnectionResetError: worker lost"}]
+    assert result["failed"] == [
+        {"controller": "lssvr_etmpc", "kappa": 1e-6, "sigma": 0.5, "error": "ConnectionResetError: worker lost"}
+    ]
     assert [r["kappa"] for r in result["controllers"]["standard_etmpc"]] == [1e-6, 1.0]
     assert [r["kappa"] for r in result["controllers"]["lssvr_etmpc"]] == [1.0]
     assert [r["kappa"] for r in result["fronts"]["lssvr_etmpc"]] == [1.0]
@@ -498,7 +573,9 @@ def test_the_three_triggers_implement_the_protocol_and_a_custom_rule_works():
             self.k += 1
             return etmpc.SafetyDecision("every_other", 0.0, 0.0, self.k, solve=self.k % 2 == 1)
 
-    res = etmpc.simulate(etmpc.Unicycle(dt=T), etmpc.EventTriggeredMPC(nominal_mpc(), EveryOther(), safety=False), [0, 0, 0], 6, REF)
+    res = etmpc.simulate(
+        etmpc.Unicycle(dt=T), etmpc.EventTriggeredMPC(nominal_mpc(), EveryOther(), safety=False), [0, 0, 0], 6, REF
+    )
     assert res.triggered.tolist() == [True, False, True, False, True, False]
     with pytest.raises(etmpc.InvalidArgumentError, match="^trigger: .*missing reset"):
         etmpc.EventTriggeredMPC(nominal_mpc(), object())
@@ -512,7 +589,6 @@ def test_every_command_checks_its_out_folder_first(tmp_path, capsys, command):
         assert main([command, "--out", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"etmpc {command}: error: --out:")
-
 
 
 def test_defects_found_by_a_new_user_stay_fixed():
@@ -537,10 +613,13 @@ def test_defects_found_by_a_new_user_stay_fixed():
     partial = ctrl.result()
     e = partial.states - np.asarray(REF)
     assert partial.closed_loop_cost() == pytest.approx(
-        sum(e[k] @ (2 * np.eye(3)) @ e[k] + partial.inputs[k] @ (0.5 * np.eye(2)) @ partial.inputs[k] for k in range(3)))
+        sum(e[k] @ (2 * np.eye(3)) @ e[k] + partial.inputs[k] @ (0.5 * np.eye(2)) @ partial.inputs[k] for k in range(3))
+    )
     # bad arguments are named
-    for kwargs, arg in [({"safety_box": ([np.nan, -1, -1], [1, 1, 1])}, "safety_box"),
-                        ({"learner": etmpc.OnlineLSSVR(window=20), "pretrain": (np.zeros((5, 5)), np.zeros((5, 1)))}, "pretrain")]:
+    for kwargs, arg in [
+        ({"safety_box": ([np.nan, -1, -1], [1, 1, 1])}, "safety_box"),
+        ({"learner": etmpc.OnlineLSSVR(window=20), "pretrain": (np.zeros((5, 5)), np.zeros((5, 1)))}, "pretrain"),
+    ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
             etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), **kwargs)
     with pytest.raises(etmpc.InvalidArgumentError, match="^iters:"):

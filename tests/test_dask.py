@@ -59,7 +59,10 @@ def test_a_dask_tradeoff_gives_the_in_process_rows(client, tmp_path):
     remote = tradeoff.run_tradeoff(**args, executor=client, out=tmp_path / "dask")
     assert all(len(rows) == 4 for rows in remote["controllers"].values()) and remote["failed"] == []
     assert remote == local
-    with open(tmp_path / "dask" / "tradeoff.csv", newline="") as a, open(tmp_path / "local" / "tradeoff.csv", newline="") as b:
+    with (
+        open(tmp_path / "dask" / "tradeoff.csv", newline="") as a,
+        open(tmp_path / "local" / "tradeoff.csv", newline="") as b,
+    ):
         assert a.read() == b.read()
 
 
@@ -70,8 +73,9 @@ def test_a_raising_task_is_a_failed_row_and_the_others_finish(client, tmp_path):
     assert run_tasks(math.sqrt, [4.0, -1.0, 9.0]) == outcomes  # in this process
     assert run_tasks(math.sqrt, [4.0, -1.0, 9.0], executor=client.get_executor(retries=0)) == outcomes
     # δ = 1e300 is a valid argument whose task raises on the worker (L_f̂^19 overflows)
-    rows, agg, _ = sweep.run_sweep([0.0, 1e300], trials=1, steps=20, kappa=KAPPA, progress=False, executor=client,
-                                   out=tmp_path)
+    rows, agg, _ = sweep.run_sweep(
+        [0.0, 1e300], trials=1, steps=20, kappa=KAPPA, progress=False, executor=client, out=tmp_path
+    )
     assert [r["status"] for r in rows] == ["ok"] * 4 + ["failed"] * 4
     assert all(r["error"].startswith("InvalidArgumentError: lfhat:") for r in rows[4:])
     ok, _, _ = sweep.run_sweep([0.0], trials=1, steps=20, kappa=KAPPA, progress=False)

@@ -276,3 +276,10 @@ def test_scalar_arguments_of_the_wrong_kind_are_named(call, error, text):
     with pytest.raises(error, match=text):
         call()
     assert etmpc.bounds.growth(1.1, np.int64(3)) == pytest.approx(1 + 1.1 + 1.21)
+
+
+def test_linear_system_takes_its_matrices_by_their_names():
+    sys = etmpc.LinearSystem(A=np.eye(2), B=[1.0, 0.0])
+    np.testing.assert_array_equal(sys.B, [[1.0], [0.0]])
+    with pytest.raises(TypeError):
+        etmpc.LinearSystem(a=np.eye(2), b=[1.0, 0.0])

@@ -8,10 +8,10 @@ import concurrent.futures
 import csv
 import io
 import json
-import multiprocessing
 import os
 import sys
 from pathlib import Path
+from typing import TextIO
 
 from .errors import InvalidArgumentError
 
@@ -41,13 +41,25 @@ def check_engine(executor, jobs: int) -> None:
         return
     if not (isinstance(executor, concurrent.futures.Executor) or is_dask_client(executor)):
         raise InvalidArgumentError(
-            f"executor: needs a concurrent.futures.Executor or a dask distributed.Client, got {type(executor).__name__}")
+            f"executor: needs a concurrent.futures.Executor or a dask distributed.Client, got {type(executor).__name__}"
+        )
     if jobs > 1:
-        raise InvalidArgumentError(f"jobs: must be 1 with an executor (the executor decides how many tasks run at once), got {jobs}")
+        raise InvalidArgumentError(
+            f"jobs: must be 1 with an executor (the executor decides how many tasks run at once), got {jobs}"
+        )
 
 
-def run_tasks(fn, tasks, *, executor=None, jobs: int = 1, progress: bool = False, desc: str | None = None,
-              already_done: int = 0, on_done=None) -> list:
+def run_tasks(
+    fn,
+    tasks,
+    *,
+    executor=None,
+    jobs: int = 1,
+    progress: bool = False,
+    desc: str | None = None,
+    already_done: int = 0,
+    on_done=None,
+) -> list:
     """Runs ``fn(task)`` for every task and returns ``[(value, error), ...]`` in task order.
 
     Parameters
@@ -58,7 +70,7 @@ def run_tasks(fn, tasks, *, executor=None, jobs: int = 1, progress: bool = False
         The tasks' parameters (plain numbers and strings: nothing else is sent to workers).
     executor : concurrent.futures.Executor or distributed.Client, optional
         Where the tasks run. ``None``: in this process for ``jobs == 1``, else a local pool of
-        ``jobs`` spawned processes. A ``distributed.Client`` gets ``retries=DASK_RETRIES``.
+        ``jobs`` local worker processes. A ``distributed.Client`` gets ``retries=DASK_RETRIES``.
     jobs : int
         Processes of the local pool (only without ``executor``).
     progress : bool
@@ -106,8 +118,8 @@ def run_tasks(fn, tasks, *, executor=None, jobs: int = 1, progress: bool = False
         elif is_dask_client(executor):
             _run_dask(executor, fn, tasks, done)
         elif executor is None:
-            # "spawn": forking a process whose Rust worker threads already exist deadlocks the child.
-            pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+            # The platform's default start method: a forked child builds its own thread pool.
+            pool = concurrent.futures.ProcessPoolExecutor(max_workers=jobs)
             finished = False
             try:
                 _run_futures(pool, fn, tasks, done)
@@ -193,12 +205,12 @@ class CsvLog:
     def __init__(self, path, fields: dict, resume: bool):
         self.path = Path(path)
         self.fields = dict(fields)
-        self.previous: list[dict] = self._recover() if resume and self.path.exists() else None
-        if self.previous is None:
-            self.previous = []
+        recovered = self._recover() if resume and self.path.exists() else None
+        self.previous: list[dict] = recovered if recovered is not None else []
+        if recovered is None:
             with open(self.path, "w", newline="", encoding="utf-8") as fh:
                 csv.writer(fh).writerow(self.fields)
-        self._fh = None  # opened at the first append, so that a refused resume leaves nothing open
+        self._fh: TextIO | None = None  # opened at the first append, so that a refused resume leaves nothing open
 
     def _recover(self):
         data = self.path.read_bytes()
@@ -210,7 +222,8 @@ class CsvLog:
         if rows[0] != list(self.fields):
             raise InvalidArgumentError(
                 f"resume: {self.path} has the columns {','.join(rows[0])}, not this version's {','.join(self.fields)}; "
-                "run without resume or into another folder")
+                "run without resume or into another folder"
+            )
         self.path.write_bytes(data)
         parsed = []
         for cells in rows[1:]:
@@ -227,6 +240,7 @@ class CsvLog:
         if self._fh is None:
             self._fh = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115 (open across appends)
             self._writer = csv.DictWriter(self._fh, fieldnames=list(self.fields))
+        assert self._fh is not None
         self._writer.writerows({k: _cell(r.get(k)) for k in self.fields} for r in rows)
         self._fh.flush()
 
@@ -260,7 +274,8 @@ def finished_tasks(previous, keys, key_of, rows_per_task: int, source: str) -> d
         if key not in wanted:
             raise InvalidArgumentError(
                 f"resume: {source} holds a row of another run (task {key}); resume with the same parameters, "
-                "or run without resume or into another folder")
+                "or run without resume or into another folder"
+            )
         if row["status"] == "ok":
             by_key.setdefault(key, {})[row.get("controller")] = row
     return {k: list(v.values()) for k, v in by_key.items() if len(v) == rows_per_task}

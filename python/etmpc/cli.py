@@ -84,8 +84,9 @@ def _paper(args) -> int:
     from . import paper
 
     _check_out(args.out)
-    summary, results = paper.run_paper(steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress,
-                                       safety=not args.no_safety)
+    summary, results = paper.run_paper(
+        steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress, safety=not args.no_safety
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -94,12 +95,23 @@ def _paper(args) -> int:
         print(json.dumps(summary, indent=2))
         return 0
     c = summary["constants"]
-    print(f"Paper experiment (Section VI): unicycle, δ = {summary['setting']['delta']}, {summary['steps']} steps, "
-          f"N = {summary['setting']['horizon']}, T = {summary['setting']['dt']}")
-    print(f"  constants: L_f = {c['lf']:.4f} (exact), L_g = {c['lg']:.4f} (sampled), L_f̂ = {c['lfhat']:.4f}, "
-          f"L_V = {c['lv']:.3f}, L_c = {c['lc']:.3f}, α = {c['alpha']}, w = {c['w']}, σ = {summary['setting']['sigma']}")
-    how = f"calibrated so that standard_etmpc triggers ≈ {c['kappa_target_triggers']}" if c["kappa_calibrated"] else "given"
-    print(f"  κ = {c['kappa']:.4g} ({how}); κ·L_Z_0 = {c['lz'][0]:.4g}, κ·L_Z_(N−1) = {c['lz'][-1]:.4g}; γ = {c['gamma_d']:.4g}")
+    print(
+        f"Paper experiment (Section VI): unicycle, δ = {summary['setting']['delta']}, {summary['steps']} steps, "
+        f"N = {summary['setting']['horizon']}, T = {summary['setting']['dt']}"
+    )
+    print(
+        f"  constants: L_f = {c['lf']:.4f} (exact), L_g = {c['lg']:.4f} (sampled), L_f̂ = {c['lfhat']:.4f}, "
+        f"L_V = {c['lv']:.3f}, L_c = {c['lc']:.3f}, α = {c['alpha']}, w = {c['w']}, σ = {summary['setting']['sigma']}"
+    )
+    how = (
+        f"calibrated so that standard_etmpc triggers ≈ {c['kappa_target_triggers']}"
+        if c["kappa_calibrated"]
+        else "given"
+    )
+    print(
+        f"  κ = {c['kappa']:.4g} ({how}); κ·L_Z_0 = {c['lz'][0]:.4g}, κ·L_Z_(N−1) = {c['lz'][-1]:.4g};"
+        f" γ = {c['gamma_d']:.4g}"
+    )
     _print_table(summary)
     print(f"wrote {out / 'figure1.png'} and {out / 'summary.json'} in {summary['wall_seconds']:.2f} s")
     return 0
@@ -128,7 +140,9 @@ def _connect(args):
     try:
         import distributed
     except ImportError:
-        raise InvalidArgumentError("--scheduler: needs dask.distributed, which is not installed; pip install 'etmpc[dask]'") from None
+        raise InvalidArgumentError(
+            "--scheduler: needs dask.distributed, which is not installed; pip install 'etmpc[dask]'"
+        ) from None
     is_file = Path(target).is_file()
     if not is_file and "://" not in target and target.endswith(".json"):
         raise InvalidArgumentError(f"--scheduler: no scheduler file {target!r}")
@@ -139,19 +153,24 @@ def _connect(args):
         except (OSError, UnicodeDecodeError, ValueError) as exc:
             raise InvalidArgumentError(f"--scheduler: cannot read the scheduler file {target!r} ({exc})") from None
         if not isinstance(info, dict) or not isinstance(info.get("address"), str):
-            raise InvalidArgumentError(f"--scheduler: {target!r} is not a scheduler file (no \"address\")")
+            raise InvalidArgumentError(f'--scheduler: {target!r} is not a scheduler file (no "address")')
     try:
         return distributed.Client(scheduler_file=target) if is_file else distributed.Client(target)
     except (OSError, ValueError) as exc:  # refused or timed out (OSError), a malformed address or file (ValueError)
-        raise InvalidArgumentError(f"--scheduler: cannot connect to {target!r} ({' '.join(str(exc).split())})") from None
+        raise InvalidArgumentError(
+            f"--scheduler: cannot connect to {target!r} ({' '.join(str(exc).split())})"
+        ) from None
 
 
 def _report_failures(failed: list, csv_path) -> int:
     """Prints the failed tasks' count (and the first error) to stderr; the exit status."""
     if not failed:
         return 0
-    print(f"{len(failed)} task(s) failed and are left out of the aggregates (see the error column of {csv_path}); "
-          f"first: {failed[0]['error']}", file=sys.stderr)
+    print(
+        f"{len(failed)} task(s) failed and are left out of the aggregates (see the error column of {csv_path}); "
+        f"first: {failed[0]['error']}",
+        file=sys.stderr,
+    )
     return 1
 
 
@@ -162,10 +181,19 @@ def _sweep(args) -> int:
     _check_out(args.out)
     client = _connect(args)
     try:
-        rows, aggregate, kappa = sweep.run_sweep(args.deltas, trials=args.trials, steps=args.steps, jobs=args.jobs,
-                                                 kappa=args.kappa, sigma=args.sigma, seed=args.seed,
-                                                 progress=not args.json, executor=client, out=args.out,
-                                                 resume=args.resume)
+        rows, aggregate, kappa = sweep.run_sweep(
+            args.deltas,
+            trials=args.trials,
+            steps=args.steps,
+            jobs=args.jobs,
+            kappa=args.kappa,
+            sigma=args.sigma,
+            seed=args.seed,
+            progress=not args.json,
+            executor=client,
+            out=args.out,
+            resume=args.resume,
+        )
     finally:
         if client is not None:
             client.close()
@@ -176,8 +204,12 @@ def _sweep(args) -> int:
         return _report_failures(failed, Path(args.out) / "sweep.csv")
     print(f"sweep over δ = {args.deltas}, {args.trials} random start/goal pairs each, κ = {kappa:.4g}")
     for name, per in aggregate.items():
-        cells = ", ".join(f"δ={d}: {v['triggers']:.1f} triggers / cost {v['tracking_cost']:.0f}" if v["n"] else f"δ={d}: no finished trial"
-                          for d, v in per.items())
+        cells = ", ".join(
+            f"δ={d}: {v['triggers']:.1f} triggers / cost {v['tracking_cost']:.0f}"
+            if v["n"]
+            else f"δ={d}: no finished trial"
+            for d, v in per.items()
+        )
         print(f"  {name:<20} {cells}")
     print(f"wrote {args.out}/sweep.csv, sweep.json and sweep.png")
     return _report_failures(failed, Path(args.out) / "sweep.csv")
@@ -190,17 +222,32 @@ def _tradeoff(args) -> int:
     _check_out(args.out)
     client = _connect(args)
     try:
-        result = tradeoff.run_tradeoff(args.kappas, args.sigmas, steps=args.steps, jobs=args.jobs, progress=not args.json,
-                                       executor=client, out=args.out, resume=args.resume)
+        result = tradeoff.run_tradeoff(
+            args.kappas,
+            args.sigmas,
+            steps=args.steps,
+            jobs=args.jobs,
+            progress=not args.json,
+            executor=client,
+            out=args.out,
+            resume=args.resume,
+        )
     finally:
         if client is not None:
             client.close()
     tradeoff.write(result, args.out)
     table = tradeoff.compare_fronts(result)
     if args.json:
-        print(json.dumps({"controllers": result["controllers"], "fronts": result["fronts"], "failed": result["failed"]}, indent=2))
+        print(
+            json.dumps(
+                {"controllers": result["controllers"], "fronts": result["fronts"], "failed": result["failed"]}, indent=2
+            )
+        )
         return _report_failures(result["failed"], Path(args.out) / "tradeoff.csv")
-    print(f"trade-off over {len(args.kappas)} κ × {len(args.sigmas)} σ, {args.steps} steps; best closed-loop cost with at most n solves:")
+    print(
+        f"trade-off over {len(args.kappas)} κ × {len(args.sigmas)} σ, {args.steps} steps;"
+        " best closed-loop cost with at most n solves:"
+    )
     names = list(result["fronts"])
     print("  " + f"{'n':>4}" + "".join(f"{name:>18}" for name in names))
     for row in table:
@@ -211,7 +258,9 @@ def _tradeoff(args) -> int:
 
 def _check_engine_args(args) -> None:
     if args.scheduler is not None and args.jobs > 1:
-        raise InvalidArgumentError(f"--scheduler: cannot be combined with --jobs {args.jobs} (the cluster's workers run the tasks)")
+        raise InvalidArgumentError(
+            f"--scheduler: cannot be combined with --jobs {args.jobs} (the cluster's workers run the tasks)"
+        )
 
 
 def _check_out(out: str) -> None:
@@ -229,10 +278,17 @@ def _check_out(out: str) -> None:
 
 
 def _engine_arguments(p, csv_name: str) -> None:
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the tasks on a Dask cluster: its scheduler's address (tcp://host:8786) or scheduler JSON file")
-    p.add_argument("--resume", action="store_true",
-                   help=f"keep the finished tasks in OUT/{csv_name} of an interrupted run with the same parameters; run the rest")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the tasks on a Dask cluster: its scheduler's address (tcp://host:8786) or scheduler JSON file",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"keep the finished tasks in OUT/{csv_name} of an interrupted run with the same parameters; run the rest",
+    )
 
 
 def main(argv=None) -> int:
@@ -249,14 +305,23 @@ def main(argv=None) -> int:
     p = sub.add_parser("paper", help="reproduce the paper's unicycle experiment (Fig. 1) with four controllers")
     p.add_argument("--out", default="results", help="folder for figure1.png and summary.json (default: results)")
     p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
-    p.add_argument("--kappa", type=float, default=None, help="scale on the L_Z_j (default: calibrated; 1 = unscaled analysis)")
+    p.add_argument(
+        "--kappa", type=float, default=None, help="scale on the L_Z_j (default: calibrated; 1 = unscaled analysis)"
+    )
     p.add_argument("--sigma", type=float, default=0.5, help="σ of the trigger rules, in (0, 1) (default: 0.5)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--progress", action="store_true", help="show a progress bar per controller")
-    p.add_argument("--no-safety", action="store_true", help="the paper's trigger rules alone, without etmpc's safety rule")
+    p.add_argument(
+        "--no-safety", action="store_true", help="the paper's trigger rules alone, without etmpc's safety rule"
+    )
     p.set_defaults(func=_paper)
     p = sub.add_parser("sweep", help="compare the controllers over a grid of δ and random starts/goals")
-    p.add_argument("--deltas", type=_floats, default=[0.0, 0.2, 0.4, 0.6, 0.8], help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)")
+    p.add_argument(
+        "--deltas",
+        type=_floats,
+        default=[0.0, 0.2, 0.4, 0.6, 0.8],
+        help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)",
+    )
     p.add_argument("--trials", type=_positive_int, default=3, help="random start/goal pairs per δ (default: 3)")
     p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
@@ -267,9 +332,21 @@ def main(argv=None) -> int:
     _engine_arguments(p, "sweep.csv")
     p.add_argument("--json", action="store_true", help="print the aggregate as JSON (no progress bar)")
     p.set_defaults(func=_sweep)
-    p = sub.add_parser("tradeoff", help="closed-loop cost against solves for both event-triggered controllers, over κ and σ")
-    p.add_argument("--kappas", type=_floats, default=list(_default_kappas()), help="comma-separated κ values (default: 19 from 1e-6 to 1)")
-    p.add_argument("--sigmas", type=_floats, default=[0.3, 0.5, 0.8], help="comma-separated σ values in (0, 1) (default: 0.3,0.5,0.8)")
+    p = sub.add_parser(
+        "tradeoff", help="closed-loop cost against solves for both event-triggered controllers, over κ and σ"
+    )
+    p.add_argument(
+        "--kappas",
+        type=_floats,
+        default=list(_default_kappas()),
+        help="comma-separated κ values (default: 19 from 1e-6 to 1)",
+    )
+    p.add_argument(
+        "--sigmas",
+        type=_floats,
+        default=[0.3, 0.5, 0.8],
+        help="comma-separated σ values in (0, 1) (default: 0.3,0.5,0.8)",
+    )
     p.add_argument("--steps", type=_positive_int, default=60, help="closed-loop steps (default: 60)")
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default: 1)")
     p.add_argument("--out", default="results/tradeoff", help="output folder (default: results/tradeoff)")

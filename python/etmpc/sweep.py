@@ -19,10 +19,26 @@ from .errors import InvalidArgumentError
 
 #: The columns of ``sweep.csv`` and their types; a row of a failed task has empty outcomes.
 FIELDS = {
-    "delta": float, "trial": int, "controller": str, "status": str, "triggers": int, "tracking_cost": float,
-    "final_error": float, "input_variation": float, "solve_time_median_ms": float, "qp_failures": int,
-    "x0": list, "reference": list, "closed_loop_cost": float, "safety_solves": int,
-    "solve_iterations_median": float, "steps": int, "seed": int, "kappa": float, "sigma": float, "error": str,
+    "delta": float,
+    "trial": int,
+    "controller": str,
+    "status": str,
+    "triggers": int,
+    "tracking_cost": float,
+    "final_error": float,
+    "input_variation": float,
+    "solve_time_median_ms": float,
+    "qp_failures": int,
+    "x0": list,
+    "reference": list,
+    "closed_loop_cost": float,
+    "safety_solves": int,
+    "solve_iterations_median": float,
+    "steps": int,
+    "seed": int,
+    "kappa": float,
+    "sigma": float,
+    "error": str,
 }
 #: The outcomes averaged per controller and δ in the aggregate.
 MEANS = ("triggers", "tracking_cost", "final_error", "input_variation")
@@ -44,8 +60,16 @@ def _task(args):
     rows = []
     for name in paper.CONTROLLERS:
         summ = paper.run_one(name, s, consts).summary()
-        rows.append({"delta": delta, "trial": trial, "controller": name,
-                     "x0": list(s.x0), "reference": list(s.reference), **summ})
+        rows.append(
+            {
+                "delta": delta,
+                "trial": trial,
+                "controller": name,
+                "x0": list(s.x0),
+                "reference": list(s.reference),
+                **summ,
+            }
+        )
     return rows
 
 
@@ -62,16 +86,37 @@ def _rows(task, value, error) -> list[dict]:
     blank = dict.fromkeys(FIELDS)
     base = {"delta": delta, "trial": trial, "steps": steps, "seed": seed, "kappa": kappa, "sigma": sigma}
     if error is None:
-        return [{**blank, **{k: (v if v is None or FIELDS[k] in (str, list) else FIELDS[k](v))
-                             for k, v in r.items() if k in FIELDS}, **base, "status": "ok", "error": ""}
-                for r in value]
+        return [
+            {
+                **blank,
+                **{
+                    k: (v if v is None or FIELDS[k] in (str, list) else FIELDS[k](v))
+                    for k, v in r.items()
+                    if k in FIELDS
+                },
+                **base,
+                "status": "ok",
+                "error": "",
+            }
+            for r in value
+        ]
     x0, goal = _start_goal(seed, trial)
-    return [{**blank, **base, "controller": name, "x0": list(x0), "reference": list(goal), "status": "failed",
-             "error": error} for name in paper.CONTROLLERS]
+    return [
+        {
+            **blank,
+            **base,
+            "controller": name,
+            "x0": list(x0),
+            "reference": list(goal),
+            "status": "failed",
+            "error": error,
+        }
+        for name in paper.CONTROLLERS
+    ]
 
 
 def _aggregate(rows, deltas) -> dict:
-    aggregate = {}
+    aggregate: dict[str, dict] = {}
     for name in paper.CONTROLLERS:
         aggregate[name] = {}
         for d in deltas:
@@ -81,9 +126,19 @@ def _aggregate(rows, deltas) -> dict:
     return aggregate
 
 
-def run_sweep(deltas, trials: int = 3, steps: int = 60, jobs: int = 1, kappa: float | None = None,
-              sigma: float = 0.5, seed: int = 0, progress: bool = True, executor=None, out=None,
-              resume: bool = False):
+def run_sweep(
+    deltas,
+    trials: int = 3,
+    steps: int = 60,
+    jobs: int = 1,
+    kappa: float | None = None,
+    sigma: float = 0.5,
+    seed: int = 0,
+    progress: bool = True,
+    executor=None,
+    out=None,
+    resume: bool = False,
+):
     """The four controllers of :mod:`etmpc.paper` over ``deltas`` × ``trials`` random start/goal pairs.
 
     Parameters
@@ -95,7 +150,7 @@ def run_sweep(deltas, trials: int = 3, steps: int = 60, jobs: int = 1, kappa: fl
     steps : int
         Closed-loop steps.
     jobs : int
-        Without ``executor``: 1 runs the tasks in this process, more a local pool of spawned processes.
+        Without ``executor``: 1 runs the tasks in this process, more a local pool of worker processes.
     kappa : float, optional
         Scale on the L_Z_j; ``None`` calibrates it as the paper does (in this process, before the tasks).
     sigma : float
@@ -171,13 +226,21 @@ def run_sweep(deltas, trials: int = 3, steps: int = 60, jobs: int = 1, kappa: fl
             log.append(rows)
 
     try:
-        run_tasks(_task, [tasks[i] for i in todo], executor=executor, jobs=jobs, progress=progress, desc="sweep",
-                  already_done=len(tasks) - len(todo), on_done=on_done)
+        run_tasks(
+            _task,
+            [tasks[i] for i in todo],
+            executor=executor,
+            jobs=jobs,
+            progress=progress,
+            desc="sweep",
+            already_done=len(tasks) - len(todo),
+            on_done=on_done,
+        )
     finally:
         if log is not None:
             log.close()
     order = {name: i for i, name in enumerate(paper.CONTROLLERS)}
-    rows = []
+    rows: list[dict] = []
     for i, task in enumerate(tasks):
         rows.extend(fresh[i] if i in fresh else sorted(done[_key(task)], key=lambda r: order[r["controller"]]))
     if log is not None:
@@ -201,8 +264,9 @@ def write(rows, aggregate, kappa, out) -> None:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "sweep.csv", FIELDS, rows)
-    (out / "sweep.json").write_text(json.dumps({"kappa": kappa, "mean_by_delta": aggregate,
-                                                "failed": failed_tasks(rows)}, indent=2) + "\n")
+    (out / "sweep.json").write_text(
+        json.dumps({"kappa": kappa, "mean_by_delta": aggregate, "failed": failed_tasks(rows)}, indent=2) + "\n"
+    )
     import matplotlib
 
     matplotlib.use("Agg")

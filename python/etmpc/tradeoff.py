@@ -25,8 +25,17 @@ DEFAULT_SIGMAS = (0.3, 0.5, 0.8)
 EVENT_TRIGGERED = ("standard_etmpc", "lssvr_etmpc")
 
 #: The columns of ``tradeoff.csv`` and their types; a row of a failed task has empty outcomes.
-FIELDS = {"controller": str, "kappa": float, "sigma": float, "steps": int, "status": str, "triggers": int,
-          "closed_loop_cost": float, "tracking_cost": float, "error": str}
+FIELDS = {
+    "controller": str,
+    "kappa": float,
+    "sigma": float,
+    "steps": int,
+    "status": str,
+    "triggers": int,
+    "closed_loop_cost": float,
+    "tracking_cost": float,
+    "error": str,
+}
 OUTCOMES = ("triggers", "closed_loop_cost", "tracking_cost")
 
 
@@ -36,8 +45,13 @@ def _task(args):
     s = paper.Setting(steps=steps, sigma=sigma)
     consts = bounds.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": kappa})
     summ = paper.run_one(name, s, consts).summary()
-    return name, {"kappa": kappa, "sigma": sigma, "triggers": summ["triggers"],
-                  "closed_loop_cost": summ["closed_loop_cost"], "tracking_cost": summ["tracking_cost"]}
+    return name, {
+        "kappa": kappa,
+        "sigma": sigma,
+        "triggers": summ["triggers"],
+        "closed_loop_cost": summ["closed_loop_cost"],
+        "tracking_cost": summ["tracking_cost"],
+    }
 
 
 def _key(row_or_task) -> tuple:
@@ -65,8 +79,16 @@ def front(rows) -> list[dict]:
     return out
 
 
-def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, jobs: int = 1, progress: bool = True,
-                 executor=None, out=None, resume: bool = False) -> dict:
+def run_tradeoff(
+    kappas=DEFAULT_KAPPAS,
+    sigmas=DEFAULT_SIGMAS,
+    steps: int = 60,
+    jobs: int = 1,
+    progress: bool = True,
+    executor=None,
+    out=None,
+    resume: bool = False,
+) -> dict:
     """Both event-triggered controllers of the paper over κ × σ, one task per (controller, κ, σ).
 
     Parameters
@@ -78,7 +100,7 @@ def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, 
     steps : int
         Closed-loop steps.
     jobs : int
-        Without ``executor``: 1 runs the tasks in this process, more a local pool of spawned processes.
+        Without ``executor``: 1 runs the tasks in this process, more a local pool of worker processes.
     progress : bool
         A tqdm bar over finished tasks.
     executor : concurrent.futures.Executor or distributed.Client, optional
@@ -124,8 +146,10 @@ def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, 
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
         log = CsvLog(Path(out) / "tradeoff.csv", FIELDS, resume)
-        done = {k: rows[0] for k, rows in finished_tasks(log.previous, [_key(t) for t in tasks], _key, 1,
-                                                            str(log.path)).items()}
+        done = {
+            k: rows[0]
+            for k, rows in finished_tasks(log.previous, [_key(t) for t in tasks], _key, 1, str(log.path)).items()
+        }
     todo = [i for i, t in enumerate(tasks) if _key(t) not in done]
     fresh: dict = {}
 
@@ -135,8 +159,16 @@ def run_tradeoff(kappas=DEFAULT_KAPPAS, sigmas=DEFAULT_SIGMAS, steps: int = 60, 
             log.append([row])
 
     try:
-        run_tasks(_task, [tasks[i] for i in todo], executor=executor, jobs=jobs, progress=progress, desc="tradeoff",
-                  already_done=len(tasks) - len(todo), on_done=on_done)
+        run_tasks(
+            _task,
+            [tasks[i] for i in todo],
+            executor=executor,
+            jobs=jobs,
+            progress=progress,
+            desc="tradeoff",
+            already_done=len(tasks) - len(todo),
+            on_done=on_done,
+        )
     finally:
         if log is not None:
             log.close()
@@ -186,13 +218,28 @@ def write(result: dict, out) -> None:
         sigmas = sorted({r["sigma"] for r in rows})
         for i, s in enumerate(sigmas):
             sel = [r for r in rows if r["sigma"] == s]
-            ax.plot([r["triggers"] for r in sel], [r["closed_loop_cost"] for r in sel], markers[i % len(markers)],
-                    color=f"C{c}", alpha=0.5, label=f"{name}, σ = {s}")
+            ax.plot(
+                [r["triggers"] for r in sel],
+                [r["closed_loop_cost"] for r in sel],
+                markers[i % len(markers)],
+                color=f"C{c}",
+                alpha=0.5,
+                label=f"{name}, σ = {s}",
+            )
         f = result["fronts"][name]
-        ax.step([r["triggers"] for r in f], [r["closed_loop_cost"] for r in f], where="post", color=f"C{c}", lw=2,
-                label=f"{name}: front")
-    ax.set(xlabel=f"solves in {result['steps']} steps", ylabel="closed-loop cost (the MPC's Q, R, P)",
-           title="cost against solves, over κ and σ (paper's setting)")
+        ax.step(
+            [r["triggers"] for r in f],
+            [r["closed_loop_cost"] for r in f],
+            where="post",
+            color=f"C{c}",
+            lw=2,
+            label=f"{name}: front",
+        )
+    ax.set(
+        xlabel=f"solves in {result['steps']} steps",
+        ylabel="closed-loop cost (the MPC's Q, R, P)",
+        title="cost against solves, over κ and σ (paper's setting)",
+    )
     ax.legend(fontsize=7, ncol=2, loc="center right")
     fig.savefig(out / "tradeoff.png", dpi=110)
     plt.close(fig)

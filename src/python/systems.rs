@@ -111,7 +111,10 @@ pub(crate) struct PyLinearSystem {
 impl PyLinearSystem {
     /// `A` (n, n) and `B` (n, m), or (n,) for one input: any array-like, in any memory order.
     #[new]
-    fn new(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<Self> {
+    #[pyo3(signature = (A, B))]
+    #[allow(non_snake_case)] // the matrices' names in every formula and error message
+    fn new(A: &Bound<'_, PyAny>, B: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (a, b) = (A, B);
         let (sa, av) = float_values(a, "A").map_err(InvalidArgumentError::new_err)?;
         let (sb, bv) = float_values(b, "B").map_err(InvalidArgumentError::new_err)?;
         let (ra, ca) = match sa[..] {
