@@ -28,18 +28,23 @@ def untimed(rows):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--workers", type=int, default=2, help="Dask worker processes, one thread each (default: 2)")
-    parser.add_argument("--deltas", default="0,0.2,0.4,0.6,0.8", help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)")
+    parser.add_argument(
+        "--deltas", default="0,0.2,0.4,0.6,0.8", help="comma-separated δ values (default: 0,0.2,0.4,0.6,0.8)"
+    )
     parser.add_argument("--trials", type=int, default=4, help="start/goal pairs per δ (default: 4)")
     parser.add_argument("--steps", type=int, default=60, help="closed-loop steps (default: 60)")
     parser.add_argument("--kappa", type=float, default=None, help="κ (default: the paper's calibration, untimed)")
-    parser.add_argument("--quick", action="store_true", help="a tiny grid (2 δ × 2 trials, 10 steps) to check the script runs")
+    parser.add_argument(
+        "--quick", action="store_true", help="a tiny grid (2 δ × 2 trials, 10 steps) to check the script runs"
+    )
     parser.add_argument("--out", default=None, help="also write the JSON to this file")
     args = parser.parse_args(argv)
     if args.quick:
         args.deltas, args.trials, args.steps = "0,0.6", 2, 10
 
-    import etmpc
     from distributed import Client, LocalCluster
+
+    import etmpc
     from etmpc import paper, sweep
 
     deltas = [float(d) for d in args.deltas.split(",") if d.strip()]
@@ -53,8 +58,10 @@ def main(argv=None) -> int:
     serial_seconds = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with (
+        LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
         client.run(lambda: __import__("etmpc.sweep"))
         startup_seconds = time.perf_counter() - t0
         t0 = time.perf_counter()
