@@ -366,3 +366,27 @@ def test_loose_finite_bounds_behave_like_infinite_ones():
     a, b = mpc.solve([0, 0, 0], REF), free.solve([0, 0, 0], REF)
     assert a.status == b.status == "converged"
     assert a.cost == pytest.approx(b.cost, rel=1e-9)
+
+
+def test_qps_without_the_state_boxes_are_used_only_where_their_plan_keeps_the_boxes():
+    # A box the optimum presses against (x ≤ 2.5 with the reference at x = 5): the QPs without the
+    # state bounds, tried first from a start well inside, give plans that leave it, so the SQP
+    # must fall back to the boxed QPs and end at IPOPT's optimum of the boxed problem. Where the
+    # boxes stay inactive the solve is that of the same problem without them.
+    ca = pytest.importorskip("casadi")
+    from ocp import Peer
+
+    x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
+    f = ca.Function("f", [x, u], [x + T * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])])
+    tight = dict(x_min=[-10, -10, -np.inf], x_max=[2.5, 10, np.inf])
+    peer = Peer("ipopt", f, 3, 2, N, Q, R, P, [-2, -2], [2, 2], tight["x_min"], tight["x_max"], tol=1e-10)
+    mpc = paper_mpc(**tight)
+    for x0 in ([0.0, 0.0, 0.0], [1.0, -3.0, 0.5], [0.0, 5.0, 1.0]):
+        sol = mpc.solve(x0, REF)
+        J, _, _, ok = peer.solve(np.array(x0), np.tile(x0, (N + 1, 1)), np.zeros((N, 2)), REF)
+        assert ok and sol.status == "converged"
+        assert 2.5 - 1e-3 < sol.states[:, 0].max() <= 2.5 + 1e-7  # active
+        assert sol.cost == pytest.approx(J, rel=1e-7)
+    boxed, free = paper_mpc().solve([1, 1, 1], REF), paper_mpc(x_min=None, x_max=None).solve([1, 1, 1], REF)
+    assert np.abs(boxed.states[:, :2]).max() < 10
+    np.testing.assert_array_equal(boxed.inputs, free.inputs)

@@ -154,6 +154,10 @@ pub struct Mpc {
     qp: Qp,
     /// The QP with softened state bounds, built when a hard QP is first infeasible.
     elastic: Option<Qp>,
+    /// The QP without state bounds (built at first use), solved first while the plan keeps
+    /// clear of them: a convex QP whose relaxed solution satisfies the dropped bounds is solved
+    /// by it, and a QP without those rows takes fewer and cheaper interior-point iterations.
+    relaxed: Option<Qp>,
 }
 
 /// The SQP's iterate: states x₀ … x_N and inputs (multiple shooting: both are variables), f̂ at
@@ -190,6 +194,9 @@ struct Adaptive {
     qp_accuracy: f64,
     /// The QPs soften the state bounds (after an infeasible one, for the rest of the solve).
     elastic: bool,
+    /// Try the QP without state bounds first (until its plan leaves them, for the rest of the
+    /// solve).
+    relax_boxes: bool,
     /// Inputs held at a bound by the last QP, and still there.
     pinned: Vec<bool>,
     /// The line search's filter (made at the first line search, from its violation).
@@ -273,7 +280,7 @@ impl Mpc {
         let terminal_alpha = given.terminal_alpha.map(|a| a / cost_scale);
         let problem = MpcProblem { q: unit(&given.q), r: unit(&given.r), p: unit(&given.p), terminal_alpha, ..given.clone() };
         let qp = Qp::new(&problem, settings.qp_max_iter, false);
-        Ok(Self { given, problem, cost_scale, settings, qp, elastic: None })
+        Ok(Self { given, problem, cost_scale, settings, qp, elastic: None, relaxed: None })
     }
 
     /// The problem as given (the SQP works on a copy with its weights normalised).
@@ -289,6 +296,7 @@ impl Mpc {
         if settings.qp_max_iter != self.settings.qp_max_iter {
             self.qp = Qp::new(&self.problem, settings.qp_max_iter, false);
             self.elastic = None;
+            self.relaxed = None;
         }
         self.settings = settings;
         Ok(())
@@ -371,6 +379,9 @@ impl Mpc {
             violation_price: VIOLATION_PRICE_START,
             qp_accuracy: first_accuracy,
             elastic: false,
+            // Decided by the initial iterate alone, so that a solve does not depend on the ones
+            // before it.
+            relax_boxes: self.qp.has_state_bounds() && within_boxes(&self.problem, &it.x[nx..], radii, RELAX_MARGIN),
             pinned: vec![false; n * nu],
             filter: None,
         };
@@ -381,13 +392,13 @@ impl Mpc {
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
             let curvature = self.curvature(&lin, &adapt);
-            let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
+            let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
             counters.iterations += 1;
             counters.add(&out);
             if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
                 // The linearised state boxes are infeasible: soften them from here on.
                 adapt.elastic = true;
-                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &adapt);
+                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
                 counters.add(&out);
             }
             if !solved(&out) {
@@ -496,7 +507,7 @@ impl Mpc {
         curvature: &Curvature,
         reference: &Reference,
         radii: Option<&[f64]>,
-        adapt: &Adaptive,
+        adapt: &mut Adaptive,
     ) -> QpOutcome {
         let nx = self.problem.nx;
         let offsets = offsets(lin, &it.x, &it.u, nx, self.problem.nu);
@@ -518,12 +529,26 @@ impl Mpc {
             accuracy: adapt.qp_accuracy,
             violation_price: adapt.violation_price,
         };
+        let (pb, max_iter) = (&self.problem, self.settings.qp_max_iter);
         if adapt.elastic {
-            let (pb, max_iter) = (&self.problem, self.settings.qp_max_iter);
-            self.elastic.get_or_insert_with(|| Qp::new(pb, max_iter, true)).solve(&data)
-        } else {
-            self.qp.solve(&data)
+            return self.elastic.get_or_insert_with(|| Qp::new(pb, max_iter, true)).solve(&data);
         }
+        let mut tried = None;
+        if adapt.relax_boxes {
+            let unboxed = || MpcProblem { x_min: vec![f64::NEG_INFINITY; nx], x_max: vec![f64::INFINITY; nx], ..pb.clone() };
+            let out = self.relaxed.get_or_insert_with(|| Qp::new(&unboxed(), max_iter, false)).solve(&data);
+            if solved(&out) && within_boxes(pb, &out.z[pb.horizon * pb.nu..], radii, 0.0) {
+                return out;
+            }
+            adapt.relax_boxes = false;
+            tried = Some(out);
+        }
+        let mut out = self.qp.solve(&data);
+        if let Some(first) = tried {
+            out.iterations += first.iterations;
+            out.solve_time += first.solve_time;
+        }
+        out
     }
 
     /// ∞-norm of the QP's step from the iterate.
@@ -769,6 +794,31 @@ fn clamp(u: &mut [f64], pb: &MpcProblem) {
 /// ‖x_{i+1} − f̂ᵢ‖₁ summed over the stages.
 fn defect(f: &[f64], x: &[f64], nx: usize) -> f64 {
     f.iter().zip(&x[nx..]).map(|(a, b)| (a - b).abs()).sum()
+}
+
+/// Whether states x₁ … x_N (row-major) lie within the bounds the QPs impose (finite, below
+/// `LOOSE_BOUND`, tightened by the radii) and `margin` of the box's size (its width, or 1 + |b|
+/// for a one-sided bound) away from them.
+fn within_boxes(pb: &MpcProblem, x: &[f64], radii: Option<&[f64]>, margin: f64) -> bool {
+    let nx = pb.nx;
+    let (lo_ok, hi_ok) = (|b: f64| b.abs() < LOOSE_BOUND, |b: f64| b.abs() < LOOSE_BOUND);
+    let size: Vec<f64> = (0..nx)
+        .map(|c| {
+            let (lo, hi) = (pb.x_min[c], pb.x_max[c]);
+            if lo_ok(lo) && hi_ok(hi) {
+                hi - lo
+            } else {
+                1.0 + if lo_ok(lo) { lo.abs() } else { hi.abs() }
+            }
+        })
+        .collect();
+    x.chunks_exact(nx).enumerate().all(|(k, xs)| {
+        let r = radii.map_or(0.0, |r| r[k + 1]);
+        xs.iter().enumerate().all(|(c, &v)| {
+            let (lo, hi, m) = (pb.x_min[c], pb.x_max[c], margin * size[c]);
+            (!lo_ok(lo) || v >= lo + r + m) && (!hi_ok(hi) || v <= hi - r - m)
+        })
+    })
 }
 
 /// Σ over steps 1 … N of how far the states leave their (tightened) boxes.

@@ -45,6 +45,11 @@ pub(crate) const VIOLATION_TOLERANCE: f64 = 1e-6;
 /// the merit and the status.
 pub(crate) const LOOSE_BOUND: f64 = 1e6;
 
+/// An SQP solve starts with QPs without the state bounds (see `Mpc::solve_qp`) when its initial
+/// states keep this fraction of each box's width clear of the bounds: closer, a relaxed QP's plan
+/// is likely to cross one and be solved again with the bounds (a QP wasted).
+pub(crate) const RELAX_MARGIN: f64 = 0.01;
+
 /// A QP bound multiplier above this fraction of the largest multiplier marks the bound active.
 pub(crate) const ACTIVE_DUAL: f64 = 1e-6;
 /// An input counts as sitting at its bound within this relative distance (for pinning).
