@@ -9,7 +9,22 @@
 * Systems: :class:`Unicycle`, :class:`LinearSystem`, :class:`CasadiSystem` (any CasADi model), or
   any Python object with ``f`` and ``jacobians`` (see :mod:`etmpc.systems`).
 
-All numerics run in the Rust core (``etmpc._core``).
+All numerics run in the Rust core (``etmpc._core``). ``etmpc.__version__`` is the package's
+version (one source: ``Cargo.toml``).
+
+Examples
+--------
+>>> import numpy as np, etmpc
+>>> mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+...                 u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+>>> c = etmpc.Constants.compute(mpc.system, Q=mpc.Q, R=mpc.R, P=mpc.P, x_min=[-10, -10, -np.pi],
+...                             x_max=[10, 10, 2 * np.pi], u_min=[-2, -2], u_max=[2, 2],
+...                             reference=[5, 8, np.pi], horizon=20, kappa=1e-4)
+>>> ctrl = etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.16))
+>>> res = etmpc.simulate(etmpc.Unicycle(dt=0.2, delta=0.4), ctrl, x0=[0, 0, 0], steps=20,
+...                      reference=[5, 8, np.pi])
+>>> res.trigger_rules[0], bool(res.triggered.sum() < 20)
+('initial', True)
 """
 
 from . import bounds, errors, plot

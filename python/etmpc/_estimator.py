@@ -25,9 +25,38 @@ class RegressorBase:
         return [p.name for p in sig.parameters.values() if p.name != "self" and p.kind != p.VAR_KEYWORD]
 
     def get_params(self, deep: bool = True) -> dict:
+        """The constructor's parameters (scikit-learn's protocol).
+
+        Parameters
+        ----------
+        deep : bool, default True
+            Accepted for scikit-learn; there are no nested estimators.
+
+        Returns
+        -------
+        dict
+            Parameter name → value.
+        """
         return {name: getattr(self, name) for name in self._param_names()}
 
     def set_params(self, **params):
+        """Sets constructor parameters (scikit-learn's protocol); refit to use them.
+
+        Parameters
+        ----------
+        **params
+            Parameter name → new value.
+
+        Returns
+        -------
+        object
+            self.
+
+        Raises
+        ------
+        InvalidArgumentError
+            An unknown parameter name.
+        """
         valid = self._param_names()
         for name, value in params.items():
             if name not in valid:
@@ -47,10 +76,26 @@ class RegressorBase:
         return f"{type(self).__name__}({', '.join(shown)})"
 
     def predict(self, X) -> np.ndarray:
+        """The prediction at each row of X (implemented by the estimator)."""
         raise NotImplementedError
 
     def score(self, X, y, sample_weight=None) -> float:
-        """Coefficient of determination R² of the prediction (averaged uniformly over outputs)."""
+        """The coefficient of determination R² of the prediction, averaged uniformly over outputs.
+
+        Parameters
+        ----------
+        X : array_like, shape (k, d)
+            The points.
+        y : array_like, shape (k,) or (k, n_outputs)
+            The true targets.
+        sample_weight : array_like of shape (k,), optional
+            Weights of the samples.
+
+        Returns
+        -------
+        float
+            R² (1 is a perfect fit; 0 is the mean's).
+        """
         y = np.asarray(y, dtype=np.float64)
         pred = np.asarray(self.predict(X), dtype=np.float64).reshape(y.shape)
         w = None if sample_weight is None else np.asarray(sample_weight, dtype=np.float64)

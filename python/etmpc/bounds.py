@@ -21,6 +21,31 @@ Functions (all raise :class:`~etmpc.InvalidArgumentError` naming the bad argumen
 
 Triggers: :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`, each with
 ``solved(x_err)`` at a solve and ``check(x_err, e) -> Decision`` once per step.
+
+Examples
+--------
+The growth factor is j at L = 1, and the radii of (12) grow with it:
+
+>>> import numpy as np, etmpc
+>>> from etmpc import bounds
+>>> bounds.growth(1.0, 5), round(bounds.growth(2.0, 3), 12)  # j at L = 1; 1 + 2 + 4
+(5.0, 7.0)
+>>> bounds.tightening_radii(1.0, 0.1, 4)
+array([0. , 0.1, 0.2, 0.3, 0.4])
+>>> lz = bounds.lz(1.2, 10.0, 5.0, 20)
+>>> lz.shape, bool(lz[0] > lz[-1] == 10.0)
+((20,), True)
+
+A trigger from constants: the first check forces a solve, then (19) compares the measured
+error against σα‖x − r*‖^w:
+
+>>> trig = etmpc.PaperTrigger(list(1e-3 * lz), 1.2, 0.5, 2.0, 0.5, 0.01)
+>>> trig.check([1.0, 0.0], 0.0).rule
+'initial'
+>>> trig.solved([1.0, 0.0])
+>>> d = trig.check([0.9, 0.0], 0.02)
+>>> d.rule, d.solve, round(d.rhs, 3)
+('eq19', False, 0.25)
 """
 
 from __future__ import annotations
@@ -50,30 +75,117 @@ PeriodicTrigger = _core.PeriodicTrigger
 
 @runtime_checkable
 class Trigger(Protocol):
-    """What :class:`~etmpc.EventTriggeredMPC` needs of an event rule; PaperTrigger,
-    MeasuredErrorTrigger and PeriodicTrigger implement it (the periodic one ignores its
-    arguments: it counts steps). A rule of your own implements the same three methods."""
+    """What :class:`~etmpc.EventTriggeredMPC` needs of an event rule.
+
+    :class:`PaperTrigger`, :class:`MeasuredErrorTrigger` and :class:`PeriodicTrigger` implement
+    it (the periodic one ignores its arguments: it counts steps). A rule of your own implements
+    the same three methods; ``isinstance(rule, etmpc.Trigger)`` checks that they exist. If it has
+    a float attribute ``bound``, the controller sets it to its ε estimate at every step when it
+    learns, and its safety rule checks the measured errors against it.
+
+    Examples
+    --------
+    A rule that solves whenever the measured error exceeds a fixed tolerance:
+
+    >>> import etmpc
+    >>> from types import SimpleNamespace
+    >>> class Tolerance:
+    ...     def __init__(self, tol):
+    ...         self.tol, self.solves = tol, 0
+    ...     def reset(self):
+    ...         self.solves = 0
+    ...     def solved(self, x_err):
+    ...         self.solves += 1
+    ...     def check(self, x_err, e):
+    ...         first = self.solves == 0
+    ...         return SimpleNamespace(solve=first or e > self.tol, rule="initial" if first else "tolerance",
+    ...                                lhs=e, rhs=self.tol, j=0)
+    >>> isinstance(Tolerance(0.1), etmpc.Trigger)
+    True
+    """
 
     def reset(self) -> None:
-        """Forget every solve: the state of a new run."""
+        """Forget every solve: the state of a new run (called by ``EventTriggeredMPC.reset``)."""
 
     def solved(self, x_err) -> None:
-        """A solve happened at this step, with x_err = x − r*."""
+        """Record a solve at this step.
+
+        Parameters
+        ----------
+        x_err : numpy.ndarray, shape (n,)
+            x − r* at the solve.
+        """
 
     def check(self, x_err, e: float):
-        """Decide at this step from x_err = x − r* and the measured prediction error e; returns
-        an object with ``solve``, ``rule``, ``lhs``, ``rhs``, ``j`` (a :class:`Decision`)."""
+        """Decide whether to solve at this step (called once per step, before any solve).
+
+        Parameters
+        ----------
+        x_err : numpy.ndarray, shape (n,)
+            x − r* at this step.
+        e : float
+            The measured prediction error ‖x − x̂(k|s)‖ of the plan in force (0 before the
+            first plan).
+
+        Returns
+        -------
+        Decision or object
+            Anything with ``solve`` (bool), ``rule`` (str, recorded in the results), ``lhs``,
+            ``rhs`` (floats, NaN where none) and ``j`` (int).
+        """
 
 
 def quadratic_lipschitz(P, x_min, x_max, reference) -> float:
-    """Lipschitz constant of V(x) = ‖x − r‖²_P over the box [x_min, x_max]: max ‖2P(x − r)‖,
-    attained at a vertex."""
+    """The Lipschitz constant of V(x) = ‖x − r‖²_P over a box: max ‖2P(x − r)‖, at a vertex.
+
+    L_V of Assumption 3 for the terminal cost (``Constants.compute`` calls it with P).
+
+    Parameters
+    ----------
+    P : array_like, shape (n, n)
+        The symmetric weight.
+    x_min, x_max : array_like, shape (n,)
+        The box; finite, n ≤ 24 (its 2ⁿ vertices are enumerated).
+    reference : array_like, shape (n,)
+        r.
+
+    Returns
+    -------
+    float
+        The constant (cost units per state unit).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from etmpc import bounds
+    >>> bounds.quadratic_lipschitz(np.eye(2), [-1, -1], [1, 1], [0, 0])  # 2‖(1, 1)‖
+    2.8284271247461903
+    """
     P = np.ascontiguousarray(np.atleast_2d(np.asarray(P, dtype=np.float64)))
     return _core.quadratic_lipschitz(P, _vec("x_min", x_min), _vec("x_max", x_max), _vec("reference", reference))
 
 
 def running_cost_lipschitz(Q, R, x_min, x_max, u_min, u_max, reference) -> float:
-    """L_c of L(x, u) = ‖x − r‖²_Q + ‖u‖²_R over X × U."""
+    """L_c of Assumption 2 for the running cost L(x, u) = ‖x − r‖²_Q + ‖u‖²_R over X × U.
+
+    Parameters
+    ----------
+    Q : array_like, shape (n, n)
+        The state weight.
+    R : array_like, shape (m, m)
+        The input weight.
+    x_min, x_max : array_like, shape (n,)
+        The state box (finite).
+    u_min, u_max : array_like, shape (m,)
+        The input box (finite).
+    reference : array_like, shape (n,)
+        r*.
+
+    Returns
+    -------
+    float
+        L_c: max ‖∇L‖ over the box, at a vertex.
+    """
     Q, R = _square("Q", Q), _square("R", R)
     H = np.zeros((len(Q) + len(R),) * 2)
     H[: len(Q), : len(Q)], H[len(Q) :, len(Q) :] = Q, R
@@ -84,7 +196,34 @@ def running_cost_lipschitz(Q, R, x_min, x_max, u_min, u_max, reference) -> float
 
 
 def cost_alpha_w(Q, R) -> tuple[float, float]:
-    """α, w of Assumption 2 for L = ‖x − r‖²_Q + ‖u‖²_R: L ≥ λ_min(diag(Q, R)) ‖(x − r, u)‖²."""
+    """α and w of Assumption 2 for L = ‖x − r‖²_Q + ‖u‖²_R: L ≥ α ‖(x − r, u)‖^w.
+
+    Parameters
+    ----------
+    Q : array_like, shape (n, n)
+        The state weight (symmetric).
+    R : array_like, shape (m, m)
+        The input weight (symmetric).
+
+    Returns
+    -------
+    alpha : float
+        λ_min(diag(Q, R)) > 0.
+    w : float
+        2.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Q or R not symmetric, or diag(Q, R) not positive definite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from etmpc import bounds
+    >>> bounds.cost_alpha_w(2 * np.eye(3), 0.5 * np.eye(2))
+    (0.5, 2.0)
+    """
     Q, R = _square("Q", Q), _square("R", R)
     for name, M in (("Q", Q), ("R", R)):
         if not np.allclose(M, M.T):
@@ -98,10 +237,41 @@ def cost_alpha_w(Q, R) -> tuple[float, float]:
 def sampled_state_lipschitz(
     system, x_min, x_max, u_min, u_max, samples: int = 2000, safety: float = 1.0, seed: int = 0
 ) -> float:
-    """An estimate of L_f: ``safety`` × the largest ‖∂f/∂x‖₂ over ``samples`` uniform points of
-    the (finite) box X × U. Works for any object with ``jacobians(x, u) -> (A, B)``.
+    """An estimate of L_f: ``safety`` × the largest ‖∂f/∂x‖₂ over uniform samples of X × U.
 
-    A sample can only under-estimate the supremum; ``safety`` > 1 buys margin."""
+    Works for any object with ``jacobians(x, u) -> (A, B)``; ``Constants.compute`` uses it for
+    every system but the unicycle (whose L_f is exact).
+
+    Parameters
+    ----------
+    system : object
+        Has ``jacobians(x, u)`` returning A (n, n) first.
+    x_min, x_max : array_like, shape (n,)
+        The state box (finite).
+    u_min, u_max : array_like, shape (m,)
+        The input box (finite).
+    samples : int, default 2000
+        The number of uniform points.
+    safety : float ≥ 1, default 1
+        A factor on the largest norm found: a sample can only under-estimate the supremum.
+    seed : int, default 0
+        The sampling seed.
+
+    Returns
+    -------
+    float
+        The estimate of L_f.
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> from etmpc import bounds
+    >>> A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    >>> sys = etmpc.LinearSystem(A, [0.0, 0.1])
+    >>> bool(np.isclose(bounds.sampled_state_lipschitz(sys, [-1, -1], [1, 1], [-1], [1], samples=10),
+    ...                 np.linalg.norm(A, 2)))
+    True
+    """
     if int(samples) < 1:
         raise InvalidArgumentError(f"samples: must be at least 1, got {samples}")
     if not (math.isfinite(safety) and safety >= 1.0):
@@ -121,14 +291,44 @@ def sampled_state_lipschitz(
 def sampled_lipschitz(
     compensator, samples, n_states: int | None = None, max_pairs: int = 20000, seed: int = 0
 ) -> float:
-    """A sampled Lipschitz constant of the compensator in x, L_g ≈ sup ‖g(x, u) − g(x', u)‖ / ‖x − x'‖,
-    over ``samples`` z = (x, u) (l, n + m): the largest of ‖∂g/∂x‖₂ at every sample and of the
-    slopes between the samples' states (each pair with one sample's input; at most ``max_pairs``
-    pairs, drawn with ``seed``). ``n_states`` defaults to the compensator's number of outputs.
+    """A sampled Lipschitz constant of the compensator in x, L_g ≈ sup ‖g(x, u) − g(x', u)‖ / ‖x − x'‖.
+
+    The largest of ‖∂g/∂x‖₂ at every sample and of the slopes between the samples' states (each
+    pair with one sample's input; at most ``max_pairs`` pairs, drawn with ``seed``).
 
     It is an estimate, not a bound: it holds on the samples and between them, and is far tighter
-    than ``compensator.lipschitz_bound()`` (the global bound Σ|αᵢ|·L_k / min scale, which is
-    valid everywhere but often 10²–10³× larger and makes L_Z_j astronomical)."""
+    than ``compensator.lipschitz_bound()`` (the global bound, which is valid everywhere but often
+    10²–10³× larger and makes L_Z_j astronomical).
+
+    Parameters
+    ----------
+    compensator : LSSVR or OnlineLSSVR
+        A fitted model of z = (x, u) with n outputs.
+    samples : array_like, shape (l, n + m)
+        z = (x, u) rows, l ≥ 2 (e.g. the training data).
+    n_states : int, optional
+        n; defaults to the compensator's number of outputs.
+    max_pairs : int, default 20000
+        The most pairs whose slopes are measured.
+    seed : int, default 0
+        The seed of the pairs.
+
+    Returns
+    -------
+    float
+        The estimate of L_g (state units per state unit).
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> from etmpc import bounds
+    >>> rng = np.random.default_rng(0)
+    >>> Z = rng.uniform(-1, 1, size=(200, 2))          # z = (x, u), n = m = 1
+    >>> g = etmpc.LSSVR(gamma=1.0, c=1e6).fit(Z, 0.3 * np.sin(Z[:, 0]))
+    >>> lg = bounds.sampled_lipschitz(g, Z, n_states=1)
+    >>> bool(0.25 < lg < 0.35), bool(lg < g.lipschitz_bound())
+    (True, True)
+    """
     Z = np.atleast_2d(np.asarray(samples, dtype=float))
     if Z.ndim != 2 or Z.shape[0] < 2 or not np.all(np.isfinite(Z)):
         raise InvalidArgumentError(f"samples: need a finite (l, n + m) array with l >= 2, got shape {Z.shape}")
@@ -154,18 +354,43 @@ def sampled_lipschitz(
 
 @dataclass(frozen=True)
 class Constants:
-    """The constants of the analysis, and where each came from (``sources``: "computed",
-    "sampled" or "given"). L_Z_j are scaled by ``kappa`` (1 = the unscaled analysis)."""
+    """The constants of the analysis, and where each came from.
+
+    Build them with :meth:`compute` (every constant not given is computed or sampled), or
+    directly. ``kappa`` scales every L_Z_j: rigorous constants make the trigger rules fire at
+    every step on most systems (κ·L_Z_0 ≈ 1.5·10⁵·κ on the paper's unicycle), and κ (found with
+    :func:`~etmpc.calibrate_kappa`) is the honest knob that trades solves against guarantees.
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> c = etmpc.Constants.compute(etmpc.Unicycle(dt=0.2), Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+    ...                             x_min=[-10, -10, -np.pi], x_max=[10, 10, 2 * np.pi],
+    ...                             u_min=[-2, -2], u_max=[2, 2], reference=[5, 8, np.pi], horizon=20)
+    >>> round(c.lf, 4), c.sources["lf"], c.lz.shape, c.radii(0.01).shape
+    (1.2198, 'computed', (20,), (21,))
+    >>> trigger = c.paper_trigger(sigma=0.5, bound=0.16)
+    """
 
     lf: float
+    """L_f, the Lipschitz constant of the nominal model f in x over X × U (Assumption 1)."""
     lg: float
+    """L_g, the compensator's Lipschitz constant in x (0 without a compensator; Remark 1)."""
     lv: float
+    """L_V, the Lipschitz constant of the terminal cost V over the state box (Assumption 3)."""
     lc: float
+    """L_c, the Lipschitz constant of the running cost L over X × U (Assumption 2)."""
     alpha: float
+    """α > 0 of Assumption 2: L(x, u) ≥ α‖(x − r*, u)‖^w."""
     w: float
+    """w ≥ 1 of Assumption 2."""
     horizon: int
+    """The MPC's horizon N."""
     kappa: float = 1.0
+    """κ > 0, the scale on every L_Z_j (1: the unscaled analysis)."""
     sources: dict = field(default_factory=dict)
+    """Where each constant came from: ``{"lf": "computed" | "sampled" | "given", "lg": …, "lv": …,
+    "lc": …, "alpha_w": …}`` (empty when built directly)."""
 
     def __post_init__(self):
         for name in ("lf", "lv", "lc", "alpha", "w", "kappa"):
@@ -193,31 +418,117 @@ class Constants:
         return self.kappa * lz(self.lfhat, self.lv, self.lc, int(self.horizon))
 
     def lz_at(self, j: int) -> float:
+        """κ · L_Z_j for one j ∈ 0 … N−1.
+
+        Parameters
+        ----------
+        j : int
+            The index.
+
+        Returns
+        -------
+        float
+            ``lz[j]``.
+        """
         if not (0 <= j < self.horizon):
             raise InvalidArgumentError(f"j: must lie in 0 … {self.horizon - 1}, got {j}")
         return float(self.lz[j])
 
     def radii(self, eps: float) -> np.ndarray:
-        """Tightening radii ε (L_f̂ʲ − 1)/(L_f̂ − 1), j = 0 … N (error bound of x̂(k+j|k))."""
+        """The tightening radii of (12), ε (L_f̂ʲ − 1)/(L_f̂ − 1) for j = 0 … N.
+
+        Radius j bounds the error of the j-step prediction x̂(k+j|k) (Lemma 1 with L_f̂).
+
+        Parameters
+        ----------
+        eps : float
+            ε ≥ 0, the bound on the one-step prediction error (state units).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N+1,)
+            The radii (state units); pass them as ``MPC.solve(tightening=...)``.
+        """
         return tightening_radii(self.lfhat, float(eps), int(self.horizon))
 
     def tightened_box(self, j: int, eps: float, x_min, x_max):
-        """X_j = X ∼ B_j(ε) for the prediction step j ∈ 0 … N."""
+        """The tightened state box X_j = X ∼ B_j(ε) of (12) for the prediction step j.
+
+        Parameters
+        ----------
+        j : int
+            The prediction step, 0 … N.
+        eps : float
+            ε ≥ 0.
+        x_min, x_max : array_like, shape (n,)
+            The box X.
+
+        Returns
+        -------
+        tuple of (list of float, list of float)
+            The box shrunk by radius j on every side.
+
+        Raises
+        ------
+        InvalidArgumentError
+            j outside 0 … N, or the tightened box is empty.
+        """
         if not (0 <= j <= self.horizon):
             raise InvalidArgumentError(f"j: must lie in 0 … {self.horizon}, got {j}")
         return tighten_box(_vec("x_min", x_min), _vec("x_max", x_max), float(self.radii(eps)[j]), int(j))
 
     def feasibility_eps_bound(self, alpha_phi: float, alpha_v: float) -> float:
+        """Lemma 3 (14) with these constants: the largest ε that keeps the problem feasible.
+
+        Parameters
+        ----------
+        alpha_phi : float
+            α_Φ, the level of Φ = {V ≤ α_Φ} (> ``alpha_v``).
+        alpha_v : float
+            α_v, the level of the terminal set X_f = {V ≤ α_v}.
+
+        Returns
+        -------
+        float
+            (α_Φ − α_v) / (L_V L_f̂^(N−1)).
+        """
         return feasibility_eps_bound(alpha_phi, alpha_v, self.lv, self.lfhat, int(self.horizon))
 
     def paper_trigger(self, sigma: float, bound: float) -> PaperTrigger:
-        """The paper's rule (19)–(21) with these constants and the disturbance bound (ε or γ)."""
+        """The paper's rule (19)–(21) with these constants.
+
+        Parameters
+        ----------
+        sigma : float
+            σ ∈ (0, 1).
+        bound : float
+            The disturbance bound: ε for a learned model, γ for the nominal one (state units).
+
+        Returns
+        -------
+        PaperTrigger
+            With ``lz`` = κ·L_Z_j, ``lfhat`` = L_f̂ and this α and w.
+        """
         return PaperTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound)
 
     def measured_error_trigger(self, sigma: float, bound: float = 0.0) -> MeasuredErrorTrigger:
+        """The measured-error rule (Eqtami et al.) with these constants.
+
+        Parameters
+        ----------
+        sigma : float
+            σ ∈ (0, 1).
+        bound : float, default 0
+            A disturbance bound, for reporting and the safety rule (the rule itself ignores it).
+
+        Returns
+        -------
+        MeasuredErrorTrigger
+        """
         return MeasuredErrorTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound)
 
     def to_dict(self) -> dict:
+        """The constants as a JSON-ready dict, with ``lfhat`` and ``lz`` (a list) added."""
         d = asdict(self)
         d.update(lfhat=self.lfhat, lz=self.lz.tolist())
         return d
@@ -249,11 +560,55 @@ class Constants:
         safety: float = 1.0,
         seed: int = 0,
     ) -> Constants:
-        """Computes every constant not given. L_f: exact for :class:`~etmpc.Unicycle` (over
-        |v| ≤ max(|u_min[0]|, |u_max[0]|)), else sampled over the box. L_g: the compensator's
-        ``lipschitz_bound()`` (0 without one; valid everywhere, loose), or with ``lg="sampled"``
-        :func:`sampled_lipschitz` over ``lg_samples`` (z = (x, u) rows, e.g. the training data;
-        an estimate, tight). L_V, L_c over the (finite) boxes; α, w from Q, R."""
+        """Computes every constant not given, and records how (``sources``).
+
+        * L_f: exact for :class:`~etmpc.Unicycle` (over |v| ≤ max(|u_min[0]|, |u_max[0]|)), else
+          :func:`sampled_state_lipschitz` over the box.
+        * L_g: the compensator's ``lipschitz_bound()`` (0 without one; valid everywhere, loose),
+          or with ``lg="sampled"`` :func:`sampled_lipschitz` over ``lg_samples`` (z = (x, u)
+          rows, e.g. the training data; an estimate, tight).
+        * L_V (:func:`quadratic_lipschitz` of P) and L_c (:func:`running_cost_lipschitz`) over
+          the boxes, which must be finite; α, w from Q and R (:func:`cost_alpha_w`).
+
+        Parameters
+        ----------
+        system : object
+            The nominal model f (:class:`~etmpc.Unicycle`, :class:`~etmpc.LinearSystem`,
+            :class:`~etmpc.CasadiSystem` or any object with ``jacobians``).
+        Q, R, P : array_like
+            The MPC's weights, (n, n), (m, m), (n, n).
+        x_min, x_max : array_like, shape (n,)
+            The state box the constants hold over (finite: give the region you expect the
+            closed loop to stay in; a wrapping angle needs a bounded range).
+        u_min, u_max : array_like, shape (m,)
+            The input box.
+        reference : array_like, shape (n,)
+            r*.
+        horizon : int
+            N.
+        compensator : LSSVR or OnlineLSSVR, optional
+            The fitted compensator g, for L_g.
+        kappa : float, default 1
+            The scale κ on the L_Z_j.
+        lf, lv, lc, alpha, w : float, optional
+            Given values (recorded as "given").
+        lg : float or "sampled", optional
+            A given L_g, or "sampled" for :func:`sampled_lipschitz` over ``lg_samples``.
+        lg_samples : array_like of shape (l, n + m), optional
+            The samples for ``lg="sampled"``.
+        samples, safety, seed
+            For :func:`sampled_state_lipschitz`.
+
+        Returns
+        -------
+        Constants
+
+        Raises
+        ------
+        InvalidArgumentError
+            An infinite box where a constant needs a finite one, Q or R not positive definite,
+            or ``lg="sampled"`` without ``compensator`` and ``lg_samples``.
+        """
         sources = {}
         if lf is None:
             if isinstance(system, _core.Unicycle):

@@ -1,4 +1,9 @@
-"""The `etmpc` command line."""
+"""The ``etmpc`` command line: ``etmpc paper``, ``etmpc tradeoff``, ``etmpc sweep`` and ``etmpc demo``.
+
+Argument parsing only: each subcommand calls the function of :mod:`etmpc.paper`,
+:mod:`etmpc.tradeoff`, :mod:`etmpc.sweep` or :mod:`etmpc.demo` and prints a table (or JSON with
+``--json``). ``etmpc <command> --help`` lists the options.
+"""
 
 from __future__ import annotations
 
@@ -24,8 +29,8 @@ def _positive_int(text: str) -> int:
     return value
 
 
-#: The largest --steps, --samples, --trials or --jobs taken (beyond it a run would not end).
 MAX_COUNT = 1_000_000
+"""The largest --steps, --samples, --trials or --jobs taken (beyond it a run would not end)."""
 
 
 def _seed(text: str) -> int:
@@ -292,6 +297,27 @@ def _engine_arguments(p, csv_name: str) -> None:
 
 
 def main(argv=None) -> int:
+    """Runs the command line.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 on success, 1 if some tasks of a sweep or trade-off failed, 2 for a
+        bad argument (its message is printed to stderr).
+
+    Examples
+    --------
+    >>> from etmpc.cli import main
+    >>> main(["paper", "--steps", "0"])
+    Traceback (most recent call last):
+    ...
+    SystemExit: 2
+    """
     parser = argparse.ArgumentParser(prog="etmpc", description="Learning-aided event-triggered MPC.")
     parser.add_argument("--version", action="version", version=f"etmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -2,7 +2,8 @@
 
 A controller (:class:`EventTriggeredMPC`) decides once per step whether to solve the optimal
 control problem (its trigger), applies the rest of the last plan otherwise, and feeds every
-measured transition to its learner. :func:`simulate` runs it against a plant.
+measured transition to its learner. :func:`simulate` runs it against a plant and returns a
+:class:`SimulationResult`.
 """
 
 from __future__ import annotations
@@ -21,8 +22,36 @@ from .mpc import Solution, Status
 
 
 def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, v_max: float = 2.0, w_max: float = 2.0):
-    """A default h(x) for the unicycle: drive along the heading towards r*'s position and turn
-    towards the bearing of the goal (towards r*'s heading once there), clipped to the input box."""
+    """A default terminal controller h(x) for the unicycle (whose linearisation at rest is not
+    stabilisable, so no LQR exists there).
+
+    It drives along the heading towards r*'s position and turns towards the bearing of the goal
+    (towards r*'s heading once within 0.05 of it), clipped to the input box. Control law (13)
+    applies it once a plan is spent; :meth:`Solution.shifted` can append it to a warm start.
+
+    Parameters
+    ----------
+    reference : array_like, shape (3,)
+        r* = (r^x, r^y, θ).
+    k_v : float, default 1
+        The speed gain (1/s) on the distance along the heading.
+    k_w : float, default 2
+        The turn-rate gain (1/s) on the heading error.
+    v_max, w_max : float, default 2
+        The input bounds |v| ≤ v_max, |ω| ≤ w_max.
+
+    Returns
+    -------
+    callable
+        h(x) for x of shape (3,), returning u = (v, ω) of shape (2,).
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> h = etmpc.unicycle_terminal_controller([5, 8, np.pi])
+    >>> h(np.zeros(3))          # facing along x: drive 5 ahead (clipped to 2), turn left
+    array([2., 2.])
+    """
     r = np.asarray(reference, dtype=float)
 
     def h(x):
@@ -37,10 +66,48 @@ def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, 
 
 
 def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_max=None, max_iter: int = 100_000):
-    """A default h(x) for any system: the LQR of f linearised at (reference, u_ref),
+    """A default terminal controller h(x) for any system: the LQR of f linearised at the reference.
+
     h(x) = clip(u_ref − K (x − r*), u_min, u_max), with K from the discrete algebraic Riccati
-    equation P = Q + AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA, iterated from P = Q to convergence.
-    An error names the system if (A, B) is not stabilisable (the iteration diverges)."""
+    equation P = Q + AᵀPA − AᵀPB (R + BᵀPB)⁻¹ BᵀPA, iterated from P = Q to convergence (tested
+    against scipy's DARE). :class:`EventTriggeredMPC` uses it with the MPC's Q and R for every
+    system but the unicycle.
+
+    Parameters
+    ----------
+    system : object
+        Has ``jacobians(x, u) -> (A, B)``; linearised at (reference, u_ref).
+    Q : array_like, shape (n, n)
+        The state weight.
+    R : array_like, shape (m, m)
+        The input weight.
+    reference : array_like, shape (n,)
+        r*, the linearisation point (an equilibrium with u_ref, for the LQR to make sense).
+    u_ref : array_like of shape (m,), optional
+        The equilibrium input (zeros by default).
+    u_min, u_max : array_like of shape (m,), optional
+        The input box the output is clipped to.
+    max_iter : int, default 100000
+        The most Riccati iterations.
+
+    Returns
+    -------
+    callable
+        h(x) for x of shape (n,), returning u of shape (m,); its ``K`` (m, n) is the gain.
+
+    Raises
+    ------
+    InvalidArgumentError
+        (A, B) is not stabilisable (the iteration diverges).
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> cart = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])   # a double integrator
+    >>> h = etmpc.lqr_terminal_controller(cart, np.eye(2), [[0.1]], reference=[0, 0], u_min=[-1], u_max=[1])
+    >>> h.K.shape, h([0.0, 0.0]), h([100.0, 0.0])
+    ((1, 2), array([0.]), array([-1.]))
+    """
     r = np.asarray(reference, dtype=float).reshape(-1)
     Q, R = np.atleast_2d(np.asarray(Q, dtype=float)), np.atleast_2d(np.asarray(R, dtype=float))
     m = R.shape[0]
@@ -95,27 +162,41 @@ def _plant_step(plant, x, u):
 
 @dataclass(frozen=True)
 class SafetyDecision:
-    """A solve forced by the safety rule: ``rule`` is "bound_exceeded" (the measured prediction
-    error ``lhs`` passed the bound the analysis assumes, ``rhs``) or "left_box" (the state left the
-    box the constants hold for; ``lhs`` is how far)."""
+    """A solve forced by the safety rule of :class:`EventTriggeredMPC` (the fields of a
+    :class:`~etmpc.Decision`)."""
 
     rule: str
+    """"bound_exceeded" (a measured error passed the bound the analysis assumes) or "left_box"
+    (the state left the box the constants hold for)."""
     lhs: float
+    """The measured error (bound_exceeded) or how far the state is outside the box (left_box)."""
     rhs: float
+    """The bound it passed (bound_exceeded), 0 for left_box."""
     j: int
+    """Steps since the last solve."""
     solve: bool = True
+    """Always True."""
 
 
 class EventTriggeredMPC:
-    """An MPC that re-solves only when its trigger fires (or every step for a periodic one), used
-    step by step on a real plant or through :func:`simulate`::
+    """An MPC that re-solves only when its trigger fires (or every step for a periodic one).
 
-        ctrl.reset(reference)
-        while running:
-            u = ctrl.step(measure())   # decide, solve if needed, learn from consecutive states
-            apply(u)
-        ctrl.observe(measure())        # optional: the final state and its transition
-        res = ctrl.result()            # the SimulationResult so far
+    Use it step by step on a real plant, or through :func:`simulate`:
+
+    ```python
+    ctrl.reset(reference)
+    while running:
+        u = ctrl.step(measure())   # decide, solve if needed, learn from consecutive states
+        apply(u)
+    ctrl.observe(measure())        # optional: the final state and its transition
+    res = ctrl.result()            # the SimulationResult so far
+    ```
+
+    At each :meth:`step` the controller (1) learns from the transition into the measured x, (2)
+    asks the trigger, with x − r* and the measured error e = ‖x − x̂(k|s)‖ of the plan in force,
+    and the safety rule, whether to solve, (3) solves if so, warm-started from the plan in force
+    (inputs, states and multipliers), and (4) returns the input of control law (13): the next
+    input of the plan, or h(x) once the plan is spent.
 
     Parameters
     ----------
@@ -137,10 +218,14 @@ class EventTriggeredMPC:
         ε is ``eps_safety`` × the largest measured one-step error ‖x_{k+1} − f̂(x_k, u_k)‖ over
         the last ``eps_window`` steps (before those, the learner's leave-one-out residuals).
     tighten : bool
-        Shrink the state box by the radii of (12) with the current ε (skipped, and recorded,
-        where a tightened box would be empty).
+        Shrink the state box by the radii of (12) with the current ε (needs ``constants``;
+        skipped, and recorded, where a tightened box would be empty).
     pretrain : (Z, D), optional
-        Samples of z = (x, u) and d = x⁺ − f(x, u) given to the learner before each run.
+        Samples of z = (x, u) (l, n + m) and d = x⁺ − f(x, u) (l, n) given to the learner before
+        each run.
+    constants : Constants, optional
+        The constants of the analysis: used for the tightening, by the safety rule (the radii
+        of (12)), and recorded in the results.
     safety : bool
         Force a solve when the analysis' assumptions fail (rule "bound_exceeded"): the measured
         one-step error of the prediction model passed the bound in force (ε or γ), or the
@@ -150,8 +235,35 @@ class EventTriggeredMPC:
         it a falling plant can run on a stale plan.
     safety_box : (x_min, x_max), optional
         The box the constants were computed over; default the MPC's state box.
-    name : str
-        Used in results.
+    name : str, optional
+        Used in results; default "lssvr_etmpc" with a learner, else "standard_etmpc".
+
+    Raises
+    ------
+    InvalidArgumentError
+        A trigger without ``reset``/``solved``/``check``, a learner that is not an
+        :class:`~etmpc.OnlineLSSVR`, pre-training data of the wrong shape, or a bad option.
+
+    Examples
+    --------
+    A double integrator whose plant has 20 % more input gain than the model, solved every
+    third step:
+
+    >>> import numpy as np, etmpc
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([0.005, 0.1])
+    >>> mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2),
+    ...                 u_min=[-1], u_max=[1], x_min=[-5, -5], x_max=[5, 5])
+    >>> plant = etmpc.LinearSystem(A, 1.2 * B)
+    >>> ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3))
+    >>> ctrl.reset(np.zeros(2))
+    >>> x = np.array([1.0, 0.0])
+    >>> for k in range(6):
+    ...     u = ctrl.step(x)
+    ...     x = plant.f(x, u)
+    >>> ctrl.observe(x)
+    >>> res = ctrl.result()
+    >>> res.triggered.tolist(), res.trigger_rules[:2], res.states.shape
+    ([True, False, False, True, False, False], ('initial', 'periodic'), (7, 2))
     """
 
     def __init__(
@@ -226,16 +338,35 @@ class EventTriggeredMPC:
             return lambda x: np.zeros(mpc.nu)
 
     def initial_eps(self) -> float:
-        """ε before any online data: from the learner's leave-one-out residuals, else the
-        trigger's own bound (γ)."""
+        """ε before any online data.
+
+        Returns
+        -------
+        float
+            ``eps_safety`` × the largest norm of the learner's leave-one-out residuals (rows of
+            its pre-training), or, without a learner (or data), the trigger's own ``bound`` (γ).
+        """
         if self.learner is not None and self.learner.n_samples_ >= 2:
             loo = np.atleast_2d(self.learner.loo_residuals())
             return float(self.eps_safety * np.max(np.linalg.norm(loo.reshape(loo.shape[0], -1), axis=1)))
         return float(getattr(self.trigger, "bound", 0.0))
 
     def reset(self, reference) -> None:
-        """Starts a run towards ``reference`` (n,): the trigger forgets its solves, the learner
-        starts again from its pre-training, no plan is in force."""
+        """Starts a run towards ``reference``.
+
+        The trigger forgets its solves, the learner starts again from its pre-training, no plan
+        is in force (the first :meth:`step` solves).
+
+        Parameters
+        ----------
+        reference : array_like, shape (n,)
+            r*, inside the MPC's state box.
+
+        Raises
+        ------
+        InvalidArgumentError
+            A reference of the wrong shape, not finite, or outside the state box.
+        """
         mpc = self.mpc
         ref = np.asarray(reference, dtype=float).reshape(-1)
         if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
@@ -252,7 +383,8 @@ class EventTriggeredMPC:
 
     @property
     def last_decision(self):
-        """The decision of the latest :meth:`step` (a trigger Decision or a SafetyDecision)."""
+        """The decision of the latest :meth:`step`: a trigger's :class:`~etmpc.Decision` or a
+        :class:`SafetyDecision` (None before the first step)."""
         return None if self._run is None or not self._run.rules else self._run.last_decision
 
     def _require_run(self) -> _Run:
@@ -261,8 +393,22 @@ class EventTriggeredMPC:
         return self._run
 
     def observe(self, x) -> None:
-        """Records a measured state: learns from the transition of the last step into it. Called
-        by :meth:`step`; call it yourself for the final state of a run."""
+        """Records a measured state and learns from the transition of the last step into it.
+
+        :meth:`step` calls it; call it yourself for the first state before a step (optional) and
+        for the final state of a run (so that :meth:`result` has it).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The measured state.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Before :meth:`reset`, a wrong shape, a non-finite value, or a state observed twice
+            without a step in between.
+        """
         run = self._require_run()
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
@@ -318,9 +464,23 @@ class EventTriggeredMPC:
         return None
 
     def step(self, x) -> np.ndarray:
-        """Acts on the measured state ``x``: learns from the last transition, lets the trigger
-        (and the safety rule) decide, solves if they say so, and returns the input u (m,) of
-        control law (13)."""
+        """Acts on the measured state: learns, decides, solves if needed, returns the input.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The newest measured state (observed here unless :meth:`observe` just recorded it).
+
+        Returns
+        -------
+        numpy.ndarray, shape (m,)
+            The input of control law (13), clipped to the input box.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Before :meth:`reset`, or an x other than the state just observed.
+        """
         run = self._require_run()
         if run.pending or not run.states:
             self.observe(x)
@@ -371,7 +531,12 @@ class EventTriggeredMPC:
         return u.copy()
 
     def result(self) -> SimulationResult:
-        """The run so far as a :class:`SimulationResult` (states up to the last observed one)."""
+        """The run so far, with the states up to the last observed one.
+
+        Returns
+        -------
+        SimulationResult
+        """
         run = self._require_run()
         n, m = self.mpc.nx, self.mpc.nu
         steps = len(run.inputs)
@@ -471,43 +636,99 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """One closed-loop run. Arrays are indexed by step k = 0 … steps−1 unless noted."""
+    """One closed-loop run. Arrays are indexed by step k = 0 … steps−1 unless noted.
+
+    A frozen dataclass, like python-control's results; ``summary()`` gives the numbers of the
+    paper's table and ``plot()`` the figure.
+    """
 
     name: str
+    """The controller's name."""
     reference: np.ndarray
-    time: np.ndarray  # (steps+1,)
-    states: np.ndarray  # (steps+1, n)
-    inputs: np.ndarray  # (steps, m)
-    triggered: np.ndarray  # (steps,) bool: an optimal control problem was solved at k
-    trigger_rules: tuple  # (steps,) the rule that decided
-    trigger_sides: np.ndarray  # (steps, 2) its left and right sides (NaN where none)
-    predicted_states: np.ndarray  # (steps+1, n) x̂(k|s) from the plan in force
-    prediction_errors: np.ndarray  # (steps,) ‖x_k − x̂(k|s)‖
-    eps: np.ndarray  # (steps,) the bound given to the trigger at k
-    solve_times: np.ndarray  # (steps,) seconds, NaN where no solve
-    solve_iterations: np.ndarray  # (steps,) SQP iterations (QPs) of the solve at k, 0 where none
-    solve_status: tuple  # (steps,) the solve's etmpc.Status at k, None where none
-    disturbance: np.ndarray  # (steps, n) true d(x_k, u_k) = x_{k+1} − f(x_k, u_k)
-    disturbance_predicted: np.ndarray  # (steps, n) g(x_k, u_k) before the update (0 without learner)
+    """r*, shape (n,)."""
+    time: np.ndarray
+    """Times of the states, shape (steps+1,): k · dt (seconds)."""
+    states: np.ndarray
+    """The measured states x_0 … x_steps, shape (steps+1, n) (steps rows for a run without its
+    final observation)."""
+    inputs: np.ndarray
+    """The applied inputs, shape (steps, m)."""
+    triggered: np.ndarray
+    """Bool, shape (steps,): an optimal control problem was solved at k."""
+    trigger_rules: tuple
+    """The rule that decided at each step (steps strings): "initial", "eq19", "eq20", "eq21",
+    "measured_error", "horizon_lapse", "periodic", "bound_exceeded", "left_box" or your rule's."""
+    trigger_sides: np.ndarray
+    """The deciding inequality's left and right sides, shape (steps, 2) (NaN where none)."""
+    predicted_states: np.ndarray
+    """x̂(k|s) from the plan in force, shape (steps+1, n)."""
+    prediction_errors: np.ndarray
+    """‖x_k − x̂(k|s)‖, shape (steps,), the e given to the trigger."""
+    eps: np.ndarray
+    """The disturbance bound given to the trigger at k (ε or γ), shape (steps,); NaN for a
+    trigger without one."""
+    solve_times: np.ndarray
+    """Seconds per solve, shape (steps,), NaN where no solve."""
+    solve_iterations: np.ndarray
+    """SQP iterations (QPs) of the solve at k, shape (steps,), 0 where none."""
+    solve_status: tuple
+    """The solve's :class:`~etmpc.Status` at k (steps entries), None where none."""
+    disturbance: np.ndarray
+    """The true d(x_k, u_k) = x_(k+1) − f(x_k, u_k), shape (steps, n)."""
+    disturbance_predicted: np.ndarray
+    """g(x_k, u_k) before the update, shape (steps, n) (0 without a learner)."""
     qp_failures: int
+    """Solves with ``success=False``."""
     tightening_skipped: int
+    """Solves at which the tightening was skipped because a tightened box would be empty."""
     constants: dict = field(default_factory=dict)
-    Q: np.ndarray | None = None  # the MPC's weights, for closed_loop_cost
+    """``Constants.to_dict()`` of the controller's constants (empty without)."""
+    Q: np.ndarray | None = None
+    """The MPC's state weight (n, n), for :meth:`closed_loop_cost`."""
     R: np.ndarray | None = None
+    """The MPC's input weight (m, m)."""
     P: np.ndarray | None = None
-    u_min: np.ndarray | None = None  # the input box, for plots
+    """The MPC's terminal weight (n, n)."""
+    u_min: np.ndarray | None = None
+    """The input box's lower bounds (m,), for plots."""
     u_max: np.ndarray | None = None
+    """The input box's upper bounds (m,), for plots."""
 
     def plot(self, path=None, state_names=None, input_names=None):
-        """The run on one figure (see :func:`etmpc.plot.plot_result`): written to ``path``, or
-        returned as a matplotlib figure."""
+        """The run on one figure (see :func:`etmpc.plot.plot_result`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            Write the figure there (PNG, PDF, … by the suffix) and close it.
+        state_names : sequence of str, optional
+            n labels (default x0, x1, …).
+        input_names : sequence of str, optional
+            m labels (default u0, u1, …).
+
+        Returns
+        -------
+        matplotlib.figure.Figure or None
+            The figure when no ``path`` is given.
+        """
         from .plot import plot_result
 
         return plot_result(self, path, state_names, input_names)
 
     def closed_loop_cost(self) -> float:
-        """The MPC's own cost along the run: Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus
-        ‖x_final − r*‖²_P on the final state (when the run has one after its last input)."""
+        """The MPC's own cost along the run.
+
+        Returns
+        -------
+        float
+            Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus ‖x_final − r*‖²_P on the final
+            state (when the run has one after its last input).
+
+        Raises
+        ------
+        InvalidArgumentError
+            A result made without the weights.
+        """
         if self.Q is None:
             raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
         err = self.states - self.reference
@@ -518,10 +739,17 @@ class SimulationResult:
         return float(stage + terminal)
 
     def summary(self) -> dict:
-        """triggers, closed_loop_cost (the MPC's weights, see :meth:`closed_loop_cost`),
-        tracking_cost = Σ_{k=0}^{steps} ‖x_k − r*‖², final_error = ‖x_steps − r*‖,
-        input_variation = Σ_k ‖u_{k+1} − u_k‖₁, solve_time_median_ms, qp_failures, and the
-        number of solves each rule forced."""
+        """The run's numbers, as in the paper's table.
+
+        Returns
+        -------
+        dict
+            ``triggers`` (solves), ``closed_loop_cost`` (:meth:`closed_loop_cost`),
+            ``safety_solves`` (solves forced by the safety rule), ``tracking_cost``
+            = Σ_(k=0…steps) ‖x_k − r*‖², ``final_error`` = ‖x_steps − r*‖, ``input_variation``
+            = Σ_k ‖u_(k+1) − u_k‖₁, ``solve_time_median_ms``, ``solve_iterations_median`` and
+            ``qp_failures``.
+        """
         err = self.states - self.reference
         st = self.solve_times[np.isfinite(self.solve_times)]
         rules = [r for r, t in zip(self.trigger_rules, self.triggered) if t]
@@ -543,11 +771,52 @@ class SimulationResult:
 def simulate(
     plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False
 ) -> SimulationResult:
-    """Runs ``controller`` against ``plant`` (an etmpc system, or any object with ``f(x, u)`` or
-    ``step(x, u)``, or a callable) for ``steps`` steps from ``x0`` towards ``reference``: a thin
-    loop over :meth:`EventTriggeredMPC.step`. It resets the controller first, so a reused
-    controller gives an identical run. A plant or solver exception raises
-    :class:`SimulationError` with the partial run in ``.result``."""
+    """Runs a controller against a plant: a thin loop over :meth:`EventTriggeredMPC.step`.
+
+    It resets the controller first, so a reused controller gives an identical run.
+
+    Parameters
+    ----------
+    plant : object or callable
+        An etmpc system, any object with ``f(x, u)`` or ``step(x, u)``, or a callable
+        ``plant(x, u)``, returning the next state (n,).
+    controller : EventTriggeredMPC
+        The controller.
+    x0 : array_like, shape (n,)
+        The initial state.
+    steps : int
+        The number of steps (≥ 1).
+    reference : array_like, shape (n,)
+        r*.
+    progress : bool, default False
+        A tqdm bar.
+
+    Returns
+    -------
+    SimulationResult
+        With ``steps + 1`` states.
+
+    Raises
+    ------
+    SimulationError
+        The plant or the solver raised, or the plant returned a non-finite state; the partial
+        run is in ``.result``.
+    InvalidArgumentError
+        A bad argument (raised as is).
+
+    Examples
+    --------
+    The paper's plant under a periodic MPC every third step:
+
+    >>> import numpy as np, etmpc
+    >>> mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+    ...                 u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    >>> ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3))
+    >>> res = etmpc.simulate(etmpc.Unicycle(dt=0.2, delta=0.4), ctrl, x0=[0, 0, 0], steps=10,
+    ...                      reference=[5, 8, np.pi])
+    >>> int(res.triggered.sum()), res.states.shape, sorted(res.summary())[:3]
+    (4, (11, 3), ['closed_loop_cost', 'final_error', 'input_variation'])
+    """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
     x = np.asarray(x0, dtype=float).reshape(-1)
@@ -587,14 +856,54 @@ def calibrate_kappa(
     iters: int = 14,
     log10_range: tuple[float, float] = (-30.0, 5.0),
 ) -> float:
-    """The scale κ of the constants L_Z_j (see :class:`~etmpc.Constants`) whose closed loop
-    triggers closest to ``target``: a trigger count (int), or a fraction of ``steps`` (a float in
-    (0, 1)). Bisection on log₁₀ κ over ``log10_range``; a larger κ makes the rules (19)–(21)
-    stricter, so the count grows with κ. ``make_controller(kappa)`` returns a fresh
-    :class:`EventTriggeredMPC` for that κ; each trial is one :func:`simulate` of ``steps`` steps.
+    """The scale κ of the constants L_Z_j whose closed loop triggers closest to a target.
 
-    Unscaled (κ = 1) the analysis' constants make every step trigger on most systems; the κ that
-    gives a useful number of solves differs by orders of magnitude between systems (1e-9 … 1e-4).
+    Bisection on log₁₀ κ over ``log10_range``: a larger κ makes the rules (19)–(21) stricter, so
+    the count grows with κ. Unscaled (κ = 1) the analysis' constants make every step trigger on
+    most systems; the κ that gives a useful number of solves differs by orders of magnitude
+    between systems (1e-9 … 1e-4).
+
+    Parameters
+    ----------
+    make_controller : callable
+        ``make_controller(kappa)`` returns a fresh :class:`EventTriggeredMPC` whose trigger
+        uses the constants scaled by κ (e.g. ``Constants(..., kappa=kappa).paper_trigger(...)``).
+    plant : object or callable
+        As in :func:`simulate`.
+    x0 : array_like, shape (n,)
+        The initial state.
+    steps : int
+        The steps of each trial run.
+    reference : array_like, shape (n,)
+        r*.
+    target : int or float
+        A trigger count (1 … steps), or a fraction of ``steps`` in (0, 1).
+    iters : int, default 14
+        Bisection steps (one :func:`simulate` each).
+    log10_range : (float, float), default (-30, 5)
+        The bracket of log₁₀ κ.
+
+    Returns
+    -------
+    float
+        The κ of the trial whose count was closest to the target.
+
+    Examples
+    --------
+    >>> import dataclasses, numpy as np, etmpc
+    >>> sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    >>> plant = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.006, 0.12])
+    >>> box = dict(x_min=[-2, -2], x_max=[2, 2], u_min=[-1], u_max=[1])
+    >>> mpc = etmpc.MPC(sys, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    >>> base = etmpc.Constants.compute(sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), reference=[0, 0],
+    ...                                horizon=10, **box)
+    >>> def make(kappa):
+    ...     c = dataclasses.replace(base, kappa=kappa)
+    ...     return etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.01), safety=False)
+    >>> kappa = etmpc.calibrate_kappa(make, plant, [1.0, 0.0], steps=20, reference=[0, 0], target=5, iters=12)
+    >>> res = etmpc.simulate(plant, make(kappa), [1.0, 0.0], 20, [0, 0])
+    >>> abs(int(res.triggered.sum()) - 5) <= 1     # the count is a step function of κ
+    True
     """
     if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
         raise InvalidArgumentError(f"target: must be a trigger count or a fraction of the steps, got {target!r}")

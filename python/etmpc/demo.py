@@ -18,46 +18,119 @@ import numpy as np
 from .lssvr import LSSVR, OnlineLSSVR
 
 DT = 0.2
+"""The sample time T of the paper's unicycle (seconds)."""
 DELTA = 0.4
+"""The paper's δ."""
 POS_MAX, V_MAX, W_MAX = 10.0, 2.0, 2.0
+"""The boxes: |r^x|, |r^y| ≤ POS_MAX (m), |v| ≤ V_MAX (m/s), |ω| ≤ W_MAX (rad/s)."""
 
 
 def disturbance(Z: np.ndarray, delta: float = DELTA, dt: float = DT) -> np.ndarray:
-    """d_x(x, u) = δ v T cos θ for rows z = (r^x, r^y, θ, v, ω)."""
+    """The paper's disturbance d_x(x, u) = δ v T cos θ (the other components are 0).
+
+    Parameters
+    ----------
+    Z : array_like, shape (k, 5)
+        z = (r^x, r^y, θ, v, ω) rows (or one row).
+    delta : float, default 0.4
+        δ.
+    dt : float, default 0.2
+        T (seconds).
+
+    Returns
+    -------
+    numpy.ndarray, shape (k,)
+        d_x (m).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from etmpc import demo
+    >>> demo.disturbance(np.array([[0, 0, 0, 2.0, 0], [0, 0, np.pi / 2, 2.0, 0]])).round(6)
+    array([0.16, 0.  ])
+    """
     Z = np.atleast_2d(Z)
     return delta * Z[:, 3] * dt * np.cos(Z[:, 2])
 
 
 def sample_boxes(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Uniform samples of z = (r^x, r^y, θ, v, ω) over |r| ≤ 10, θ ∈ [−π, π], |v|, |ω| ≤ 2."""
+    """Uniform samples of z = (r^x, r^y, θ, v, ω) over |r| ≤ 10, θ ∈ [−π, π], |v|, |ω| ≤ 2.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The generator.
+    n : int
+        The number of samples.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 5)
+    """
     lo = np.array([-POS_MAX, -POS_MAX, -np.pi, -V_MAX, -W_MAX])
     return rng.uniform(lo, -lo, size=(n, 5))
 
 
 @dataclass
 class DemoSummary:
+    """What :func:`run` measured (``summary.json`` of ``etmpc demo``); errors are in metres."""
+
     samples: int
+    """Training samples."""
     seed: int
+    """The seed."""
     delta: float
+    """δ."""
     dt: float
+    """T (seconds)."""
     gamma: float
+    """The tuned kernel width γ."""
     c: float
+    """The tuned weight c."""
     fit_seconds: float
+    """The time of :meth:`LSSVR.tune` over the grid (seconds)."""
     test_rmse: float
+    """The root-mean-square error of g on 2000 fresh samples."""
     test_max_abs_error: float
+    """The largest |g − d| on them."""
     loo_rmse: float
+    """The root-mean-square leave-one-out residual."""
     disturbance_max_abs: float
+    """max |d| on the fresh samples (the scale of the errors)."""
     lipschitz_bound: float
+    """:meth:`LSSVR.lipschitz_bound`."""
     sampled_max_jacobian_norm: float
+    """The largest ‖∂g/∂z‖ on 200 fresh samples."""
     predict_one_microseconds: float
+    """The mean time of one :meth:`LSSVR.predict_one` from Python (µs)."""
     online_window: int
+    """The OnlineLSSVR's window W."""
     online_test_rmse: float
+    """The OnlineLSSVR's error on the fresh samples, after seeing the training stream."""
     online_refactors: int
+    """Its refactorisations."""
     tune_grid: dict = field(default_factory=dict)
+    """The grid and its leave-one-out errors (``tune_results_``)."""
 
 
 def run(samples: int = 400, seed: int = 0, window: int = 200, out: str | Path | None = None) -> DemoSummary:
-    """Runs the demo; with `out`, writes `compensator.png` and `summary.json` there."""
+    """The compensator demo (``etmpc demo``): fit g to the paper's disturbance and measure it.
+
+    Parameters
+    ----------
+    samples : int, default 400
+        Training samples over the boxes.
+    seed : int, default 0
+        The seed of the samples.
+    window : int, default 200
+        The OnlineLSSVR's window.
+    out : str or os.PathLike, optional
+        A folder for ``compensator.png`` and ``summary.json``.
+
+    Returns
+    -------
+    DemoSummary
+    """
     rng = np.random.default_rng(seed)
     Z = sample_boxes(rng, samples)
     d = disturbance(Z)

@@ -2,33 +2,60 @@
 
 Bad input raises a :class:`ValueError` subclass whose message starts with the name of the
 argument at fault; a numerical failure on valid input raises a :class:`RuntimeError` subclass.
+A size that cannot fit in memory (a kernel matrix, a window) raises :class:`MemoryError` naming
+the argument, before anything is allocated. An exception raised inside your own system's methods
+reaches you unchanged (with a note naming the method). A solve that ends without a plan meeting
+its constraints is not an exception: it returns a :class:`~etmpc.Solution` with
+``success=False`` (or raises :class:`~etmpc.SolveError` with ``raise_on_failure=True``).
+
+Examples
+--------
+>>> import etmpc
+>>> try:
+...     etmpc.LSSVR(gamma=-1).fit([[0.0], [1.0]], [0.0, 1.0])
+... except ValueError as exc:
+...     print(type(exc).__name__, exc)
+InvalidArgumentError gamma: must be a finite number > 0, got -1
+>>> issubclass(etmpc.NotFittedError, AttributeError), issubclass(etmpc.SolveError, RuntimeError)
+(True, True)
 """
 
 from __future__ import annotations
 
 
 class EtmpcError(Exception):
-    """Base class of every error raised by etmpc."""
+    """Base class of every error raised by etmpc (catch it to catch them all)."""
 
 
 class InvalidArgumentError(EtmpcError, ValueError):
-    """An argument has the wrong shape, sign or value (NaN, inf, mismatched lengths, ...)."""
+    """An argument has the wrong shape, sign or value (NaN, inf, mismatched lengths, ...).
+
+    The message starts with the argument's name, e.g. ``"gamma: must be a finite number > 0"``.
+    """
 
 
 class InvalidTypeError(InvalidArgumentError, TypeError):
-    """An argument is of a kind that cannot be used at all (sparse, complex, non-numeric)."""
+    """An argument is of a kind that cannot be used at all (sparse, complex, non-numeric).
+
+    Also a :class:`TypeError`.
+    """
 
 
 class NotFittedError(EtmpcError, ValueError, AttributeError):
-    """A model was used before it was fitted (or before its first update)."""
+    """A model was used before it was fitted (or before its first update).
+
+    Also a :class:`ValueError` and an :class:`AttributeError` (scikit-learn's own class is not
+    used, so that ``import etmpc`` does not import scikit-learn).
+    """
 
 
 class ModelFormatError(EtmpcError, ValueError):
-    """A file or document is not a model saved by etmpc."""
+    """A file or document is not a model saved by etmpc (:meth:`etmpc.LSSVR.load`)."""
 
 
 class NumericalError(EtmpcError, RuntimeError):
-    """The linear algebra failed although the input was valid."""
+    """The linear algebra failed although the input was valid (e.g. a Cholesky factorisation of a
+    kernel matrix that is not numerically positive definite)."""
 
 
 __all__ = [

@@ -1,7 +1,17 @@
 """The LSSVR disturbance compensator g(x, u) of Section V, batch and sliding-window.
 
-Both models are thin Python fronts over the Rust core (`etmpc._core`): the fit, the predictions,
-the Jacobian, the leave-one-out residuals and the window updates all run there.
+The compensator learns the unknown part d of x⁺ = f(x, u) + d(x, u) from samples
+z = (x, u) ∈ R^(n+m) and targets d ∈ R^n, so that the prediction model f̂ = f + g is closer to
+the plant (ε, the bound on ‖d − g‖, is smaller than γ, the bound on ‖d‖).
+
+* :class:`LSSVR` fits a batch of samples once (and :meth:`LSSVR.tune` picks γ and c by
+  leave-one-out); use it for a compensator trained offline.
+* :class:`OnlineLSSVR` keeps the last W samples and updates its fit in O(W²) per sample; use it
+  inside the closed loop (``EventTriggeredMPC(learner=...)``).
+
+Both are thin Python fronts over the Rust core (``etmpc._core``): the fit, the predictions,
+the Jacobian, the leave-one-out residuals and the window updates all run there. Both can be
+the MPC's ``compensator``; the MPC then uses their Jacobians to linearise f + g.
 """
 
 from __future__ import annotations
@@ -42,19 +52,41 @@ class LSSVR(RegressorBase):
     """Least-squares support vector regression with a radial kernel and a bias.
 
     Solves the dual of min ½‖w‖² + c/2 Σ ξᵢ² s.t. yᵢ = ⟨w, φ(xᵢ)⟩ + b + ξᵢ with one Cholesky
-    factor of K + I/c shared by all outputs; g(x) = Σᵢ αᵢ k(x, xᵢ) + b.
+    factor of K + I/c shared by all outputs; g(x) = Σᵢ αᵢ k(x, xᵢ) + b. The bordered KKT system of
+    Section V is solved without an LU: with H = K + I/c, solve Hη = 1 and Hν = Y, then
+    b = 1ᵀν / 1ᵀη and α = ν − η bᵀ. A fit costs O(l³/3) for l samples, a prediction O(l·d).
+
+    The estimator follows scikit-learn's conventions (keyword-only constructor,
+    ``get_params``/``set_params``, ``fit`` returns self, fitted attributes end in ``_``, ``score``
+    is R²), so ``sklearn.base.clone``, pipelines and ``GridSearchCV`` work with it.
 
     Parameters
     ----------
-    kernel : {"rbf", "laplacian"}
+    kernel : {"rbf", "laplacian"}, default "rbf"
         ``"rbf"``: k = exp(−γ‖a − b‖²). ``"laplacian"``: k = exp(−γ‖a − b‖), the paper's form
         exp(c₁‖a − b‖/c₂) with γ = −c₁/c₂.
-    gamma : float > 0
-        Kernel width γ (in standardised units when ``standardize``).
-    c : float > 0
+    gamma : float > 0, default 0.5
+        Kernel width γ, in 1/(input unit)² for "rbf" (1/(input unit) for "laplacian"), measured
+        in standardised units when ``standardize``.
+    c : float > 0, default 1e3
         Weight of the squared errors; large c interpolates the data, small c smooths.
-    standardize : bool
+    standardize : bool, default True
         Scale each input to zero mean and unit variance before the kernel (stored with the model).
+
+    Attributes
+    ----------
+    alpha_ : numpy.ndarray, shape (l,) or (l, n_outputs)
+        The dual coefficients αᵢ (1-D when fit with 1-D y).
+    bias_ : float or numpy.ndarray of shape (n_outputs,)
+        The bias b.
+    n_samples_ : int
+        l, the number of training samples.
+    n_features_in_ : int
+        d, the number of input features.
+    input_mean_, input_scale_ : numpy.ndarray, shape (d,)
+        The standardisation (mean and standard deviation per feature; 0 and 1 without it).
+    tune_results_ : dict
+        Set by :meth:`tune` only.
 
     Examples
     --------
@@ -67,8 +99,8 @@ class LSSVR(RegressorBase):
     True
     """
 
-    #: Set by :meth:`tune`: the grid ("gammas", "cs") and its leave-one-out MSE ("loo_mse").
     tune_results_: dict
+    """Set by :meth:`tune`: the grid ("gammas", "cs") and its leave-one-out MSE ("loo_mse")."""
 
     def __init__(self, *, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
         self.kernel = kernel
@@ -78,9 +110,33 @@ class LSSVR(RegressorBase):
 
     # -- fitting ---------------------------------------------------------------------------
     def fit(self, X, y) -> LSSVR:
-        """Fits on X (n_samples, n_features) and y (n_samples,) or (n_samples, n_outputs).
+        """Fits the model to samples.
 
-        A failed fit raises and leaves a previous fit in place.
+        Parameters
+        ----------
+        X : array_like, shape (l, d)
+            The inputs, one sample per row (for a compensator, z = (x, u) rows).
+        y : array_like, shape (l,) or (l, n_outputs)
+            The targets (for a compensator, d = x⁺ − f(x, u) rows). All outputs share one factor.
+
+        Returns
+        -------
+        LSSVR
+            self, fitted.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Bad shapes, NaN or infinite values, a bad parameter (named), or inputs whose
+            standardisation overflows.
+        NumericalError
+            The Cholesky factorisation failed.
+        MemoryError
+            The l × l kernel matrix cannot be allocated.
+
+        Notes
+        -----
+        A failed fit leaves a previous fit in place.
         """
         X = as_matrix("X", X)
         Y, single = as_targets("y", y, X.shape[0])
@@ -113,8 +169,42 @@ class LSSVR(RegressorBase):
         kernel: str = "rbf",
         standardize: bool = True,
     ) -> LSSVR:
-        """Fits every (gamma, c) of the grid and returns the one with the least leave-one-out
-        mean squared error, fitted. ``tune_results_`` holds the grid and its LOO errors."""
+        """Fits every (gamma, c) of a grid and returns the model with the least leave-one-out error.
+
+        The leave-one-out residuals come in closed form from each fit's factor, so the grid
+        costs one fit per point (no refits).
+
+        Parameters
+        ----------
+        X : array_like, shape (l, d)
+            The inputs.
+        y : array_like, shape (l,) or (l, n_outputs)
+            The targets.
+        gammas : sequence of float
+            The kernel widths γ to try (> 0).
+        cs : sequence of float
+            The weights c to try (> 0).
+        kernel : {"rbf", "laplacian"}, default "rbf"
+            The kernel.
+        standardize : bool, default True
+            Standardise the inputs.
+
+        Returns
+        -------
+        LSSVR
+            A new model with the best (gamma, c), fitted. Its ``tune_results_`` has ``"gammas"``
+            (G,), ``"cs"`` (C,) and ``"loo_mse"`` (G, C), the leave-one-out mean squared error of
+            each pair.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc
+        >>> rng = np.random.default_rng(0)
+        >>> X = rng.uniform(-2, 2, size=(100, 1))
+        >>> g = etmpc.LSSVR.tune(X, np.sin(X[:, 0]), gammas=[0.1, 1.0], cs=[1e2, 1e4])
+        >>> g.tune_results_["loo_mse"].shape, g.gamma in (0.1, 1.0)
+        ((2, 2), True)
+        """
         gammas = [float(g) for g in np.atleast_1d(gammas)]
         cs = [float(c) for c in np.atleast_1d(cs)]
         if not gammas:
@@ -153,7 +243,25 @@ class LSSVR(RegressorBase):
         return self._fitted_pair()[0]
 
     def predict(self, X) -> np.ndarray:
-        """g at each row of X: (n,) when fit with 1-D y, else (n, n_outputs)."""
+        """g at each row of X.
+
+        Parameters
+        ----------
+        X : array_like, shape (k, d)
+            The points.
+
+        Returns
+        -------
+        numpy.ndarray, shape (k,) or (k, n_outputs)
+            1-D when the model was fit with 1-D y.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        InvalidArgumentError
+            X has the wrong number of features.
+        """
         model, single = self._fitted_pair()
         X = as_matrix("X", X)
         if X.shape[1] != model.n_features:
@@ -164,9 +272,17 @@ class LSSVR(RegressorBase):
         return _squeeze(model.predict(X), single)
 
     def predict_one(self, x):
-        """g at one point x (n_features,): a float when fit with 1-D y, else (n_outputs,).
+        """g at one point: the low-latency path used inside control loops (about 1–4 µs).
 
-        The low-latency path used inside control loops.
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point; a float64 ndarray skips the conversion.
+
+        Returns
+        -------
+        float or numpy.ndarray of shape (n_outputs,)
+            A float when the model was fit with 1-D y.
         """
         model, single = self._fitted_pair()
         if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1:
@@ -175,21 +291,57 @@ class LSSVR(RegressorBase):
         return float(out[0]) if single else out
 
     def jacobian(self, x) -> np.ndarray:
-        """Analytic ∂g/∂x at one point, always (n_outputs, n_features)."""
+        """The analytic Jacobian ∂g/∂x at one point (what the MPC linearises g with).
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point (for a compensator, z = (x, u)).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_outputs, d)
+            Always 2-D, in the original (unstandardised) units.
+        """
         return self._fitted().jacobian(as_point("x", x))
 
     def loo_residuals(self) -> np.ndarray:
-        """Closed-form leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ) from the same factor (Cawley & Talbot)."""
+        """The leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ), in closed form from the fit's factor.
+
+        ĝ₋ᵢ is the model fit without sample i; the residuals are exact (Cawley & Talbot 2004),
+        without refits. ``EventTriggeredMPC`` takes its first ε from them.
+
+        Returns
+        -------
+        numpy.ndarray, shape (l,) or (l, n_outputs)
+            In the targets' units.
+        """
         model, single = self._fitted_pair()
         return _squeeze(model.loo_residuals(), single)
 
     def lipschitz_bound(self) -> float:
-        """An upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b (in original units)."""
+        """A global upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b.
+
+        It is L_k ‖(Σᵢ |αᵢⱼ|)ⱼ‖ / minₖ sₖ, with L_k the kernel's Lipschitz constant and sₖ the
+        input scales (so in the original units). Valid everywhere, and usually 10²–10³× larger than the slopes g has
+        on its data: :func:`etmpc.bounds.sampled_lipschitz` estimates those.
+
+        Returns
+        -------
+        float
+            L_g ≥ 0.
+        """
         return self._fitted().lipschitz_bound()
 
     # -- persistence -----------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
-        """Writes a portable JSON file; `LSSVR.load` restores it bit for bit."""
+        """Writes the fitted model to a portable JSON file.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write; :meth:`load` restores the model bit for bit.
+        """
         model, single = self._fitted_pair()
         doc = {"format": _FILE_FORMAT, "single_output": single, "model": json.loads(model.to_json())}
         with open(_path(path), "w", encoding="utf-8") as fh:
@@ -197,7 +349,17 @@ class LSSVR(RegressorBase):
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> LSSVR:
-        """Reads a file written by :meth:`save`.
+        """Reads a model written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        LSSVR
+            The model, fitted, with the parameters it was saved with.
 
         Raises
         ------
@@ -253,7 +415,26 @@ class OnlineLSSVR:
 
     Inputs are divided by a fixed ``input_scale`` (per feature; default: none) rather than
     standardised, because a moving standardisation would change every kernel entry at every
-    step. With the default it equals ``LSSVR(standardize=False)`` fit on the current window.
+    step. With the default it equals ``LSSVR(standardize=False)`` fit on the current window
+    (tested to 1e-9 after thousands of updates). One model may be read from several threads while
+    another updates it; a failed update changes nothing.
+
+    Parameters
+    ----------
+    window : int, default 200
+        W ≥ 2, the number of samples kept (the oldest is dropped once full).
+    kernel : {"rbf", "laplacian"}, default "rbf"
+        The kernel, as in :class:`LSSVR`.
+    gamma : float > 0, default 0.5
+        Kernel width γ, in the scaled units x / ``input_scale``.
+    c : float > 0, default 1e3
+        Weight of the squared errors.
+    input_scale : array_like of shape (d,), optional
+        Fixed per-feature divisors (e.g. the box half-widths, or a batch fit's
+        ``input_scale_``); None divides by 1.
+    drift_tol : float, default 1e-9
+        Relative residual of one row of Hη = 1, checked at every update; above it the factor is
+        rebuilt (counted in :attr:`n_refactors_`).
 
     Examples
     --------
@@ -294,8 +475,21 @@ class OnlineLSSVR:
         )
 
     def update(self, x, y) -> None:
-        """Adds one sample: x (n_features,), y a scalar or (n_outputs,). A failed update
-        raises and changes nothing."""
+        """Adds one sample, dropping the oldest once the window is full.
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The input.
+        y : float or array_like of shape (n_outputs,)
+            The target; scalars and vectors cannot be mixed in one model.
+
+        Raises
+        ------
+        InvalidArgumentError
+            A wrong shape, a NaN or infinite value, or a target kind other than the first one's.
+            A failed update changes nothing.
+        """
         y_arr = to_float("y", y)
         single = y_arr.ndim == 0
         if self._single is not None and single != self._single:
@@ -306,8 +500,20 @@ class OnlineLSSVR:
         self._single = single
 
     def extend(self, X, Y) -> None:
-        """Adds the rows of X (n, n_features) and Y (n,) or (n, n_outputs) in order: all or none
-        (on an error, which names the row, the model is exactly as before)."""
+        """Adds several samples in order, all or none.
+
+        Parameters
+        ----------
+        X : array_like, shape (k, d)
+            The inputs.
+        Y : array_like, shape (k,) or (k, n_outputs)
+            The targets.
+
+        Raises
+        ------
+        InvalidArgumentError
+            A bad row (the error names it); the model is then exactly as before.
+        """
         X = as_matrix("X", X)
         Y_arr = to_float("Y", Y)
         if Y_arr.shape[:1] != (X.shape[0],) or Y_arr.ndim > 2:
@@ -321,7 +527,10 @@ class OnlineLSSVR:
         self._single = single
 
     def clear(self) -> None:
-        """Empties the window: the model as constructed, with its parameters."""
+        """Empties the window: the model as constructed, with its parameters.
+
+        ``EventTriggeredMPC.reset`` calls it before giving the learner its pre-training again.
+        """
         scale = None if self.input_scale is None else [float(v) for v in np.atleast_1d(self.input_scale)]
         self._core = _core.OnlineLssvrModel(
             self.window, str(self.kernel), float(self.gamma), float(self.c), scale, float(self.drift_tol)
@@ -329,7 +538,7 @@ class OnlineLSSVR:
         self._single = None
 
     def refit(self) -> None:
-        """Refactors K + I/c of the current window from scratch."""
+        """Refactors K + I/c of the current window from scratch (counted in :attr:`n_refactors_`)."""
         self._core.refit()
 
     def _check_fitted(self):
@@ -338,11 +547,40 @@ class OnlineLSSVR:
         return self._core
 
     def predict(self, X) -> np.ndarray:
+        """g at each row of X.
+
+        Parameters
+        ----------
+        X : array_like, shape (k, d)
+            The points.
+
+        Returns
+        -------
+        numpy.ndarray, shape (k,) or (k, n_outputs)
+            1-D when the model was fed scalar targets.
+
+        Raises
+        ------
+        NotFittedError
+            Before the first update.
+        """
         core = self._check_fitted()
         X = as_matrix("X", X)
         return _squeeze(core.predict(X), bool(self._single))
 
     def predict_one(self, x):
+        """g at one point (the low-latency path).
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point.
+
+        Returns
+        -------
+        float or numpy.ndarray of shape (n_outputs,)
+            A float when the model was fed scalar targets.
+        """
         core = self._check_fitted()
         if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1:
             x = as_point("x", x)
@@ -350,30 +588,59 @@ class OnlineLSSVR:
         return float(out[0]) if self._single else out
 
     def jacobian(self, x) -> np.ndarray:
-        """∂g/∂x at one point, always (n_outputs, n_features)."""
+        """The analytic Jacobian ∂g/∂x at one point.
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_outputs, d)
+            Always 2-D, in the original units.
+        """
         return self._check_fitted().jacobian(as_point("x", x))
 
     def loo_residuals(self) -> np.ndarray:
+        """The closed-form leave-one-out residuals of the current window.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_samples_,) or (n_samples_, n_outputs)
+            yᵢ − ĝ₋ᵢ(xᵢ), oldest sample first.
+        """
         return _squeeze(self._check_fitted().loo_residuals(), bool(self._single))
 
     def lipschitz_bound(self) -> float:
+        """The global Lipschitz bound of the current fit (see :meth:`LSSVR.lipschitz_bound`).
+
+        Returns
+        -------
+        float
+            L_g ≥ 0, in the original units.
+        """
         return self._check_fitted().lipschitz_bound()
 
     @property
     def alpha_(self) -> np.ndarray:
+        """The dual coefficients, shape (n_samples_,) or (n_samples_, n_outputs), oldest first."""
         return _squeeze(self._check_fitted().alpha, bool(self._single))
 
     @property
     def bias_(self):
+        """The bias b: a float, or (n_outputs,) for vector targets."""
         b = self._check_fitted().bias
         return float(b[0]) if self._single else b
 
     @property
     def n_samples_(self) -> int:
+        """The number of samples in the window (0 … ``window``)."""
         return self._core.n_samples
 
     @property
     def n_updates_(self) -> int:
+        """The number of samples added since construction or :meth:`clear`."""
         return self._core.n_updates
 
     @property
@@ -383,9 +650,10 @@ class OnlineLSSVR:
 
     @property
     def window_X_(self) -> np.ndarray:
-        """The inputs in the window, oldest first."""
+        """The inputs in the window, oldest first, shape (n_samples_, d)."""
         return self._core.window_inputs()
 
     @property
     def window_y_(self) -> np.ndarray:
+        """The targets in the window, oldest first, shape (n_samples_,) or (n_samples_, n_outputs)."""
         return _squeeze(self._core.window_targets(), bool(self._single))

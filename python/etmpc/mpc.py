@@ -46,46 +46,95 @@ class Status(str, Enum):
 
 @dataclass(frozen=True)
 class WarmStart:
-    """A primal–dual starting point for :meth:`MPC.solve`: inputs (N, m), and optionally states
-    (N+1, n; the first row is replaced by x0) and dynamics multipliers (N, n). With multipliers
-    the first QP already carries the dynamics' curvature."""
+    """A primal–dual starting point for :meth:`MPC.solve`.
+
+    Usually made by :meth:`Solution.shifted`. Inputs alone start the states at their rollout;
+    with states the SQP starts from the given trajectory; with multipliers the first QP already
+    carries the dynamics' curvature (its Hessian is that of the Lagrangian).
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> mpc = etmpc.MPC(etmpc.LinearSystem([[1.0]], [1.0]), horizon=5, Q=[[1.0]], R=[[1.0]], P=[[1.0]])
+    >>> sol = mpc.solve([1.0], reference=[0.0], warm_start=etmpc.WarmStart(inputs=np.zeros((5, 1))))
+    >>> sol.status
+    <Status.CONVERGED: 'converged'>
+    """
 
     inputs: np.ndarray
+    """Inputs u_0 … u_(N−1), shape (N, m) (or (N,) for one input)."""
     states: np.ndarray | None = None
+    """States x_0 … x_N, shape (N+1, n); the first row is replaced by x0."""
     multipliers: np.ndarray | None = None
+    """Multipliers of the dynamics constraints x_(i+1) = f̂(x_i, u_i), shape (N, n)."""
 
 
 @dataclass(frozen=True)
 class Solution:
-    """A plan: ``inputs`` (N, m) and the ``states`` (N+1, n) the prediction model gives for
-    them from x0, the cost J of (11) along them, and how the solve went.
+    """A plan returned by :meth:`MPC.solve`, and how the solve went.
 
-    ``multipliers`` (N, n) are the last QP's dynamics multipliers (empty if no QP succeeded);
-    ``constraint_violation`` is the total amount by which ``states`` leave the state boxes
-    (tightened where asked) plus the terminal-set violation; ``message`` says how the solve
-    ended, with details (Clarabel's status for ``qp_failed``). ``solve_time`` is the whole solve
-    (seconds), ``qp_time`` its part inside Clarabel, ``model_time`` its part evaluating the
-    prediction model and its derivatives (a Python or CasADi system's callbacks)."""
+    The plan is always a rollout of the prediction model f̂ = f + g from x0 with the returned
+    inputs, whatever the status; ``cost`` is J of (11) along it.
+    """
 
     inputs: np.ndarray
+    """The planned inputs u_0 … u_(N−1), shape (N, m)."""
     states: np.ndarray
+    """The predicted states x̂_0 = x0 … x̂_N, shape (N+1, n)."""
     multipliers: np.ndarray
+    """The last QP's dynamics multipliers, shape (N, n) (shape (0, n) if no QP succeeded)."""
     cost: float
+    """J = Σᵢ ‖x̂ᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x̂_N − r_N‖²_P along the plan."""
     constraint_violation: float
+    """The total amount by which ``states`` leave the state boxes (tightened where asked), plus
+    the terminal-set violation; 0 for a feasible plan (state units)."""
     iterations: int
+    """SQP iterations (QPs solved); 1 for RTI and for affine problems."""
     qp_iterations: int
+    """Clarabel's interior-point iterations, summed over the QPs."""
     status: Status
+    """How the solve ended (see :class:`Status`)."""
     message: str
+    """How the solve ended, in words, with details (Clarabel's status for ``qp_failed``)."""
     success: bool
+    """False for ``qp_failed``, ``state_box_violated`` and ``terminal_set_not_reached``."""
     solve_time: float
+    """The whole solve (seconds)."""
     qp_time: float
+    """The part of ``solve_time`` inside Clarabel (seconds)."""
     model_time: float
+    """The part of ``solve_time`` evaluating the prediction model and its derivatives, e.g. a
+    Python or CasADi system's callbacks (seconds)."""
 
     def shifted(self, h=None, steps: int = 1) -> WarmStart:
-        """A warm start for the solve ``steps`` samples later: the inputs without their first
-        ``steps`` rows, then h(x̂_N) — the terminal controller of control law (13) — or, without
-        ``h``, the plan's last input repeated; the states and multipliers shifted the same way
-        (their last row repeated)."""
+        """A warm start for the solve ``steps`` samples later.
+
+        The inputs without their first ``steps`` rows, then h(x̂_N) — the terminal controller of
+        control law (13) — or, without ``h``, the plan's last input repeated; the states and
+        multipliers shifted the same way (their last row repeated).
+
+        Parameters
+        ----------
+        h : callable, optional
+            The terminal controller h(x) -> u of shape (m,), e.g.
+            :func:`~etmpc.unicycle_terminal_controller`.
+        steps : int, default 1
+            Samples between this solve and the next, 1 … N.
+
+        Returns
+        -------
+        WarmStart
+            With inputs (N, m), states (N+1, n) and, if this solve had them, multipliers (N, n).
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc
+        >>> mpc = etmpc.MPC(etmpc.LinearSystem([[1.0]], [1.0]), horizon=4, Q=[[1.0]], R=[[1.0]], P=[[1.0]])
+        >>> sol = mpc.solve([1.0], reference=[0.0])
+        >>> warm = sol.shifted()
+        >>> bool(np.array_equal(warm.inputs[:3], sol.inputs[1:])), warm.states.shape
+        (True, (5, 1))
+        """
         N = len(self.inputs)
         if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not (1 <= steps <= N):
             raise InvalidArgumentError(f"steps: must be an integer in 1 … {N}, got {steps!r}")
@@ -167,27 +216,61 @@ def _check_compensator(comp, n, m):
 
 
 class MPC:
-    """min Σᵢ ‖x̂ᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x̂_N − r_N‖²_P subject to
-    x̂_{i+1} = f(x̂ᵢ, uᵢ) + g(x̂ᵢ, uᵢ), input and state boxes (optionally tightened per step), and
-    optionally the terminal set X_f = {(x − r_N)ᵀP(x − r_N) ≤ ``terminal_alpha``}.
+    """The finite-horizon optimal control problem (11) on the prediction model f̂ = f + g.
 
-    ``system`` is :class:`~etmpc.Unicycle`, :class:`~etmpc.LinearSystem`,
-    :class:`~etmpc.CasadiSystem` (exact first and second derivatives, the whole horizon in one
-    call), or any object with ``f(x, u)`` and ``jacobians(x, u) -> (A, B)`` (numpy in and out;
-    optionally ``nx``/``nu``, ``hessian(x, u, lam)`` for exact curvature, and the batched
-    ``f_batch``, ``jacobians_batch``, ``hessian_batch``, ``rollout``, see
-    :class:`~etmpc.CasadiSystem`). ``Q`` (n, n), ``R`` (m, m) and ``P`` (n, n) take any
-    array-like.
-    ``compensator`` is an :class:`~etmpc.LSSVR` or :class:`~etmpc.OnlineLSSVR` over z = (x, u)
-    with n outputs, or None for the nominal model; an OnlineLSSVR is read at each solve, so
-    updates made between solves are used.
+    min Σᵢ ‖x̂ᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x̂_N − r_N‖²_P over u_0 … u_(N−1), subject to
+    x̂_(i+1) = f(x̂ᵢ, uᵢ) + g(x̂ᵢ, uᵢ), x̂_0 = x0, the input box, the state box (optionally
+    tightened per step) and optionally the terminal set X_f = {(x − r_N)ᵀP(x − r_N) ≤
+    ``terminal_alpha``}.
 
-    ``mode="sqp"`` iterates to ``tol`` (at most ``max_iter`` QPs, a backtracking line search on
-    an ℓ₁ merit unless ``line_search=False``); ``mode="rti"`` takes one QP per call from the
-    warm start. Where the system has second derivatives (the built-ins, CasadiSystem, Python
-    systems with ``hessian``) the QPs carry them, so the SQP takes exact Newton steps near a
-    solution; otherwise it is Gauss–Newton. With affine dynamics and no compensator (e.g.
-    :class:`~etmpc.LinearSystem`) the problem is one QP, solved exactly.
+    ``mode="sqp"`` iterates to ``tol`` (at most ``max_iter`` QPs, a line search on an ℓ₁ merit
+    and a filter unless ``line_search=False``); ``mode="rti"`` takes one QP per call from the
+    warm start (real-time iteration). Where the system has second derivatives (the built-ins,
+    CasadiSystem, Python systems with ``hessian``) the QPs carry them, so the SQP takes exact
+    Newton steps near a solution; otherwise it is Gauss–Newton. With affine dynamics and no
+    compensator (e.g. :class:`~etmpc.LinearSystem`) the problem is one QP, solved exactly. The
+    QP is built once per problem shape and Clarabel's solver is kept between calls.
+
+    Parameters
+    ----------
+    system : Unicycle, LinearSystem, CasadiSystem or object
+        The nominal model f: a built-in, a :class:`~etmpc.CasadiSystem` (exact first and second
+        derivatives, the whole horizon in one call), or any object with ``f(x, u)`` and
+        ``jacobians(x, u) -> (A, B)`` (numpy in and out; optionally ``nx``/``nu``,
+        ``hessian(x, u, lam)`` and the batched forms, see :mod:`etmpc.systems`).
+    horizon : int
+        N ≥ 1, in samples of the system's ``dt``.
+    Q : array_like, shape (n, n)
+        The state weight of the running cost.
+    R : array_like, shape (m, m)
+        The input weight (positive definite).
+    P : array_like, shape (n, n)
+        The terminal weight.
+    u_min, u_max : array_like of shape (m,), optional
+        The input box (default unbounded).
+    x_min, x_max : array_like of shape (n,), optional
+        The state box, ±inf where unbounded (default unbounded). Bounds beyond ±1e6 are left out
+        of the QPs. The state box is soft in the QPs when a linearisation makes it infeasible
+        (an exact ℓ₁ penalty); see :class:`Status`.
+    compensator : LSSVR or OnlineLSSVR, optional
+        g over z = (x, u) with n outputs, or None for the nominal model. An OnlineLSSVR is read
+        at each solve, so updates made between solves are used.
+    terminal_alpha : float, optional
+        The level of the terminal set X_f; None for no terminal constraint.
+    mode : {"sqp", "rti"}, default "sqp"
+        Iterate to ``tol``, or one QP per solve.
+    max_iter : int, default 100
+        The most SQP iterations.
+    tol : float, default 1e-8
+        The SQP stops when the step or a full Newton step's predicted successor is below it.
+    line_search : bool, default True
+        The ℓ₁-merit and filter line search; False takes full steps.
+
+    Raises
+    ------
+    InvalidArgumentError
+        A weight of the wrong shape, a bound of the wrong length, a compensator whose shape does
+        not match the system, or a bad option.
 
     Examples
     --------
@@ -259,10 +342,12 @@ class MPC:
 
     @property
     def nx(self) -> int:
+        """n, the number of states."""
         return self._core.nx
 
     @property
     def nu(self) -> int:
+        """m, the number of inputs."""
         return self._core.nu
 
     def _warm_parts(self, warm_start):
@@ -298,25 +383,52 @@ class MPC:
         compensator="default",
         u_ref=None,
     ) -> Solution:
-        """Solves from ``x0`` (n,) towards ``reference``: (n,), or (N+1, n) for one reference
-        per step; ``u_ref`` (m,) or (N, m) is the input reference of ‖u − u_ref‖²_R (zeros by
-        default).
+        """Solves the problem from ``x0`` towards ``reference``.
 
-        ``warm_start``: inputs (N, m), a :class:`WarmStart` (e.g. ``previous.shifted()``, with
-        states and multipliers) or a :class:`Solution`. Without one the SQP starts from zero
-        inputs (clipped to the input box) and every state at x0; inputs alone start the states
-        at their rollout. ``tightening``: radii (N+1,) by which the state box of
-        step j shrinks (see :meth:`etmpc.Constants.radii`).
+        Parameters
+        ----------
+        x0 : array_like, shape (n,)
+            The measured state.
+        reference : array_like, shape (n,) or (N+1, n)
+            r*: one target, or one per step 0 … N.
+        warm_start : array_like of shape (N, m), WarmStart or Solution, optional
+            Inputs alone (the states start at their rollout), a :class:`WarmStart` (e.g.
+            ``previous.shifted()``, with states and multipliers) or a :class:`Solution`. Without
+            one the SQP starts from zero inputs (clipped to the input box) and every state at x0
+            (a rollout of zero inputs lets an unstable plant run away).
+        tightening : array_like of shape (N+1,), optional
+            Radii by which the state box of step j shrinks (see :meth:`etmpc.Constants.radii`).
+        raise_on_failure : bool, default False
+            Raise :class:`SolveError` instead of returning a plan with ``success=False``.
+        mode : {"sqp", "rti"}, optional
+            Overrides the MPC's mode for this solve.
+        compensator : LSSVR, OnlineLSSVR or None, optional
+            Overrides the MPC's compensator for this solve (None: the nominal model).
+        u_ref : array_like of shape (m,) or (N, m), optional
+            The input reference of ‖u − u_ref‖²_R (zeros by default).
 
-        ``status`` is a :class:`Status`: ``converged``, ``max_iterations`` (the last iterate,
-        usable), ``rti``, ``qp_failed`` (the last iterate's inputs are returned; Clarabel's status
-        in ``message``), ``state_box_violated`` (a linearisation's state boxes were infeasible, so the
-        QPs softened them with an exact ℓ₁ penalty, and the plan still leaves them; where the
-        hard problem is feasible the soft one has its solution) or, with a terminal set,
-        ``terminal_set_not_reached``: the terminal cone is elastic in the QPs (a hard cone is
-        often infeasible at a cold start), and the plan ends outside X_f. The last three have
-        ``success=False`` and raise :class:`SolveError` with ``raise_on_failure``; the amount of
-        violation is ``constraint_violation``; the MPC stays usable either way.
+        Returns
+        -------
+        Solution
+            ``status`` is a :class:`Status`: ``converged``, ``max_iterations`` (the last
+            iterate, usable), ``rti``, ``qp_failed`` (the last iterate's inputs are returned;
+            Clarabel's status in ``message``), ``state_box_violated`` (a linearisation's state
+            boxes were infeasible, so the QPs softened them with an exact ℓ₁ penalty, and the
+            plan still leaves them; where the hard problem is feasible the soft one has its
+            solution) or, with a terminal set, ``terminal_set_not_reached`` (the terminal cone
+            is elastic in the QPs, and the plan ends outside X_f). The last three have
+            ``success=False``; the amount of violation is ``constraint_violation``. The MPC
+            stays usable either way, and a solve does not depend on earlier ones (except through
+            ``warm_start``).
+
+        Raises
+        ------
+        InvalidArgumentError
+            A wrong shape (named), NaN or infinite values.
+        SolveError
+            With ``raise_on_failure``, for a solve with ``success=False``.
+        Exception
+            Whatever a Python system's method raised (with a note naming the method).
         """
         N = self.horizon
         x0 = _per_stage("x0", x0, self.nx, 1, "one state")
@@ -337,7 +449,22 @@ class MPC:
         return sol
 
     def predict(self, x0, inputs, compensator="default") -> np.ndarray:
-        """Rollout of the prediction model f + g from x0 with ``inputs`` (N', m) → (N'+1, n)."""
+        """The rollout of the prediction model f + g from x0 (in Python, one step at a time).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (n,)
+            The initial state.
+        inputs : array_like, shape (K, m)
+            The inputs, any number K of steps.
+        compensator : LSSVR, OnlineLSSVR or None, optional
+            Overrides the MPC's compensator.
+
+        Returns
+        -------
+        numpy.ndarray, shape (K+1, n)
+            x0, x̂_1, … x̂_K.
+        """
         comp = self.compensator if compensator == "default" else compensator
         x = np.asarray(x0, dtype=np.float64).reshape(-1)
         states = [x]

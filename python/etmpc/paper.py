@@ -9,7 +9,18 @@
 
 All four share the constants (L_f exact, L_g sampled from the pre-trained compensator, L_V and
 L_c over the boxes), σ and one scale κ on the L_Z_j, calibrated so that ``standard_etmpc``
-triggers about as often as the paper's baseline (26 of 60 steps).
+triggers about as often as the paper's baseline (26 of 60 steps). ``etmpc paper`` runs
+:func:`run_paper` and draws :func:`figure`; the pieces are public so that a variation (another δ,
+start or goal, another σ) is a few lines:
+
+Examples
+--------
+>>> from etmpc import paper
+>>> s = paper.Setting(steps=10, delta=0.2)
+>>> consts = paper.constants_for(s, kappa=1e-4)
+>>> res = paper.run_one("lssvr_etmpc", s, consts)
+>>> res.states.shape, res.name
+((11, 3), 'lssvr_etmpc')
 """
 
 from __future__ import annotations
@@ -29,46 +40,71 @@ from .lssvr import OnlineLSSVR
 from .mpc import MPC
 
 CONTROLLERS = ("standard_etmpc", "lssvr_etmpc", "periodic_mpc", "periodic_lssvr_mpc")
+"""The four controllers' names, in the order of the results."""
 PAPER_BASELINE_TRIGGERS = 26
+"""The paper's trigger count for the standard event-triggered MPC over 60 steps (Section VI-A)."""
 
 
 @dataclass(frozen=True)
 class Setting:
+    """The paper's experiment (Section VI); every default is the paper's or etmpc's choice for it."""
+
     dt: float = 0.2
+    """The sample time T (seconds)."""
     horizon: int = 20
+    """N."""
     delta: float = 0.4
+    """The plant's δ (the x-velocity is (1 + δ) v)."""
     v_max: float = 2.0
+    """|v| ≤ v_max (m/s)."""
     w_max: float = 2.0
+    """|ω| ≤ w_max (rad/s)."""
     pos_max: float = 10.0
+    """|r^x|, |r^y| ≤ pos_max (m)."""
     x0: tuple = (0.0, 0.0, 0.0)
+    """The initial state (r^x, r^y, θ)."""
     reference: tuple = (5.0, 8.0, math.pi)
+    """r*."""
     steps: int = 60
+    """Closed-loop steps."""
     sigma: float = 0.5
+    """σ of the trigger rules."""
     pretrain_samples: int = 400
+    """Uniform (x, u) samples the compensator is pre-trained on."""
     window: int = 400
+    """The OnlineLSSVR window W."""
     gamma_kernel: float = 0.5
+    """The compensator's kernel width γ (in units scaled by :attr:`input_scale`)."""
     c: float = 1e4
+    """The compensator's weight c."""
     seed: int = 0
+    """The seed of the pre-training samples."""
     safety: bool = True
+    """etmpc's safety rule on (False: the paper's rules alone)."""
 
     @property
     def Q(self):
+        """Q₁ = 2 I₃, the running cost's state weight."""
         return 2 * np.eye(3)
 
     @property
     def R(self):
+        """Q₂ = 0.5 I₂, the input weight."""
         return 0.5 * np.eye(2)
 
     @property
     def P(self):
+        """Q₃ = I₃, the terminal weight."""
         return np.eye(3)
 
     @property
     def input_scale(self):
+        """The online learner's fixed scaling of z = (x, u): the box half-widths (θ by π)."""
         # fixed scaling of z = (x, u) for the online learner: box half-widths (θ by π)
         return [self.pos_max, self.pos_max, math.pi, self.v_max, self.w_max]
 
     def as_dict(self) -> dict:
+        """The setting as a JSON-ready dict (with Q, R, P as lists), as in ``summary.json``."""
         return {
             "dt": self.dt,
             "horizon": self.horizon,
@@ -106,7 +142,20 @@ def _mpc(s: Setting) -> MPC:
 
 
 def pretraining_data(s: Setting):
-    """``pretrain_samples`` uniform (x, u) over the boxes (θ ∈ [−π, 2π]) and d = x⁺ − f(x, u)."""
+    """The compensator's pre-training data: uniform (x, u) over the boxes and their disturbance.
+
+    Parameters
+    ----------
+    s : Setting
+        The experiment.
+
+    Returns
+    -------
+    Z : numpy.ndarray, shape (pretrain_samples, 5)
+        z = (r^x, r^y, θ, v, ω) rows, θ ∈ [−π, 2π] (seeded by ``s.seed``).
+    D : numpy.ndarray, shape (pretrain_samples, 3)
+        d = x⁺ − f(x, u) of the plant with ``s.delta``.
+    """
     rng = np.random.default_rng(s.seed)
     lo = np.array([-s.pos_max, -s.pos_max, -math.pi, -s.v_max, -s.w_max])
     hi = np.array([s.pos_max, s.pos_max, 2 * math.pi, s.v_max, s.w_max])
@@ -121,8 +170,23 @@ def _learner(s: Setting) -> OnlineLSSVR:
 
 
 def constants_for(s: Setting, kappa: float = 1.0):
-    """The shared constants; L_g is the largest ‖∂g/∂x‖ of the pre-trained compensator over its
-    training points (a sampled estimate: the global LSSVR bound is orders of magnitude looser)."""
+    """The constants the four controllers share.
+
+    L_f is exact for the unicycle, L_g the largest ‖∂g/∂x‖ of the pre-trained compensator over
+    its training points (a sampled estimate: the global LSSVR bound is orders of magnitude
+    looser), L_V and L_c over the boxes (θ ∈ [−π, 2π]), α and w from Q and R.
+
+    Parameters
+    ----------
+    s : Setting
+        The experiment.
+    kappa : float, default 1
+        The scale κ on the L_Z_j.
+
+    Returns
+    -------
+    Constants
+    """
     Z, D = pretraining_data(s)
     g = _learner(s)
     g.extend(Z, D)
@@ -145,11 +209,40 @@ def constants_for(s: Setting, kappa: float = 1.0):
 
 
 def gamma_bound(s: Setting) -> float:
-    """γ = max ‖d‖ over the boxes = δ · v_max · T (at cos θ = ±1)."""
+    """The nominal controllers' disturbance bound γ = max ‖d‖ over the boxes = |δ| · v_max · T.
+
+    Parameters
+    ----------
+    s : Setting
+        The experiment.
+
+    Returns
+    -------
+    float
+        γ (m); 0.16 in the paper's setting.
+    """
     return abs(s.delta) * s.v_max * s.dt
 
 
 def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
+    """One of the four controllers of the experiment.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+    s : Setting
+        The experiment.
+    constants : Constants
+        The shared constants (e.g. :func:`constants_for`).
+
+    Returns
+    -------
+    EventTriggeredMPC
+        Periodic controllers use ``PeriodicTrigger(every=1)``, the others the paper's rule with
+        γ (:func:`gamma_bound`) or, learning, the running ε estimate; the learned ones have an
+        OnlineLSSVR pre-trained on :func:`pretraining_data`.
+    """
     if name not in CONTROLLERS:
         raise InvalidArgumentError(f"controller: unknown name {name!r}; expected one of {', '.join(CONTROLLERS)}")
     learned = "lssvr" in name
@@ -170,13 +263,45 @@ def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
 
 
 def run_one(name: str, s: Setting, constants, progress: bool = False):
+    """Simulates one controller of the experiment on the plant ``Unicycle(dt, delta)``.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+    s : Setting
+        The experiment.
+    constants : Constants
+        The shared constants.
+    progress : bool, default False
+        A tqdm bar.
+
+    Returns
+    -------
+    SimulationResult
+    """
     ctrl = controller(name, s, constants)
     return simulate(Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference, progress=progress)
 
 
 def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: int = 14) -> float:
-    """:func:`etmpc.calibrate_kappa` for the ``standard_etmpc`` trigger count closest to
-    ``target`` (scaled to ``s.steps``)."""
+    """:func:`etmpc.calibrate_kappa` for the experiment: the κ whose ``standard_etmpc`` triggers
+    closest to ``target`` (scaled to ``s.steps``).
+
+    Parameters
+    ----------
+    s : Setting
+        The experiment.
+    target : int, default 26
+        Triggers in 60 steps (the paper's baseline).
+    iters : int, default 14
+        Bisection steps.
+
+    Returns
+    -------
+    float
+        κ (5.7e-5 in the paper's setting).
+    """
     base = constants_for(s, 1.0)
 
     def make(kappa):
@@ -200,8 +325,30 @@ def _fields(c) -> dict:
 def run_paper(
     steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False, safety: bool = True
 ):
-    """Runs the four controllers; returns (summary dict, {name: SimulationResult}). ``safety=False``
-    runs the paper's trigger rules alone (without etmpc's safety rule)."""
+    """The experiment of Section VI: the four controllers with shared constants (``etmpc paper``).
+
+    Parameters
+    ----------
+    steps : int, default 60
+        Closed-loop steps.
+    kappa : float, optional
+        The scale κ on the L_Z_j; None calibrates it (:func:`calibrate_kappa`).
+    sigma : float, default 0.5
+        σ ∈ (0, 1).
+    progress : bool, default False
+        A tqdm bar per controller.
+    safety : bool, default True
+        etmpc's safety rule; False runs the paper's trigger rules alone.
+
+    Returns
+    -------
+    summary : dict
+        ``steps``, ``setting`` (:meth:`Setting.as_dict`), ``constants`` (with ``gamma_d``,
+        ``kappa_calibrated``, ``kappa_target_triggers``), ``controllers`` (name →
+        :meth:`SimulationResult.summary`) and ``wall_seconds``: what ``summary.json`` holds.
+    results : dict
+        Name → :class:`~etmpc.SimulationResult`.
+    """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
     if not (0 < sigma < 1):
@@ -231,9 +378,21 @@ def run_paper(
 
 
 def figure(results: dict, path, s: Setting | None = None) -> None:
-    """The six panels of Fig. 1, drawn with :mod:`etmpc.plot`: paths, solve instants of the two
-    event-triggered controllers, their inputs, and the disturbance's first component against the
-    learner's prediction. Takes whichever of the paper's runs ``results`` holds."""
+    """The six panels of Fig. 1, drawn with :mod:`etmpc.plot` and written to ``path``.
+
+    (a) the paths, (b)–(c) the solve instants of the two event-triggered controllers, (d)–(e)
+    their inputs, (f) the disturbance's first component against the learner's prediction.
+
+    Parameters
+    ----------
+    results : dict
+        Name → SimulationResult; whichever of the paper's runs it holds (as from
+        :func:`run_paper`).
+    path : str or os.PathLike
+        The file (PNG by default).
+    s : Setting, optional
+        Unused; kept for callers that pass it.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

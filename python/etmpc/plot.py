@@ -4,7 +4,19 @@ Axis-level functions (``states``, ``inputs``, ``triggers``, ``prediction_error``
 ``disturbance``) draw one panel of a :class:`~etmpc.SimulationResult` into a matplotlib axis;
 :func:`plot_result` (also ``SimulationResult.plot``) puts them on one figure and :func:`compare`
 overlays several runs. matplotlib is imported when a figure is made, with the Agg backend when a
-file is written.
+file is written. Times are in the system's seconds (``result.time``), steps are k.
+
+Examples
+--------
+>>> import numpy as np, etmpc
+>>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([0.005, 0.1])
+>>> mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+>>> res = etmpc.simulate(etmpc.LinearSystem(A, 1.2 * B), etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2)),
+...                      x0=[1.0, 0.0], steps=8, reference=[0.0, 0.0])
+>>> fig = etmpc.plot.plot_result(res, state_names=["position", "velocity"], input_names=["force"])
+>>> len(fig.axes)          # states, inputs, solves, prediction error (and the disturbance with a learner)
+4
+>>> fig = etmpc.plot.compare([res, res])    # or res.plot("run.png") / compare(..., "compare.png") to write
 """
 
 from __future__ import annotations
@@ -13,7 +25,6 @@ import numpy as np
 
 from .errors import InvalidArgumentError
 
-#: Colours of the trigger rules in :func:`triggers`.
 RULE_COLOURS = {
     "initial": "k",
     "eq19": "C0",
@@ -25,6 +36,7 @@ RULE_COLOURS = {
     "bound_exceeded": "C3",
     "left_box": "C6",
 }
+"""Colours of the trigger rules in :func:`triggers` (matplotlib colour names); another rule is drawn in C9."""
 
 
 def _names(prefix, n, names):
@@ -36,7 +48,19 @@ def _names(prefix, n, names):
 
 
 def states(ax, result, names=None, which=None):
-    """The states (all, or the indices ``which``) against the reference, over time."""
+    """The states against the reference (dotted), over time.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    names : sequence of str, optional
+        n labels (default x0, x1, …).
+    which : sequence of int, optional
+        The indices of the states to draw (default all).
+    """
     n = result.states.shape[1]
     names = _names("x", n, names)
     for i in range(n) if which is None else which:
@@ -47,7 +71,17 @@ def states(ax, result, names=None, which=None):
 
 
 def inputs(ax, result, names=None):
-    """The applied inputs (held over each sample) with their bounds (dashed)."""
+    """The applied inputs, held over each sample, with their bounds (dashed).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    names : sequence of str, optional
+        m labels (default u0, u1, …).
+    """
     m = result.inputs.shape[1]
     names = _names("u", m, names)
     t = result.time[: len(result.inputs)]
@@ -61,8 +95,16 @@ def inputs(ax, result, names=None):
 
 
 def triggers(ax, result):
-    """The steps where the optimal control problem was solved, coloured by the rule that
-    decided."""
+    """The steps where the optimal control problem was solved, coloured by the rule that decided
+    (:data:`RULE_COLOURS`), with each rule's count in the legend.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    """
     k = np.arange(len(result.triggered))
     rules = np.array(result.trigger_rules, dtype=object)
     for rule in dict.fromkeys(r for r, t in zip(rules, result.triggered) if t):
@@ -86,7 +128,15 @@ def triggers(ax, result):
 
 def prediction_error(ax, result):
     """The measured prediction error ‖x_k − x̂(k|s)‖ and the disturbance bound in force (ε or
-    γ), on a log scale."""
+    γ, dashed), on a log scale.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    """
     k = np.arange(len(result.prediction_errors))
     ax.semilogy(k, np.maximum(result.prediction_errors, 1e-16), label="‖x_k − x̂(k|s)‖")
     if np.any(np.isfinite(result.eps)):
@@ -96,8 +146,18 @@ def prediction_error(ax, result):
 
 
 def disturbance(ax, result, names=None):
-    """Each component of the true disturbance d_k = x_{k+1} − f(x_k, u_k) against the learner's
-    prediction g(x_k, u_k) before its update."""
+    """Each component of the true disturbance d_k = x_(k+1) − f(x_k, u_k) against the learner's
+    prediction g(x_k, u_k) before its update (dashed).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    names : sequence of str, optional
+        n labels (default d0, d1, …).
+    """
     n = result.disturbance.shape[1]
     names = _names("d", n, names)
     t = result.time[: len(result.disturbance)]
@@ -120,8 +180,24 @@ def _pyplot(path):
 
 def plot_result(result, path=None, state_names=None, input_names=None):
     """One run on one figure: states, inputs, solves with their rules, prediction error against
-    its bound and, where a learner ran, the disturbance against its prediction. Written to
-    ``path`` when given (and closed); the figure is returned otherwise."""
+    its bound and, where a learner ran, the disturbance against its prediction.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or os.PathLike, optional
+        Write the figure there (the format by the suffix) and close it.
+    state_names : sequence of str, optional
+        n labels.
+    input_names : sequence of str, optional
+        m labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure (4 or 5 panels) when no ``path`` is given.
+    """
     plt = _pyplot(path)
     learned = bool(np.any(result.disturbance_predicted != 0))
     panels = 5 if learned else 4
@@ -136,8 +212,25 @@ def plot_result(result, path=None, state_names=None, input_names=None):
 
 
 def compare(results, path=None, state_names=None, input_names=None):
-    """Several runs overlaid: each state, the inputs and the cumulative number of solves, with
-    each run's triggers and closed-loop cost in the legend."""
+    """Several runs overlaid: each state, each input and the cumulative number of solves, with
+    each run's solves and closed-loop cost in the legend.
+
+    Parameters
+    ----------
+    results : sequence of SimulationResult, or dict of them
+        The runs (of one system: the first gives n, m and the reference).
+    path : str or os.PathLike, optional
+        Write the figure there and close it.
+    state_names : sequence of str, optional
+        n labels.
+    input_names : sequence of str, optional
+        m labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure (n + m + 1 panels) when no ``path`` is given.
+    """
     results = list(results.values()) if isinstance(results, dict) else list(results)
     if not results:
         raise InvalidArgumentError("results: give at least one SimulationResult")

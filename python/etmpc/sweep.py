@@ -3,6 +3,7 @@
 One task is one (δ, trial): a start/goal pair drawn from a generator seeded by ``(seed, trial)``
 alone (so every δ sees the same pairs) and the four controllers' closed loops from it. Tasks
 share no state, so the rows are the same whichever engine runs them and in whatever order.
+``etmpc sweep`` runs :func:`run_sweep` and :func:`write`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ from . import bounds, paper
 from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
 from .errors import InvalidArgumentError
 
-#: The columns of ``sweep.csv`` and their types; a row of a failed task has empty outcomes.
 FIELDS = {
     "delta": float,
     "trial": int,
@@ -40,8 +40,10 @@ FIELDS = {
     "sigma": float,
     "error": str,
 }
-#: The outcomes averaged per controller and δ in the aggregate.
+"""The columns of ``sweep.csv`` and their types (``list`` columns hold JSON); a row of a failed
+task has empty outcomes."""
 MEANS = ("triggers", "tracking_cost", "final_error", "input_variation")
+"""The outcomes averaged per controller and δ in the aggregate."""
 
 
 def _start_goal(seed: int, trial: int):
@@ -249,7 +251,18 @@ def run_sweep(
 
 
 def failed_tasks(rows) -> list[dict]:
-    """``[{"delta", "trial", "error"}, ...]``: one per failed task of ``rows``, in their order."""
+    """The failed tasks of a sweep's rows.
+
+    Parameters
+    ----------
+    rows : list of dict
+        As returned by :func:`run_sweep`.
+
+    Returns
+    -------
+    list of dict
+        ``[{"delta", "trial", "error"}, ...]``: one per failed task, in the rows' order.
+    """
     seen, out = set(), []
     for r in rows:
         if r.get("status") == "failed" and (r["delta"], r["trial"]) not in seen:
@@ -259,8 +272,16 @@ def failed_tasks(rows) -> list[dict]:
 
 
 def write(rows, aggregate, kappa, out) -> None:
-    """Writes ``out/sweep.csv`` (the rows), ``out/sweep.json`` (κ, the aggregate and the failed
-    tasks) and ``out/sweep.png`` (mean triggers and tracking cost against δ)."""
+    """Writes a sweep's files.
+
+    Parameters
+    ----------
+    rows, aggregate, kappa
+        As returned by :func:`run_sweep`.
+    out : str or os.PathLike
+        The folder (created): ``sweep.csv`` (the rows), ``sweep.json`` (κ, the aggregate and the
+        failed tasks) and ``sweep.png`` (mean triggers and tracking cost against δ).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "sweep.csv", FIELDS, rows)

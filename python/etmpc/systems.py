@@ -14,8 +14,28 @@ instead of once per stage:
 * ``rollout(x0, U) -> (N+1, n)``.
 
 Every returned shape is checked; a wrong one raises :class:`~etmpc.InvalidArgumentError`
-naming the method and the expected shape. :class:`CasadiSystem` implements all of them from
-CasADi expressions.
+naming the method and the expected shape. An exception raised in your code reaches you
+unchanged, with a note saying which method raised it. A point is never evaluated twice in a row
+(equal consecutive stages, as in a cold start, are evaluated once). :class:`CasadiSystem`
+implements all of them from CasADi expressions.
+
+Examples
+--------
+A double integrator written by hand (``is_affine`` lets the MPC solve it with one QP):
+
+>>> import numpy as np, etmpc
+>>> class DoubleIntegrator:
+...     nx, nu, dt, is_affine = 2, 1, 0.1, True
+...     A = np.array([[1.0, 0.1], [0.0, 1.0]])
+...     B = np.array([[0.005], [0.1]])
+...     def f(self, x, u):
+...         return self.A @ x + self.B @ u
+...     def jacobians(self, x, u):
+...         return self.A, self.B
+>>> mpc = etmpc.MPC(DoubleIntegrator(), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+>>> sol = mpc.solve([1.0, 0.0], reference=[0.0, 0.0])
+>>> sol.status, sol.iterations, sol.states.shape
+(<Status.CONVERGED: 'converged'>, 1, (11, 2))
 """
 
 from __future__ import annotations
@@ -54,15 +74,34 @@ class CasadiSystem:
     """x⁺ = f(x, u) from CasADi symbols: ``CasadiSystem(x, u, x_next)`` for a discrete-time
     model, :meth:`from_ode` for a continuous-time one.
 
-    ``x`` (n × 1) and ``u`` (m × 1) are CasADi ``SX`` or ``MX`` symbols, ``x_next`` an expression
-    of them (n × 1). CasADi supplies the exact Jacobians and the Hessian of λᵀf, and evaluates
-    a whole horizon in one call (``Function.map``), so that an SQP iteration costs a handful of
-    calls into CasADi whatever the horizon.
+    CasADi supplies the exact Jacobians and the Hessian of λᵀf, and evaluates a whole horizon in
+    one call (``Function.map``), so that an SQP iteration costs one call into CasADi
+    (:meth:`derivatives_batch`) whatever the horizon. casadi is an optional dependency
+    (``pip install 'etmpc[casadi]'``), imported when a CasadiSystem is made.
 
-    ``jit=True`` compiles the functions to machine code with the system's C compiler (CasADi's
-    "shell" compiler, ``-O2``; about a second per system at construction). For models with large
-    expressions (an RK4 step's Hessian) evaluations are then several times faster than CasADi's
-    virtual machine.
+    Parameters
+    ----------
+    x : casadi.SX or casadi.MX, shape (n, 1)
+        The state symbols (``ca.SX.sym("x", n)``).
+    u : casadi.SX or casadi.MX, shape (m, 1)
+        The input symbols, of the same kind as ``x``.
+    x_next : casadi expression, shape (n, 1)
+        x⁺ as an expression of ``x`` and ``u`` only (parameters must be numbers).
+    name : str, default "f"
+        The name of the CasADi functions (in CasADi's messages).
+    jit : bool, default False
+        Compile the functions to machine code with the system's C compiler (CasADi's "shell"
+        compiler, ``-O2``; about a second per system at construction). For models with large
+        expressions (an RK4 step's Hessian) evaluations are then several times faster than
+        CasADi's virtual machine.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Symbols that are not columns of one kind, an ``x_next`` of the wrong shape or depending on
+        other symbols, or a failed compilation (``jit``).
+    ImportError
+        casadi is not installed.
 
     Examples
     --------
@@ -128,8 +167,32 @@ class CasadiSystem:
     def from_ode(
         cls, x, u, xdot, dt: float, method: str = "rk4", substeps: int = 1, *, name: str = "f", jit: bool = False
     ) -> CasadiSystem:
-        """Discretises ẋ = ``xdot``(x, u) over one sample ``dt`` with ``substeps`` steps of
-        ``method`` ("rk4" or "euler"), the input held constant (zero-order hold)."""
+        """A system from an ODE ẋ = xdot(x, u), discretised over one sample with the input held.
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX, shape (n, 1)
+            The state symbols.
+        u : casadi.SX or casadi.MX, shape (m, 1)
+            The input symbols.
+        xdot : casadi expression, shape (n, 1)
+            ẋ as an expression of ``x`` and ``u``.
+        dt : float
+            The sample time T > 0 (seconds, or the ODE's time unit); stored as ``dt``.
+        method : {"rk4", "euler"}, default "rk4"
+            The integrator of each substep (classic Runge–Kutta 4, or explicit Euler).
+        substeps : int, default 1
+            Integrator steps per sample, each of ``dt / substeps``.
+        name : str, default "f"
+            The CasADi functions' name.
+        jit : bool, default False
+            Compile to machine code (see the class).
+
+        Returns
+        -------
+        CasadiSystem
+            x⁺ = x after ``substeps`` steps of ``method`` from x with u held (zero-order hold).
+        """
         ca = _casadi()
         if not (
             isinstance(dt, (int, float, np.floating, np.integer))
@@ -172,10 +235,12 @@ class CasadiSystem:
 
     @property
     def nx(self) -> int:
+        """n, the number of states."""
         return self._n
 
     @property
     def nu(self) -> int:
+        """m, the number of inputs."""
         return self._m
 
     def _point(self, x, u):
@@ -188,18 +253,59 @@ class CasadiSystem:
         return x, u
 
     def f(self, x, u) -> np.ndarray:
-        """x⁺ = f(x, u), shape (n,)."""
+        """The next state x⁺ = f(x, u).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u : array_like, shape (m,)
+            The input.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n,)
+        """
         x, u = self._point(x, u)
         return self._f(x, u).full().reshape(-1)
 
     def jacobians(self, x, u) -> tuple[np.ndarray, np.ndarray]:
-        """(∂f/∂x (n, n), ∂f/∂u (n, m)) at (x, u)."""
+        """The Jacobians of f at (x, u).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u : array_like, shape (m,)
+            The input.
+
+        Returns
+        -------
+        A : numpy.ndarray, shape (n, n)
+            ∂f/∂x.
+        B : numpy.ndarray, shape (n, m)
+            ∂f/∂u.
+        """
         x, u = self._point(x, u)
         A, B = self._jac(x, u)
         return A.full(), B.full()
 
     def hessian(self, x, u, lam) -> np.ndarray:
-        """Σᵣ lamᵣ ∇²fᵣ over z = (x, u), shape (n+m, n+m)."""
+        """The Hessian of λᵀf over z = (x, u): Σᵣ lamᵣ ∇²fᵣ.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The state.
+        u : array_like, shape (m,)
+            The input.
+        lam : array_like, shape (n,)
+            The weights λ (the SQP's dynamics multipliers).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n+m, n+m)
+        """
         x, u = self._point(x, u)
         return self._hess(x, u, np.asarray(lam, dtype=float).reshape(-1)).full()
 
@@ -216,13 +322,41 @@ class CasadiSystem:
         return self._batched[N]
 
     def f_batch(self, X, U) -> np.ndarray:
-        """f at N stages: X (N, n), U (N, m) → (N, n)."""
+        """f at N stages in one call.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n)
+            The states.
+        U : array_like, shape (N, m)
+            The inputs.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n)
+            Row k is f(X[k], U[k]).
+        """
         X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
         F = self._maps(X.shape[0])[0](X.T, U.T)
         return F.full().T
 
     def jacobians_batch(self, X, U) -> tuple[np.ndarray, np.ndarray]:
-        """The Jacobians at N stages: (A (N, n, n), B (N, n, m))."""
+        """The Jacobians at N stages in one call.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n)
+            The states.
+        U : array_like, shape (N, m)
+            The inputs.
+
+        Returns
+        -------
+        A : numpy.ndarray, shape (N, n, n)
+            ∂f/∂x at each stage.
+        B : numpy.ndarray, shape (N, n, m)
+            ∂f/∂u at each stage.
+        """
         X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
         N, n, m = X.shape[0], self._n, self._m
         A, B = self._maps(N)[1](X.T, U.T)
@@ -230,14 +364,45 @@ class CasadiSystem:
         return A.full().reshape(n, N, n).transpose(1, 0, 2), B.full().reshape(n, N, m).transpose(1, 0, 2)
 
     def hessian_batch(self, X, U, LAM) -> np.ndarray:
-        """The weighted Hessians at N stages: (N, n+m, n+m)."""
+        """The Hessians of λᵀf at N stages in one call.
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n)
+            The states.
+        U : array_like, shape (N, m)
+            The inputs.
+        LAM : array_like, shape (N, n)
+            The weights λ of each stage.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, n+m, n+m)
+        """
         X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
         N, d = X.shape[0], self._n + self._m
         H = self._maps(N)[2](X.T, U.T, LAM.T)
         return H.full().reshape(d, N, d).transpose(1, 0, 2)
 
     def derivatives_batch(self, X, U, LAM):
-        """The Jacobians and weighted Hessians at N stages in one call: (A, B, H)."""
+        """The Jacobians and the Hessians of λᵀf at N stages in one call: what an SQP iteration
+        needs (common subexpressions shared, so about the cost of the Hessians alone).
+
+        Parameters
+        ----------
+        X : array_like, shape (N, n)
+            The states.
+        U : array_like, shape (N, m)
+            The inputs.
+        LAM : array_like, shape (N, n)
+            The weights λ of each stage.
+
+        Returns
+        -------
+        A : numpy.ndarray, shape (N, n, n)
+        B : numpy.ndarray, shape (N, n, m)
+        H : numpy.ndarray, shape (N, n+m, n+m)
+        """
         X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
         N, n, m = X.shape[0], self._n, self._m
         d = n + m
@@ -249,7 +414,19 @@ class CasadiSystem:
         )
 
     def rollout(self, x0, U) -> np.ndarray:
-        """x0, f(x0, u0), … for U (N, m) → (N+1, n)."""
+        """The rollout x0, f(x0, u0), … in one call (``Function.mapaccum``).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (n,)
+            The initial state.
+        U : array_like, shape (N, m)
+            The inputs.
+
+        Returns
+        -------
+        numpy.ndarray, shape (N+1, n)
+        """
         U = np.asarray(U, dtype=float)
         X = self._maps(U.shape[0])[3](np.asarray(x0, dtype=float).reshape(-1), U.T)
         return np.vstack([np.asarray(x0, dtype=float).reshape(1, -1), X.full().T])

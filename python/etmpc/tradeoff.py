@@ -4,7 +4,21 @@ One κ mixes two effects: fewer solves, and a better model. Comparing the two ev
 controllers at one κ (the paper's experiment) therefore cannot say whether learning tracks
 better for the same number of solves. Here both run over a grid of κ — from "horizon lapse
 only" to "every step" — and a few σ, in the paper's setting; each controller's points of
-(solves, closed-loop cost) and their lower-left front are the honest comparison.
+(solves, closed-loop cost) and their lower-left front are the honest comparison. ``etmpc
+tradeoff`` runs :func:`run_tradeoff`, :func:`write` and prints :func:`compare_fronts`.
+
+Examples
+--------
+The front and its comparison need no runs:
+
+>>> from etmpc import tradeoff
+>>> rows = [{"triggers": 3, "closed_loop_cost": 10.0}, {"triggers": 5, "closed_loop_cost": 12.0},
+...         {"triggers": 6, "closed_loop_cost": 8.0}]
+>>> [r["triggers"] for r in tradeoff.front(rows)]     # (5, 12) is beaten by (3, 10)
+[3, 6]
+>>> result = {"fronts": {"a": tradeoff.front(rows), "b": [{"triggers": 4, "closed_loop_cost": 9.0}]}}
+>>> tradeoff.compare_fronts(result)[1]
+{'max_triggers': 4, 'a': 10.0, 'b': 9.0}
 """
 
 from __future__ import annotations
@@ -19,12 +33,13 @@ from . import bounds, paper
 from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
 from .errors import InvalidArgumentError
 
-#: κ from 1e-6 (only the horizon lapse triggers) to 1 (every step triggers), 19 values.
 DEFAULT_KAPPAS = tuple(float(k) for k in np.logspace(-6, 0, 19))
+"""κ from 1e-6 (only the horizon lapse triggers) to 1 (every step triggers), 19 values."""
 DEFAULT_SIGMAS = (0.3, 0.5, 0.8)
+"""The σ of the default trade-off."""
 EVENT_TRIGGERED = ("standard_etmpc", "lssvr_etmpc")
+"""The controllers compared (the names of :data:`etmpc.paper.CONTROLLERS`)."""
 
-#: The columns of ``tradeoff.csv`` and their types; a row of a failed task has empty outcomes.
 FIELDS = {
     "controller": str,
     "kappa": float,
@@ -36,7 +51,9 @@ FIELDS = {
     "tracking_cost": float,
     "error": str,
 }
+"""The columns of ``tradeoff.csv`` and their types; a row of a failed task has empty outcomes."""
 OUTCOMES = ("triggers", "closed_loop_cost", "tracking_cost")
+"""The outcomes of each (controller, κ, σ) task."""
 
 
 def _task(args):
@@ -70,7 +87,18 @@ def _row(task, value, error) -> dict:
 
 
 def front(rows) -> list[dict]:
-    """The rows no other row beats in both solves and closed-loop cost, by number of solves."""
+    """The lower-left front of (solves, closed-loop cost): the rows no other row beats in both.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Each with ``"triggers"`` and ``"closed_loop_cost"``.
+
+    Returns
+    -------
+    list of dict
+        The front's rows, by number of solves (their costs strictly decrease).
+    """
     out, best = [], math.inf
     for r in sorted(rows, key=lambda r: (r["triggers"], r["closed_loop_cost"])):
         if r["closed_loop_cost"] < best:
@@ -187,8 +215,18 @@ def run_tradeoff(
 
 
 def compare_fronts(result: dict) -> list[dict]:
-    """For each number of solves reached on both fronts' range, the best closed-loop cost each
-    controller reaches with at most that many solves."""
+    """The best closed-loop cost each controller reaches with at most n solves, for each n on a front.
+
+    Parameters
+    ----------
+    result : dict
+        As returned by :func:`run_tradeoff` (only ``"fronts"`` is read).
+
+    Returns
+    -------
+    list of dict
+        ``{"max_triggers": n, name: best cost (NaN if none), ...}`` by n.
+    """
     fronts = result["fronts"]
     counts = sorted({r["triggers"] for rows in fronts.values() for r in rows})
     out = []
@@ -202,8 +240,16 @@ def compare_fronts(result: dict) -> list[dict]:
 
 
 def write(result: dict, out) -> None:
-    """Writes ``out/tradeoff.json`` (the result) and ``out/tradeoff.png`` (cost against solves
-    with each controller's front); ``out/tradeoff.csv`` is :func:`run_tradeoff`'s."""
+    """Writes a trade-off's files.
+
+    Parameters
+    ----------
+    result : dict
+        As returned by :func:`run_tradeoff`.
+    out : str or os.PathLike
+        The folder (created): ``tradeoff.json`` (the result) and ``tradeoff.png`` (cost against
+        solves with each controller's front); ``tradeoff.csv`` is :func:`run_tradeoff`'s.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tradeoff.json").write_text(json.dumps(result, indent=2) + "\n")
