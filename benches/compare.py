@@ -446,8 +446,11 @@ def bench_paper_ocp(repeats: int, n_random: int):
 
 def bench_paper_loop(steps: int = 60):
     """The paper's closed loop solved at every step (plant δ = 0.4, from the origin): etmpc's SQP
-    warm-started from the shifted plan with its multipliers, its RTI likewise, and fatrop and
-    IPOPT warm-started from the same shifted primal guess (inputs and states, last row repeated)."""
+    warm-started from the shifted plan with its multipliers (at its default tol = 1e-8 and at
+    tol = 1e-7), its RTI likewise, and fatrop and IPOPT warm-started from the same shifted primal
+    guess (inputs and states, last row repeated). Each step's plan is also compared with a tol =
+    1e-13 etmpc solve from the same guess (untimed): the input error says how accurate each
+    solver's plan is, so that times are compared at equal accuracy."""
     ocp, _ = _peers_and_models()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
@@ -470,20 +473,23 @@ def bench_paper_loop(steps: int = 60):
     def shift(X, U):
         return np.vstack([X[1:], X[-1:]]), np.vstack([U[1:], U[-1:]])
 
-    for name in ("etmpc_sqp", "etmpc_rti", "fatrop", "ipopt"):
+    exact = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup, tol=1e-13)
+    for name in ("etmpc_sqp", "etmpc_sqp_tol_1e-7", "etmpc_rti", "fatrop", "ipopt"):
         x = np.zeros(3)
-        states, times, iters = [x], [], []
+        states, times, iters, errors = [x], [], [], []
         if name.startswith("etmpc"):
-            mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
+            tol = 1e-7 if name.endswith("1e-7") else 1e-8
+            mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup, tol=tol)
             mode = "rti" if name == "etmpc_rti" else "sqp"
             sol = mpc.solve(x, r)  # the first plan is a converged cold start for both modes
             u = sol.inputs[0]
             for k in range(steps):
                 if k > 0:
-                    t0 = time.perf_counter()
-                    sol = mpc.solve(x, r, warm_start=sol.shifted(), mode=mode)
-                    times.append(time.perf_counter() - t0)
+                    guess = sol.shifted()
+                    sol = mpc.solve(x, r, warm_start=guess, mode=mode)
+                    times.append(median_time(lambda: mpc.solve(x, r, warm_start=guess, mode=mode), 3))
                     iters.append(sol.iterations)
+                    errors.append(np.abs(sol.inputs - exact.solve(x, r, warm_start=guess).inputs).max())
                     u = sol.inputs[0]
                 x = plant.f(x, u)
                 states.append(x)
@@ -493,21 +499,25 @@ def bench_paper_loop(steps: int = 60):
             for k in range(steps):
                 if k > 0:
                     Xg, Ug = shift(X, U)
-                    t0 = time.perf_counter()
                     J, X, U, _ = peer.solve(x, Xg, Ug, r)
-                    times.append(time.perf_counter() - t0)
+                    times.append(median_time(lambda: peer.solve(x, Xg, Ug, r), 3))
+                    guess = etmpc.WarmStart(inputs=Ug, states=Xg)
+                    errors.append(np.abs(U - exact.solve(x, r, warm_start=guess).inputs).max())
                 x = plant.f(x, U[0])
                 states.append(x)
         states = np.array(states)
         out[name] = {
             "seconds_per_step_median": float(np.median(times)),
             "tracking_cost": float(np.sum((states - r) ** 2)),
+            "input_error_median": float(np.median(errors)),
+            "input_error_max": float(np.max(errors)),
         }
         if iters:
             out[name]["iterations_per_step_median"] = float(np.median(iters))
             out[name]["iterations_per_step_max"] = int(max(iters))
     t = {k: v["seconds_per_step_median"] for k, v in out.items()}
     out["fatrop_over_etmpc_sqp"] = t["fatrop"] / t["etmpc_sqp"]
+    out["fatrop_over_etmpc_sqp_tol_1e-7"] = t["fatrop"] / t["etmpc_sqp_tol_1e-7"]
     out["ipopt_over_etmpc_sqp"] = t["ipopt"] / t["etmpc_sqp"]
     out["tracking_cost_rel_diff_etmpc_sqp_vs_fatrop"] = (
         out["etmpc_sqp"]["tracking_cost"] / out["fatrop"]["tracking_cost"] - 1

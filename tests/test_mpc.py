@@ -390,3 +390,21 @@ def test_qps_without_the_state_boxes_are_used_only_where_their_plan_keeps_the_bo
     boxed, free = paper_mpc().solve([1, 1, 1], REF), paper_mpc(x_min=None, x_max=None).solve([1, 1, 1], REF)
     assert np.abs(boxed.states[:, :2]).max() < 10
     np.testing.assert_array_equal(boxed.inputs, free.inputs)
+
+
+def test_an_unrecoverable_pendulum_gets_the_least_violating_plan_and_its_status():
+    # From θ₀ ≥ 0.45 no input keeps |θ| ≤ 0.5 (IPOPT and fatrop report infeasibility). The softened
+    # SQP must say so and still return the plan that leaves the box least, full torque against
+    # the fall, from a cold start and from the falling guess alike; it used to stop on a failed
+    # QP (InsufficientProgress at the price ceiling) or stall with zero torque.
+    system, s = pendulum()
+    mpc = etmpc.MPC(system, **s)
+    for th in (0.45, 0.48):
+        max_effort = system.rollout([th, 0.0], -2 * np.ones((30, 1)))
+        least = np.sum(np.maximum(np.abs(max_effort[1:]) - [0.5, 5.0], 0))
+        for guess in (None, np.zeros((30, 1))):
+            sol = mpc.solve([th, 0.0], [0, 0], warm_start=guess)
+            assert sol.status == etmpc.Status.STATE_BOX_VIOLATED, (th, sol.status, sol.message)
+            assert sol.iterations <= 30
+            assert sol.constraint_violation <= least * (1 + 1e-9), (th, sol.constraint_violation, least)
+            assert sol.inputs[0, 0] == pytest.approx(-2.0)

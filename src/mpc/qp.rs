@@ -148,6 +148,10 @@ impl Qp {
             0
         }
     }
+    /// Whether the problem has a terminal set (its QP cone has an elastic slack).
+    pub fn has_terminal_set(&self) -> bool {
+        self.sqrt_p.is_some()
+    }
     /// Whether the problem has state bounds (an elastic QP differs from the hard one).
     pub fn has_state_bounds(&self) -> bool {
         self.first_state_bound < self.bounds.len()

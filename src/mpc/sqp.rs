@@ -191,6 +191,10 @@ struct Adaptive {
     /// The merit's penalty on the constraint violation.
     mu: f64,
     violation_price: f64,
+    /// The highest price allowed: lowered where a QP failed at the price it had.
+    price_cap: f64,
+    /// Restarts from the rollout of the inputs (see `MAX_ROLLOUT_RESTARTS`).
+    restarts: usize,
     qp_accuracy: f64,
     /// The QPs soften the state bounds (after an infeasible one, for the rest of the solve).
     elastic: bool,
@@ -377,6 +381,8 @@ impl Mpc {
         let mut adapt = Adaptive {
             mu: 0.0,
             violation_price: VIOLATION_PRICE_START,
+            price_cap: VIOLATION_PRICE_RANGE.1,
+            restarts: 0,
             qp_accuracy: first_accuracy,
             elastic: false,
             // Decided by the initial iterate alone, so that a solve does not depend on the ones
@@ -398,6 +404,15 @@ impl Mpc {
             if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
                 // The linearised state boxes are infeasible: soften them from here on.
                 adapt.elastic = true;
+                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
+                counters.add(&out);
+            }
+            // Priced far above the cost, Clarabel's interior point can stall on the slacks of an
+            // infeasible problem (InsufficientProgress at 1e6 on a pendulum that must leave
+            // its box): solve again at a lower price, and keep it below that from here on.
+            while !solved(&out) && (adapt.elastic || self.qp.has_terminal_set()) && adapt.violation_price > VIOLATION_PRICE_RANGE.0 {
+                adapt.price_cap = (adapt.violation_price / PRICE_BACKOFF).max(VIOLATION_PRICE_RANGE.0);
+                adapt.violation_price = adapt.price_cap;
                 out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
                 counters.add(&out);
             }
@@ -428,6 +443,16 @@ impl Mpc {
             } else {
                 (false, 1.0)
             };
+            if length < MIN_STEP_LENGTH && adapt.elastic && adapt.restarts < MAX_ROLLOUT_RESTARTS {
+                // No step along the softened QP's direction lowers the merit: linearised at
+                // states far from a trajectory (large defects), its plan leaves the boxes more
+                // than it closes the defects. Start again from the rollout of the inputs (no
+                // defects), so that the QPs trade cost against the boxes' violation alone.
+                it.x = rollout(model, x0, &it.u, n)?;
+                it.f = Some(it.x[nx..].to_vec());
+                adapt.filter = None;
+                adapt.restarts += 1;
+            }
             it.duals = Some(out.dyn_duals.clone());
             let accuracy_used = adapt.qp_accuracy;
             self.update(&mut adapt, &it, &out, step, scale, finest);
@@ -648,7 +673,7 @@ impl Mpc {
             adapt.pinned[i] = active.is_some_and(|b| (it.u[i] - b).abs() <= AT_BOUND * (1.0 + b.abs()));
         }
         let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
-        adapt.violation_price = (VIOLATION_PRICE_FACTOR * (1.0 + largest)).clamp(VIOLATION_PRICE_RANGE.0, VIOLATION_PRICE_RANGE.1);
+        adapt.violation_price = (VIOLATION_PRICE_FACTOR * (1.0 + largest)).clamp(VIOLATION_PRICE_RANGE.0, adapt.price_cap);
         adapt.qp_accuracy = (QP_ACCURACY_PER_STEP * step / scale).clamp(finest, QP_ACCURACY_START);
     }
 

@@ -35,6 +35,12 @@ pub(crate) const QP_ACCURACY_AFFINE: f64 = 1e-10;
 pub(crate) const VIOLATION_PRICE_FACTOR: f64 = 10.0;
 pub(crate) const VIOLATION_PRICE_RANGE: (f64, f64) = (1e2, 1e6);
 pub(crate) const VIOLATION_PRICE_START: f64 = 1e3;
+/// With softened boxes, a line search that finds no acceptable step restarts the SQP from the
+/// rollout of its inputs at most this often per solve.
+pub(crate) const MAX_ROLLOUT_RESTARTS: usize = 3;
+/// A QP with slacks that fails is solved again at its price divided by this, which then caps the
+/// price for the rest of the solve.
+pub(crate) const PRICE_BACKOFF: f64 = 100.0;
 /// A plan whose terminal violation (in the cone's terms) is below this, relative to 1 + √α,
 /// counts as inside X_f; one whose state-box violation is below this, relative to 1 + the
 /// largest finite state bound, counts as inside the boxes.
