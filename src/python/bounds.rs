@@ -25,11 +25,56 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 // Scalars arrive as Python objects so that a wrong type or a negative count is named (`count`,
 // `real`) instead of pyo3's unnamed TypeError / OverflowError.
 
+/// The error-growth factor (Lʲ − 1)/(L − 1) = Σᵢ Lⁱ (i = 0 … j−1) of Lemma 1 and (12).
+///
+/// Equal to j at L = 1 and computed without cancellation near it.
+///
+/// Parameters
+/// ----------
+/// l : float
+///     The Lipschitz constant L ≥ 0 (L_f̂ in etmpc's use).
+/// j : int
+///     The number of steps, j ≥ 0.
+///
+/// Returns
+/// -------
+/// float
+///     (Lʲ − 1)/(L − 1); 0 at j = 0, j at L = 1.
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     L negative or not finite, j negative, or Lʲ overflowing.
 #[pyfunction]
 fn growth(l: &Bound<'_, PyAny>, j: &Bound<'_, PyAny>) -> PyResult<f64> {
     bounds::checked_growth(real("l", l)?, count("j", j)?).map_err(bounds_err)
 }
 
+/// The constants L_Z_j of (17): L_V L_f̂^(N−1−j) + L_c (L_f̂^(N−1−j) − 1)/(L_f̂ − 1).
+///
+/// They weigh the prediction error in Theorem 1's cost-decrease bounds and so in the trigger
+/// rules (19)–(21). `etmpc.Constants.lz` is this scaled by κ.
+///
+/// Parameters
+/// ----------
+/// lfhat : float
+///     L_f̂ = L_f + L_g, the Lipschitz constant of the prediction model in x (> 0).
+/// lv : float
+///     L_V, the Lipschitz constant of the terminal cost over the state box (≥ 0).
+/// lc : float
+///     L_c, the Lipschitz constant of the running cost over X × U (≥ 0).
+/// horizon : int
+///     N ≥ 1.
+///
+/// Returns
+/// -------
+/// numpy.ndarray, shape (N,)
+///     L_Z_0 … L_Z_(N−1), decreasing in j.
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     A constant negative or not finite, N = 0, or L_f̂^(N−1) overflowing.
 #[pyfunction]
 fn lz<'py>(
     py: Python<'py>,
@@ -42,6 +87,29 @@ fn lz<'py>(
     Ok(bounds::lz(lfhat, lv, lc, horizon).map_err(bounds_err)?.into_pyarray(py))
 }
 
+/// The radii of the balls B_j(ε) of (12): r_j = ε (L_f̂ʲ − 1)/(L_f̂ − 1) for j = 0 … N.
+///
+/// By Lemma 1 (with L_f̂, see the design notes) r_j bounds the error of the j-step prediction
+/// x̂(k+j|k) when every one-step error is at most ε; the state box of step j shrinks by r_j.
+///
+/// Parameters
+/// ----------
+/// lfhat : float
+///     L_f̂ > 0.
+/// eps : float
+///     ε ≥ 0, the bound on the one-step error of the prediction model (state units).
+/// horizon : int
+///     N ≥ 1.
+///
+/// Returns
+/// -------
+/// numpy.ndarray, shape (N+1,)
+///     r_0 = 0, r_1 = ε, … r_N (state units).
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     A negative or non-finite argument, N = 0, or an overflowing radius.
 #[pyfunction]
 fn tightening_radii<'py>(
     py: Python<'py>,
@@ -53,11 +121,58 @@ fn tightening_radii<'py>(
     Ok(bounds::tightening_radii(lfhat, eps, horizon).map_err(bounds_err)?.into_pyarray(py))
 }
 
+/// X ∼ B(r), the Pontryagin difference of a box and a Euclidean ball: the box shrunk by r on
+/// every side (the tightened set X_j of (12) for r = r_j).
+///
+/// Parameters
+/// ----------
+/// x_min, x_max : sequence of float, length n
+///     The box; ±inf bounds stay infinite.
+/// radius : float
+///     r ≥ 0 (state units).
+/// j : int
+///     The prediction step, used in the error message only.
+///
+/// Returns
+/// -------
+/// tuple of (list of float, list of float)
+///     The shrunk lower and upper bounds.
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     The box is malformed, r is negative, or the shrunk box is empty (the message names j and
+///     the dimension).
 #[pyfunction]
 fn tighten_box(x_min: Vec<f64>, x_max: Vec<f64>, radius: &Bound<'_, PyAny>, j: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Vec<f64>)> {
     bounds::tighten_box(&x_min, &x_max, real("radius", radius)?, count("j", j)?).map_err(bounds_err)
 }
 
+/// Lemma 3 (14): the largest ε for which the optimal control problem stays feasible,
+/// (α_Φ − α_v) / (L_V L_f̂^(N−1)).
+///
+/// Parameters
+/// ----------
+/// alpha_phi : float
+///     α_Φ, the level of the set Φ = {V ≤ α_Φ} of Assumption 3 (> alpha_v).
+/// alpha_v : float
+///     α_v ≥ 0, the level of the terminal set X_f = {V ≤ α_v}.
+/// lv : float
+///     L_V > 0.
+/// lfhat : float
+///     L_f̂ > 0.
+/// horizon : int
+///     N ≥ 1.
+///
+/// Returns
+/// -------
+/// float
+///     The bound on ε (state units).
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     alpha_phi ≤ alpha_v, a non-positive constant, or an overflowing denominator.
 #[pyfunction]
 fn feasibility_eps_bound(
     alpha_phi: &Bound<'_, PyAny>,
@@ -71,22 +186,93 @@ fn feasibility_eps_bound(
     bounds::feasibility_eps_bound(alpha_phi, alpha_v, lv, lfhat, horizon).map_err(bounds_err)
 }
 
+/// Theorem 1 (15): ΔJ₀ ≤ L_Z₀ e(k|k−1) − α ‖x_(k−1)‖^w, the bound on the cost change one
+/// step after a solve (x in error coordinates x − r*).
+///
+/// Parameters
+/// ----------
+/// lz0 : float
+///     L_Z_0 ≥ 0.
+/// e : float
+///     The measured one-step prediction error e(k|k−1) ≥ 0.
+/// alpha, w : float
+///     α > 0 and w ≥ 1 of Assumption 2.
+/// x_prev_norm : float
+///     ‖x_(k−1) − r*‖ ≥ 0.
+///
+/// Returns
+/// -------
+/// float
+///     The right-hand side of (15); negative means the cost is guaranteed to decrease.
 #[pyfunction]
 fn cost_decrease_bound_0(lz0: f64, e: f64, alpha: f64, w: f64, x_prev_norm: f64) -> PyResult<f64> {
     bounds::cost_decrease_bound_0(lz0, e, alpha, w, x_prev_norm).map_err(bounds_err)
 }
 
+/// Theorem 1 (16): ΔJ_j ≤ L_Z_j (L_f̂ʲ − 1)/(L_f̂ − 1) ε − α Σᵢ ‖x_(k+j−i)‖^w, the bound on the
+/// cost change j steps after the first step past a solve.
+///
+/// Parameters
+/// ----------
+/// lzj : float
+///     L_Z_j ≥ 0.
+/// lfhat : float
+///     L_f̂ > 0.
+/// eps : float
+///     ε ≥ 0.
+/// alpha, w : float
+///     α > 0 and w ≥ 1 of Assumption 2.
+/// norms : sequence of float, length j + 1
+///     ‖x_k − r*‖ … ‖x_(k+j) − r*‖; their count sets j.
+///
+/// Returns
+/// -------
+/// float
+///     The right-hand side of (16).
 #[pyfunction]
 fn cost_decrease_bound_j(lzj: f64, lfhat: f64, eps: f64, alpha: f64, w: f64, norms: Vec<f64>) -> PyResult<f64> {
     bounds::cost_decrease_bound_j(lzj, lfhat, eps, alpha, w, &norms).map_err(bounds_err)
 }
 
+/// The exact state-Lipschitz constant L_f of the unicycle x⁺ = x + T [(1 + δ) v cos θ, v sin θ, ω]
+/// over |v| ≤ v_max: (s + √(s² + 4))/2 with s = T v_max max(|1 + δ|, 1), the spectral norm of
+/// ∂f/∂x at the worst heading.
+///
+/// Parameters
+/// ----------
+/// dt : float
+///     The sample time T > 0 (seconds).
+/// v_max : float
+///     The largest |v| ≥ 0 (length units per second).
+/// delta : float, default 0
+///     The plant's δ (0: the nominal model).
+///
+/// Returns
+/// -------
+/// float
+///     L_f ≥ 1.
 #[pyfunction]
 #[pyo3(signature = (dt, v_max, delta=0.0))]
 fn unicycle_state_lipschitz(dt: f64, v_max: f64, delta: f64) -> PyResult<f64> {
     bounds::unicycle_state_lipschitz(dt, v_max, delta).map_err(bounds_err)
 }
 
+/// The Lipschitz constant of ‖x − r‖²_P over a finite box: max ‖2P(x − r)‖, attained at a
+/// vertex (all 2ⁿ are checked, n ≤ 24). `etmpc.bounds.quadratic_lipschitz` wraps it.
+///
+/// Parameters
+/// ----------
+/// p : numpy.ndarray, shape (n, n)
+///     A symmetric float64 matrix P.
+/// x_min, x_max : sequence of float, length n
+///     The box (finite).
+/// reference : sequence of float, length n
+///     r.
+///
+/// Returns
+/// -------
+/// float
+///     The constant.
 #[pyfunction]
 fn quadratic_lipschitz(p: PyReadonlyArray2<'_, f64>, x_min: Vec<f64>, x_max: Vec<f64>, reference: Vec<f64>) -> PyResult<f64> {
     let (r, c) = shape2(&p);
@@ -97,6 +283,10 @@ fn quadratic_lipschitz(p: PyReadonlyArray2<'_, f64>, x_min: Vec<f64>, x_max: Vec
 }
 
 /// A trigger's verdict, with the two sides of the inequality that decided it.
+///
+/// Returned by the triggers' `check`. `solve` is `lhs > rhs` for an inequality; a forced solve
+/// (the first step, a lapsed horizon, a periodic solve) has NaN sides. `etmpc.SafetyDecision`
+/// has the same fields for the safety rule's solves.
 #[pyclass(module = "etmpc._core", name = "Decision", frozen)]
 pub(crate) struct PyDecision {
     inner: Decision,
@@ -115,17 +305,17 @@ impl PyDecision {
     fn rule(&self) -> &'static str {
         self.inner.rule.name()
     }
-    /// Steps since the last solve, minus one.
+    /// The rule's index j: steps since the last solve, minus one (0 at the first step after it).
     #[getter]
     fn j(&self) -> usize {
         self.inner.j
     }
-    /// Left-hand side of the inequality (NaN where none applies).
+    /// Left-hand side of the inequality (the bound on the cost increase; NaN where none applies).
     #[getter]
     fn lhs(&self) -> f64 {
         self.inner.lhs
     }
-    /// Right-hand side of the inequality (NaN where none applies).
+    /// Right-hand side of the inequality (σ times the guaranteed decrease; NaN where none applies).
     #[getter]
     fn rhs(&self) -> f64 {
         self.inner.rhs
@@ -148,7 +338,8 @@ fn params(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64) 
 }
 
 macro_rules! bound_trigger {
-    ($py:ident, $rust:ty, $name:literal) => {
+    ($(#[$doc:meta])* $py:ident, $rust:ty, $name:literal) => {
+        $(#[$doc])*
         #[pyclass(module = "etmpc._core", name = $name)]
         pub(crate) struct $py {
             inner: $rust,
@@ -165,34 +356,42 @@ macro_rules! bound_trigger {
             fn reset(&mut self) {
                 self.inner.reset();
             }
-            /// Records a solve at this step; `x_err` = x − r*.
+            /// Records a solve at this step; `x_err` = x − r* (n,) at the solve.
             fn solved(&mut self, x_err: Vec<f64>) -> PyResult<()> {
                 self.inner.solved(&x_err).map_err(bounds_err)
             }
-            /// Decides at this step from `x_err` = x − r* and the measured prediction error `e`.
+            /// Decides at this step from `x_err` = x − r* (n,) and the measured prediction error
+            /// `e` = ‖x − x̂(k|s)‖ ≥ 0; returns a `Decision`. Call it once per step, and `solved`
+            /// when a solve follows.
             fn check(&mut self, x_err: Vec<f64>, e: f64) -> PyResult<PyDecision> {
                 Ok(PyDecision { inner: self.inner.check(&x_err, e).map_err(bounds_err)? })
             }
+            /// The horizon N (the length of `lz`): at j = N the plan has lapsed and a solve is forced.
             #[getter]
             fn horizon(&self) -> usize {
                 self.inner.params().horizon()
             }
+            /// L_Z_0 … L_Z_(N−1) of (17), as given (already scaled by κ).
             #[getter]
             fn lz(&self) -> Vec<f64> {
                 self.inner.params().lz.clone()
             }
+            /// L_f̂, the Lipschitz constant of the prediction model in x.
             #[getter]
             fn lfhat(&self) -> f64 {
                 self.inner.params().lfhat
             }
+            /// α of Assumption 2 (L(x, u) ≥ α‖(x, u)‖^w).
             #[getter]
             fn alpha(&self) -> f64 {
                 self.inner.params().alpha
             }
+            /// w of Assumption 2.
             #[getter]
             fn w(&self) -> f64 {
                 self.inner.params().w
             }
+            /// σ ∈ (0, 1): the share of the guaranteed cost decrease the error may use up.
             #[getter]
             fn sigma(&self) -> f64 {
                 self.inner.params().sigma
@@ -210,10 +409,84 @@ macro_rules! bound_trigger {
     };
 }
 
-bound_trigger!(PyPaperTrigger, bounds::PaperTrigger, "PaperTrigger");
-bound_trigger!(PyMeasuredErrorTrigger, bounds::MeasuredErrorTrigger, "MeasuredErrorTrigger");
+bound_trigger!(
+    /// The paper's triggering rule, exactly as written: (19) at the first step after a solve, (20)
+    /// and (21) after that, a forced solve when the horizon lapses.
+    ///
+    /// With the last solve at step s, `check` at step s + 1 + j compares (x in error coordinates
+    /// x − r*):
+    ///
+    /// * j = 0, rule "eq19": L_Z_0 e ≤ σ α ‖x_s‖^w, with e the measured one-step error;
+    /// * 1 ≤ j ≤ N − 1, rule "eq20": L_Z_j (L_f̂ʲ − 1)/(L_f̂ − 1) `bound` ≤ σ α Σ ‖x_t‖^w over the
+    ///   steps since the solve, and rule "eq21": the increase of that left side from j − 1 to j
+    ///   against σ α ‖x_(s+1)‖^w;
+    /// * j = N, rule "horizon_lapse": a solve is forced.
+    ///
+    /// A solve is due when a left side exceeds its right side. The first check of a run (no solve
+    /// yet) returns rule "initial". (20)–(21) use the disturbance bound, not the measured error, so
+    /// a learned model with a small ε (`bound`) triggers less than the nominal one with γ.
+    ///
+    /// Parameters
+    /// ----------
+    /// lz : sequence of float, length N
+    ///     L_Z_0 … L_Z_(N−1) of (17), scaled by κ (see `etmpc.Constants.lz`).
+    /// lfhat : float
+    ///     L_f̂ > 0 (the paper writes L_f in (20)–(21); see the design notes).
+    /// alpha : float
+    ///     α > 0 of Assumption 2.
+    /// w : float
+    ///     w ≥ 1 of Assumption 2.
+    /// sigma : float
+    ///     σ ∈ (0, 1).
+    /// bound : float
+    ///     The disturbance bound ≥ 0: ε for the learned model, γ for the nominal one (state
+    ///     units). `EventTriggeredMPC` sets it to its ε estimate at every step when it learns.
+    ///
+    /// Raises
+    /// ------
+    /// InvalidArgumentError
+    ///     An empty `lz`, a negative constant, σ outside (0, 1), α ≤ 0 or w < 1.
+    PyPaperTrigger,
+    bounds::PaperTrigger,
+    "PaperTrigger"
+);
+bound_trigger!(
+    /// The measured-error variant of the rule (Eqtami et al.): solve when
+    /// L_Z_j ‖x − x̂(k|s)‖ > σ α Σ ‖x_t − r*‖^w over the steps since the last solve.
+    ///
+    /// Where `PaperTrigger` bounds the future error with ε, this rule uses the error it measures
+    /// at each step (rule "measured_error"), and needs no disturbance bound: `bound` is kept for
+    /// reporting (and for the safety rule of `EventTriggeredMPC`). The horizon lapse and the
+    /// first step force a solve as in `PaperTrigger`.
+    ///
+    /// Parameters
+    /// ----------
+    /// lz : sequence of float, length N
+    ///     L_Z_0 … L_Z_(N−1) of (17), scaled by κ.
+    /// lfhat : float
+    ///     L_f̂ > 0.
+    /// alpha : float
+    ///     α > 0 of Assumption 2.
+    /// w : float
+    ///     w ≥ 1 of Assumption 2.
+    /// sigma : float
+    ///     σ ∈ (0, 1).
+    /// bound : float
+    ///     A disturbance bound ≥ 0, for reporting only.
+    PyMeasuredErrorTrigger,
+    bounds::MeasuredErrorTrigger,
+    "MeasuredErrorTrigger"
+);
 
-/// Time-triggered MPC: solve every `every` steps.
+/// Time-triggered MPC: solve every `every` steps (rule "periodic").
+///
+/// The classic MPC with `every=1`. It ignores the state and the error; it takes them so that it
+/// can stand wherever a `PaperTrigger` does.
+///
+/// Parameters
+/// ----------
+/// every : int, default 1
+///     Steps between solves, ≥ 1.
 #[pyclass(module = "etmpc._core", name = "PeriodicTrigger")]
 pub(crate) struct PyPeriodicTrigger {
     inner: bounds::PeriodicTrigger,
@@ -237,11 +510,13 @@ impl PyPeriodicTrigger {
         let _ = x_err;
         self.inner.solved();
     }
+    /// Decides at this step: a solve every `every` steps (the arguments are ignored).
     #[pyo3(signature = (x_err=None, e=None))]
     fn check(&mut self, x_err: Option<Vec<f64>>, e: Option<f64>) -> PyDecision {
         let _ = (x_err, e);
         PyDecision { inner: self.inner.check() }
     }
+    /// Steps between solves.
     #[getter]
     fn every(&self) -> usize {
         self.inner.every()

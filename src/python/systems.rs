@@ -57,7 +57,24 @@ fn jacobians<'py>(py: Python<'py>, sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> 
     Ok((matrix(py, a, nx, nx), matrix(py, b, nx, nu)))
 }
 
-/// The unicycle x⁺ = x + T [(1 + δ) v cos θ, v sin θ, ω]; δ = 0 is the nominal model.
+/// The unicycle of Section VI, (24): x⁺ = x + T [(1 + δ) v cos θ, v sin θ, ω].
+///
+/// The state is x = (r^x, r^y, θ) (position in length units, heading in radians), the input
+/// u = (v, ω) (speed, turn rate). δ = 0 is the nominal model f; `Unicycle(dt, delta=0.4)` is the
+/// paper's plant, whose disturbance d = (δ v T cos θ, 0, 0) the compensator learns. Exact
+/// Jacobians and Hessians are computed in Rust, so the MPC takes Newton steps on it.
+///
+/// Parameters
+/// ----------
+/// dt : float, default 0.2
+///     The sample time T > 0 (seconds).
+/// delta : float, default 0
+///     The relative error δ of the x-velocity (finite).
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     dt not finite and > 0, or delta not finite.
 #[pyclass(module = "etmpc._core", name = "Unicycle", frozen)]
 pub(crate) struct PyUnicycle {
     pub(crate) inner: Unicycle,
@@ -70,27 +87,57 @@ impl PyUnicycle {
     fn new(dt: f64, delta: f64) -> PyResult<Self> {
         Ok(Self { inner: Unicycle::new(dt, delta).map_err(bounds_err)? })
     }
+    /// The sample time T (seconds).
     #[getter]
     fn dt(&self) -> f64 {
         self.inner.dt
     }
+    /// The relative error δ of the x-velocity (0 for the nominal model).
     #[getter]
     fn delta(&self) -> f64 {
         self.inner.delta
     }
+    /// The number of states, 3.
     #[getter]
     fn nx(&self) -> usize {
         3
     }
+    /// The number of inputs, 2.
     #[getter]
     fn nu(&self) -> usize {
         2
     }
-    /// x⁺ = f(x, u).
+    /// The next state x⁺ = f(x, u).
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array_like, shape (3,)
+    ///     (r^x, r^y, θ).
+    /// u : array_like, shape (2,)
+    ///     (v, ω).
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray, shape (3,)
+    ///     x⁺.
     fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         step(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
-    /// (∂f/∂x, ∂f/∂u) at (x, u).
+    /// The Jacobians of f at (x, u).
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array_like, shape (3,)
+    ///     (r^x, r^y, θ).
+    /// u : array_like, shape (2,)
+    ///     (v, ω).
+    ///
+    /// Returns
+    /// -------
+    /// A : numpy.ndarray, shape (3, 3)
+    ///     ∂f/∂x.
+    /// B : numpy.ndarray, shape (3, 2)
+    ///     ∂f/∂u.
     fn jacobians<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Jacobians<'py>> {
         jacobians(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
@@ -99,7 +146,23 @@ impl PyUnicycle {
     }
 }
 
-/// x⁺ = A x + B u.
+/// The linear system x⁺ = A x + B u.
+///
+/// With a `LinearSystem` and no compensator the MPC's problem is one convex QP, solved exactly
+/// (to 1e-10). `LinearSystem(A, B)` is also the quickest way to put a linearised model of your
+/// plant under the event-triggered controller.
+///
+/// Parameters
+/// ----------
+/// A : array_like, shape (n, n)
+///     The state matrix, in any memory order.
+/// B : array_like, shape (n, m) or (n,)
+///     The input matrix; 1-D for one input.
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     A not square, B's rows not A's, or an entry that is not a finite real number.
 #[pyclass(module = "etmpc._core", name = "LinearSystem", frozen)]
 pub(crate) struct PyLinearSystem {
     pub(crate) inner: LinearSystem,
@@ -133,27 +196,57 @@ impl PyLinearSystem {
         let inner = LinearSystem::new(av.clone(), ra, bv.clone(), cb).map_err(bounds_err)?;
         Ok(Self { inner, a: av, b: bv })
     }
+    /// The number of states n.
     #[getter]
     fn nx(&self) -> usize {
         self.inner.nx()
     }
+    /// The number of inputs m.
     #[getter]
     fn nu(&self) -> usize {
         self.inner.nu()
     }
+    /// A copy of A, shape (n, n).
     #[getter(A)]
     fn a_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         matrix(py, self.a.clone(), self.inner.nx(), self.inner.nx())
     }
+    /// A copy of B, shape (n, m).
     #[getter(B)]
     fn b_matrix<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         matrix(py, self.b.clone(), self.inner.nx(), self.inner.nu())
     }
-    /// x⁺ = A x + B u.
+    /// The next state x⁺ = A x + B u.
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array_like, shape (n,)
+    ///     The state.
+    /// u : array_like, shape (m,)
+    ///     The input (a scalar for m = 1).
+    ///
+    /// Returns
+    /// -------
+    /// numpy.ndarray, shape (n,)
+    ///     x⁺.
     fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         step(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
-    /// (A, B).
+    /// The Jacobians (A, B), whatever (x, u).
+    ///
+    /// Parameters
+    /// ----------
+    /// x : array_like, shape (n,)
+    ///     The state (its shape is checked).
+    /// u : array_like, shape (m,)
+    ///     The input.
+    ///
+    /// Returns
+    /// -------
+    /// A : numpy.ndarray, shape (n, n)
+    ///     ∂f/∂x.
+    /// B : numpy.ndarray, shape (n, m)
+    ///     ∂f/∂u.
     fn jacobians<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Jacobians<'py>> {
         jacobians(py, &self.inner, &point("x", x)?, &point("u", u)?)
     }
