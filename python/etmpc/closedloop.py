@@ -206,7 +206,7 @@ class EventTriggeredMPC:
         The event rule (anything with ``reset()``, ``solved(x_err)`` and ``check(x_err, e)``).
         Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
     learner : OnlineLSSVR, optional
-        The compensator g, learned online from (x_k, u_k) → x_{k+1} − f(x_k, u_k); None gives the
+        The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k); None gives the
         standard event-triggered MPC on the nominal model. :meth:`reset` empties it and gives it
         ``pretrain`` again, so that a reused controller repeats its run.
     terminal_controller : callable h(x) -> u, optional
@@ -214,9 +214,12 @@ class EventTriggeredMPC:
         :func:`unicycle_terminal_controller` for the unicycle (whose linearisation at rest is not
         stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R (zeros, with a
         warning, where the linearisation at the reference is not stabilisable).
-    eps_safety, eps_window : float, int
-        ε is ``eps_safety`` × the largest measured one-step error ‖x_{k+1} − f̂(x_k, u_k)‖ over
-        the last ``eps_window`` steps (before those, the learner's leave-one-out residuals).
+    eps_safety : float, default 1.5
+        ε is ``eps_safety`` (≥ 1) × the largest measured one-step error ‖x_(k+1) − f̂(x_k, u_k)‖
+        over the last ``eps_window`` steps (before those, from the learner's leave-one-out
+        residuals).
+    eps_window : int, default 20
+        The number of recent steps of the ε estimate.
     tighten : bool
         Shrink the state box by the radii of (12) with the current ε (needs ``constants``;
         skipped, and recorded, where a tightened box would be empty).
@@ -237,6 +240,15 @@ class EventTriggeredMPC:
         The box the constants were computed over; default the MPC's state box.
     name : str, optional
         Used in results; default "lssvr_etmpc" with a learner, else "standard_etmpc".
+
+    Attributes
+    ----------
+    mpc, trigger, learner
+        As given.
+    eps_safety : float
+    eps_window : int
+    tighten : bool
+        As given.
 
     Raises
     ------
@@ -296,10 +308,14 @@ class EventTriggeredMPC:
             )
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
+        """h(x) as given (None: the default, chosen at each :meth:`reset`)."""
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
         self.constants = constants
+        """The constants, as given (or None)."""
         self.name = name or ("lssvr_etmpc" if learner is not None else "standard_etmpc")
+        """The name used in results."""
         self.safety = bool(safety)
+        """Whether the safety rule is on."""
         if safety_box is None:
             safety_box = (mpc.x_min, mpc.x_max)
         lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
@@ -308,6 +324,7 @@ class EventTriggeredMPC:
                 f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max"
             )
         self.safety_box = (lo, hi)
+        """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
@@ -632,6 +649,7 @@ class SimulationError(RuntimeError):
     def __init__(self, message, result):
         super().__init__(message)
         self.result = result
+        """The :class:`SimulationResult` of the run up to the failing step."""
 
 
 @dataclass(frozen=True)

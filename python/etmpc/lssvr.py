@@ -104,9 +104,13 @@ class LSSVR(RegressorBase):
 
     def __init__(self, *, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
         self.kernel = kernel
+        """The kernel, "rbf" or "laplacian" (a constructor parameter: refit after changing it)."""
         self.gamma = gamma
+        """The kernel width γ."""
         self.c = c
+        """The weight c of the squared errors."""
         self.standardize = standardize
+        """Whether the inputs are standardised."""
 
     # -- fitting ---------------------------------------------------------------------------
     def fit(self, X, y) -> LSSVR:

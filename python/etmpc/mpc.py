@@ -266,6 +266,15 @@ class MPC:
     line_search : bool, default True
         The ℓ₁-merit and filter line search; False takes full steps.
 
+    Attributes
+    ----------
+    Q, R, P : numpy.ndarray
+        The weights, (n, n), (m, m), (n, n).
+    u_min, u_max : list of float
+        The input box, m entries (±inf where unbounded).
+    x_min, x_max : list of float
+        The state box, n entries.
+
     Raises
     ------
     InvalidArgumentError
@@ -315,13 +324,17 @@ class MPC:
         R = _matrix("R", R, m, f"the system has {m} inputs")
         P = _matrix("P", P, n, f"the system has {n} states")
         self.system = system
+        """The nominal model f, as given."""
         self.horizon = int(horizon)
+        """N, in samples."""
         self.Q, self.R, self.P = Q, R, P
         self.u_min, self.u_max = _bounds("u_min", u_min, m, -np.inf), _bounds("u_max", u_max, m, np.inf)
         self.x_min, self.x_max = _bounds("x_min", x_min, n, -np.inf), _bounds("x_max", x_max, n, np.inf)
         _check_compensator(compensator, n, m)
         self.compensator = compensator
+        """The compensator g used by default (None: the nominal model)."""
         self.terminal_alpha = terminal_alpha
+        """The level of the terminal set X_f (None: no terminal constraint)."""
         self._core = _core.MpcCore(
             system,
             self.horizon,
@@ -339,6 +352,7 @@ class MPC:
             bool(line_search),
         )
         self.mode = mode
+        """The default mode, "sqp" or "rti"."""
 
     @property
     def nx(self) -> int:
