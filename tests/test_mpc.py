@@ -408,3 +408,18 @@ def test_an_unrecoverable_pendulum_gets_the_least_violating_plan_and_its_status(
             assert sol.iterations <= 30
             assert sol.constraint_violation <= least * (1 + 1e-9), (th, sol.constraint_violation, least)
             assert sol.inputs[0, 0] == pytest.approx(-2.0)
+
+
+def test_cold_starts_converge_without_crawling():
+    # The 68 cold starts of benches/compare.py (paper_ocp). With stage-wise clipping as the only
+    # fallback for an indefinite reduced Hessian, the tail crawled linearly: 1 start stopped at
+    # max_iter = 100 and 17 took over 3× fatrop's time. Mirroring R̃ₖ in the Riccati sweep after
+    # the first iterations keeps the Newton coupling along the dynamics.
+    rng = np.random.default_rng(7)
+    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
+    starts += [[rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-np.pi, np.pi)] for _ in range(60)]
+    mpc = paper_mpc()
+    sols = [mpc.solve(x0, REF) for x0 in starts]
+    assert all(s.status == "converged" for s in sols)
+    iterations = [s.iterations for s in sols]
+    assert max(iterations) <= 50 and np.median(iterations) <= 10, sorted(iterations)[-5:]

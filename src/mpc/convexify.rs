@@ -11,7 +11,8 @@
 //! every stage block becomes [S̃ R̃]ᵀR̃⁻¹[S̃ R̃], positive semidefinite exactly when R̃_k ≻ 0, i.e.
 //! when the reduced Hessian is positive definite: the QP and its solution are then those of the
 //! exact Newton step. Where some R̃_k is not positive definite there is no such QP, and the SQP
-//! falls back to [`clip_stages`]. Inputs held at a bound do not move, so their curvature must not
+//! falls back to [`clip_stages`] in its first iterations and later to mirroring R̃_k inside the
+//! sweep (a regularised Newton step). Inputs held at a bound do not move, so their curvature must not
 //! count: they are pinned by a large ½ρ(u − ū)², which changes nothing while they stay there.
 //! Without that, from far starts (inputs saturated) the fallback was in use to the end and the
 //! tail converged linearly.
@@ -27,6 +28,8 @@ pub(crate) struct Convexified {
     pub extra: Vec<Vec<f64>>,
     /// P_1 … P_N (nx², row-major): the shift Δ_k = −P_k, needed for q and the multipliers.
     pub cost_to_go: Vec<Vec<f64>>,
+    /// Some R̃_k was not positive definite and was mirrored (the QP is a regularised step).
+    pub modified: bool,
 }
 
 /// Entry (r, c) of a stage's cost Hessian blockdiag(2Q, 2R) over (x_k, u_k), k < N.
@@ -84,12 +87,21 @@ fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
 /// `a[k]`, `b[k]`: the Jacobians of stage k (row-major); `curv[k]`: the Lagrangian curvature of
 /// stage k over (x_k, u_k) ((nx+nu)², row-major) for k = 0 … N−1. None when some R̃_k is not
 /// positive definite: the reduced Hessian is then not positive definite and no exact convex QP
-/// of this form exists.
+/// of this form exists. With `mirror` (a floor relative to R̃_k's largest diagonal), such an R̃_k
+/// has its eigenvalues replaced by max(|λ|, floor) and the sweep goes on: the QP of a regularised
+/// Newton step (`modified`), convex by construction.
 ///
 /// `pinned[k·nu + c]`: input c of stage k sits at a bound that the last QP held active. While it
 /// stays active, ½ρ(u − ū)² on it changes neither the QP's solution nor its multipliers, so ρ is
 /// added there: the curvature along a pinned input does not count.
-pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &[Vec<f64>], pinned: &[bool]) -> Option<Convexified> {
+pub(crate) fn convexify(
+    pb: &MpcProblem,
+    a: &[Vec<f64>],
+    b: &[Vec<f64>],
+    curv: &[Vec<f64>],
+    pinned: &[bool],
+    mirror: Option<f64>,
+) -> Option<Convexified> {
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
     let mut extra = vec![vec![0.0; d * d]; n + 1];
@@ -104,6 +116,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
     cost_to_go[n - 1] = p_next.clone();
     let (mut ab, mut pab, mut g) = (vec![0.0; nx * d], vec![0.0; nx * d], vec![0.0; d * d]);
     let (mut l, mut rs) = (vec![0.0; nu * nu], vec![0.0; nu * nx]);
+    let mut modified = false;
     for k in (0..n).rev() {
         // G = H_k + [A B]ᵀ P_{k+1} [A B] over (x_k, u_k), H_k the cost plus the curvature.
         for r in 0..nx {
@@ -132,11 +145,26 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         for r in 0..nu {
             for c in 0..nu {
                 l[r * nu + c] = g[(nx + r) * d + nx + c];
-                extra[k][(nx + r) * d + nx + c] = g[(nx + r) * d + nx + c] - 2.0 * pb.r[r * nu + c];
             }
         }
+        let uu = l.clone();
         if !cholesky(&mut l, nu, REDUCED_HESSIAN_FLOOR * scale) {
-            return None;
+            let floor = mirror?;
+            mirror_block(&uu, nu, floor * scale, &mut l);
+            for r in 0..nu {
+                for c in 0..nu {
+                    g[(nx + r) * d + nx + c] = l[r * nu + c];
+                }
+            }
+            modified = true;
+            if !cholesky(&mut l, nu, 0.0) {
+                return None;
+            }
+        }
+        for r in 0..nu {
+            for c in 0..nu {
+                extra[k][(nx + r) * d + nx + c] = g[(nx + r) * d + nx + c] - 2.0 * pb.r[r * nu + c];
+            }
         }
         if k == 0 {
             break;
@@ -172,7 +200,7 @@ pub(crate) fn convexify(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], curv: &
         cost_to_go[k - 1] = p_k.clone();
         p_next = p_k;
     }
-    Some(Convexified { extra, cost_to_go })
+    Some(Convexified { extra, cost_to_go, modified })
 }
 
 impl Convexified {
@@ -195,6 +223,18 @@ impl Convexified {
             for r in 0..nx {
                 duals[k * nx + r] -= (0..nx).map(|c| p[r * nx + c] * (x_qp[k * nx + c] - f[k][c])).sum::<f64>();
             }
+        }
+    }
+}
+
+/// `uu` (n × n, symmetric) with its eigenvalues replaced by max(|λ|, floor), into `out`.
+fn mirror_block(uu: &[f64], n: usize, floor: f64, out: &mut [f64]) {
+    let m = Mat::<f64>::from_fn(n, n, |r, c| 0.5 * (uu[r * n + c] + uu[c * n + r]));
+    let eig = m.self_adjoint_eigen(Side::Lower).expect("symmetric block");
+    let (u, sv) = (eig.U(), eig.S());
+    for r in 0..n {
+        for c in 0..n {
+            out[r * n + c] = (0..n).map(|t| u[(r, t)] * sv[t].abs().max(floor) * u[(c, t)]).sum();
         }
     }
 }
@@ -385,8 +425,12 @@ mod tests {
     /// The shifted QP with `pinned` inputs: its solution, the unshifted dynamics multipliers and
     /// the inputs held at a bound.
     fn solve_pinned(k: &Case, pinned: &[bool]) -> (Vec<f64>, Vec<f64>, Vec<Option<f64>>) {
+        solve_with(k, pinned, None)
+    }
+    /// The shifted QP of `k` solved by Clarabel (to 1e-8), with R̃ mirrored when `mirror` is given.
+    fn solve_with(k: &Case, pinned: &[bool], mirror: Option<f64>) -> (Vec<f64>, Vec<f64>, Vec<Option<f64>>) {
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, pinned).expect("the reduced Hessian is positive definite");
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, pinned, mirror).expect("a convex shifted QP");
         let mut xbar = vec![0.0; nx];
         xbar.extend_from_slice(&k.zbar[n * nu..]);
         // f̂(x̄_k, ū_k) in the offsets' terms: offset_k = f_k − A_k x̄_k − B_k ū_k (x̄₀ term dropped).
@@ -471,7 +515,11 @@ mod tests {
     #[test]
     fn shifted_blocks_are_positive_semidefinite() {
         let k = case(6.0);
-        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12]).unwrap();
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12], None).unwrap();
+        assert_psd_blocks(&k, &conv);
+    }
+
+    fn assert_psd_blocks(k: &Case, conv: &Convexified) {
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
         let d = nx + nu;
         for (i, e) in conv.extra.iter().enumerate() {
@@ -492,7 +540,25 @@ mod tests {
     fn a_non_convex_reduced_problem_is_reported() {
         // Scale 8 makes R̃ indefinite at some stage; scale 6 (above) does not.
         let k = case(8.0);
-        assert!(convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12]).is_none());
+        assert!(convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12], None).is_none());
+    }
+
+    #[test]
+    fn mirroring_makes_an_indefinite_reduced_hessian_convex_and_leaves_a_definite_one_alone() {
+        let k = case(8.0);
+        let conv = convexify(&k.pb, &k.a, &k.b, &k.curv, &[false; 12], Some(1e-2)).expect("mirrored");
+        assert!(conv.modified);
+        assert_psd_blocks(&k, &conv);
+        // Clarabel solves the mirrored QP (it asserts Solved).
+        let (z, _, _) = solve_with(&k, &[false; 12], Some(1e-2));
+        assert!(z.iter().all(|v| v.is_finite()));
+        // Where R̃ is positive definite the mirror changes nothing (bit for bit).
+        let k6 = case(6.0);
+        let plain = convexify(&k6.pb, &k6.a, &k6.b, &k6.curv, &[false; 12], None).unwrap();
+        let mirrored = convexify(&k6.pb, &k6.a, &k6.b, &k6.curv, &[false; 12], Some(1e-2)).unwrap();
+        assert!(!mirrored.modified);
+        assert_eq!(plain.extra, mirrored.extra);
+        assert_eq!(plain.cost_to_go, mirrored.cost_to_go);
     }
 
     #[test]

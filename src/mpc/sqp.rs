@@ -195,6 +195,8 @@ struct Adaptive {
     price_cap: f64,
     /// Restarts from the rollout of the inputs (see `MAX_ROLLOUT_RESTARTS`).
     restarts: usize,
+    /// SQP iterations so far (the curvature's fallback changes after `MIRROR_AFTER`).
+    iteration: usize,
     qp_accuracy: f64,
     /// The QPs soften the state bounds (after an infeasible one, for the rest of the solve).
     elastic: bool,
@@ -383,6 +385,7 @@ impl Mpc {
             violation_price: VIOLATION_PRICE_START,
             price_cap: VIOLATION_PRICE_RANGE.1,
             restarts: 0,
+            iteration: 0,
             qp_accuracy: first_accuracy,
             elastic: false,
             // Decided by the initial iterate alone, so that a solve does not depend on the ones
@@ -397,10 +400,18 @@ impl Mpc {
         let mut last_step: Option<f64> = None;
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
-            let curvature = self.curvature(&lin, &adapt);
+            adapt.iteration = counters.iterations;
+            let mut curvature = self.curvature(&lin, &adapt);
             let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
             counters.iterations += 1;
             counters.add(&out);
+            if !solved(&out) && matches!(&curvature, Curvature::Exact(c) if c.modified) {
+                // Mirrored along a long horizon, R̃ₖ and Pₖ can grow past what Clarabel solves
+                // (DualInfeasible at 1e12): the stage-wise clipped blocks instead.
+                curvature = Curvature::Clipped(clip_stages(&self.problem, lin.curvature.as_deref().unwrap_or_default()));
+                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
+                counters.add(&out);
+            }
             if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
                 // The linearised state boxes are infeasible: soften them from here on.
                 adapt.elastic = true;
@@ -459,7 +470,7 @@ impl Mpc {
             // A full exact Newton step that contracted (or the first from a primal–dual warm
             // start, if small): the next QP may be the last, so it is solved to the finest
             // accuracy (bound-held inputs approach their bounds only as fast as the QP accuracy).
-            let newton = matches!(curvature, Curvature::Exact(_)) && length == 1.0;
+            let newton = matches!(&curvature, Curvature::Exact(c) if !c.modified) && length == 1.0;
             let contracting = match last_step {
                 Some(last) => step <= QUADRATIC_CONTRACTION * last,
                 None => warm.multipliers.is_some() && step <= QUADRATIC_CONTRACTION * scale,
@@ -513,13 +524,17 @@ impl Mpc {
     }
 
     /// The QP's curvature at the iterate: Gauss–Newton without the Lagrangian's curvature, else
-    /// the exact Newton blocks where the reduced Hessian is positive definite, else each stage
-    /// block clipped on its own. (Measured against IPOPT's inertia correction, δ·I added until
-    /// every R̃ₖ ≻ 0: with the filter line search the clipped blocks took fewer iterations on the
-    /// unicycle and the bicycle and as many on the cart-pole; see README.)
+    /// the exact Newton blocks where the reduced Hessian is positive definite. Where it is not:
+    /// in the first `MIRROR_AFTER` iterations each stage block clipped on its own (far from a
+    /// solution this finds the better minimum more often), later the Riccati sweep with every
+    /// indefinite R̃ₖ mirrored (a regularised Newton step that keeps the curvature's coupling
+    /// along the dynamics; with clipping alone the tail crawled linearly, up to 100 iterations).
+    /// Measurements in README.
     fn curvature(&self, lin: &Linearisation, adapt: &Adaptive) -> Curvature {
         let Some(curv) = &lin.curvature else { return Curvature::GaussNewton };
-        match convexify(&self.problem, &lin.a, &lin.b, curv, &adapt.pinned) {
+        // Not with softened boxes: there the mirrored steps stalled an infeasible pendulum.
+        let mirror = (adapt.iteration >= MIRROR_AFTER && !adapt.elastic).then_some(MIRROR_FLOOR);
+        match convexify(&self.problem, &lin.a, &lin.b, curv, &adapt.pinned, mirror) {
             Some(c) => Curvature::Exact(c),
             None => Curvature::Clipped(clip_stages(&self.problem, curv)),
         }

@@ -66,6 +66,16 @@ pub(crate) const PIN_WEIGHT: f64 = 1e2;
 /// A Cholesky pivot of R̃ below this fraction of its largest diagonal counts as not positive
 /// definite (the reduced Hessian is then treated as indefinite).
 pub(crate) const REDUCED_HESSIAN_FLOOR: f64 = 1e-8;
+/// Iterations after which an indefinite reduced Hessian is mirrored inside the Riccati sweep
+/// instead of clipping the stage blocks. 68 unicycle starts (median / max / mean iterations,
+/// starts at the best minimum) and 30 bicycle starts (median / max / mean): clipping only
+/// 10.5 / 100 / 22.0, 50 and 7 / 18 / 7.8; mirroring from the start 14 / 63 / 17.4, 51; after 4
+/// 9 / 39 / 12.4, 50 and 7 / 26 / 8.1 (one fixed start found a worse minimum); after 5
+/// 9 / 43 / 12.4, 51 and 7 / 38 / 8.4; after 8 10.5 / 38 / 13.0, 51 and 7 / 22 / 7.9.
+pub(crate) const MIRROR_AFTER: usize = 5;
+/// Smallest mirrored eigenvalue of R̃ₖ, relative to its largest diagonal entry (1e-1 … 1e-4
+/// changed no iteration count).
+pub(crate) const MIRROR_FLOOR: f64 = 1e-2;
 /// Eigenvalue floor of the stage-wise clipping fallback, relative to the block's largest.
 pub(crate) const CLIP_FLOOR: f64 = 1e-6;
 
