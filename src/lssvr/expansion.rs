@@ -164,29 +164,55 @@ impl<'a> Expansion<'a> {
     /// ∂g/∂z at one point, row-major `m × d` (chain rule through the input scaling).
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
-        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
         let (zs, sq, k) = self.distances_and_kernel(z);
-        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ)
-        let coef: Vec<f64> = sq.iter().zip(&k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
-        let mut jac = vec![0.0; m * d];
-        for j in 0..m {
-            let w: Vec<f64> = coef.iter().zip(&self.alpha_t[j * l..(j + 1) * l]).map(|(s, a)| s * a).collect();
-            for kf in 0..d {
-                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| vanishing(*wi, zs[kf] - c)).sum();
-                jac[j * d + kf] = g / self.scaling.scale[kf];
-            }
-        }
-        Ok(jac)
+        Ok(self.jacobian_from(&zs, &sq, &k))
     }
 
     /// Σⱼ yⱼ ∇²gⱼ(z), row-major d × d: the curvature of yᵀg for a second-order model.
     pub fn weighted_hessian(&self, z: &[f64], y: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
-        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
+        self.check_weights(y)?;
+        let (zs, sq, k) = self.distances_and_kernel(z);
+        Ok(self.weighted_hessian_from(&zs, &sq, &k, y))
+    }
+
+    /// The Jacobian and, given weights y, Σⱼ yⱼ ∇²gⱼ at one point from one kernel row (what a
+    /// second-order model needs per stage; as [`Self::jacobian`] and [`Self::weighted_hessian`]).
+    pub fn derivatives(&self, z: &[f64], y: Option<&[f64]>) -> Result<(Vec<f64>, Option<Vec<f64>>)> {
+        self.check_point("x", z)?;
+        if let Some(y) = y {
+            self.check_weights(y)?;
+        }
+        let (zs, sq, k) = self.distances_and_kernel(z);
+        Ok((self.jacobian_from(&zs, &sq, &k), y.map(|y| self.weighted_hessian_from(&zs, &sq, &k, y))))
+    }
+
+    fn check_weights(&self, y: &[f64]) -> Result<()> {
+        let m = self.n_outputs();
         if y.len() != m {
             return Err(LssvrError::invalid("y", format!("expected {m} weights, one per output, got {}", y.len())));
         }
-        let (zs, sq, k) = self.distances_and_kernel(z);
+        Ok(())
+    }
+
+    fn jacobian_from(&self, zs: &[f64], sq: &[f64], k: &[f64]) -> Vec<f64> {
+        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
+        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ)
+        let coef: Vec<f64> = sq.iter().zip(k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
+        let mut jac = vec![0.0; m * d];
+        let mut w = vec![0.0; l];
+        for j in 0..m {
+            w.iter_mut().zip(&coef).zip(&self.alpha_t[j * l..(j + 1) * l]).for_each(|((wi, s), a)| *wi = s * a);
+            for kf in 0..d {
+                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| vanishing(*wi, zs[kf] - c)).sum();
+                jac[j * d + kf] = g / self.scaling.scale[kf];
+            }
+        }
+        jac
+    }
+
+    fn weighted_hessian_from(&self, zs: &[f64], sq: &[f64], k: &[f64], y: &[f64]) -> Vec<f64> {
+        let (d, l) = (self.dim(), self.n_centers());
         // wᵢ = Σⱼ yⱼ αᵢⱼ; in scaled coordinates ∇² = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), vᵢ = z − cᵢ:
         // entry (a, b) is a dot product over the centers of (w∘o∘v_a) and v_b.
         let mut w = vec![0.0; l];
@@ -217,7 +243,7 @@ impl<'a> Expansion<'a> {
                 h[b * d + a] = val;
             }
         }
-        Ok(h)
+        h
     }
 
     /// An upper bound on ‖g(a) − g(b)‖₂ / ‖a − b‖₂ over all a ≠ b:

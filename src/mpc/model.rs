@@ -91,37 +91,35 @@ impl PredictionModel for Compensated<'_> {
         b: &mut [f64],
         hessian: Option<(&[f64], &mut [f64])>,
     ) -> ModelResult {
-        match hessian {
-            Some((ys, h)) => {
-                self.system.derivatives_stages(xs, us, a, b, Some((ys, &mut *h)))?;
-                if let Some(g) = &self.compensator {
-                    let (nx, nu) = (self.nx(), self.nu());
-                    let dd = (nx + nu) * (nx + nu);
-                    for (i, hi) in h.chunks_exact_mut(dd).enumerate() {
-                        let z: Vec<f64> = xs[i * nx..(i + 1) * nx].iter().chain(&us[i * nu..(i + 1) * nu]).copied().collect();
-                        let gh = g.weighted_hessian(&z, &ys[i * nx..(i + 1) * nx]).map_err(|e| format!("compensator: {e}"))?;
-                        hi.iter_mut().zip(gh).for_each(|(o, v)| *o += v);
-                    }
-                }
-                check(h, "the weighted Hessian")?;
-            }
+        let (nx, nu) = (self.nx(), self.nu());
+        let mut hessian = hessian;
+        match &mut hessian {
+            Some((ys, h)) => self.system.derivatives_stages(xs, us, a, b, Some((ys, &mut **h)))?,
             None => self.system.derivatives_stages(xs, us, a, b, None)?,
         }
         if let Some(g) = &self.compensator {
-            let (nx, nu) = (self.nx(), self.nu());
-            let stages = xs.chunks_exact(nx).zip(us.chunks_exact(nu));
-            for ((x, u), (ai, bi)) in stages.zip(a.chunks_exact_mut(nx * nx).zip(b.chunks_exact_mut(nx * nu))) {
-                let z: Vec<f64> = x.iter().chain(u).copied().collect();
-                let jac = g.jacobian(&z).map_err(|e| format!("compensator: {e}"))?;
-                for i in 0..nx {
+            // One kernel row per stage for g's Jacobian and, with multipliers, its curvature.
+            let dd = (nx + nu) * (nx + nu);
+            for i in 0..xs.len() / nx {
+                let z: Vec<f64> = xs[i * nx..(i + 1) * nx].iter().chain(&us[i * nu..(i + 1) * nu]).copied().collect();
+                let y = hessian.as_ref().map(|(ys, _)| &ys[i * nx..(i + 1) * nx]);
+                let (jac, gh) = g.derivatives(&z, y).map_err(|e| format!("compensator: {e}"))?;
+                let (ai, bi) = (&mut a[i * nx * nx..(i + 1) * nx * nx], &mut b[i * nx * nu..(i + 1) * nx * nu]);
+                for r in 0..nx {
                     for k in 0..nx {
-                        ai[i * nx + k] += jac[i * (nx + nu) + k];
+                        ai[r * nx + k] += jac[r * (nx + nu) + k];
                     }
                     for k in 0..nu {
-                        bi[i * nu + k] += jac[i * (nx + nu) + nx + k];
+                        bi[r * nu + k] += jac[r * (nx + nu) + nx + k];
                     }
                 }
+                if let (Some(gh), Some((_, h))) = (gh, hessian.as_mut()) {
+                    h[i * dd..(i + 1) * dd].iter_mut().zip(gh).for_each(|(o, v)| *o += v);
+                }
             }
+        }
+        if let Some((_, h)) = &hessian {
+            check(h, "the weighted Hessian")?;
         }
         check(a, "∂f/∂x")?;
         check(b, "∂f/∂u")
