@@ -7,7 +7,8 @@
 2. The docstrings keep Sphinx roles (:class:`~etmpc.LSSVR`), which read well in ``help()``.
    They become Markdown cross-references here (checked by ``mkdocs build --strict``: a reference
    that does not resolve is a warning); references outside etmpc become code.
-3. ``r*`` (the reference) would start Markdown emphasis: its asterisk is escaped outside code.
+3. ``r*`` (the reference) and ``x̂_N`` would start Markdown emphasis: the asterisk, and an
+   underscore after a combining mark, are escaped outside code.
 5. A compiled class's ``__new__`` signature (from ``_core.pyi``) is shown as the class
    signature, and the stub's private type aliases are spelled out.
 4. Module constants assigned together (``POS_MAX, V_MAX, W_MAX = 10.0, 2.0, 2.0``), which griffe
@@ -36,6 +37,8 @@ _READABLE = {
     "npt.ArrayLike": "ArrayLike",
 }
 _STAR = re.compile(r"(?<=[\w)])\*(?![*\w])")
+# x̂_N: an underscore after a combining mark (the hat) would open Markdown emphasis
+_HAT_UNDERSCORE = re.compile(r"(?<=[\u0300-\u036f])_")
 
 
 def _role(match: re.Match, pkg: griffe.Module) -> str:
@@ -52,6 +55,10 @@ def _role(match: re.Match, pkg: griffe.Module) -> str:
     return f"[`{shown}`][{target}]"
 
 
+def _escape(text: str) -> str:
+    return _HAT_UNDERSCORE.sub(r"\\_", _STAR.sub(r"\\*", text))
+
+
 def _markdown(text: str, pkg: griffe.Module) -> str:
     out, fenced = [], False
     for line in text.splitlines():
@@ -63,7 +70,7 @@ def _markdown(text: str, pkg: griffe.Module) -> str:
             continue
         parts = re.split(r"(``.*?``|`[^`]*`)", _ROLE.sub(lambda m: _role(m, pkg), line))
         # outside code spans only (the odd parts are code)
-        out.append("".join(p if i % 2 else _STAR.sub(r"\\*", p) for i, p in enumerate(parts)))
+        out.append("".join(p if i % 2 else _escape(p) for i, p in enumerate(parts)))
     return "\n".join(out)
 
 

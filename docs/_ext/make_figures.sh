@@ -8,13 +8,13 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 img="$root/docs/img" snip="$root/docs/snippets"
-etmpc paper --out results > paper.txt
+etmpc paper --out results > "$snip/paper.txt"
 etmpc demo --out results > "$snip/demo.txt"
 python "$root/examples/pendulum.py" --steps 60 --out results/pendulum > "$snip/pendulum.txt"
 python "$root/examples/cartpole.py" --out results/cartpole > "$snip/cartpole.txt"
-etmpc tradeoff --out results/tradeoff > tradeoff.txt 2> /dev/null
-etmpc sweep --deltas 0,0.4,0.8 --trials 2 --out results/sweep > sweep.txt 2> /dev/null
+etmpc tradeoff --out results/tradeoff > "$snip/tradeoff.txt" 2> /dev/null
+etmpc sweep --deltas 0,0.4,0.8 --trials 2 --out results/sweep > "$snip/sweep.txt" 2> /dev/null
 python "$root/docs/snippets/your_system.py" > "$snip/your_system.txt"
 cp results/figure1.png results/compensator.png results/pendulum/pendulum.png results/cartpole/cartpole.png \
    results/tradeoff/tradeoff.png results/sweep/sweep.png oscillator.png oscillator_lssvr.png "$img/"
-cat paper.txt tradeoff.txt sweep.txt
+cat "$snip/paper.txt" "$snip/tradeoff.txt" "$snip/sweep.txt"

@@ -356,13 +356,29 @@ macro_rules! bound_trigger {
             fn reset(&mut self) {
                 self.inner.reset();
             }
-            /// Records a solve at this step; `x_err` = x − r* (n,) at the solve.
+            /// Records a solve at this step.
+            ///
+            /// Parameters
+            /// ----------
+            /// x_err : sequence of float, length n
+            ///     x − r* at the solve.
             fn solved(&mut self, x_err: Vec<f64>) -> PyResult<()> {
                 self.inner.solved(&x_err).map_err(bounds_err)
             }
-            /// Decides at this step from `x_err` = x − r* (n,) and the measured prediction error
-            /// `e` = ‖x − x̂(k|s)‖ ≥ 0; returns a `Decision`. Call it once per step, and `solved`
-            /// when a solve follows.
+            /// Decides whether to solve at this step; call it once per step, and `solved` when a
+            /// solve follows.
+            ///
+            /// Parameters
+            /// ----------
+            /// x_err : sequence of float, length n
+            ///     x − r* at this step.
+            /// e : float
+            ///     The measured prediction error ‖x − x̂(k|s)‖ ≥ 0 of the plan in force.
+            ///
+            /// Returns
+            /// -------
+            /// Decision
+            ///     The rule that decided, both sides of its inequality, and whether to solve.
             fn check(&mut self, x_err: Vec<f64>, e: f64) -> PyResult<PyDecision> {
                 Ok(PyDecision { inner: self.inner.check(&x_err, e).map_err(bounds_err)? })
             }
@@ -504,13 +520,30 @@ impl PyPeriodicTrigger {
     fn reset(&mut self) {
         self.inner.reset();
     }
-    /// Records a solve at this step (the arguments are accepted for a common interface).
+    /// Records a solve at this step.
+    ///
+    /// Parameters
+    /// ----------
+    /// x_err : sequence of float, optional
+    ///     Ignored (accepted for the common interface of the triggers).
     #[pyo3(signature = (x_err=None))]
     fn solved(&mut self, x_err: Option<Vec<f64>>) {
         let _ = x_err;
         self.inner.solved();
     }
-    /// Decides at this step: a solve every `every` steps (the arguments are ignored).
+    /// Decides at this step: a solve every `every` steps.
+    ///
+    /// Parameters
+    /// ----------
+    /// x_err : sequence of float, optional
+    ///     Ignored.
+    /// e : float, optional
+    ///     Ignored.
+    ///
+    /// Returns
+    /// -------
+    /// Decision
+    ///     Rule "initial" before the first solve, then "periodic".
     #[pyo3(signature = (x_err=None, e=None))]
     fn check(&mut self, x_err: Option<Vec<f64>>, e: Option<f64>) -> PyDecision {
         let _ = (x_err, e);
