@@ -82,12 +82,7 @@ def main(argv=None) -> dict:
     gamma = float(np.max(np.linalg.norm(D, axis=1)))  # the nominal controller's disturbance bound
 
     def controller(kind, kappa, safety=True):
-        c = etmpc.Constants(
-            **{
-                **{k: getattr(consts, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "sources")},
-                "kappa": kappa,
-            }
-        )
+        c = consts.with_kappa(kappa)
         if kind == "periodic_mpc":
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)

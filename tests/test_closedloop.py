@@ -272,7 +272,7 @@ def test_the_csv_log_drops_a_row_cut_off_mid_write_before_appending(tmp_path):
 
 def paper_controller(name="lssvr_etmpc", steps=25):
     s = paper.Setting(steps=steps)
-    consts = etmpc.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": 5.7e-5})
+    consts = paper.constants_for(s).with_kappa(5.7e-5)
     return paper.controller(name, s, consts), s
 
 

@@ -51,7 +51,7 @@ error against σα‖x − r*‖^w:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -526,6 +526,17 @@ class Constants:
         MeasuredErrorTrigger
         """
         return MeasuredErrorTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound)
+
+    def with_kappa(self, kappa: float) -> Constants:
+        """The same constants with another κ (checked like the constructor's).
+
+        Examples
+        --------
+        >>> c = Constants(lf=1.2, lg=0.1, lv=10.0, lc=20.0, alpha=0.5, w=2.0, horizon=5)
+        >>> c.with_kappa(1e-3).kappa, c.kappa
+        (0.001, 1.0)
+        """
+        return replace(self, kappa=kappa)
 
     def to_dict(self) -> dict:
         """The constants as a JSON-ready dict, with ``lfhat`` and ``lz`` (a list) added."""

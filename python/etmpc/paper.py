@@ -305,7 +305,7 @@ def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: in
     base = constants_for(s, 1.0)
 
     def make(kappa):
-        return controller("standard_etmpc", s, bounds.Constants(**{**_fields(base), "kappa": kappa}))
+        return controller("standard_etmpc", s, base.with_kappa(kappa))
 
     return _calibrate(
         make,
@@ -316,10 +316,6 @@ def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: in
         target=round(target * s.steps / 60),
         iters=iters,
     )
-
-
-def _fields(c) -> dict:
-    return {k: getattr(c, k) for k in ("lf", "lg", "lv", "lc", "alpha", "w", "horizon", "kappa", "sources")}
 
 
 def run_paper(
@@ -360,7 +356,7 @@ def run_paper(
     calibrated = kappa is None
     if calibrated:
         kappa = calibrate_kappa(s)
-    consts = bounds.Constants(**{**_fields(constants_for(s)), "kappa": kappa})
+    consts = constants_for(s).with_kappa(kappa)
     results = {name: run_one(name, s, consts, progress) for name in CONTROLLERS}
     summary = {
         "steps": s.steps,

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bounds, paper
+from . import paper
 from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
 from .errors import InvalidArgumentError
 
@@ -58,7 +58,7 @@ def _task(args):
     delta, trial, seed, steps, kappa, sigma = args
     x0, goal = _start_goal(seed, trial)
     s = paper.Setting(delta=delta, x0=x0, reference=goal, steps=steps, sigma=sigma, seed=seed + trial)
-    consts = bounds.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": kappa})
+    consts = paper.constants_for(s).with_kappa(kappa)
     rows = []
     for name in paper.CONTROLLERS:
         summ = paper.run_one(name, s, consts).summary()

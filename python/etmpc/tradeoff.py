@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bounds, paper
+from . import paper
 from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
 from .errors import InvalidArgumentError
 
@@ -60,7 +60,7 @@ def _task(args):
     # plain numbers in, plain numbers out: this tuple is all a worker receives
     name, kappa, sigma, steps = args
     s = paper.Setting(steps=steps, sigma=sigma)
-    consts = bounds.Constants(**{**paper._fields(paper.constants_for(s)), "kappa": kappa})
+    consts = paper.constants_for(s).with_kappa(kappa)
     summ = paper.run_one(name, s, consts).summary()
     return name, {
         "kappa": kappa,
