@@ -1,7 +1,5 @@
 """Your own CasADi model under the event-triggered controller, end to end (docs: Your own system)."""
 
-import dataclasses
-
 import casadi as ca
 import numpy as np
 
@@ -67,7 +65,7 @@ print(f"L_f = {consts.lf:.3f}, L_g = {consts.lg:.3f}, L_V = {consts.lv:.1f}, L_c
 # 5. The controllers. κ scales the L_Z_j: calibrate it so that the nominal rule solves at about a
 #    quarter of the steps.
 def controller(kind: str, kappa: float, safety: bool = True) -> etmpc.EventTriggeredMPC:
-    c = dataclasses.replace(consts, kappa=kappa)
+    c = consts.with_kappa(kappa)
     if kind == "periodic_mpc":
         return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
     trigger = c.paper_trigger(sigma=0.5, bound=gamma)

@@ -908,7 +908,7 @@ def calibrate_kappa(
 
     Examples
     --------
-    >>> import dataclasses, numpy as np, etmpc
+    >>> import numpy as np, etmpc
     >>> sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
     >>> plant = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.006, 0.12])
     >>> box = dict(x_min=[-2, -2], x_max=[2, 2], u_min=[-1], u_max=[1])
@@ -916,7 +916,7 @@ def calibrate_kappa(
     >>> base = etmpc.Constants.compute(sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), reference=[0, 0],
     ...                                horizon=10, **box)
     >>> def make(kappa):
-    ...     c = dataclasses.replace(base, kappa=kappa)
+    ...     c = base.with_kappa(kappa)
     ...     return etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.01), safety=False)
     >>> kappa = etmpc.calibrate_kappa(make, plant, [1.0, 0.0], steps=20, reference=[0, 0], target=5, iters=12)
     >>> res = etmpc.simulate(plant, make(kappa), [1.0, 0.0], 20, [0, 0])
