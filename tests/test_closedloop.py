@@ -634,3 +634,23 @@ def test_a_system_without_a_stabilising_linearisation_falls_back_to_zero_inputs_
     with pytest.warns(RuntimeWarning, match="not stabilisable"):
         res = etmpc.simulate(sys, ctrl, [0.1, 0.0], 8, [0.0, 0.0])
     np.testing.assert_array_equal(res.inputs[5:], 0.0)  # the plan ran out after 5 steps: h = 0
+
+
+def test_calibrate_kappa_warns_where_the_count_jumps_past_the_target():
+    # A controller that solves at every step above κ = 1e-10 and only when its plan lapses below:
+    # no κ gives 8 solves in 20 steps, and the caller must hear so, with both sides of the jump.
+    sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    mpc = etmpc.MPC(sys, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+
+    def make(kappa):
+        every = 1 if kappa > 1e-10 else 25
+        return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=every), safety=False)
+
+    with pytest.warns(UserWarning, match=r"closest trigger count to the target 8 is \d+ .*jumps from \d+ .* to 20"):
+        kappa, count = etmpc.calibrate_kappa(make, sys, [1.0, 0.0], 20, [0, 0], target=8, iters=12, full_output=True)
+    assert count != 8 and count == etmpc.simulate(sys, make(kappa), [1.0, 0.0], 20, [0, 0]).triggered.sum()
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a reachable target: no warning
+        etmpc.calibrate_kappa(make, sys, [1.0, 0.0], 20, [0, 0], target=20, iters=12)

@@ -873,13 +873,19 @@ def calibrate_kappa(
     target,
     iters: int = 14,
     log10_range: tuple[float, float] = (-30.0, 5.0),
-) -> float:
+    full_output: bool = False,
+):
     """The scale κ of the constants L_Z_j whose closed loop triggers closest to a target.
 
     Bisection on log₁₀ κ over ``log10_range``: a larger κ makes the rules (19)–(21) stricter, so
     the count grows with κ. Unscaled (κ = 1) the analysis' constants make every step trigger on
     most systems; the κ that gives a useful number of solves differs by orders of magnitude
-    between systems (1e-9 … 1e-4).
+    between systems (seen from 1e-15 to 1e-4).
+
+    The count is a step function of κ and can jump: where the state settles at an offset from
+    r* (a model mismatch that moves the equilibrium), the rules fire either at every step or only
+    at the horizon lapses, with nothing in between. A :class:`UserWarning` then says so, with
+    the counts on both sides of the jump; check the count you get (``full_output=True``).
 
     Parameters
     ----------
@@ -900,11 +906,19 @@ def calibrate_kappa(
         Bisection steps (one :func:`simulate` each).
     log10_range : (float, float), default (-30, 5)
         The bracket of log₁₀ κ.
+    full_output : bool, default False
+        Also return the trigger count of the returned κ.
 
     Returns
     -------
-    float
-        The κ of the trial whose count was closest to the target.
+    float, or (float, int) with ``full_output``
+        The κ of the trial whose count was closest to the target (of equally close ones, the
+        last, nearest the bracket's end), and with ``full_output`` its trigger count.
+
+    Warns
+    -----
+    UserWarning
+        When the closest count misses the target by more than max(1, 25 %) of it.
 
     Examples
     --------
@@ -936,13 +950,29 @@ def calibrate_kappa(
     lo, hi = (float(v) for v in log10_range)
     if not lo < hi:
         raise InvalidArgumentError(f"log10_range: must be (low, high) with low < high, got {log10_range}")
-    best = (math.inf, 1.0)
+    trials: list[tuple[float, int]] = []
     for _ in range(int(iters)):
         mid = (lo + hi) / 2
-        triggers = simulate(plant, make_controller(10**mid), x0, steps, reference).triggered.sum()
-        best = min(best, (abs(triggers - target), 10**mid))
+        triggers = int(simulate(plant, make_controller(10**mid), x0, steps, reference).triggered.sum())
+        trials.append((10**mid, triggers))
         if triggers > target:
             hi = mid
         else:
             lo = mid
-    return best[1]
+    # The last of the closest trials: later ones lie nearer the jump the bisection converges to.
+    kappa, count = min(reversed(trials), key=lambda t: abs(t[1] - target))
+    if abs(count - target) > max(1.0, 0.25 * target):
+        below = max((t for t in trials if t[1] <= target), default=None, key=lambda t: t[0])
+        above = min((t for t in trials if t[1] > target), default=None, key=lambda t: t[0])
+        jump = ""
+        if below and above:
+            jump = (
+                f"; the count jumps from {below[1]} (κ = {below[0]:.3g}) to {above[1]} (κ = {above[0]:.3g}) and no κ"
+                " between gives another (a state that settles away from r* makes the rules fire at every step or"
+                " only at horizon lapses)"
+            )
+        warnings.warn(
+            f"calibrate_kappa: the closest trigger count to the target {target:g} is {count} (κ = {kappa:.3g}){jump}",
+            stacklevel=2,
+        )
+    return (kappa, count) if full_output else kappa

@@ -106,11 +106,12 @@ def triggers(ax, result):
         The run.
     """
     k = np.arange(len(result.triggered))
+    t = result.time[: len(k)]
     rules = np.array(result.trigger_rules, dtype=object)
     for rule in dict.fromkeys(r for r, t in zip(rules, result.triggered) if t):
         sel = result.triggered & (rules == rule)
         ax.stem(
-            k[sel],
+            t[sel],
             np.ones(sel.sum()),
             linefmt=RULE_COLOURS.get(rule, "C9"),
             markerfmt="o",
@@ -118,7 +119,8 @@ def triggers(ax, result):
             label=f"{rule} ({int(sel.sum())})",
         )
     ax.set(
-        xlabel="step k",
+        xlabel="time",
+        xlim=_span(result),
         yticks=[],
         ylim=(0, 1.4),
         title=f"solves, {result.name}: {int(result.triggered.sum())} of {len(k)}",
@@ -137,11 +139,13 @@ def prediction_error(ax, result):
     result : SimulationResult
         The run.
     """
-    k = np.arange(len(result.prediction_errors))
-    ax.semilogy(k, np.maximum(result.prediction_errors, 1e-16), label="‖x_k − x̂(k|s)‖")
+    t = result.time[: len(result.prediction_errors)]
+    # An exact prediction (e = 0, as at a solve) has no place on a log scale: left out.
+    e = np.where(result.prediction_errors > 0, result.prediction_errors, np.nan)
+    ax.semilogy(t, e, label="‖x_k − x̂(k|s)‖")
     if np.any(np.isfinite(result.eps)):
-        ax.semilogy(k, result.eps, "k--", lw=1, label="bound in force (ε or γ)")
-    ax.set(xlabel="step k", title=f"prediction error, {result.name}")
+        ax.semilogy(t, result.eps[: len(t)], "k--", lw=1, label="one-step bound in force (ε or γ)")
+    ax.set(xlabel="time", xlim=_span(result), title=f"prediction error, {result.name}")
     ax.legend(fontsize=8)
 
 
@@ -166,6 +170,15 @@ def disturbance(ax, result, names=None):
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
     ax.set(xlabel="time", title=f"disturbance and its prediction, {result.name}")
     ax.legend(fontsize=7, ncol=2)
+
+
+def _span(result):
+    """The run's time axis, from its first to its last state."""
+    return float(result.time[0]), float(result.time[len(result.states) - 1])
+
+
+#: Line styles that tell overlaid runs apart where their lines coincide.
+_STYLES = ("-", "--", "-.", ":")
 
 
 def _pyplot(path):
@@ -238,15 +251,17 @@ def compare(results, path=None, state_names=None, input_names=None):
     n, m = results[0].states.shape[1], results[0].inputs.shape[1]
     xs, us = _names("x", n, state_names), _names("u", m, input_names)
     fig, ax = plt.subplots(n + m + 1, 1, figsize=(9, 2.0 * (n + m + 1)), constrained_layout=True, sharex=True)
-    for r in results:
+    for j, r in enumerate(results):
         label = f"{r.name}: {int(r.triggered.sum())} solves, cost {r.summary()['closed_loop_cost']:.4g}"
+        style = dict(color=f"C{j % 10}", ls=_STYLES[j % len(_STYLES)])
         for i in range(n):
-            ax[i].plot(r.time[: len(r.states)], r.states[:, i], label=label if i == 0 else None)
+            ax[i].plot(r.time[: len(r.states)], r.states[:, i], label=label if i == 0 else None, **style)
         for i in range(m):
-            ax[n + i].step(r.time[: len(r.inputs)], r.inputs[:, i], where="post")
-        ax[-1].step(r.time[: len(r.triggered)], np.cumsum(r.triggered), where="post")
+            ax[n + i].step(r.time[: len(r.inputs)], r.inputs[:, i], where="post", **style)
+        ax[-1].step(r.time[: len(r.triggered)], np.cumsum(r.triggered), where="post", **style)
     for i in range(n):
         ax[i].axhline(results[0].reference[i], color="k", ls=":", lw=1)
+        ax[i].margins(y=0.1)
         ax[i].set(ylabel=xs[i])
     for i in range(m):
         ax[n + i].set(ylabel=us[i])
