@@ -134,7 +134,7 @@ def test_bad_online_parameters(kwargs, arg):
 
 def test_failed_update_changes_nothing(rng):
     w = etmpc.OnlineLSSVR(window=4, input_scale=[1.0, 2.0])
-    with pytest.raises(InvalidArgumentError, match="^x:.*input_scale"):
+    with pytest.raises(InvalidArgumentError, match="^input_scale: has 2 entries but the first sample x has 3"):
         w.update([1.0, 2.0, 3.0], 1.0)
     for x, y in zip(rng.normal(size=(6, 2)), rng.normal(size=6)):
         w.update(x, y)

@@ -310,7 +310,15 @@ impl OnlineLssvr {
             }
         } else if let Some(s) = &self.params.input_scale {
             if s.len() != x.len() {
-                return Err(LssvrError::invalid("x", format!("has {} features but input_scale has {} entries", x.len(), s.len())));
+                // The first sample fixes the dimension: one of the two is wrong, most likely the scale.
+                return Err(LssvrError::invalid(
+                    "input_scale",
+                    format!(
+                        "has {} entries but the first sample x has {} features (one scale per feature of z = (x, u))",
+                        s.len(),
+                        x.len()
+                    ),
+                ));
             }
         }
         check_finite("x", x, x.len())?;
