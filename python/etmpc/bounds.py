@@ -654,7 +654,13 @@ class Constants:
         else:
             sources["lc"] = "given"
         if alpha is None or w is None:
-            a, ww = cost_alpha_w(Q, R)
+            try:
+                a, ww = cost_alpha_w(Q, R)
+            except InvalidArgumentError as exc:
+                raise InvalidArgumentError(
+                    f"{exc} — give alpha= and w= for a semidefinite Q"
+                    " (Assumption 2: L(x, u) ≥ α‖(x − r*, u)‖^w on the box)"
+                ) from None
             alpha = a if alpha is None else alpha
             w = ww if w is None else w
             sources["alpha_w"] = "computed"
