@@ -884,8 +884,9 @@ def calibrate_kappa(
 
     The count is a step function of κ and can jump: where the state settles at an offset from
     r* (a model mismatch that moves the equilibrium), the rules fire either at every step or only
-    at the horizon lapses, with nothing in between. A :class:`UserWarning` then says so, with
-    the counts on both sides of the jump; check the count you get (``full_output=True``).
+    at the horizon lapses, with nothing in between. A warning (``UserWarning``) then says so, with
+    the counts on both sides of the jump, when the closest count misses the target by more than
+    max(1, 25 %) of it; check the count you get (``full_output=True``).
 
     Parameters
     ----------
@@ -914,11 +915,6 @@ def calibrate_kappa(
     float, or (float, int) with ``full_output``
         The κ of the trial whose count was closest to the target (of equally close ones, the
         last, nearest the bracket's end), and with ``full_output`` its trigger count.
-
-    Warns
-    -----
-    UserWarning
-        When the closest count misses the target by more than max(1, 25 %) of it.
 
     Examples
     --------
