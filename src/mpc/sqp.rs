@@ -402,31 +402,8 @@ impl Mpc {
             let lin = linearise(model, &mut it, n)?;
             adapt.iteration = counters.iterations;
             let mut curvature = self.curvature(&lin, &adapt);
-            let mut out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
             counters.iterations += 1;
-            counters.add(&out);
-            if !solved(&out) && matches!(&curvature, Curvature::Exact(c) if c.modified) {
-                // Mirrored along a long horizon, R̃ₖ and Pₖ can grow past what Clarabel solves
-                // (DualInfeasible at 1e12): the stage-wise clipped blocks instead.
-                curvature = Curvature::Clipped(clip_stages(&self.problem, lin.curvature.as_deref().unwrap_or_default()));
-                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
-                counters.add(&out);
-            }
-            if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
-                // The linearised state boxes are infeasible: soften them from here on.
-                adapt.elastic = true;
-                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
-                counters.add(&out);
-            }
-            // Priced far above the cost, Clarabel's interior point can stall on the slacks of an
-            // infeasible problem (InsufficientProgress at 1e6 on a pendulum that must leave
-            // its box): solve again at a lower price, and keep it below that from here on.
-            while !solved(&out) && (adapt.elastic || self.qp.has_terminal_set()) && adapt.violation_price > VIOLATION_PRICE_RANGE.0 {
-                adapt.price_cap = (adapt.violation_price / PRICE_BACKOFF).max(VIOLATION_PRICE_RANGE.0);
-                adapt.violation_price = adapt.price_cap;
-                out = self.solve_qp(&it, &lin, &curvature, reference, radii, &mut adapt);
-                counters.add(&out);
-            }
+            let mut out = self.solve_qp_or_recover(&it, &lin, &mut curvature, reference, radii, &mut adapt, &mut counters);
             if !solved(&out) {
                 let mut sol = self.failure(model, x0, it.u, reference, radii, counters, start, format!("{:?}", out.status))?;
                 sol.model_time = timed.seconds.get();
@@ -455,14 +432,7 @@ impl Mpc {
                 (false, 1.0)
             };
             if length < MIN_STEP_LENGTH && adapt.elastic && adapt.restarts < MAX_ROLLOUT_RESTARTS {
-                // No step along the softened QP's direction lowers the merit: linearised at
-                // states far from a trajectory (large defects), its plan leaves the boxes more
-                // than it closes the defects. Start again from the rollout of the inputs (no
-                // defects), so that the QPs trade cost against the boxes' violation alone.
-                it.x = rollout(model, x0, &it.u, n)?;
-                it.f = Some(it.x[nx..].to_vec());
-                adapt.filter = None;
-                adapt.restarts += 1;
+                restart_from_rollout(model, x0, &mut it, &mut adapt, n)?;
             }
             it.duals = Some(out.dyn_duals.clone());
             let accuracy_used = adapt.qp_accuracy;
@@ -587,6 +557,44 @@ impl Mpc {
         if let Some(first) = tried {
             out.iterations += first.iterations;
             out.solve_time += first.solve_time;
+        }
+        out
+    }
+
+    /// The QP of an iteration, and where it fails the fallbacks in turn: clipped blocks instead of
+    /// a mirrored R̃ (mirrored along a long horizon, R̃ₖ and Pₖ can grow past what Clarabel solves,
+    /// DualInfeasible at 1e12); softened state boxes when the linearised ones are infeasible
+    /// (for the rest of the solve); a lower slack price when Clarabel stalls on the slacks of an
+    /// infeasible problem (InsufficientProgress at 1e6 on a pendulum that must leave its box),
+    /// which then caps the price. Every QP solved is counted.
+    #[allow(clippy::too_many_arguments)]
+    fn solve_qp_or_recover(
+        &mut self,
+        it: &Iterate,
+        lin: &Linearisation,
+        curvature: &mut Curvature,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        adapt: &mut Adaptive,
+        counters: &mut Counters,
+    ) -> QpOutcome {
+        let mut out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+        counters.add(&out);
+        if !solved(&out) && matches!(&*curvature, Curvature::Exact(c) if c.modified) {
+            *curvature = Curvature::Clipped(clip_stages(&self.problem, lin.curvature.as_deref().unwrap_or_default()));
+            out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+            counters.add(&out);
+        }
+        if !solved(&out) && !adapt.elastic && self.qp.has_state_bounds() {
+            adapt.elastic = true;
+            out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+            counters.add(&out);
+        }
+        while !solved(&out) && (adapt.elastic || self.qp.has_terminal_set()) && adapt.violation_price > VIOLATION_PRICE_RANGE.0 {
+            adapt.price_cap = (adapt.violation_price / PRICE_BACKOFF).max(VIOLATION_PRICE_RANGE.0);
+            adapt.violation_price = adapt.price_cap;
+            out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+            counters.add(&out);
         }
         out
     }
@@ -807,6 +815,19 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
     };
     it.f = Some(f);
     Ok(lin)
+}
+
+/// Where no step along the softened QP's direction lowers the merit (linearised at states far
+/// from a trajectory, its plan leaves the boxes more than it closes the defects): the states
+/// become the rollout of the inputs (no defects), so that the QPs trade cost against the boxes'
+/// violation alone, and the filter starts afresh.
+fn restart_from_rollout(model: &dyn PredictionModel, x0: &[f64], it: &mut Iterate, adapt: &mut Adaptive, n: usize) -> Result<()> {
+    let nx = model.nx();
+    it.x = rollout(model, x0, &it.u, n)?;
+    it.f = Some(it.x[nx..].to_vec());
+    adapt.filter = None;
+    adapt.restarts += 1;
+    Ok(())
 }
 
 /// fᵢ − Aᵢx̄ᵢ − Bᵢūᵢ, with the x₀ term kept on the right (x₀ is data, not a variable).
