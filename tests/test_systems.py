@@ -585,3 +585,21 @@ def test_an_affine_casadi_model_is_solved_as_one_qp_like_the_linear_system():
     b = etmpc.MPC(etmpc.LinearSystem(Ad, Bd), **setup).solve([1.0, 0.0], [0, 0], u_ref=[0.2])
     assert a.iterations == b.iterations == 1
     np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-9)
+
+
+def test_a_python_system_may_return_arrays_in_any_memory_order():
+    # Returned arrays are read in their logical order whatever their layout (Fortran order and
+    # strided views used to be safe only through a generic, slow conversion).
+    class Fortran(PythonUnicycle):
+        def jacobians(self, x, u):
+            A, B = super().jacobians(x, u)
+            return np.asfortranarray(A), np.repeat(B, 2, axis=1)[:, ::2]  # a strided view of B
+
+        def hessian(self, x, u, lam):
+            return np.asfortranarray(super().hessian(x, u, lam))
+
+    ref, x0 = [5, 8, np.pi], [4, 7, 3]
+    plain = etmpc.MPC(PythonUnicycle(), **UNICYCLE).solve(x0, ref)
+    other = etmpc.MPC(Fortran(), **UNICYCLE).solve(x0, ref)
+    assert other.iterations == plain.iterations
+    np.testing.assert_array_equal(other.inputs, plain.inputs)

@@ -78,6 +78,17 @@ pub(crate) fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
 /// `obj` converted by `numpy.asarray(obj, float64)`, with its shape and its values in row-major
 /// order; an error message names `what` when it cannot be converted.
 pub(crate) fn float_values(obj: &Bound<'_, PyAny>, what: &str) -> Result<(Vec<usize>, Vec<f64>), String> {
+    // A float64 array (what CasADi and numpy code return) is read directly: this runs on every
+    // evaluation of a Python system, where the generic path cost more than CasADi's own work.
+    if let Ok(arr) = obj.cast::<PyArrayDyn<f64>>() {
+        let ro = arr.readonly();
+        let shape = ro.shape().to_vec();
+        let values = match ro.as_slice() {
+            Ok(s) if ro.is_c_contiguous() => s.to_vec(),
+            _ => ro.as_array().iter().copied().collect(),
+        };
+        return Ok((shape, values));
+    }
     let py = obj.py();
     let np = py.import("numpy").map_err(|e| e.to_string())?;
     if np.call_method1("iscomplexobj", (obj,)).and_then(|v| v.extract::<bool>()).unwrap_or(false) {
