@@ -175,3 +175,26 @@ def test_predictions_and_updates_from_several_threads_neither_fail_nor_starve():
     assert not errors, errors
     assert counts["upd"] == 200 and counts["pred"] > 0
     assert w.n_updates_ == 300 + 200
+
+
+def test_a_tuned_window_picks_the_loo_best_pair_in_its_own_units_and_equals_the_batch_fit():
+    rng = np.random.default_rng(5)
+    Z = rng.uniform([-2.0, -4.0], [2.0, 4.0], size=(120, 2))
+    D = np.stack([np.sin(Z[:, 0]) * 0.1, 0.05 * np.cos(Z[:, 1])], axis=1)
+    scale = np.array([2.0, 4.0])
+    gammas, cs = [0.1, 0.5, 2.0], [1e2, 1e4]
+    w = etmpc.OnlineLSSVR.tune(Z, D, gammas, cs, window=100, input_scale=scale)
+    # The pair is the LOO minimiser of batch fits on Z / scale without standardising (explicit grid).
+    loo = {
+        (g, c): np.mean(etmpc.LSSVR(gamma=g, c=c, standardize=False).fit(Z / scale, D).loo_residuals() ** 2)
+        for g in gammas
+        for c in cs
+    }
+    assert (w.gamma, w.c) == min(loo, key=loo.get)
+    assert w.n_samples_ == 100
+    batch = etmpc.LSSVR(gamma=w.gamma, c=w.c, standardize=False).fit(Z[-100:] / scale, D[-100:])
+    np.testing.assert_allclose(w.predict(Z[:10]), batch.predict(Z[:10] / scale), atol=1e-9)
+    # Tuned with standardisation instead (LSSVR.tune's default), γ is in other units.
+    assert etmpc.LSSVR.tune(Z, D, gammas, cs).input_scale_.tolist() != [1.0, 1.0]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^input_scale:"):
+        etmpc.OnlineLSSVR.tune(Z, D, gammas, cs, input_scale=[1.0, -1.0])

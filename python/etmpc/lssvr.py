@@ -452,6 +452,9 @@ class OnlineLSSVR:
     True
     """
 
+    #: Set by :meth:`tune`: the grid ("gammas", "cs") and its leave-one-out MSE ("loo_mse").
+    tune_results_: dict
+
     def __init__(
         self,
         *,
@@ -471,6 +474,65 @@ class OnlineLSSVR:
         self.window, self.kernel, self.gamma, self.c = int(window), kernel, gamma, c
         self.input_scale, self.drift_tol = input_scale, drift_tol
         self._single: bool | None = None
+
+    @classmethod
+    def tune(
+        cls,
+        X,
+        Y,
+        gammas: Sequence[float],
+        cs: Sequence[float],
+        *,
+        window: int = 200,
+        kernel: str = "rbf",
+        input_scale=None,
+        drift_tol: float = 1e-9,
+    ) -> OnlineLSSVR:
+        """A window tuned on data: the (gamma, c) of the grid with the least leave-one-out error
+        in the window's own units (inputs divided by ``input_scale``, not standardised), filled
+        with the last ``window`` rows of the data.
+
+        :meth:`LSSVR.tune` standardises by default, so its γ is not the window's; this picks the
+        pair by :meth:`LSSVR.tune` on ``X / input_scale`` without standardising (the window and
+        that batch fit agree on the same samples to rounding).
+
+        Parameters
+        ----------
+        X : array_like, shape (l, d)
+            The inputs z = (x, u).
+        Y : array_like, shape (l,) or (l, n_outputs)
+            The targets (the disturbance d).
+        gammas, cs : sequence of float
+            The grid, as in :meth:`LSSVR.tune`.
+        window, kernel, input_scale, drift_tol
+            As in the constructor.
+
+        Returns
+        -------
+        OnlineLSSVR
+            The tuned window with its samples; ``tune_results_`` as in :meth:`LSSVR.tune`.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc
+        >>> rng = np.random.default_rng(0)
+        >>> Z = rng.uniform(-2, 2, size=(80, 2))
+        >>> w = etmpc.OnlineLSSVR.tune(Z, np.sin(Z[:, 0]), [0.3, 1.0], [1e2, 1e4], window=50, input_scale=[2, 2])
+        >>> w.n_samples_, w.gamma in (0.3, 1.0)
+        (50, True)
+        """
+        X = as_matrix("X", X)
+        scale = np.ones(X.shape[1]) if input_scale is None else np.asarray(input_scale, dtype=float).reshape(-1)
+        if scale.shape != (X.shape[1],) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise InvalidArgumentError(f"input_scale: need {X.shape[1]} finite values > 0, got {input_scale!r}")
+        best = LSSVR.tune(X / scale, Y, gammas, cs, kernel=kernel, standardize=False)
+        est = cls(
+            window=window, kernel=kernel, gamma=best.gamma, c=best.c, input_scale=input_scale, drift_tol=drift_tol
+        )
+        Y_arr = to_float("Y", Y)
+        est.extend(X[-window:], Y_arr[-window:])
+        est.tune_results_ = best.tune_results_
+        return est
 
     def __repr__(self) -> str:
         return (
