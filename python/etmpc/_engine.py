@@ -250,6 +250,42 @@ class CsvLog:
             self._fh = None
 
 
+def run_logged(
+    fn, tasks, key, rows_of, *, csv_path, fields, resume, rows_per_task, row_order=None, **engine
+) -> list[dict]:
+    """Runs the tasks with :func:`run_tasks` and returns their rows in task order.
+
+    With ``csv_path`` each finished task's rows (``rows_of(task, value, error)``) are appended
+    to that CSV as they come, ``resume`` skips the tasks whose ``rows_per_task`` rows are already
+    there (restored rows ordered by ``row_order``), and the file ends as a full run's. ``engine``
+    holds :func:`run_tasks`' keyword arguments (executor, jobs, progress, desc)."""
+    log, done = None, {}
+    if csv_path is not None:
+        csv_path = Path(csv_path)
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        log = CsvLog(csv_path, fields, resume)
+        done = finished_tasks(log.previous, [key(t) for t in tasks], key, rows_per_task, str(log.path))
+    todo = [i for i, t in enumerate(tasks) if key(t) not in done]
+    fresh: dict = {}
+
+    def on_done(j, value, error):
+        fresh[todo[j]] = rows = rows_of(tasks[todo[j]], value, error)
+        if log is not None:
+            log.append(rows)
+
+    try:
+        run_tasks(fn, [tasks[i] for i in todo], already_done=len(tasks) - len(todo), on_done=on_done, **engine)
+    finally:
+        if log is not None:
+            log.close()
+    rows: list[dict] = []
+    for i, task in enumerate(tasks):
+        rows.extend(fresh[i] if i in fresh else sorted(done[key(task)], key=row_order or (lambda r: 0)))
+    if log is not None:
+        write_csv(log.path, fields, rows)
+    return rows
+
+
 def write_csv(path, fields, rows) -> None:
     """Writes ``rows`` to ``path`` at once (through a temporary file, so a reader never sees half of it)."""
     path = Path(path)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paper
-from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
+from ._engine import check_engine, run_logged, write_csv
 from .errors import InvalidArgumentError
 
 FIELDS = {
@@ -212,41 +212,22 @@ def run_sweep(
         kappa = paper.calibrate_kappa(paper.Setting(steps=steps, sigma=sigma))
     kappa = float(kappa)
     tasks = [(d, t, seed, steps, kappa, sigma) for d in deltas for t in range(trials)]
-    log = None
-    done: dict = {}
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        log = CsvLog(Path(out) / "sweep.csv", FIELDS, resume)
-        done = finished_tasks(log.previous, [_key(t) for t in tasks], _key, len(paper.CONTROLLERS), str(log.path))
-    todo = [i for i, t in enumerate(tasks) if _key(t) not in done]
-    fresh: dict = {}
-
-    def on_done(j, value, error):
-        rows = _rows(tasks[todo[j]], value, error)
-        fresh[todo[j]] = rows
-        if log is not None:
-            log.append(rows)
-
-    try:
-        run_tasks(
-            _task,
-            [tasks[i] for i in todo],
-            executor=executor,
-            jobs=jobs,
-            progress=progress,
-            desc="sweep",
-            already_done=len(tasks) - len(todo),
-            on_done=on_done,
-        )
-    finally:
-        if log is not None:
-            log.close()
     order = {name: i for i, name in enumerate(paper.CONTROLLERS)}
-    rows: list[dict] = []
-    for i, task in enumerate(tasks):
-        rows.extend(fresh[i] if i in fresh else sorted(done[_key(task)], key=lambda r: order[r["controller"]]))
-    if log is not None:
-        write_csv(log.path, FIELDS, rows)
+    rows = run_logged(
+        _task,
+        tasks,
+        _key,
+        _rows,
+        csv_path=None if out is None else Path(out) / "sweep.csv",
+        fields=FIELDS,
+        resume=resume,
+        rows_per_task=len(paper.CONTROLLERS),
+        row_order=lambda r: order[r["controller"]],
+        executor=executor,
+        jobs=jobs,
+        progress=progress,
+        desc="sweep",
+    )
     return rows, _aggregate(rows, deltas), kappa
 
 

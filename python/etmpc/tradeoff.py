@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import paper
-from ._engine import CsvLog, check_engine, finished_tasks, run_tasks, write_csv
+from ._engine import check_engine, run_logged
 from .errors import InvalidArgumentError
 
 DEFAULT_KAPPAS = tuple(float(k) for k in np.logspace(-6, 0, 19))
@@ -169,40 +169,20 @@ def run_tradeoff(
     if resume and out is None:
         raise InvalidArgumentError("resume: needs out, the folder holding the interrupted run's tradeoff.csv")
     tasks = [(name, k, s, int(steps)) for name in EVENT_TRIGGERED for s in sigmas for k in kappas]
-    log = None
-    done: dict = {}
-    if out is not None:
-        Path(out).mkdir(parents=True, exist_ok=True)
-        log = CsvLog(Path(out) / "tradeoff.csv", FIELDS, resume)
-        done = {
-            k: rows[0]
-            for k, rows in finished_tasks(log.previous, [_key(t) for t in tasks], _key, 1, str(log.path)).items()
-        }
-    todo = [i for i, t in enumerate(tasks) if _key(t) not in done]
-    fresh: dict = {}
-
-    def on_done(j, value, error):
-        fresh[todo[j]] = row = _row(tasks[todo[j]], value, error)
-        if log is not None:
-            log.append([row])
-
-    try:
-        run_tasks(
-            _task,
-            [tasks[i] for i in todo],
-            executor=executor,
-            jobs=jobs,
-            progress=progress,
-            desc="tradeoff",
-            already_done=len(tasks) - len(todo),
-            on_done=on_done,
-        )
-    finally:
-        if log is not None:
-            log.close()
-    rows = [fresh[i] if i in fresh else done[_key(t)] for i, t in enumerate(tasks)]
-    if log is not None:
-        write_csv(log.path, FIELDS, rows)
+    rows = run_logged(
+        _task,
+        tasks,
+        _key,
+        lambda task, value, error: [_row(task, value, error)],
+        csv_path=None if out is None else Path(out) / "tradeoff.csv",
+        fields=FIELDS,
+        resume=resume,
+        rows_per_task=1,
+        executor=executor,
+        jobs=jobs,
+        progress=progress,
+        desc="tradeoff",
+    )
     result: dict = {"controllers": {name: [] for name in EVENT_TRIGGERED}, "failed": []}
     for r in rows:
         if r["status"] == "ok":
