@@ -90,6 +90,29 @@ def test_sqp_converges_quadratically_near_a_solution(x0, max_iterations):
     np.testing.assert_allclose(sol.inputs, U_ipopt, atol=1e-5)
 
 
+def test_the_warm_started_paper_loop_needs_two_qps_per_step_and_plans_to_tol():
+    # The paper's loop solved at every step (plant δ = 0.4), each solve warm-started from the
+    # shifted plan with its multipliers. The stopping certificate ends a solve where the next
+    # QP's step (a Riccati sweep) is below tol: without it the third QP of most steps only
+    # confirmed the second (median 3). Every plan stays within tol of a tol = 1e-13 solve from
+    # the same guess, so the certificate does not stop early.
+    plant, mpc, exact = etmpc.Unicycle(dt=T, delta=0.4), paper_mpc(), paper_mpc(tol=1e-13)
+    x = np.zeros(3)
+    sol = mpc.solve(x, REF)
+    qps, errors = [], []
+    for _ in range(59):
+        x = plant.f(x, sol.inputs[0])
+        guess = sol.shifted()
+        sol = mpc.solve(x, REF, warm_start=guess)
+        ref = exact.solve(x, REF, warm_start=guess)
+        assert sol.status == "converged"
+        qps.append(sol.iterations)
+        scale = 1 + max(np.abs(ref.inputs).max(), np.abs(ref.states).max())
+        errors.append(np.abs(sol.inputs - ref.inputs).max() / scale)
+    assert np.median(qps) <= 2 and max(qps) <= 4, np.bincount(qps)
+    assert max(errors) <= 2e-8, max(errors)
+
+
 def test_a_solve_does_not_depend_on_what_the_mpc_solved_before():
     # One Clarabel solver is kept and updated between QPs; nothing of an earlier problem (such
     # as a data scaling computed at setup) may leak into a later one.

@@ -33,7 +33,7 @@ pub(crate) struct Convexified {
 }
 
 /// Entry (r, c) of a stage's cost Hessian blockdiag(2Q, 2R) over (x_k, u_k), k < N.
-fn stage_cost_hessian(pb: &MpcProblem, r: usize, c: usize) -> f64 {
+pub(crate) fn stage_cost_hessian(pb: &MpcProblem, r: usize, c: usize) -> f64 {
     let (nx, nu) = (pb.nx, pb.nu);
     match (r < nx, c < nx) {
         (true, true) => 2.0 * pb.q[r * nx + c],
@@ -44,7 +44,7 @@ fn stage_cost_hessian(pb: &MpcProblem, r: usize, c: usize) -> f64 {
 
 /// In-place Cholesky factor (lower, row-major, n × n) of a symmetric matrix; false when a pivot
 /// is not above `floor` (the matrix is not safely positive definite).
-fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
+pub(crate) fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
     for j in 0..n {
         let mut djj = m[j * n + j];
         for k in 0..j {
@@ -67,7 +67,7 @@ fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
 }
 
 /// Solves L Lᵀ x = rhs in place for a factor from [`cholesky`].
-fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
+pub(crate) fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
     for i in 0..n {
         let mut v = rhs[i];
         for k in 0..i {

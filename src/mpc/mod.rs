@@ -6,6 +6,7 @@
 
 mod convexify;
 mod model;
+mod newton;
 mod problem;
 mod qp;
 mod sqp;

@@ -19,7 +19,7 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverSt
 use faer::{Mat, Side};
 
 use super::problem::{MpcProblem, Reference};
-use super::tuning::{ACTIVE_DUAL, LOOSE_BOUND};
+use super::tuning::{ACTIVE_DUAL, AT_BOUND, LOOSE_BOUND};
 
 /// The data of one QP: the linearisation (Jacobians `a[i]`, `b[i]` row-major and offsets
 /// f̂(x̄ᵢ, ūᵢ) − Aᵢx̄ᵢ − Bᵢūᵢ), the references, the state-box radii, the curvature blocks (per
@@ -175,6 +175,15 @@ impl Qp {
         let nx = self.nx;
         let norm = (0..nx).map(|r| (0..nx).map(|c| s[r * nx + c] * (x_n[c] - reference[c])).sum::<f64>().powi(2)).sum::<f64>().sqrt();
         (norm - alpha.sqrt()).max(0.0)
+    }
+
+    /// Whether x_N lies inside the terminal set and clear of its boundary (or there is none), so
+    /// that the cone's multiplier vanishes.
+    pub fn terminal_inactive(&self, x_n: &[f64], reference: &[f64]) -> bool {
+        let (Some(s), Some(alpha)) = (&self.sqrt_p, self.terminal_alpha) else { return true };
+        let nx = self.nx;
+        let norm = (0..nx).map(|r| (0..nx).map(|c| s[r * nx + c] * (x_n[c] - reference[c])).sum::<f64>().powi(2)).sum::<f64>().sqrt();
+        norm < (1.0 - AT_BOUND) * alpha.sqrt()
     }
 
     /// The constraint matrix for Jacobians `a[i]`, `b[i]` (row-major), as CSC.

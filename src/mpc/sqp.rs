@@ -9,6 +9,7 @@ use clarabel::solver::SolverStatus;
 
 use super::convexify::{clip_stages, convexify, Convexified};
 use super::model::PredictionModel;
+use super::newton::{next_step_size, NextQp};
 use super::problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
 use super::qp::{Qp, QpData, QpOutcome};
 use super::tuning::*;
@@ -167,6 +168,13 @@ struct Iterate {
     u: Vec<f64>,
     f: Option<Vec<f64>>,
     duals: Option<Vec<f64>>,
+}
+
+impl Iterate {
+    /// 1 + its largest entry: the tolerance's scale.
+    fn scale(&self) -> f64 {
+        1.0 + self.u.iter().chain(&self.x).fold(0.0f64, |m, v| m.max(v.abs()))
+    }
 }
 
 /// The linearised dynamics at an iterate: f̂ᵢ, Aᵢ, Bᵢ per stage, and the Lagrangian's curvature
@@ -400,6 +408,12 @@ impl Mpc {
         let mut last_step: Option<f64> = None;
         for _ in 0..self.settings.max_iter {
             let lin = linearise(model, &mut it, n)?;
+            let tol = self.settings.tol * it.scale();
+            let may_certify = last_step.is_some_and(|s| s <= CERTIFY_BELOW * tol.sqrt());
+            if may_certify && self.next_step_size(&it, &lin, reference, radii, &adapt).is_some_and(|s| s <= tol) {
+                status = Status::Converged;
+                break;
+            }
             adapt.iteration = counters.iterations;
             let mut curvature = self.curvature(&lin, &adapt);
             counters.iterations += 1;
@@ -414,7 +428,7 @@ impl Mpc {
             }
             multipliers.clone_from(&out.dyn_duals);
             let step = self.step_size(&it, &out);
-            let scale = 1.0 + it.u.iter().chain(&it.x).fold(0.0f64, |m, v| m.max(v.abs()));
+            let scale = it.scale();
             if affine || self.settings.mode == Mode::Rti || !self.settings.line_search {
                 self.take_full_step(&mut it, &out);
                 if self.settings.mode == Mode::Rti {
@@ -465,6 +479,31 @@ impl Mpc {
     /// about C·sₖ² = sₖ³/sₖ₋₁²; when that is below tol no further QP is needed to confirm it.
     fn quadratic_stop(&self, step: f64, last_step: Option<f64>, scale: f64) -> bool {
         last_step.is_some_and(|last| step <= QUADRATIC_CONTRACTION * last && step.powi(3) <= self.settings.tol * scale * last * last)
+    }
+
+    /// The next QP's step from the iterate where the stopping certificate (see `newton`) can tell
+    /// it without solving that QP: not with softened boxes.
+    fn next_step_size(
+        &self,
+        it: &Iterate,
+        lin: &Linearisation,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        adapt: &Adaptive,
+    ) -> Option<f64> {
+        if adapt.elastic {
+            return None;
+        }
+        let pb = &self.problem;
+        let (nx, n) = (pb.nx, pb.horizon);
+        let next =
+            NextQp { x: &it.x, u: &it.u, a: &lin.a, b: &lin.b, f: &lin.f, curvature: lin.curvature.as_deref(), pinned: &adapt.pinned };
+        let state_bounds = |k: usize, c: usize| {
+            let r = radii.map_or(0.0, |r| r[k]);
+            (pb.x_min[c] + r, pb.x_max[c] - r)
+        };
+        let inside_terminal = |x_n: &[f64]| self.qp.terminal_inactive(x_n, reference.state(n, nx));
+        next_step_size(pb, &next, reference, state_bounds, inside_terminal)
     }
 
     /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm

@@ -16,6 +16,12 @@ pub(crate) const PENALTY_FACTOR: f64 = 2.0;
 /// `Mpc::quadratic_stop`) only if it is at most this fraction of the previous step.
 pub(crate) const QUADRATIC_CONTRACTION: f64 = 0.1;
 
+/// The stopping certificate (see `newton`) is computed only after a step s below this times
+/// √(tol·scale): the next step is about C·s², and from larger steps it is below tol·scale only
+/// where C < 1/this² (it costs a Riccati sweep per iteration, 2–4 % of a cold start's time when
+/// computed after every step).
+pub(crate) const CERTIFY_BELOW: f64 = 10.0;
+
 /// The QPs of the first SQP iteration are solved to this relative accuracy: early steps need no
 /// more, and loose QPs need fewer interior-point iterations.
 pub(crate) const QP_ACCURACY_START: f64 = 1e-4;
