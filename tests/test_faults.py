@@ -181,6 +181,50 @@ def test_one_mpc_solved_from_several_threads_gives_the_serial_answers(python_sys
         assert costs == [serial[i]] * 3, (k, i)
 
 
+def test_a_solve_re_entered_from_the_systems_method_is_an_error_not_a_deadlock():
+    # A Python system whose jacobians call solve on the MPC being solved: the inner call finds
+    # the solver held by its own thread (waiting would never end), raises, and the outer solve
+    # reports that exception; a second MPC may be solved from inside, and the first stays usable.
+    import threading
+
+    class Nested:
+        nx, nu = 1, 1
+
+        def __init__(self):
+            self.inner = None
+
+        def f(self, x, u):
+            return 0.9 * np.asarray(x) + np.asarray(u)
+
+        def jacobians(self, x, u):
+            if self.inner is not None:
+                self.inner.solve([0.5], [0.0])
+            return np.array([[0.9]]), np.array([[1.0]])
+
+    system = Nested()
+    mpc = etmpc.MPC(system, horizon=3, Q=[[1.0]], R=[[1.0]], P=[[1.0]])
+    system.inner = mpc
+    outcome = []
+    worker = threading.Thread(target=lambda: outcome.append(_raised(lambda: mpc.solve([1.0], [0.0]))), daemon=True)
+    worker.start()
+    worker.join(timeout=60)
+    assert not worker.is_alive(), "the re-entered solve deadlocked"
+    assert isinstance(outcome[0], etmpc.ReentrantSolveError) and isinstance(outcome[0], RuntimeError)
+    assert "same MPC" in str(outcome[0])
+    system.inner = etmpc.MPC(etmpc.LinearSystem([[0.9]], [[1.0]]), horizon=3, Q=[[1.0]], R=[[1.0]], P=[[1.0]])
+    nested = mpc.solve([1.0], [0.0])
+    system.inner = None
+    assert nested.success and nested.cost == mpc.solve([1.0], [0.0]).cost
+
+
+def _raised(call):
+    try:
+        call()
+    except Exception as exc:  # noqa: BLE001 - the test inspects it
+        return exc
+    return None
+
+
 def test_predictions_during_refits_of_other_shapes_keep_their_shape():
     import threading
 

@@ -47,6 +47,7 @@ from .errors import (
     ModelFormatError,
     NotFittedError,
     NumericalError,
+    ReentrantSolveError,
 )
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
@@ -87,4 +88,5 @@ __all__ = [
     "ModelFormatError",
     "NotFittedError",
     "NumericalError",
+    "ReentrantSolveError",
 ]

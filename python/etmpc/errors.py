@@ -58,6 +58,12 @@ class NumericalError(EtmpcError, RuntimeError):
     kernel matrix that is not numerically positive definite)."""
 
 
+class ReentrantSolveError(EtmpcError, RuntimeError):
+    """:meth:`etmpc.MPC.solve` was called from inside a solve of the same MPC (e.g. from a
+    Python system's method): that solve holds the MPC's solver until it ends. Use a second
+    :class:`~etmpc.MPC` for nested solves."""
+
+
 __all__ = [
     "EtmpcError",
     "InvalidArgumentError",
@@ -65,4 +71,5 @@ __all__ = [
     "NotFittedError",
     "ModelFormatError",
     "NumericalError",
+    "ReentrantSolveError",
 ]

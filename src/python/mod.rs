@@ -18,6 +18,7 @@ pyo3::import_exception!(etmpc.errors, NotFittedError);
 pyo3::import_exception!(etmpc.errors, ModelFormatError);
 pyo3::import_exception!(etmpc.errors, NumericalError);
 pyo3::import_exception!(etmpc.errors, InvalidTypeError);
+pyo3::import_exception!(etmpc.errors, ReentrantSolveError);
 
 /// A count (horizon, step index, window): a Python or numpy integer ≥ 0. A float, even 3.0, is
 /// refused rather than truncated; the error names the argument.

@@ -1,6 +1,7 @@
 //! Bindings of the MPC: problem set-up, solves with the built-in or a Python system, and the
 //! compensator taken from an LSSVR / OnlineLSSVR core object.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use numpy::PyReadonlyArray2;
@@ -9,7 +10,7 @@ use pyo3::types::PyDict;
 
 use super::lssvr::{PyLssvr, PyOnline};
 use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
-use super::{shape2, values2, InvalidArgumentError, NumericalError};
+use super::{shape2, values2, InvalidArgumentError, NumericalError, ReentrantSolveError};
 use crate::error::MpcError;
 use crate::lssvr::Expansion;
 use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, WarmStart};
@@ -43,23 +44,82 @@ impl System {
 }
 
 /// The linearised MPC (the Python class `etmpc.MPC` wraps it). The solver (its Clarabel
-/// workspaces) sits behind a mutex: a solve from a second thread waits its turn, without the GIL,
-/// instead of failing with "Already borrowed".
+/// workspaces) sits behind a mutex (`Solver`): a solve from a second thread waits its turn,
+/// without the GIL, instead of failing with "Already borrowed"; one re-entered from inside a solve
+/// raises `ReentrantSolveError`.
 #[pyclass(module = "etmpc._core", name = "MpcCore", frozen)]
 pub(crate) struct PyMpc {
-    inner: Mutex<Mpc>,
+    inner: Solver,
     problem: MpcProblem,
     system: System,
 }
 
-/// The lock, waited for without the GIL (a guard cannot leave `detach`, so wait there and retry).
-fn lock<'a, T: Send>(py: Python<'_>, m: &'a Mutex<T>) -> MutexGuard<'a, T> {
-    loop {
-        match m.try_lock() {
-            Ok(g) => return g,
-            // A panic inside a solve is a bug, and the solver's state is rebuilt by every solve.
-            Err(TryLockError::Poisoned(p)) => return p.into_inner(),
-            Err(TryLockError::WouldBlock) => py.detach(|| drop(m.lock())),
+/// The solver behind a mutex that knows which thread holds it: a solve from a second thread
+/// waits its turn without the GIL, one re-entered from the holding thread (a Python system's
+/// method calling `solve` on the MPC it is being solved by) is an error instead of a deadlock.
+struct Solver {
+    mpc: Mutex<Mpc>,
+    holder: AtomicU64,
+}
+
+/// The holder's mark, released when the guard drops.
+struct Held<'a> {
+    guard: MutexGuard<'a, Mpc>,
+    holder: &'a AtomicU64,
+}
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        self.holder.store(0, Ordering::Release);
+    }
+}
+
+impl std::ops::Deref for Held<'_> {
+    type Target = Mpc;
+    fn deref(&self) -> &Mpc {
+        &self.guard
+    }
+}
+
+impl std::ops::DerefMut for Held<'_> {
+    fn deref_mut(&mut self) -> &mut Mpc {
+        &mut self.guard
+    }
+}
+
+/// A number per thread, never 0 (0 marks a free solver).
+fn thread_mark() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    thread_local!(static MARK: u64 = NEXT.fetch_add(1, Ordering::Relaxed));
+    MARK.with(|m| *m)
+}
+
+impl Solver {
+    fn new(mpc: Mpc) -> Self {
+        Self { mpc: Mutex::new(mpc), holder: AtomicU64::new(0) }
+    }
+
+    /// The solver, waited for without the GIL (a guard cannot leave `detach`, so wait there and
+    /// retry).
+    fn lock(&self, py: Python<'_>) -> PyResult<Held<'_>> {
+        let me = thread_mark();
+        loop {
+            let guard = match self.mpc.try_lock() {
+                Ok(g) => g,
+                // A panic inside a solve is a bug, and the solver's state is rebuilt by every solve.
+                Err(TryLockError::Poisoned(p)) => p.into_inner(),
+                Err(TryLockError::WouldBlock) if self.holder.load(Ordering::Acquire) == me => {
+                    return Err(ReentrantSolveError::new_err(
+                        "solve: called from inside a solve of the same MPC (e.g. from the system's methods); use a second MPC",
+                    ));
+                }
+                Err(TryLockError::WouldBlock) => {
+                    py.detach(|| drop(self.mpc.lock()));
+                    continue;
+                }
+            };
+            self.holder.store(me, Ordering::Release);
+            return Ok(Held { guard, holder: &self.holder });
         }
     }
 }
@@ -126,7 +186,7 @@ impl PyMpc {
         let problem = MpcProblem { nx, nu, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha };
         let settings = MpcSettings { mode, max_iter, tol, line_search, ..Default::default() };
         let inner = Mpc::new(problem.clone(), settings).map_err(mpc_err)?;
-        Ok(Self { inner: Mutex::new(inner), problem, system: sys })
+        Ok(Self { inner: Solver::new(inner), problem, system: sys })
     }
 
     /// Solves from x0; returns a dict of the plan (the Python layer makes it a Solution).
@@ -146,7 +206,7 @@ impl PyMpc {
         compensator: Option<&Bound<'py, PyAny>>,
         mode: Option<&str>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let mut inner = lock(py, &self.inner);
+        let mut inner = self.inner.lock(py)?;
         let mut settings = *inner.settings();
         if let Some(m) = mode {
             settings.mode = parse_mode(m)?;
