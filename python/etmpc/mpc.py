@@ -262,7 +262,9 @@ class MPC:
     max_iter : int, default 100
         The most SQP iterations.
     tol : float, default 1e-8
-        The SQP stops when the step or a full Newton step's predicted successor is below it.
+        The SQP stops when a step, a full Newton step's predicted successor, or the step the
+        next QP would take (computed by a Riccati sweep where the active inputs and the
+        reduced Hessian allow it, without solving that QP) is below ``tol · (1 + max |x|, |u|)``.
     line_search : bool, default True
         The ℓ₁-merit and filter line search; False takes full steps.
 
