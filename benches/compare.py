@@ -286,6 +286,12 @@ def _peers_and_models():
     return ocp, models
 
 
+def _peer_args(f, setup, n, m):
+    """Peer's positional arguments after the solver's name: the same problem as MPC(**setup)."""
+    keys = ("Q", "R", "P", "u_min", "u_max", "x_min", "x_max")
+    return (f, n, m, setup["horizon"], *(setup[k] for k in keys))
+
+
 def bench_casadi_systems(starts_per_system: int, repeats: int):
     """Cold starts (zero inputs, states at x0) on two CasADi-defined 4-state systems: a cart-pole
     from its ODE (RK4, 2 substeps, N = 40) and a kinematic bicycle in discrete time (N = 30),
@@ -307,19 +313,7 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
         system, setup = make()
         N, n, m = setup["horizon"], system.nx, system.nu
         mpc = etmpc.MPC(system, **setup)
-        args = (
-            system._f,
-            n,
-            m,
-            N,
-            setup["Q"],
-            setup["R"],
-            setup["P"],
-            setup["u_min"],
-            setup["u_max"],
-            setup["x_min"],
-            setup["x_max"],
-        )
+        args = _peer_args(system._f, setup, n, m)
         peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
         rows = []
         for _ in range(starts_per_system):
@@ -392,19 +386,7 @@ def bench_paper_ocp(repeats: int, n_random: int):
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
-    args = (
-        f,
-        3,
-        2,
-        N,
-        setup["Q"],
-        setup["R"],
-        setup["P"],
-        setup["u_min"],
-        setup["u_max"],
-        setup["x_min"],
-        setup["x_max"],
-    )
+    args = _peer_args(f, setup, 3, 2)
     peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
     rng = np.random.default_rng(7)
     starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
@@ -454,19 +436,7 @@ def bench_paper_loop(steps: int = 60):
     ocp, _ = _peers_and_models()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
-    args = (
-        f,
-        3,
-        2,
-        N,
-        setup["Q"],
-        setup["R"],
-        setup["P"],
-        setup["u_min"],
-        setup["u_max"],
-        setup["x_min"],
-        setup["x_max"],
-    )
+    args = _peer_args(f, setup, 3, 2)
     plant = etmpc.Unicycle(dt=0.2, delta=0.4)
     out = {}
 
