@@ -654,3 +654,103 @@ def test_calibrate_kappa_warns_where_the_count_jumps_past_the_target():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a reachable target: no warning
         etmpc.calibrate_kappa(make, sys, [1.0, 0.0], 20, [0, 0], target=20, iters=12)
+
+
+class _Pendulum:
+    """θ, ω of a damped pendulum (Euler, dt = 0.05) with an actuator gain."""
+
+    nx, nu, dt = 2, 1, 0.05
+
+    def __init__(self, gain=1.0):
+        self.gain = gain
+
+    def f(self, x, u):
+        return np.array(
+            [x[0] + self.dt * x[1], x[1] + self.dt * (-9.81 * np.sin(x[0]) - 0.1 * x[1] + self.gain * u[0])]
+        )
+
+    def jacobians(self, x, u):
+        A = np.array([[1.0, self.dt], [-self.dt * 9.81 * np.cos(x[0]), 1 - 0.1 * self.dt]])
+        return A, np.array([[0.0], [self.dt * self.gain]])
+
+
+def _actuator_mismatch_data(model, plant, n=300):
+    rng = np.random.default_rng(0)
+    Z = np.column_stack([rng.uniform(0, 1, n), rng.uniform(-2, 2, n), rng.uniform(-10, 10, n)])
+    D = np.array([plant.f(z[:2], z[2:]) - model.f(z[:2], z[2:]) for z in Z])
+    return Z, D
+
+
+def test_equilibrium_input_holds_the_model_and_the_learned_model_at_the_reference():
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    u = etmpc.equilibrium_input(model, [0.5, 0.0], u_min=[-10], u_max=[10])
+    assert u == pytest.approx([9.81 * np.sin(0.5)], rel=1e-9)
+    # With g fitted to the actuator mismatch: the plant's own equilibrium, 1.25× the nominal one.
+    Z, D = _actuator_mismatch_data(model, plant)
+    g = etmpc.LSSVR(gamma=0.5, c=1e4).fit(Z / [1, 2, 10], D)
+
+    class Scaled:  # g in the units it was fitted in
+        n_samples_ = 1
+
+        def predict_one(self, z):
+            return g.predict_one(np.asarray(z) / [1, 2, 10])
+
+        def jacobian(self, z):
+            return g.jacobian(np.asarray(z) / [1, 2, 10]) / [1, 2, 10]
+
+    learned = etmpc.equilibrium_input(model, [0.5, 0.0], Scaled(), u_min=[-10], u_max=[10])
+    assert learned == pytest.approx([9.81 * np.sin(0.5) / 0.8], rel=1e-3)
+    # No input holds a double integrator's position with a velocity; none in the box holds θ = 1.4.
+    with pytest.raises(etmpc.InvalidArgumentError, match="reference: no input in the box holds"):
+        etmpc.equilibrium_input(etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1]), [0.0, 1.0])
+    with pytest.raises(etmpc.InvalidArgumentError, match="reference: no input"):
+        etmpc.equilibrium_input(model, [1.4, 0.0], u_min=[-5], u_max=[5])
+    with pytest.raises(etmpc.InvalidArgumentError, match="u0"):
+        etmpc.equilibrium_input(model, [0.5, 0.0], u0=[1.0, 2.0])
+
+
+def test_a_learned_equilibrium_input_tracks_a_held_set_point_without_offset():
+    # θ* = 0.5 needs a holding torque, and the plant's actuator is 20 % weaker than the model's.
+    # With u_ref = 0 the cost pulls the torque to zero (offset 0.26 rad); centred on the model's
+    # equilibrium the weaker plant sags (0.08 rad); centred on the equilibrium of f + g, with g
+    # learning the mismatch, the plant is held at θ*.
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    r = np.array([0.5, 0.0])
+
+    def run(u_ref, learn):
+        mpc = etmpc.MPC(model, horizon=20, Q=np.diag([10.0, 1.0]), R=[[0.1]], P=np.diag([100.0, 10.0]),
+                        u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])  # fmt: skip
+        kw = {}
+        if learn:
+            learner = etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+            kw = {"learner": learner, "pretrain": _actuator_mismatch_data(model, plant)}
+        ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=1), **kw)
+        return etmpc.simulate(plant, ctrl, [0.0, 0.0], 100, r, u_ref=u_ref)
+
+    zeros, nominal, learned = run(None, False), run("equilibrium", False), run("equilibrium", True)
+    offset = lambda res: abs(res.states[-1, 0] - r[0])  # noqa: E731
+    assert offset(zeros) > 0.2 and offset(nominal) > 0.05
+    assert offset(learned) < 1e-3
+    assert learned.u_ref[-1] == pytest.approx([9.81 * np.sin(0.5) / 0.8], rel=1e-3)
+    np.testing.assert_allclose(nominal.u_ref, 9.81 * np.sin(0.5))
+    np.testing.assert_array_equal(zeros.u_ref, 0.0)
+    # The closed-loop cost is the MPC's own, centred on the run's input reference.
+    e, du = learned.states - r, learned.inputs - learned.u_ref
+    manual = sum(e[k] @ learned.Q @ e[k] + du[k] @ learned.R @ du[k] for k in range(100)) + e[100] @ learned.P @ e[100]
+    assert learned.closed_loop_cost() == pytest.approx(manual, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "u_ref, match",
+    [
+        ([1.0, 2.0], "u_ref: needs 1"),
+        ([20.0], "outside the input box"),
+        ("equilibrum", "u_ref: must be"),
+        ([np.nan], "u_ref"),
+    ],
+)
+def test_a_bad_input_reference_is_rejected_at_reset(u_ref, match):
+    mpc = etmpc.MPC(_Pendulum(), horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-10], u_max=[10])
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=1))
+    with pytest.raises(etmpc.InvalidArgumentError, match=match):
+        ctrl.reset([0.5, 0.0], u_ref=u_ref)

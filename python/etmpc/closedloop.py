@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -150,6 +150,122 @@ class _Lqr:
         return np.clip(self.u_ref - self.K @ (np.asarray(x, dtype=float) - self.reference), self.lo, self.hi)
 
 
+def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=None, u0=None, tol: float = 1e-10):
+    """The input that holds the prediction model f + g at the reference: f̂(r*, u) = r*.
+
+    The input reference a set point needs (a pendulum held off the vertical, a tank level with an
+    outflow): the MPC's ‖u − u_ref‖²_R and the LQR terminal controller are then centred at it.
+    With a learned compensator g it is the equilibrium of the model the controller predicts with,
+    so a plant that differs from f is held at r* without an offset once g has learned the
+    difference. Solved by Gauss–Newton on ‖f(r*, u) + g(r*, u) − r*‖² with a backtracking line
+    search, projected onto the input box.
+
+    Parameters
+    ----------
+    system : object
+        The nominal model f: anything with ``f(x, u)`` and ``jacobians(x, u) -> (A, B)`` (the
+        built-ins, :class:`~etmpc.CasadiSystem`, your own).
+    reference : array_like, shape (n,)
+        r*.
+    compensator : LSSVR or OnlineLSSVR, optional
+        g over z = (x, u) with n outputs (an unfitted or empty one counts as g = 0).
+    u_min, u_max : array_like of shape (m,), optional
+        The input box (default unbounded).
+    u0 : array_like of shape (m,), optional
+        Where the iteration starts (default zeros, clipped to the box).
+    tol : float, default 1e-10
+        Stops when ‖f̂(r*, u) − r*‖ ≤ tol · (1 + ‖r*‖).
+
+    Returns
+    -------
+    numpy.ndarray, shape (m,)
+
+    Raises
+    ------
+    InvalidArgumentError
+        No input in the box holds the model at r* (the residual stays above 1e-6 · (1 + ‖r*‖);
+        the message gives the best input and its residual), or a bad argument.
+
+    Examples
+    --------
+    A damped pendulum (θ, ω) held at θ = 0.5 rad needs the torque m·g·l·sin 0.5:
+
+    >>> import numpy as np, etmpc
+    >>> class Pendulum:
+    ...     nx, nu, dt = 2, 1, 0.05
+    ...     def f(self, x, u):
+    ...         return np.array([x[0] + self.dt * x[1], x[1] + self.dt * (-9.81 * np.sin(x[0]) - 0.1 * x[1] + u[0])])
+    ...     def jacobians(self, x, u):
+    ...         A = np.array([[1.0, self.dt], [-self.dt * 9.81 * np.cos(x[0]), 1.0 - 0.1 * self.dt]])
+    ...         return A, np.array([[0.0], [self.dt]])
+    >>> u = etmpc.equilibrium_input(Pendulum(), [0.5, 0.0], u_min=[-10], u_max=[10])
+    >>> bool(np.isclose(u[0], 9.81 * np.sin(0.5)))
+    True
+    """
+    r = np.asarray(reference, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(r)):
+        raise InvalidArgumentError("reference: contains NaN or infinite values")
+    if not (math.isfinite(tol) and tol > 0):
+        raise InvalidArgumentError(f"tol: must be a finite number > 0, got {tol}")
+    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in system.jacobians(r, np.zeros(_input_count(system))))
+    n = r.size
+    m = B.size // max(n, 1)
+    if A.shape != (n, n) or B.size != n * m:
+        raise InvalidArgumentError(f"reference: needs {A.shape[0]} entries for this system, got {n}")
+    lo = np.full(m, -np.inf) if u_min is None else np.asarray(u_min, dtype=float).reshape(-1)
+    hi = np.full(m, np.inf) if u_max is None else np.asarray(u_max, dtype=float).reshape(-1)
+    if lo.shape != (m,) or hi.shape != (m,) or np.any(lo > hi):
+        raise InvalidArgumentError(f"u_min, u_max: need {m} entries each with u_min <= u_max")
+    u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
+    if u.shape != (m,) or not np.all(np.isfinite(u)):
+        raise InvalidArgumentError(f"u0: needs {m} finite entries")
+    learned = compensator is not None and getattr(compensator, "n_samples_", 1) > 0
+
+    def residual(v):
+        out = np.asarray(system.f(r, v), dtype=float).reshape(-1) - r
+        if learned:
+            out = out + np.asarray(compensator.predict_one(np.concatenate([r, v])), dtype=float).reshape(-1)
+        return out
+
+    def jacobian_u(v):
+        _, Bv = system.jacobians(r, v)
+        Bv = np.asarray(Bv, dtype=float).reshape(n, m)
+        if learned:
+            Bv = Bv + np.asarray(compensator.jacobian(np.concatenate([r, v])), dtype=float).reshape(n, n + m)[:, n:]
+        return Bv
+
+    u = np.clip(u, lo, hi)
+    res = residual(u)
+    scale = 1.0 + np.linalg.norm(r)
+    for _ in range(100):
+        if np.linalg.norm(res) <= tol * scale:
+            break
+        du = np.linalg.lstsq(jacobian_u(u), -res, rcond=None)[0]
+        t, improved = 1.0, False
+        while t > 1e-8:
+            trial = np.clip(u + t * du, lo, hi)
+            res_t = residual(trial)
+            if np.linalg.norm(res_t) < np.linalg.norm(res):
+                u, res, improved = trial, res_t, True
+                break
+            t *= 0.5
+        if not improved:
+            break
+    if not np.linalg.norm(res) <= 1e-6 * scale:
+        raise InvalidArgumentError(
+            f"reference: no input in the box holds the model at {r.tolist()}; the closest, u = {u.tolist()}, "
+            f"leaves ‖f̂(r*, u) − r*‖ = {np.linalg.norm(res):.3g}"
+        )
+    return u
+
+
+def _input_count(system) -> int:
+    nu = getattr(system, "nu", None)
+    if nu is None:
+        raise InvalidArgumentError("system: needs an nu attribute (the number of inputs)")
+    return int(nu)
+
+
 def _plant_step(plant, x, u):
     if hasattr(plant, "f"):
         return np.asarray(plant.f(x, u), dtype=float)
@@ -212,8 +328,8 @@ class EventTriggeredMPC:
     terminal_controller : callable h(x) -> u, optional
         Used by the control law (13) once the plan is spent; default
         :func:`unicycle_terminal_controller` for the unicycle (whose linearisation at rest is not
-        stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R (zeros, with a
-        warning, where the linearisation at the reference is not stabilisable).
+        stabilisable), else :func:`lqr_terminal_controller` of the MPC's Q and R at (r*, u_ref)
+        (u_ref, with a warning, where the linearisation at the reference is not stabilisable).
     eps_safety : float, default 1.5
         ε is ``eps_safety`` (≥ 1) × the largest measured one-step error ‖x_(k+1) − f̂(x_k, u_k)‖
         over the last ``eps_window`` steps (before those, from the learner's leave-one-out
@@ -339,7 +455,7 @@ class EventTriggeredMPC:
         self._pretrain = pretrain
         self._run: _Run | None = None
 
-    def _h(self, reference):
+    def _h(self, reference, u_ref):
         if self.terminal_controller is not None:
             return self.terminal_controller
         from ._core import Unicycle
@@ -348,11 +464,13 @@ class EventTriggeredMPC:
         if isinstance(mpc.system, Unicycle):
             return unicycle_terminal_controller(reference, v_max=mpc.u_max[0], w_max=mpc.u_max[1])
         try:
-            return lqr_terminal_controller(mpc.system, mpc.Q, mpc.R, reference, u_min=mpc.u_min, u_max=mpc.u_max)
+            return lqr_terminal_controller(
+                mpc.system, mpc.Q, mpc.R, reference, u_ref=u_ref, u_min=mpc.u_min, u_max=mpc.u_max
+            )
         except InvalidArgumentError as exc:
             # e.g. a vehicle at rest: no linear feedback exists there; the plan rarely runs out
             warnings.warn(f"{exc}; the terminal controller falls back to zero inputs", RuntimeWarning, stacklevel=3)
-            return lambda x: np.zeros(mpc.nu)
+            return lambda x: np.array(u_ref, dtype=float)
 
     def initial_eps(self) -> float:
         """ε before any online data.
@@ -368,7 +486,7 @@ class EventTriggeredMPC:
             return float(self.eps_safety * np.max(np.linalg.norm(loo.reshape(loo.shape[0], -1), axis=1)))
         return float(getattr(self.trigger, "bound", 0.0))
 
-    def reset(self, reference) -> None:
+    def reset(self, reference, u_ref=None) -> None:
         """Starts a run towards ``reference``.
 
         The trigger forgets its solves, the learner starts again from its pre-training, no plan
@@ -378,11 +496,20 @@ class EventTriggeredMPC:
         ----------
         reference : array_like, shape (n,)
             r*, inside the MPC's state box.
+        u_ref : array_like of shape (m,) or "equilibrium", optional
+            The input reference of every solve's ‖u − u_ref‖²_R and the default terminal
+            controller's centre: zeros by default (the paper's ‖u‖²_R), a fixed input, or
+            ``"equilibrium"``: the input that holds the prediction model f + g at r*
+            (:func:`equilibrium_input`), recomputed with the learner at every solve, so that a
+            set point with a non-zero holding input is tracked without an offset once g has
+            learned the plant.
 
         Raises
         ------
         InvalidArgumentError
-            A reference of the wrong shape, not finite, or outside the state box.
+            A reference of the wrong shape, not finite, or outside the state box; a u_ref of the
+            wrong shape, outside the input box, or (``"equilibrium"``) no input in the box that
+            holds f at r*.
         """
         mpc = self.mpc
         ref = np.asarray(reference, dtype=float).reshape(-1)
@@ -396,7 +523,31 @@ class EventTriggeredMPC:
             self.learner.clear()
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)
-        self._run = _Run(ref, self._h(ref), self.initial_eps(), deque(maxlen=self.eps_window))
+        equilibrium = isinstance(u_ref, str)
+        if equilibrium and u_ref != "equilibrium":
+            raise InvalidArgumentError(f"u_ref: must be an array of {mpc.nu} inputs or 'equilibrium', got {u_ref!r}")
+        if equilibrium:
+            ur = self._equilibrium(ref, None)
+        elif u_ref is None:
+            ur = np.zeros(mpc.nu)
+        else:
+            ur = np.asarray(u_ref, dtype=float).reshape(-1)
+            if ur.shape != (mpc.nu,) or not np.all(np.isfinite(ur)):
+                raise InvalidArgumentError(f"u_ref: needs {mpc.nu} finite entries, got {np.asarray(u_ref).shape}")
+            if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
+                raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
+        self._run = _Run(
+            ref,
+            self._h(ref, ur),
+            self.initial_eps(),
+            deque(maxlen=self.eps_window),
+            u_ref=ur,
+            u_ref_equilibrium=equilibrium,
+        )
+
+    def _equilibrium(self, reference, learner):
+        mpc = self.mpc
+        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
 
     @property
     def last_decision(self):
@@ -528,7 +679,9 @@ class EventTriggeredMPC:
             N = mpc.horizon
             warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
             comp = learner if learner is not None and learner.n_samples_ > 0 else None
-            sol = mpc.solve(x, run.reference, warm_start=warm, tightening=radii, compensator=comp)
+            if run.u_ref_equilibrium and comp is not None:
+                run.set_u_ref(self._equilibrium(run.reference, comp))
+            sol = mpc.solve(x, run.reference, warm_start=warm, tightening=radii, compensator=comp, u_ref=run.u_ref)
             solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
             if not sol.success:
                 run.qp_failures += 1
@@ -543,6 +696,7 @@ class EventTriggeredMPC:
         u = plan_u[run.since] if run.since < len(plan_u) else np.asarray(run.h(x), dtype=float)
         u = np.clip(u, mpc.u_min, mpc.u_max)
         run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
+        run.u_refs.append(run.u_ref.copy())
         run.since += 1
         run.pending = True
         return u.copy()
@@ -586,6 +740,7 @@ class EventTriggeredMPC:
             P=self.mpc.P,
             u_min=np.asarray(self.mpc.u_min, dtype=float),
             u_max=np.asarray(self.mpc.u_max, dtype=float),
+            u_ref=np.array(run.u_refs).reshape(steps, m),
         )
 
 
@@ -618,6 +773,15 @@ class _Run:
     statuses: list = field(default_factory=list)
     dist: list = field(default_factory=list)
     dist_pred: list = field(default_factory=list)
+    u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    u_ref_equilibrium: bool = False
+    u_refs: list = field(default_factory=list)
+
+    def set_u_ref(self, u_ref) -> None:
+        """A new input reference; the default LQR terminal controller is re-centred on it."""
+        self.u_ref = u_ref
+        if isinstance(self.h, _Lqr):
+            self.h = replace(self.h, u_ref=u_ref)
 
     def predicted(self) -> np.ndarray:
         """x̂(k|s) from the plan in force (its last state once the plan is spent)."""
@@ -711,6 +875,8 @@ class SimulationResult:
     """The input box's lower bounds (m,), for plots."""
     u_max: np.ndarray | None = None
     """The input box's upper bounds (m,), for plots."""
+    u_ref: np.ndarray | None = None
+    """The input reference of each step's cost (steps, m); None counts as zeros."""
 
     def plot(self, path=None, state_names=None, input_names=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).
@@ -739,8 +905,8 @@ class SimulationResult:
         Returns
         -------
         float
-            Σ_k ‖x_k − r*‖²_Q + ‖u_k‖²_R over the steps, plus ‖x_final − r*‖²_P on the final
-            state (when the run has one after its last input).
+            Σ_k ‖x_k − r*‖²_Q + ‖u_k − u_ref,k‖²_R over the steps, plus ‖x_final − r*‖²_P on
+            the final state (when the run has one after its last input).
 
         Raises
         ------
@@ -751,7 +917,8 @@ class SimulationResult:
             raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
         err = self.states - self.reference
         steps = len(self.inputs)
-        stage = sum(err[k] @ self.Q @ err[k] + self.inputs[k] @ self.R @ self.inputs[k] for k in range(steps))
+        du = self.inputs - (0.0 if self.u_ref is None else self.u_ref)
+        stage = sum(err[k] @ self.Q @ err[k] + du[k] @ self.R @ du[k] for k in range(steps))
         # the terminal weight only on a final state after the last input (a partial run has none)
         terminal = err[steps] @ self.P @ err[steps] if len(self.states) > steps else 0.0
         return float(stage + terminal)
@@ -787,7 +954,7 @@ class SimulationResult:
 
 
 def simulate(
-    plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False
+    plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False, u_ref=None
 ) -> SimulationResult:
     """Runs a controller against a plant: a thin loop over :meth:`EventTriggeredMPC.step`.
 
@@ -808,6 +975,8 @@ def simulate(
         r*.
     progress : bool, default False
         A tqdm bar.
+    u_ref : array_like of shape (m,) or "equilibrium", optional
+        The input reference (see :meth:`EventTriggeredMPC.reset`).
 
     Returns
     -------
@@ -840,7 +1009,7 @@ def simulate(
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.shape != (controller.mpc.nx,):
         raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} entries, got {x.size}")
-    controller.reset(reference)
+    controller.reset(reference, u_ref)
     iterator = range(steps)
     if progress:
         from tqdm import tqdm
@@ -874,6 +1043,7 @@ def calibrate_kappa(
     iters: int = 14,
     log10_range: tuple[float, float] = (-30.0, 5.0),
     full_output: bool = False,
+    u_ref=None,
 ):
     """The scale κ of the constants L_Z_j whose closed loop triggers closest to a target.
 
@@ -909,6 +1079,8 @@ def calibrate_kappa(
         The bracket of log₁₀ κ.
     full_output : bool, default False
         Also return the trigger count of the returned κ.
+    u_ref : array_like of shape (m,) or "equilibrium", optional
+        The runs' input reference (see :meth:`EventTriggeredMPC.reset`).
 
     Returns
     -------
@@ -949,7 +1121,7 @@ def calibrate_kappa(
     trials: list[tuple[float, int]] = []
     for _ in range(int(iters)):
         mid = (lo + hi) / 2
-        triggers = int(simulate(plant, make_controller(10**mid), x0, steps, reference).triggered.sum())
+        triggers = int(simulate(plant, make_controller(10**mid), x0, steps, reference, u_ref=u_ref).triggered.sum())
         trials.append((10**mid, triggers))
         if triggers > target:
             hi = mid
