@@ -489,6 +489,13 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
     assert (tmp_path / "compare.png").stat().st_size > 10_000
     fig = results[1].plot()
     assert len(fig.axes) == 5  # the learned run has the disturbance panel
+    # A LinearSystem has no sample time: the axes count steps; the unicycle's are in seconds.
+    assert results[0].dt is None and {a.get_xlabel() for a in fig.axes} == {"step k"}
+    timed = etmpc.simulate(
+        etmpc.Unicycle(dt=0.2), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger()), [0, 0, 0], 3, REF
+    )
+    assert timed.dt == 0.2 and timed.time[-1] == pytest.approx(0.6)
+    assert {a.get_xlabel() for a in timed.plot().axes} == {"time [s]"}
     with pytest.raises(etmpc.InvalidArgumentError, match="^x_names:"):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 

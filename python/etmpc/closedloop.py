@@ -713,12 +713,12 @@ class EventTriggeredMPC:
         steps = len(run.inputs)
         if steps == 0:
             raise InvalidArgumentError("result: no step taken yet; call step(x) first")
-        dt = getattr(self.mpc.system, "dt", 1.0)
+        dt = getattr(self.mpc.system, "dt", None)
         states = np.array(run.states).reshape(-1, n)
         return SimulationResult(
             name=self.name,
             reference=run.reference,
-            time=np.arange(len(states)) * dt,
+            time=np.arange(len(states)) * (1.0 if dt is None else float(dt)),
             states=states,
             inputs=np.array(run.inputs).reshape(steps, m),
             triggered=np.array(run.triggered, dtype=bool),
@@ -741,6 +741,7 @@ class EventTriggeredMPC:
             u_min=np.asarray(self.mpc.u_min, dtype=float),
             u_max=np.asarray(self.mpc.u_max, dtype=float),
             u_ref=np.array(run.u_refs).reshape(steps, m),
+            dt=None if dt is None else float(dt),
         )
 
 
@@ -829,7 +830,8 @@ class SimulationResult:
     reference: np.ndarray
     """r*, shape (n,)."""
     time: np.ndarray
-    """Times of the states, shape (steps+1,): k · dt (seconds)."""
+    """Times of the states, shape (steps+1,): k · dt (the system's ``dt``, in seconds), or the
+    step k for a system without ``dt``."""
     states: np.ndarray
     """The measured states x_0 … x_steps, shape (steps+1, n) (steps rows for a run without its
     final observation)."""
@@ -877,6 +879,9 @@ class SimulationResult:
     """The input box's upper bounds (m,), for plots."""
     u_ref: np.ndarray | None = None
     """The input reference of each step's cost (steps, m); None counts as zeros."""
+    dt: float | None = None
+    """The sample time in seconds (the system's ``dt``); None where the system has none and
+    ``time`` counts steps."""
 
     def plot(self, path=None, state_names=None, input_names=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).

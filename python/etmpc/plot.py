@@ -66,7 +66,7 @@ def states(ax, result, names=None, which=None):
     for i in range(n) if which is None else which:
         (line,) = ax.plot(result.time[: len(result.states)], result.states[:, i], label=names[i])
         ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
-    ax.set(xlabel="time", title=f"states, {result.name} (dotted: reference)")
+    ax.set(xlabel=_time_label(result), title=f"states, {result.name} (dotted: reference)")
     ax.legend(fontsize=8)
 
 
@@ -90,7 +90,7 @@ def inputs(ax, result, names=None):
         for b in (result.u_min, result.u_max):
             if b is not None and np.isfinite(b[i]):
                 ax.axhline(b[i], color=line.get_color(), ls="--", lw=0.8)
-    ax.set(xlabel="time", title=f"inputs, {result.name} (dashed: bounds)")
+    ax.set(xlabel=_time_label(result), title=f"inputs, {result.name} (dashed: bounds)")
     ax.legend(fontsize=8)
 
 
@@ -119,7 +119,7 @@ def triggers(ax, result):
             label=f"{rule} ({int(sel.sum())})",
         )
     ax.set(
-        xlabel="time",
+        xlabel=_time_label(result),
         xlim=_span(result),
         yticks=[],
         ylim=(0, 1.4),
@@ -145,7 +145,7 @@ def prediction_error(ax, result):
     ax.semilogy(t, e, label="‖x_k − x̂(k|s)‖")
     if np.any(np.isfinite(result.eps)):
         ax.semilogy(t, result.eps[: len(t)], "k--", lw=1, label="one-step bound in force (ε or γ)")
-    ax.set(xlabel="time", xlim=_span(result), title=f"prediction error, {result.name}")
+    ax.set(xlabel=_time_label(result), xlim=_span(result), title=f"prediction error, {result.name}")
     ax.legend(fontsize=8)
 
 
@@ -168,8 +168,13 @@ def disturbance(ax, result, names=None):
     for i in range(n):
         (line,) = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
-    ax.set(xlabel="time", title=f"disturbance and its prediction, {result.name}")
+    ax.set(xlabel=_time_label(result), title=f"disturbance and its prediction, {result.name}")
     ax.legend(fontsize=7, ncol=2)
+
+
+def _time_label(result):
+    """The time axis' label: seconds where the system has a sample time, else steps."""
+    return "time [s]" if getattr(result, "dt", None) is not None else "step k"
 
 
 def _span(result):
@@ -265,7 +270,7 @@ def compare(results, path=None, state_names=None, input_names=None):
         ax[i].set(ylabel=xs[i])
     for i in range(m):
         ax[n + i].set(ylabel=us[i])
-    ax[-1].set(ylabel="solves", xlabel="time")
+    ax[-1].set(ylabel="solves", xlabel=_time_label(results[0]))
     ax[0].legend(fontsize=8)
     return _finish(fig, plt, path)
 
