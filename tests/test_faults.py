@@ -181,6 +181,41 @@ def test_one_mpc_solved_from_several_threads_gives_the_serial_answers(python_sys
         assert costs == [serial[i]] * 3, (k, i)
 
 
+_INTERRUPTED_FIT = """
+import os, signal, threading, time, numpy as np, etmpc
+rng = np.random.default_rng(0)
+X = rng.normal(size=(10000, 4)); y = np.sin(X[:, 0])
+m = etmpc.LSSVR(gamma=0.5, c=10.0)
+threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+t0 = time.perf_counter()
+try:
+    m.fit(X, y)
+    print("finished", time.perf_counter() - t0)
+    time.sleep(1)
+except KeyboardInterrupt:
+    print("interrupted", time.perf_counter() - t0, hasattr(m, "model_"))
+m.fit(X[:500], y[:500])
+print("refit", m.predict(X[:3]).shape)
+"""
+
+
+def test_ctrl_c_interrupts_a_long_fit_at_once_and_leaves_the_model_unfitted():
+    # A 10 000-sample fit takes seconds (its Cholesky factor runs in Rust, without the GIL):
+    # Ctrl-C raises KeyboardInterrupt within a poll interval instead of after the factor, the
+    # model stays unfitted, and the next fit works.
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _INTERRUPTED_FIT], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    first, second = out.stdout.split("\n")[:2]
+    if first.startswith("finished"):
+        pytest.skip(f"the fit finished before the interrupt ({first})")
+    word, elapsed, fitted = first.split()
+    assert word == "interrupted" and float(elapsed) < 1.0 and fitted == "False", first
+    assert second == "refit (3,)"
+
+
 def test_a_solve_re_entered_from_the_systems_method_is_an_error_not_a_deadlock():
     # A Python system whose jacobians call solve on the MPC being solved: the inner call finds
     # the solver held by its own thread (waiting would never end), raises, and the outer solve

@@ -5,7 +5,7 @@ use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
-use super::{matrix, shape2, to_py, values1, values2};
+use super::{interruptible, matrix, shape2, to_py, values1, values2, INTERRUPTIBLE_ENTRIES};
 use crate::lssvr::Rows;
 use crate::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
 
@@ -36,7 +36,13 @@ impl PyLssvr {
         let params = LssvrParams::new(Kernel::new(kernel, gamma).map_err(to_py)?, c, standardize).map_err(to_py)?;
         let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
         let (xv, yv) = (values2(&x), values2(&y));
-        let inner = py.detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?)).map_err(to_py)?;
+        let inner = if n.saturating_mul(n) >= INTERRUPTIBLE_ENTRIES {
+            let (xv, yv) = (xv.into_owned(), yv.into_owned());
+            interruptible(py, move || Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))?
+        } else {
+            py.detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))
+        }
+        .map_err(to_py)?;
         Ok(Self { inner })
     }
 

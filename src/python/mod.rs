@@ -76,6 +76,34 @@ pub(crate) fn values2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> Cow<'a, [f64]> {
     }
 }
 
+/// Work of at least this many kernel entries (n²) runs on a thread of its own so that Ctrl-C
+/// reaches Python during it (`interruptible`); below, the thread would cost more than the work.
+pub(crate) const INTERRUPTIBLE_ENTRIES: usize = 1 << 20;
+
+/// `work` on a thread of its own, waited for without the GIL and with a check for signals every
+/// 50 ms: Ctrl-C raises `KeyboardInterrupt` at once, the work finishes in the background and its
+/// result is dropped (so nothing the caller owns changes).
+pub(crate) fn interruptible<T: Send + 'static>(py: Python<'_>, work: impl FnOnce() -> T + Send + 'static) -> PyResult<T> {
+    use std::sync::mpsc::{channel, RecvTimeoutError};
+    let (done, mut result) = channel();
+    std::thread::spawn(move || {
+        // The receiver is gone after an interrupt: the result is not wanted.
+        let _ = done.send(work());
+    });
+    loop {
+        // A Receiver is Send but not Sync: it goes into the GIL-free wait and comes back.
+        let (got, back) = py.detach(move || (result.recv_timeout(std::time::Duration::from_millis(50)), result));
+        result = back;
+        match got {
+            Ok(value) => return Ok(value),
+            Err(RecvTimeoutError::Timeout) => py.check_signals()?,
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(pyo3::exceptions::PyRuntimeError::new_err("the worker thread ended without a result (a bug)"))
+            }
+        }
+    }
+}
+
 /// `obj` converted by `numpy.asarray(obj, float64)`, with its shape and its values in row-major
 /// order; an error message names `what` when it cannot be converted.
 pub(crate) fn float_values(obj: &Bound<'_, PyAny>, what: &str) -> Result<(Vec<usize>, Vec<f64>), String> {
