@@ -347,6 +347,19 @@ def test_the_safety_rule_forces_solves_on_a_plant_that_runs_away():
     rules = {r for r, t in zip(safe.trigger_rules, safe.triggered) if t}
     assert "bound_exceeded" in rules and safe.summary()["safety_solves"] > 0
     assert np.abs(safe.states).max() <= 1.0 + 1e-9 and np.abs(safe.states[-1]).max() < 0.3  # held and brought back
+    # The recorded threshold is the one the rule used: every error-forced solve passed it, every
+    # step that did not solve stayed within it; with the rule off nothing is recorded.
+    sides = dict(zip(("lhs", "rhs"), safe.trigger_sides.T))
+    forced = np.array([r == "bound_exceeded" for r in safe.trigger_rules]) & (safe.prediction_errors > 0)
+    assert forced.any()
+    np.testing.assert_allclose(sides["rhs"][forced], safe.safety_threshold[forced])
+    assert np.all(safe.prediction_errors[forced] > safe.safety_threshold[forced])
+    assert np.all(np.isnan(unsafe.safety_threshold))
+    # In the paper's run most steps do not solve: there the error stayed within the threshold.
+    s = paper.Setting()
+    run = paper.run_one("lssvr_etmpc", s, paper.constants_for(s, kappa=5.709e-5))  # the calibrated κ
+    quiet = ~run.triggered & np.isfinite(run.safety_threshold)
+    assert quiet.sum() >= 10 and np.all(run.prediction_errors[quiet] <= run.safety_threshold[quiet])
 
 
 def test_a_plant_exception_keeps_the_partial_run():

@@ -619,17 +619,22 @@ class EventTriggeredMPC:
             return None
         if run.model_error > run.assumed_bound > 0:
             return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
-        bound = getattr(self.trigger, "bound", None)
-        if bound is None or not bound > 0:  # no disturbance bound in force: nothing to check e against
-            return None
-        bound = float(bound)
-        j = run.since
-        allowed = (
-            float(self.constants.radii(bound)[min(j, self.mpc.horizon)]) if self.constants is not None else j * bound
-        )
+        allowed, j = self._allowed_error(run), run.since
         if j > 0 and e > allowed:
             return SafetyDecision("bound_exceeded", e, allowed, j)
         return None
+
+    def _allowed_error(self, run) -> float:
+        """The prediction error the safety rule allows j = run.since steps after a solve: radius j
+        of (12) with the bound in force (or j × the bound without constants); NaN where the rule
+        is off or no bound is in force."""
+        bound = getattr(self.trigger, "bound", None)
+        if not self.safety or bound is None or not bound > 0:  # nothing to check e against
+            return math.nan
+        j = run.since
+        if self.constants is not None:
+            return float(self.constants.radii(float(bound))[min(j, self.mpc.horizon)])
+        return j * float(bound)
 
     def step(self, x) -> np.ndarray:
         """Acts on the measured state: learns, decides, solves if needed, returns the input.
@@ -665,6 +670,7 @@ class EventTriggeredMPC:
         if learner is not None and hasattr(trig, "bound"):
             trig.bound = run.eps
         e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
+        run.allowed.append(self._allowed_error(run) if run.plan is not None else math.nan)
         decision = trig.check(x_err, e)
         if not decision.solve:
             decision = self._safety_check(run, x, e) or decision
@@ -742,6 +748,7 @@ class EventTriggeredMPC:
             u_max=np.asarray(self.mpc.u_max, dtype=float),
             u_ref=np.array(run.u_refs).reshape(steps, m),
             dt=None if dt is None else float(dt),
+            safety_threshold=np.array(run.allowed, dtype=float),
         )
 
 
@@ -777,6 +784,7 @@ class _Run:
     u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_ref_equilibrium: bool = False
     u_refs: list = field(default_factory=list)
+    allowed: list = field(default_factory=list)
 
     def set_u_ref(self, u_ref) -> None:
         """A new input reference; the default LQR terminal controller is re-centred on it."""
@@ -882,6 +890,9 @@ class SimulationResult:
     dt: float | None = None
     """The sample time in seconds (the system's ``dt``); None where the system has none and
     ``time`` counts steps."""
+    safety_threshold: np.ndarray | None = None
+    """The prediction error the safety rule allowed at each step (steps,): radius j of (12), or
+    j × the bound in force without constants; NaN where the rule was off or had no bound."""
 
     def plot(self, path=None, state_names=None, input_names=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).

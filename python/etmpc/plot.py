@@ -129,8 +129,8 @@ def triggers(ax, result):
 
 
 def prediction_error(ax, result):
-    """The measured prediction error ‖x_k − x̂(k|s)‖ and the disturbance bound in force (ε or
-    γ, dashed), on a log scale.
+    """The measured prediction error ‖x_k − x̂(k|s)‖, the disturbance bound in force (ε or γ,
+    dashed) and the error the safety rule allows (dotted), on a log scale.
 
     Parameters
     ----------
@@ -145,6 +145,10 @@ def prediction_error(ax, result):
     ax.semilogy(t, e, label="‖x_k − x̂(k|s)‖")
     if np.any(np.isfinite(result.eps)):
         ax.semilogy(t, result.eps[: len(t)], "k--", lw=1, label="one-step bound in force (ε or γ)")
+    allowed = getattr(result, "safety_threshold", None)
+    if allowed is not None and np.any(np.isfinite(allowed) & (allowed > 0)):
+        shown = np.where(allowed > 0, allowed, np.nan)[: len(t)]
+        ax.semilogy(t, shown, color="C3", ls=":", lw=1, label="safety rule's threshold (radius j)")
     ax.set(xlabel=_time_label(result), xlim=_span(result), title=f"prediction error, {result.name}")
     ax.legend(fontsize=8)
 
