@@ -438,3 +438,18 @@ def test_unicycle_jacobians_match_finite_differences(rng):
         np.testing.assert_allclose(B, Bfd, atol=1e-8)
     lin = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.0], [0.1]]))
     np.testing.assert_allclose(lin.f([1.0, 2.0], [3.0]), [1.2, 2.3])
+
+
+def test_a_jacobian_with_nan_inside_the_box_is_named_not_a_linalg_error():
+    class Singular:
+        nx, nu = 1, 1
+
+        def f(self, x, u):
+            return np.sqrt(np.abs(x)) + u
+
+        def jacobians(self, x, u):
+            return np.array([[0.5 / np.sqrt(x[0]) if x[0] > 0 else np.nan]]), np.array([[1.0]])
+
+    with pytest.raises(etmpc.InvalidArgumentError, match=r"system: jacobians\(x, u\) returned NaN .* at x = \[-"):
+        etmpc.bounds.sampled_state_lipschitz(Singular(), [-1], [1], [-1], [1], samples=50)
+    assert etmpc.bounds.sampled_state_lipschitz(Singular(), [0.25], [1], [-1], [1], samples=50) <= 1.0

@@ -502,13 +502,13 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
     assert (tmp_path / "compare.png").stat().st_size > 10_000
     fig = results[1].plot()
     assert len(fig.axes) == 5  # the learned run has the disturbance panel
-    # A LinearSystem has no sample time: the axes count steps; the unicycle's are in seconds.
+    # A LinearSystem has no sample time: the axes count steps; the unicycle's show time.
     assert results[0].dt is None and {a.get_xlabel() for a in fig.axes} == {"step k"}
     timed = etmpc.simulate(
         etmpc.Unicycle(dt=0.2), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger()), [0, 0, 0], 3, REF
     )
     assert timed.dt == 0.2 and timed.time[-1] == pytest.approx(0.6)
-    assert {a.get_xlabel() for a in timed.plot().axes} == {"time [s]"}
+    assert {a.get_xlabel() for a in timed.plot().axes} == {"time"}
     with pytest.raises(etmpc.InvalidArgumentError, match="^x_names:"):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 
@@ -774,3 +774,54 @@ def test_a_bad_input_reference_is_rejected_at_reset(u_ref, match):
     ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=1))
     with pytest.raises(etmpc.InvalidArgumentError, match=match):
         ctrl.reset([0.5, 0.0], u_ref=u_ref)
+
+
+def test_without_a_learner_the_controller_predicts_with_the_mpcs_own_compensator():
+    # An MPC made with a fixed compensator g: the controller's plans and its recorded
+    # predictions of d use that g (they used to drop it and predict with f alone).
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    Z, D = _actuator_mismatch_data(model, plant)
+    g = etmpc.LSSVR(gamma=0.5, c=1e4).fit(Z, D)
+    box = dict(u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])
+    mpc = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), compensator=g, **box)
+    res = etmpc.simulate(plant, etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger()), [0.0, 0.0], 5, [0.5, 0.0])
+    z = np.column_stack([res.states[:-1], res.inputs])
+    np.testing.assert_allclose(res.disturbance_predicted, g.predict(z), rtol=1e-12, atol=1e-15)
+    assert np.abs(res.disturbance_predicted).max() > 1e-3
+    assert res.inputs[0] == pytest.approx(mpc.solve([0.0, 0.0], [0.5, 0.0]).inputs[0], rel=1e-12)
+    nominal = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    assert abs(res.inputs[0, 0] - nominal.solve([0.0, 0.0], [0.5, 0.0]).inputs[0, 0]) > 1e-3
+
+
+def test_calibrate_kappa_says_which_way_to_widen_a_range_that_misses_the_target():
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([0.005, 0.1])
+    model, plant = etmpc.LinearSystem(A, B), etmpc.LinearSystem(A, 1.5 * B)
+    box = dict(u_min=[-1], u_max=[1], x_min=[-5, -5], x_max=[5, 5])
+    mpc = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    base = etmpc.Constants.compute(model, Q=np.eye(2), R=[[0.1]], P=np.eye(2), reference=[0, 0], horizon=10, **box)
+
+    def make(k):
+        c = base.with_kappa(k)
+        return etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.5), constants=c)
+
+    with pytest.warns(UserWarning, match="widen log10_range downwards"):
+        etmpc.calibrate_kappa(
+            make, plant, [1.0, 0.0], steps=20, reference=[0, 0], target=5, iters=4, log10_range=(0, 5)
+        )
+
+
+def test_states_of_very_different_magnitudes_get_a_panel_each_and_the_names_reach_every_panel():
+    A, B = np.diag([0.9, 0.9]), np.array([[0.1], [10.0]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=5, Q=np.diag([1.0, 1e-4]), R=[[0.1]], P=np.eye(2))
+    learner = etmpc.OnlineLSSVR(window=10, gamma=0.5, c=1e3)
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner)
+    res = etmpc.simulate(lambda x, u: A @ x + B @ u + 0.01, ctrl, [1.0, 100.0], 8, [0.0, 0.0])
+    fig = res.plot(state_names=["conc", "temp"])
+    assert len(fig.axes) == 2 + 4  # conc and temp apart, inputs, solves, error, disturbance
+    labels = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
+    assert "true d(conc)" in labels and "predicted d(temp)" in labels
+    B2 = np.array([[0.1], [0.2]])
+    mpc2 = etmpc.MPC(etmpc.LinearSystem(A, B2), horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2))
+    ctrl2 = etmpc.EventTriggeredMPC(mpc2, etmpc.PeriodicTrigger())
+    similar = etmpc.simulate(lambda x, u: A @ x + B2 @ u, ctrl2, [1.0, 2.0], 8, [0, 0])
+    assert len(similar.plot().axes) == 1 + 3

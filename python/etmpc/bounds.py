@@ -262,6 +262,11 @@ def sampled_state_lipschitz(
     float
         The estimate of L_f.
 
+    Raises
+    ------
+    InvalidArgumentError
+        A bad box or option, or a Jacobian with NaN or infinite values at a sample (named).
+
     Examples
     --------
     >>> import numpy as np, etmpc
@@ -284,7 +289,15 @@ def sampled_state_lipschitz(
     rng = np.random.default_rng(seed)
     xs = rng.uniform(*boxes[0], size=(int(samples), len(boxes[0][0])))
     us = rng.uniform(*boxes[1], size=(int(samples), len(boxes[1][0])))
-    best = max(np.linalg.norm(np.asarray(system.jacobians(x, u)[0], dtype=float), 2) for x, u in zip(xs, us))
+    best = 0.0
+    for x, u in zip(xs, us):
+        A = np.asarray(system.jacobians(x, u)[0], dtype=float)
+        if not np.all(np.isfinite(A)):
+            raise InvalidArgumentError(
+                f"system: jacobians(x, u) returned NaN or infinite values at x = {x.tolist()}, u = {u.tolist()} "
+                "(inside the boxes the constant is sampled over)"
+            )
+        best = max(best, float(np.linalg.norm(A, 2)))
     return float(safety * best)
 
 

@@ -65,6 +65,16 @@ def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, 
     return h
 
 
+def _call_system(system, method: str, caller: str, *args):
+    """system.<method>(*args); an exception it raises gets a note naming the method and caller."""
+    try:
+        return getattr(system, method)(*args)
+    except Exception as exc:
+        if hasattr(exc, "add_note"):  # Python ≥ 3.11
+            exc.add_note(f"(raised in system.{method}, called by etmpc.{caller})")
+        raise
+
+
 def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_max=None, max_iter: int = 100_000):
     """A default terminal controller h(x) for any system: the LQR of f linearised at the reference.
 
@@ -112,7 +122,10 @@ def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_m
     Q, R = np.atleast_2d(np.asarray(Q, dtype=float)), np.atleast_2d(np.asarray(R, dtype=float))
     m = R.shape[0]
     ur = np.zeros(m) if u_ref is None else np.asarray(u_ref, dtype=float).reshape(-1)
-    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in system.jacobians(r, ur))
+    A, B = (
+        np.atleast_2d(np.asarray(M, dtype=float))
+        for M in _call_system(system, "jacobians", "lqr_terminal_controller", r, ur)
+    )
     B = B.reshape(A.shape[0], m)
     P = Q.copy()
     for _ in range(max_iter):
@@ -207,7 +220,8 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
         raise InvalidArgumentError("reference: contains NaN or infinite values")
     if not (math.isfinite(tol) and tol > 0):
         raise InvalidArgumentError(f"tol: must be a finite number > 0, got {tol}")
-    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in system.jacobians(r, np.zeros(_input_count(system))))
+    jac = _call_system(system, "jacobians", "equilibrium_input", r, np.zeros(_input_count(system)))
+    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in jac)
     n = r.size
     m = B.size // max(n, 1)
     if A.shape != (n, n) or B.size != n * m:
@@ -222,13 +236,13 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     learned = compensator is not None and getattr(compensator, "n_samples_", 1) > 0
 
     def residual(v):
-        out = np.asarray(system.f(r, v), dtype=float).reshape(-1) - r
+        out = np.asarray(_call_system(system, "f", "equilibrium_input", r, v), dtype=float).reshape(-1) - r
         if learned:
             out = out + np.asarray(compensator.predict_one(np.concatenate([r, v])), dtype=float).reshape(-1)
         return out
 
     def jacobian_u(v):
-        _, Bv = system.jacobians(r, v)
+        _, Bv = _call_system(system, "jacobians", "equilibrium_input", r, v)
         Bv = np.asarray(Bv, dtype=float).reshape(n, m)
         if learned:
             Bv = Bv + np.asarray(compensator.jacobian(np.concatenate([r, v])), dtype=float).reshape(n, n + m)[:, n:]
@@ -323,7 +337,8 @@ class EventTriggeredMPC:
         Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
     learner : OnlineLSSVR, optional
         The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k); None gives the
-        standard event-triggered MPC on the nominal model. :meth:`reset` empties it and gives it
+        standard event-triggered MPC on the MPC's own model (f, or f + the fixed ``compensator``
+        the MPC was made with). :meth:`reset` empties it and gives it
         ``pretrain`` again, so that a reused controller repeats its run.
     terminal_controller : callable h(x) -> u, optional
         Used by the control law (13) once the plan is spent; default
@@ -518,17 +533,10 @@ class EventTriggeredMPC:
         for c in range(mpc.nx):
             if not (mpc.x_min[c] <= ref[c] <= mpc.x_max[c]):
                 raise InvalidArgumentError(f"reference: entry {c} = {ref[c]} lies outside the state box")
-        self.trigger.reset()
-        if self.learner is not None:
-            self.learner.clear()
-            if self._pretrain is not None:
-                self.learner.extend(*self._pretrain)
         equilibrium = isinstance(u_ref, str)
         if equilibrium and u_ref != "equilibrium":
             raise InvalidArgumentError(f"u_ref: must be an array of {mpc.nu} inputs or 'equilibrium', got {u_ref!r}")
-        if equilibrium:
-            ur = self._equilibrium(ref, None)
-        elif u_ref is None:
+        if u_ref is None or equilibrium:
             ur = np.zeros(mpc.nu)
         else:
             ur = np.asarray(u_ref, dtype=float).reshape(-1)
@@ -536,6 +544,17 @@ class EventTriggeredMPC:
                 raise InvalidArgumentError(f"u_ref: needs {mpc.nu} finite entries, got {np.asarray(u_ref).shape}")
             if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
+        self.trigger.reset()
+        if self.learner is not None:
+            self.learner.clear()
+            if self._pretrain is not None:
+                self.learner.extend(*self._pretrain)
+        if equilibrium:  # of the model the first solve predicts with
+            try:
+                ur = self._equilibrium(ref, self._compensator())
+            except Exception:
+                self._run = None  # no run in force
+                raise
         self._run = _Run(
             ref,
             self._h(ref, ur),
@@ -590,11 +609,8 @@ class EventTriggeredMPC:
         f_nom = np.asarray(self.mpc.system.f(x_prev, u_prev), dtype=float)
         z = np.concatenate([x_prev, u_prev])
         learner = self.learner
-        g_k = (
-            np.zeros(self.mpc.nx)
-            if learner is None or learner.n_samples_ == 0
-            else np.asarray(learner.predict_one(z), dtype=float).reshape(-1)
-        )
+        g = self._compensator()
+        g_k = np.zeros(self.mpc.nx) if g is None else np.asarray(g.predict_one(z), dtype=float).reshape(-1)
         d_k = x - f_nom
         # the one-step error of the prediction model, and the bound the last step assumed it under
         run.model_error = float(np.linalg.norm(d_k - g_k))
@@ -607,6 +623,13 @@ class EventTriggeredMPC:
         run.dist_pred.append(g_k)
         run.states.append(x.copy())
         run.pending = False
+
+    def _compensator(self):
+        """g of the prediction model: the learner once it has data, without a learner the MPC's
+        own (fixed) compensator, else None."""
+        if self.learner is None:
+            return self.mpc.compensator
+        return self.learner if self.learner.n_samples_ > 0 else None
 
     def _safety_check(self, run, x, e):
         if not self.safety:
@@ -684,7 +707,7 @@ class EventTriggeredMPC:
                     radii, run.tightening_skipped = None, run.tightening_skipped + 1
             N = mpc.horizon
             warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
-            comp = learner if learner is not None and learner.n_samples_ > 0 else None
+            comp = self._compensator()
             if run.u_ref_equilibrium and comp is not None:
                 run.set_u_ref(self._equilibrium(run.reference, comp))
             sol = mpc.solve(x, run.reference, warm_start=warm, tightening=radii, compensator=comp, u_ref=run.u_ref)
@@ -838,8 +861,8 @@ class SimulationResult:
     reference: np.ndarray
     """r*, shape (n,)."""
     time: np.ndarray
-    """Times of the states, shape (steps+1,): k · dt (the system's ``dt``, in seconds), or the
-    step k for a system without ``dt``."""
+    """Times of the states, shape (steps+1,): k · dt (the system's ``dt``, in its time unit),
+    or the step k for a system without ``dt``."""
     states: np.ndarray
     """The measured states x_0 … x_steps, shape (steps+1, n) (steps rows for a run without its
     final observation)."""
@@ -888,8 +911,8 @@ class SimulationResult:
     u_ref: np.ndarray | None = None
     """The input reference of each step's cost (steps, m); None counts as zeros."""
     dt: float | None = None
-    """The sample time in seconds (the system's ``dt``); None where the system has none and
-    ``time`` counts steps."""
+    """The sample time (the system's ``dt``); None where the system has none and ``time``
+    counts steps."""
     safety_threshold: np.ndarray | None = None
     """The prediction error the safety rule allowed at each step (steps,): radius j of (12), or
     j × the bound in force without constants; NaN where the rule was off or had no bound."""
@@ -1066,7 +1089,7 @@ def calibrate_kappa(
     Bisection on log₁₀ κ over ``log10_range``: a larger κ makes the rules (19)–(21) stricter, so
     the count grows with κ. Unscaled (κ = 1) the analysis' constants make every step trigger on
     most systems; the κ that gives a useful number of solves differs by orders of magnitude
-    between systems (seen from 1e-15 to 1e-4).
+    between systems (seen from 1e-66 to 1e-4; the default range covers 1e-30 … 1e5).
 
     The count is a step function of κ and can jump: where the state settles at an offset from
     r* (a model mismatch that moves the equilibrium), the rules fire either at every step or only
@@ -1149,7 +1172,15 @@ def calibrate_kappa(
         below = max((t for t in trials if t[1] <= target), default=None, key=lambda t: t[0])
         above = min((t for t in trials if t[1] > target), default=None, key=lambda t: t[0])
         jump = ""
-        if below and above:
+        if below is None:
+            jump = (
+                f"; even κ = {min(t[0] for t in trials):.3g} triggers {min(t[1] for t in trials)} times: widen "
+                "log10_range downwards (large Lipschitz constants, e.g. of states in very different units, need "
+                "κ far below 1e-30; scaling the states helps)"
+            )
+        elif above is None:
+            jump = f"; even κ = {max(t[0] for t in trials):.3g} triggers fewer: widen log10_range upwards"
+        elif below and above:
             jump = (
                 f"; the count jumps from {below[1]} (κ = {below[0]:.3g}) to {above[1]} (κ = {above[0]:.3g}) and no κ"
                 " between gives another (a state that settles away from r* makes the rules fire at every step or"

@@ -443,6 +443,10 @@ class MPC:
             A wrong shape (named), NaN or infinite values.
         SolveError
             With ``raise_on_failure``, for a solve with ``success=False``.
+        NumericalError
+            The prediction model returned NaN or infinite values where the SQP has no trial
+            point to fall back on (e.g. the initial guess's rollout overflows): there is no plan
+            to return. Trial points of the line search where it does so are only rejected.
         Exception
             Whatever a Python system's method raised (with a note naming the method).
         """

@@ -177,8 +177,9 @@ def disturbance(ax, result, names=None):
 
 
 def _time_label(result):
-    """The time axis' label: seconds where the system has a sample time, else steps."""
-    return "time [s]" if getattr(result, "dt", None) is not None else "step k"
+    """The time axis' label: time (k·dt, in the system's time unit) where the system has a
+    sample time, else the step k."""
+    return "time" if getattr(result, "dt", None) is not None else "step k"
 
 
 def _span(result):
@@ -218,19 +219,34 @@ def plot_result(result, path=None, state_names=None, input_names=None):
     Returns
     -------
     matplotlib.figure.Figure or None
-        The figure (4 or 5 panels) when no ``path`` is given.
+        The figure when no ``path`` is given: the states (one panel, or one per state where
+        their magnitudes differ by more than 20×), inputs, solves, prediction error and, after
+        learning, the disturbance.
     """
     plt = _pyplot(path)
+    n = result.states.shape[1]
+    names = _names("x", n, state_names)
     learned = bool(np.any(result.disturbance_predicted != 0))
-    panels = 5 if learned else 4
-    fig, ax = plt.subplots(panels, 1, figsize=(9, 2.6 * panels), constrained_layout=True)
-    states(ax[0], result, state_names)
-    inputs(ax[1], result, input_names)
-    triggers(ax[2], result)
-    prediction_error(ax[3], result)
+    rows = n if _different_scales(np.vstack([result.states, result.reference])) else 1
+    panels = rows + (4 if learned else 3)
+    heights = [1.6 if rows > 1 else 2.6] * rows + [2.6] * (panels - rows)
+    fig, ax = plt.subplots(panels, 1, figsize=(9, sum(heights)), constrained_layout=True, height_ratios=heights)
+    for i in range(rows):
+        states(ax[i], result, names, which=[i] if rows > 1 else None)
+    inputs(ax[rows], result, input_names)
+    triggers(ax[rows + 1], result)
+    prediction_error(ax[rows + 2], result)
     if learned:
-        disturbance(ax[4], result)
+        disturbance(ax[rows + 3], result, [f"d({name})" for name in names])
     return _finish(fig, plt, path)
+
+
+def _different_scales(values) -> bool:
+    """Whether the columns' magnitudes differ by more than 20× (e.g. a concentration next to a
+    temperature): then each gets its own panel, or the small ones would be flat lines."""
+    size = np.nanmax(np.abs(values), axis=0)
+    size = size[size > 0]
+    return size.size > 1 and bool(size.max() > 20 * size.min())
 
 
 def compare(results, path=None, state_names=None, input_names=None):

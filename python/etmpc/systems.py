@@ -91,9 +91,9 @@ class CasadiSystem:
         The name of the CasADi functions (in CasADi's messages).
     jit : bool, default False
         Compile the functions to machine code with the system's C compiler (CasADi's "shell"
-        compiler, ``-O2``; about a second per system at construction). For models with large
-        expressions (an RK4 step's Hessian) evaluations are then several times faster than
-        CasADi's virtual machine.
+        compiler, ``-O2``; one to several seconds per system at construction, growing with the
+        model). For models with large expressions (an RK4 step's Hessian) evaluations are then
+        several times faster than CasADi's virtual machine.
 
     Raises
     ------
