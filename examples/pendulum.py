@@ -87,9 +87,18 @@ def main(argv=None) -> dict:
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)
         if kind == "standard_etmpc":
-            return etmpc.EventTriggeredMPC(mpc, trig, constants=c, name=kind, safety_box=X_BOX, safety=safety)
+            return etmpc.EventTriggeredMPC(
+                mpc, trig, constants=c, name=kind, safety_box=X_BOX, safety=safety, safety_threshold="linear"
+            )
         return etmpc.EventTriggeredMPC(
-            mpc, trig, learner=learner(), pretrain=(Z, D), constants=c, name=kind, safety_box=X_BOX
+            mpc,
+            trig,
+            learner=learner(),
+            pretrain=(Z, D),
+            constants=c,
+            name=kind,
+            safety_box=X_BOX,
+            safety_threshold="linear",
         )
 
     # κ such that the paper's rule alone (no safety rule) solves at about a quarter of the steps

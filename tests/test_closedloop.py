@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -825,3 +826,33 @@ def test_states_of_very_different_magnitudes_get_a_panel_each_and_the_names_reac
     ctrl2 = etmpc.EventTriggeredMPC(mpc2, etmpc.PeriodicTrigger())
     similar = etmpc.simulate(lambda x, u: A @ x + B2 @ u, ctrl2, [1.0, 2.0], 8, [0, 0])
     assert len(similar.plot().axes) == 1 + 3
+
+
+def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_about():
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=30, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-2], u_max=[2])
+
+    def consts(lf):
+        return etmpc.Constants(lf=lf, lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=30, kappa=1e-12)
+
+    trig = consts(5.0).paper_trigger(sigma=0.5, bound=0.01)
+    with pytest.warns(RuntimeWarning, match="safety_threshold: radius j of \\(12\\) is .*cannot fire"):
+        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a modest L_f̂ (1.005), or the linear rule: no warning
+        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(1.0))
+        linear = etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0), safety_threshold="linear")
+    drift = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.1, 1.02]]), B)
+    res = etmpc.simulate(drift, linear, [1.0, 0.0], 10, [0.0, 0.0])
+    j, since = np.zeros(len(res.triggered)), 0  # the steps since the last solve, recounted
+    for k, solved in enumerate(res.triggered):
+        j[k] = since
+        since = 1 if solved else since + 1
+    shown = np.isfinite(res.safety_threshold)
+    np.testing.assert_allclose(res.safety_threshold[shown], j[shown] * 0.01)
+    for kw, match in [
+        ({"safety_threshold": "cubic"}, "safety_threshold: must be"),
+        ({"safety_threshold": "radii"}, "needs constants"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            etmpc.EventTriggeredMPC(mpc, trig, **kw)

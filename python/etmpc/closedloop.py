@@ -369,6 +369,12 @@ class EventTriggeredMPC:
         it a falling plant can run on a stale plan.
     safety_box : (x_min, x_max), optional
         The box the constants were computed over; default the MPC's state box.
+    safety_threshold : {"auto", "radii", "linear"}, default "auto"
+        What the safety rule allows the prediction error j steps after a solve: radius j of (12)
+        (``"radii"``, needs ``constants``), or j × the bound in force (``"linear"``); ``"auto"``
+        takes the radii where ``constants`` are given. With a large L_f̂ (states in very
+        different units) the radii grow like L_f̂ʲ and the check cannot fire after the first
+        steps (a warning says so); ``"linear"`` keeps it useful there.
     name : str, optional
         Used in results; default "lssvr_etmpc" with a learner, else "standard_etmpc".
 
@@ -423,6 +429,7 @@ class EventTriggeredMPC:
         name: str | None = None,
         safety: bool = True,
         safety_box=None,
+        safety_threshold: str = "auto",
     ):
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
@@ -456,6 +463,26 @@ class EventTriggeredMPC:
             )
         self.safety_box = (lo, hi)
         """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
+        if safety_threshold not in ("auto", "radii", "linear"):
+            raise InvalidArgumentError(
+                f"safety_threshold: must be 'auto', 'radii' or 'linear', got {safety_threshold!r}"
+            )
+        if safety_threshold == "radii" and constants is None:
+            raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
+        radii = safety_threshold == "radii" or (safety_threshold == "auto" and constants is not None)
+        self.safety_threshold = "radii" if radii else "linear"
+        """What the safety rule checks the prediction error against: "radii" or "linear"."""
+        if self.safety and radii:
+            growth = constants.radii(1.0)
+            if growth[-1] > 1e3 * mpc.horizon:
+                j = int(np.argmax(growth > 1e3))
+                warnings.warn(
+                    f"safety_threshold: radius j of (12) is {growth[-1]:.3g}·ε at j = N (L_f̂ = {constants.lfhat:.4g}); "
+                    f"from j = {j} on it allows a prediction error over 1000·ε and the safety rule's error check "
+                    "cannot fire there; safety_threshold='linear' checks it against j·ε",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
@@ -649,13 +676,13 @@ class EventTriggeredMPC:
 
     def _allowed_error(self, run) -> float:
         """The prediction error the safety rule allows j = run.since steps after a solve: radius j
-        of (12) with the bound in force (or j × the bound without constants); NaN where the rule
-        is off or no bound is in force."""
+        of (12) with the bound in force, or j × the bound (``safety_threshold``); NaN where the
+        rule is off or no bound is in force."""
         bound = getattr(self.trigger, "bound", None)
         if not self.safety or bound is None or not bound > 0:  # nothing to check e against
             return math.nan
         j = run.since
-        if self.constants is not None:
+        if self.safety_threshold == "radii":
             return float(self.constants.radii(float(bound))[min(j, self.mpc.horizon)])
         return j * float(bound)
 
