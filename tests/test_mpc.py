@@ -446,3 +446,24 @@ def test_cold_starts_converge_without_crawling():
     assert all(s.status == "converged" for s in sols)
     iterations = [s.iterations for s in sols]
     assert max(iterations) <= 50 and np.median(iterations) <= 10, sorted(iterations)[-5:]
+
+
+def test_a_badly_scaled_infeasible_reactor_gets_a_least_violation_plan_not_a_failed_qp():
+    # A runaway CSTR (C_A in mol/L next to T in K, ∂T⁺/∂C_A ≈ 10³) that no input in ±20 keeps
+    # inside 300 ≤ T ≤ 420 (IPOPT reports it infeasible): Clarabel's unequilibrated interior
+    # point stalled or called the softened QP infeasible (qp_failed after 5 iterations); with the
+    # equilibrated retry the SQP ends at a plan that leaves the box less than full cooling does.
+    ca = pytest.importorskip("casadi")
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    rate = 7.2e10 * ca.exp(-8750.0 / x[1]) * x[0]
+    heat = 5e4 / 239.0 * rate + 5e4 / (1e5 * 0.239) * (u[0] + 300 - x[1])
+    model = etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(1.0 - x[0] - rate, 350.0 - x[1] + heat), dt=0.1, substeps=20)
+    P = np.array([[548.175196, 4.0963812], [4.0963812, 0.323452032]])
+    box = dict(u_min=[-20], u_max=[20], x_min=[0.0, 300.0], x_max=[1.0, 420.0])
+    mpc = etmpc.MPC(model, horizon=20, Q=np.diag([100.0, 0.1]), R=[[0.01]], P=P, **box)
+    x0 = np.array([0.6373002309366975, 363.0215138678786])  # from a closed loop of this reactor
+    sol = mpc.solve(x0, [0.49991829, 350.00552869])
+    assert sol.status == etmpc.Status.STATE_BOX_VIOLATED
+    full = model.rollout(x0, np.full((20, 1), -20.0))
+    full_violation = np.sum(np.maximum(full[1:] - [1.0, 420.0], 0) + np.maximum([0.0, 300.0] - full[1:], 0))
+    assert sol.constraint_violation < 0.7 * full_violation

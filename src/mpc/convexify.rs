@@ -459,6 +459,7 @@ mod tests {
             zbar: &k.zbar,
             accuracy: 1e-8,
             violation_price: 1e3,
+            equilibrate: false,
         };
         let mut out = qp.solve(&data);
         assert!(matches!(out.status, clarabel::solver::SolverStatus::Solved), "{:?}", out.status);

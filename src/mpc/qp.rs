@@ -39,6 +39,9 @@ pub(crate) struct QpData<'a> {
     pub accuracy: f64,
     /// Price per unit of the elastic slacks (terminal set, and state bounds of an elastic QP).
     pub violation_price: f64,
+    /// Solve with a fresh solver that equilibrates the data (a fallback for badly scaled QPs;
+    /// the solver is not kept, so later QPs do not inherit this QP's scaling).
+    pub equilibrate: bool,
 }
 
 /// One finite bound of a variable: row = n_eq + index in `bounds`.
@@ -359,6 +362,9 @@ impl Qp {
         csc_mul_sub(&amat, &zfull, &mut rhs);
         // Clarabel's time: its data updates (or its setup) and the solve.
         let started = std::time::Instant::now();
+        if data.equilibrate {
+            self.solver = None;
+        }
         let updated = match &mut self.solver {
             Some(s) => {
                 s.update_P(&hess.nzval).is_ok() && s.update_A(&amat.nzval).is_ok() && s.update_b(&rhs).is_ok() && s.update_q(&q).is_ok()
@@ -380,7 +386,7 @@ impl Qp {
                 // every update: later QPs were solved with the first one's scaling, so the cost
                 // of a solve depended on what had been solved before. Without it, measured on
                 // the unicycle: 59–89 instead of 82–114 interior-point iterations per cold start.
-                .equilibrate_enable(false)
+                .equilibrate_enable(data.equilibrate)
                 .build()
                 .expect("static settings are valid");
             self.solver = DefaultSolver::new(&hess, &q, &amat, &rhs, &self.cones(), settings).ok();
@@ -435,8 +441,9 @@ impl Qp {
             iterations: sol.iterations,
             solve_time,
         };
-        if !matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-            // Start the next call from a fresh solver rather than a failed interior point.
+        if data.equilibrate || !matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            // Start the next call from a fresh solver rather than a failed interior point (or
+            // one that keeps an equilibrated QP's scaling).
             self.solver = None;
         }
         out

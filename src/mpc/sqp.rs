@@ -215,6 +215,8 @@ struct Adaptive {
     pinned: Vec<bool>,
     /// The line search's filter (made at the first line search, from its violation).
     filter: Option<Filter>,
+    /// The next QP is solved with equilibrated data (the last fallback of `solve_qp_or_recover`).
+    equilibrate: bool,
 }
 
 /// How the filter accepted a trial point: by a sufficient decrease of the cost (an Armijo step
@@ -401,6 +403,7 @@ impl Mpc {
             relax_boxes: self.qp.has_state_bounds() && within_boxes(&self.problem, &it.x[nx..], radii, RELAX_MARGIN),
             pinned: vec![false; n * nu],
             filter: None,
+            equilibrate: false,
         };
         let mut counters = Counters::default();
         let mut status = Status::MaxIterations;
@@ -577,6 +580,7 @@ impl Mpc {
             zbar: &zbar,
             accuracy: adapt.qp_accuracy,
             violation_price: adapt.violation_price,
+            equilibrate: adapt.equilibrate,
         };
         let (pb, max_iter) = (&self.problem, self.settings.qp_max_iter);
         if adapt.elastic {
@@ -605,7 +609,8 @@ impl Mpc {
     /// DualInfeasible at 1e12); softened state boxes when the linearised ones are infeasible
     /// (for the rest of the solve); a lower slack price when Clarabel stalls on the slacks of an
     /// infeasible problem (InsufficientProgress at 1e6 on a pendulum that must leave its box),
-    /// which then caps the price. Every QP solved is counted.
+    /// which then caps the price; last, the same QP with equilibrated data. Every QP solved is
+    /// counted.
     #[allow(clippy::too_many_arguments)]
     fn solve_qp_or_recover(
         &mut self,
@@ -633,6 +638,14 @@ impl Mpc {
             adapt.price_cap = (adapt.violation_price / PRICE_BACKOFF).max(VIOLATION_PRICE_RANGE.0);
             adapt.violation_price = adapt.price_cap;
             out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+            counters.add(&out);
+        }
+        if !solved(&out) {
+            // Badly scaled data (a temperature of 350 K next to a concentration of 0.5 mol/L,
+            // Jacobian entries of 10³) can stall Clarabel's unequilibrated interior point.
+            adapt.equilibrate = true;
+            out = self.solve_qp(it, lin, curvature, reference, radii, adapt);
+            adapt.equilibrate = false;
             counters.add(&out);
         }
         out
