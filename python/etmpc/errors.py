@@ -61,7 +61,9 @@ class NumericalError(EtmpcError, RuntimeError):
 class ReentrantSolveError(EtmpcError, RuntimeError):
     """:meth:`etmpc.MPC.solve` was called from inside a solve of the same MPC (e.g. from a
     Python system's method): that solve holds the MPC's solver until it ends. Use a second
-    :class:`~etmpc.MPC` for nested solves."""
+    :class:`~etmpc.MPC` for nested solves. (Only the calling thread is recognised: a system
+    method that starts a solve of the same MPC on another thread and waits for it waits
+    forever.)"""
 
 
 __all__ = [
