@@ -141,7 +141,7 @@ class LSSVR(RegressorBase):
         Notes
         -----
         A failed fit leaves a previous fit in place. A long fit (l ≥ 1024) can be interrupted:
-        Ctrl-C raises :class:`KeyboardInterrupt` within 50 ms, the model keeps its previous fit,
+        Ctrl-C raises ``KeyboardInterrupt`` within 50 ms, the model keeps its previous fit,
         and the abandoned factorisation finishes on a background thread and is dropped (its
         memory is freed then).
         """
