@@ -381,7 +381,8 @@ def _unicycle_problem():
 
 def bench_paper_ocp(repeats: int, n_random: int):
     """The paper's OCP from 8 fixed and `n_random` random cold starts (zero inputs, states at
-    x0; x, y ∈ [−9, 9], θ ∈ [−π, π], seed 7): etmpc against fatrop and IPOPT on the same NLP."""
+    x0; x, y ∈ [−9, 9], θ ∈ [−π, π], seed 7): etmpc against fatrop and IPOPT on the same NLP, and
+    etmpc's `solve_multistart` (the cold start and 4 constant-input starts) beside them."""
     ocp, _ = _peers_and_models()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
@@ -405,11 +406,18 @@ def bench_paper_ocp(repeats: int, n_random: int):
                 "seconds": median_time(lambda: mpc.solve(x0, r), repeats),
             },
         }
+        multi = mpc.solve_multistart(x0, r)
+        row["etmpc_multistart"] = {
+            "cost": multi.cost,
+            "status": multi.status.value,
+            "seconds": median_time(lambda: mpc.solve_multistart(x0, r), max(1, repeats // 3)),
+        }
         for name, p in peers.items():
             J, _, _, ok = p.solve(x0, X0, U0, r)
             row[name] = {"cost": J, "success": ok, "seconds": median_time(lambda: p.solve(x0, X0, U0, r), repeats)}
         rows.append(row)
     best = [min(r_[p]["cost"] for p in peers if r_[p]["success"]) for r_ in rows]
+    multi_seconds = float(np.median([r_["etmpc_multistart"]["seconds"] for r_ in rows]))
     med = {k: float(np.median([r_[k]["seconds"] for r_ in rows])) for k in ("etmpc", "ipopt", "fatrop")}
     return {
         "starts": len(rows),
@@ -421,6 +429,9 @@ def bench_paper_ocp(repeats: int, n_random: int):
         "fatrop_at_best_1e-6": sum(r_["fatrop"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
         "ipopt_at_best_1e-6": sum(r_["ipopt"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
         "etmpc_not_converged": sum(r_["etmpc"]["status"] != "converged" for r_ in rows),
+        "multistart_median_seconds": multi_seconds,
+        "fatrop_over_multistart_median": med["fatrop"] / multi_seconds,
+        "multistart_at_best_1e-6": sum(r_["etmpc_multistart"]["cost"] <= b * (1 + 1e-6) for r_, b in zip(rows, best)),
         "etmpc_median_iterations": float(np.median([r_["etmpc"]["iterations"] for r_ in rows])),
         "rows": rows,
     }

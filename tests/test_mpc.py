@@ -467,3 +467,36 @@ def test_a_badly_scaled_infeasible_reactor_gets_a_least_violation_plan_not_a_fai
     full = model.rollout(x0, np.full((20, 1), -20.0))
     full_violation = np.sum(np.maximum(full[1:] - [1.0, 420.0], 0) + np.maximum([0.0, 300.0] - full[1:], 0))
     assert sol.constraint_violation < 0.7 * full_violation
+
+
+def test_multistart_reaches_ipopts_better_minimum_and_is_the_best_of_its_solves():
+    x0 = [-5, 2, -1]
+    J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))
+    mpc = paper_mpc()
+    cold = mpc.solve(x0, REF)
+    assert cold.cost > 1.05 * J_ipopt  # the cold start's worse local minimum (3723.7 vs 3502.4)
+    best = mpc.solve_multistart(x0, REF)
+    assert best.success and best.cost <= J_ipopt * (1 + 1e-6)
+    # It is the cheapest of the explicit solves from its default starting points.
+    guesses = mpc.input_corner_guesses()
+    assert len(guesses) == 1 + 4 and guesses[0] is None
+    np.testing.assert_array_equal(guesses[4], np.tile([1.0, 1.0], (N, 1)))
+    costs = [mpc.solve(x0, REF, warm_start=g).cost for g in guesses]
+    assert best.cost == min(costs)
+    # Given starting points only: the cold one alone is the cold solve.
+    assert mpc.solve_multistart(x0, REF, warm_starts=[None]).cost == cold.cost
+
+
+def test_multistart_of_an_infeasible_problem_returns_the_least_violating_plan():
+    mpc = etmpc.MPC(etmpc.Unicycle(dt=T), horizon=3, Q=Q, R=R, P=P, **BOXES)
+    plans = [mpc.solve([15, 0, 0], REF, warm_start=g) for g in mpc.input_corner_guesses()]
+    best = mpc.solve_multistart([15, 0, 0], REF)
+    assert not best.success and best.constraint_violation == min(p.constraint_violation for p in plans)
+    with pytest.raises(etmpc.SolveError):
+        mpc.solve_multistart([15, 0, 0], REF, raise_on_failure=True)
+    with pytest.raises(etmpc.InvalidArgumentError, match="warm_starts"):
+        mpc.solve_multistart([0, 0, 0], REF, warm_starts=[])
+    with pytest.raises(etmpc.InvalidArgumentError, match="warm_start: give"):
+        mpc.solve_multistart([0, 0, 0], REF, warm_start=None)
+    with pytest.raises(etmpc.InvalidArgumentError, match="fraction"):
+        mpc.input_corner_guesses(fraction=0)

@@ -150,6 +150,16 @@ class Solution:
         return WarmStart(inputs=inputs, states=states, multipliers=multipliers)
 
 
+def _better(a: Solution, b: Solution) -> bool:
+    """Whether plan a beats plan b: success first, then the lower cost (among successes) or the
+    smaller constraint violation (among failures)."""
+    if a.success != b.success:
+        return a.success
+    if a.success:
+        return a.cost < b.cost
+    return (a.constraint_violation, a.cost) < (b.constraint_violation, b.cost)
+
+
 def _matrix(name, M, n, what):
     M = to_float(name, M)
     if M.ndim == 0 and n == 1:
@@ -467,6 +477,96 @@ class MPC:
         if raise_on_failure and not sol.success:
             raise SolveError(f"MPC solve failed: {sol.status.value}: {sol.message}")
         return sol
+
+    def solve_multistart(self, x0, reference, warm_starts=None, **solve_options) -> Solution:
+        """Solves from several starting points and returns the best plan.
+
+        The SQP finds a local minimum, and on a non-convex problem which one depends on where it
+        starts (the unicycle of the paper: turning left or right, driving forwards or
+        backwards). For a cold start that matters, such as the first plan of a closed loop,
+        whose later warm starts stay in its basin, this solves from each starting point and
+        keeps the lowest-cost successful plan (without any, the one that violates its
+        constraints least).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (n,)
+            The measured state.
+        reference : array_like, shape (n,) or (N+1, n)
+            r*.
+        warm_starts : sequence, optional
+            The starting points, each anything :meth:`solve` takes as ``warm_start`` (None for
+            its cold start). Default: the cold start and the constant inputs at the midpoints
+            between the centre of the input box and its corners (2^m of them; for an unbounded
+            input ±1), i.e. 1 + 2^m solves.
+        **solve_options
+            Passed to every :meth:`solve` (``tightening``, ``compensator``, ``u_ref``, ``mode``);
+            ``raise_on_failure`` applies to the returned plan.
+
+        Returns
+        -------
+        Solution
+            The best plan.
+
+        Raises
+        ------
+        InvalidArgumentError
+            An empty ``warm_starts``, or what :meth:`solve` raises for a bad argument.
+        SolveError
+            With ``raise_on_failure=True``, when the best plan has ``success=False``.
+
+        Examples
+        --------
+        From (−5, 2, −1) the cold start ends in a worse local minimum than IPOPT's 3502.39:
+
+        >>> import numpy as np, etmpc
+        >>> mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2),
+        ...                 P=np.eye(3), u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf],
+        ...                 x_max=[10, 10, np.inf])
+        >>> round(mpc.solve([-5, 2, -1], [5, 8, np.pi]).cost, 1)
+        3723.7
+        >>> round(mpc.solve_multistart([-5, 2, -1], [5, 8, np.pi]).cost, 1)
+        3502.4
+        """
+        raise_on_failure = bool(solve_options.pop("raise_on_failure", False))
+        if "warm_start" in solve_options:
+            raise InvalidArgumentError("warm_start: give the starting points as warm_starts")
+        starts = self.input_corner_guesses() if warm_starts is None else list(warm_starts)
+        if not starts:
+            raise InvalidArgumentError("warm_starts: give at least one starting point (None for the cold start)")
+        best = None
+        for start in starts:
+            sol = self.solve(x0, reference, warm_start=start, **solve_options)
+            if best is None or _better(sol, best):
+                best = sol
+        assert best is not None
+        if raise_on_failure and not best.success:
+            raise SolveError(f"MPC solve failed: {best.status.value}: {best.message}")
+        return best
+
+    def input_corner_guesses(self, fraction: float = 0.5) -> list:
+        """The default starting points of :meth:`solve_multistart`: None (the cold start) and,
+        for each corner of the input box, the constant inputs ``fraction`` of the way from the
+        box's centre to that corner (an unbounded input: centre 0, half-width 1).
+
+        Parameters
+        ----------
+        fraction : float, default 0.5
+            In (0, 1].
+
+        Returns
+        -------
+        list
+            None and 2^m arrays of shape (N, m).
+        """
+        if not (0 < fraction <= 1):
+            raise InvalidArgumentError(f"fraction: must lie in (0, 1], got {fraction}")
+        lo, hi = np.asarray(self.u_min, dtype=float), np.asarray(self.u_max, dtype=float)
+        bounded = np.isfinite(lo) & np.isfinite(hi)
+        centre = np.where(bounded, (lo + hi) / 2, np.where(np.isfinite(lo), lo + 1, np.where(np.isfinite(hi), hi - 1, 0)))
+        half = np.where(bounded, (hi - lo) / 2, 1.0)
+        corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * self.nu, indexing="ij")).reshape(self.nu, -1).T
+        return [None] + [np.tile(centre + fraction * half * c, (self.horizon, 1)) for c in corners]
 
     def predict(self, x0, inputs, compensator="default") -> np.ndarray:
         """The rollout of the prediction model f + g from x0 (in Python, one step at a time).
