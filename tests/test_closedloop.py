@@ -856,3 +856,18 @@ def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_abo
     ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             etmpc.EventTriggeredMPC(mpc, trig, **kw)
+
+
+def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
+    # From (−5, 2, −1) the cold first plan heads for a worse local minimum; the multistart one
+    # is the best of its starting points, and the run tracks at a lower cost.
+    x0 = [-5.0, 2.0, -1.0]
+    runs = {}
+    for first in ("cold", "multistart"):
+        ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(every=5), first_solve=first)
+        runs[first] = etmpc.simulate(etmpc.Unicycle(dt=T), ctrl, x0, 20, REF)
+    first_plan = nominal_mpc().solve_multistart(x0, REF)
+    np.testing.assert_array_equal(runs["multistart"].inputs[:5], first_plan.inputs[:5])
+    assert runs["multistart"].closed_loop_cost() < runs["cold"].closed_loop_cost()
+    with pytest.raises(etmpc.InvalidArgumentError, match="first_solve"):
+        etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), first_solve="best")

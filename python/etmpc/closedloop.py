@@ -375,6 +375,10 @@ class EventTriggeredMPC:
         takes the radii where ``constants`` are given. With a large L_f̂ (states in very
         different units) the radii grow like L_f̂ʲ and the check cannot fire after the first
         steps (a warning says so); ``"linear"`` keeps it useful there.
+    first_solve : {"cold", "multistart"}, default "cold"
+        How a run's first plan is found: one cold solve, or :meth:`MPC.solve_multistart` (the
+        best of several starting points, ~1 + 2^m solves once per run; later solves are
+        warm-started from the plan in force and stay in its basin).
     name : str, optional
         Used in results; default "lssvr_etmpc" with a learner, else "standard_etmpc".
 
@@ -430,6 +434,7 @@ class EventTriggeredMPC:
         safety: bool = True,
         safety_box=None,
         safety_threshold: str = "auto",
+        first_solve: str = "cold",
     ):
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
@@ -463,6 +468,10 @@ class EventTriggeredMPC:
             )
         self.safety_box = (lo, hi)
         """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
+        if first_solve not in ("cold", "multistart"):
+            raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
+        self.first_solve = first_solve
+        """How a run's first plan is found: "cold" or "multistart"."""
         if safety_threshold not in ("auto", "radii", "linear"):
             raise InvalidArgumentError(
                 f"safety_threshold: must be 'auto', 'radii' or 'linear', got {safety_threshold!r}"
@@ -737,7 +746,11 @@ class EventTriggeredMPC:
             comp = self._compensator()
             if run.u_ref_equilibrium and comp is not None:
                 run.set_u_ref(self._equilibrium(run.reference, comp))
-            sol = mpc.solve(x, run.reference, warm_start=warm, tightening=radii, compensator=comp, u_ref=run.u_ref)
+            options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
+            if run.plan is None and self.first_solve == "multistart":
+                sol = mpc.solve_multistart(x, run.reference, **options)
+            else:
+                sol = mpc.solve(x, run.reference, warm_start=warm, **options)
             solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
             if not sol.success:
                 run.qp_failures += 1

@@ -563,7 +563,9 @@ class MPC:
             raise InvalidArgumentError(f"fraction: must lie in (0, 1], got {fraction}")
         lo, hi = np.asarray(self.u_min, dtype=float), np.asarray(self.u_max, dtype=float)
         bounded = np.isfinite(lo) & np.isfinite(hi)
-        centre = np.where(bounded, (lo + hi) / 2, np.where(np.isfinite(lo), lo + 1, np.where(np.isfinite(hi), hi - 1, 0)))
+        centre = np.where(
+            bounded, (lo + hi) / 2, np.where(np.isfinite(lo), lo + 1, np.where(np.isfinite(hi), hi - 1, 0))
+        )
         half = np.where(bounded, (hi - lo) / 2, 1.0)
         corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * self.nu, indexing="ij")).reshape(self.nu, -1).T
         return [None] + [np.tile(centre + fraction * half * c, (self.horizon, 1)) for c in corners]
