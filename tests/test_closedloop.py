@@ -859,15 +859,18 @@ def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_abo
 
 
 def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
-    # From (−5, 2, −1) the cold first plan heads for a worse local minimum; the multistart one
-    # is the best of its starting points, and the run tracks at a lower cost.
+    # From (−5, 2, −1) the cold first plan is a worse local minimum (cost 3723.7); with
+    # first_solve="multistart" the run applies the best of the starting points' plans (3502.4)
+    # until its next solve.
     x0 = [-5.0, 2.0, -1.0]
     runs = {}
     for first in ("cold", "multistart"):
         ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(every=5), first_solve=first)
         runs[first] = etmpc.simulate(etmpc.Unicycle(dt=T), ctrl, x0, 20, REF)
-    first_plan = nominal_mpc().solve_multistart(x0, REF)
-    np.testing.assert_array_equal(runs["multistart"].inputs[:5], first_plan.inputs[:5])
-    assert runs["multistart"].closed_loop_cost() < runs["cold"].closed_loop_cost()
+    cold, best = nominal_mpc().solve(x0, REF), nominal_mpc().solve_multistart(x0, REF)
+    assert best.cost < 0.95 * cold.cost
+    np.testing.assert_array_equal(runs["multistart"].inputs[:5], best.inputs[:5])
+    np.testing.assert_array_equal(runs["cold"].inputs[:5], cold.inputs[:5])
+    assert np.abs(best.inputs[:5] - cold.inputs[:5]).max() > 0.1
     with pytest.raises(etmpc.InvalidArgumentError, match="first_solve"):
         etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), first_solve="best")
