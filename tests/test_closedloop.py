@@ -863,11 +863,16 @@ def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
     # first_solve="multistart" the run applies the best of the starting points' plans (3502.4)
     # until its next solve.
     x0 = [-5.0, 2.0, -1.0]
+
+    def paper_mpc():  # the paper's horizon, N = 20
+        box = dict(u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+        return etmpc.MPC(etmpc.Unicycle(dt=T), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), **box)
+
     runs = {}
     for first in ("cold", "multistart"):
-        ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(every=5), first_solve=first)
+        ctrl = etmpc.EventTriggeredMPC(paper_mpc(), etmpc.PeriodicTrigger(every=5), first_solve=first)
         runs[first] = etmpc.simulate(etmpc.Unicycle(dt=T), ctrl, x0, 20, REF)
-    cold, best = nominal_mpc().solve(x0, REF), nominal_mpc().solve_multistart(x0, REF)
+    cold, best = paper_mpc().solve(x0, REF), paper_mpc().solve_multistart(x0, REF)
     assert best.cost < 0.95 * cold.cost
     np.testing.assert_array_equal(runs["multistart"].inputs[:5], best.inputs[:5])
     np.testing.assert_array_equal(runs["cold"].inputs[:5], cold.inputs[:5])
