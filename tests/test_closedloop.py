@@ -510,7 +510,7 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
     )
     assert timed.dt == 0.2 and timed.time[-1] == pytest.approx(0.6)
     assert {a.get_xlabel() for a in timed.plot().axes} == {"time"}
-    with pytest.raises(etmpc.InvalidArgumentError, match="^x_names:"):
+    with pytest.raises(etmpc.InvalidArgumentError, match="^state_names:"):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 
 
@@ -879,3 +879,81 @@ def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
     assert np.abs(best.inputs[:5] - cold.inputs[:5]).max() > 0.1
     with pytest.raises(etmpc.InvalidArgumentError, match="first_solve"):
         etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), first_solve="best")
+
+
+def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
+    model = _Pendulum()
+    box = dict(u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])
+    mpc = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+
+    # equilibrium_input: a loose tol is honoured; a start where B = 0 is left for other starts;
+    # a system without nu takes m from the box.
+    class Flat:
+        nx = nu = 1
+
+        def f(self, x, u):
+            return np.array([0.5 * x[0] + np.tanh(u[0])])
+
+        def jacobians(self, x, u):
+            return np.array([[0.5]]), np.array([[1 - np.tanh(u[0]) ** 2]])
+
+    assert etmpc.equilibrium_input(Flat(), [1.0], tol=1e-3) == pytest.approx([np.arctanh(0.5)], abs=1e-2)
+
+    class Cubic:
+        nx = nu = 1
+
+        def f(self, x, u):
+            return np.array([0.5 * x[0] + u[0] ** 3])
+
+        def jacobians(self, x, u):
+            return np.array([[0.5]]), np.array([[3 * u[0] ** 2]])
+
+    assert etmpc.equilibrium_input(Cubic(), [1.0], u_min=[-2], u_max=[2]) == pytest.approx([0.5 ** (1 / 3)])
+
+    class NoNu:
+        def f(self, x, u):
+            return model.f(x, u)
+
+        def jacobians(self, x, u):
+            return model.jacobians(x, u)
+
+    assert etmpc.equilibrium_input(NoNu(), [0.5, 0.0], u_min=[-10], u_max=[10]) == pytest.approx([9.81 * np.sin(0.5)])
+    for kw, match in [({"tol": True}, "tol"), ({"u_min": [np.nan]}, "u_min"), ({"reference": "ab"}, "reference")]:
+        args = {"reference": [0.5, 0.0], **kw}
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            etmpc.equilibrium_input(model, **args)
+
+    # A learned model that holds no input exactly (noise in the unreachable row) warns and goes on.
+    rng = np.random.default_rng(0)
+    plant = lambda x, u: _Pendulum(gain=0.8).f(x, u) + 1e-4 * rng.standard_normal(2)  # noqa: E731
+    learner = etmpc.OnlineLSSVR(window=100, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner)
+    with pytest.warns(RuntimeWarning, match="holds no input at r\\* exactly"):
+        res = etmpc.simulate(plant, ctrl, [0.0, 0.0], 15, [0.5, 0.0], u_ref="equilibrium")
+    assert len(res.inputs) == 15 and np.all(np.isfinite(res.u_ref))
+
+    # A failed reset leaves no run in force; a failing first step is a SimulationError (an
+    # EtmpcError) with no partial result and the cause attached.
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger())
+    etmpc.simulate(model, ctrl, [0.0, 0.0], 3, [0.2, 0.0])
+    with pytest.raises(etmpc.InvalidArgumentError):
+        ctrl.reset([0.3, 1.0], u_ref="equilibrium")  # no input holds a pendulum turning at 1 rad/s
+    with pytest.raises(etmpc.InvalidArgumentError, match="reset"):
+        ctrl.step([0.0, 0.0])
+
+    class Breaks(_Pendulum):
+        def f(self, x, u):
+            raise ZeroDivisionError("model broken")
+
+    broken = etmpc.MPC(Breaks(), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    with pytest.raises(etmpc.SimulationError, match="step 0: ZeroDivisionError") as info:
+        etmpc.simulate(model, etmpc.EventTriggeredMPC(broken, etmpc.PeriodicTrigger()), [0.0, 0.0], 3, [0.2, 0.0])
+    assert info.value.result is None and isinstance(info.value.__cause__, ZeroDivisionError)
+    assert isinstance(info.value, etmpc.EtmpcError)
+
+    # Constants for another horizon are refused when the controller is made.
+    c5 = etmpc.Constants(lf=1.01, lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=5, kappa=1e-12)
+    with pytest.raises(etmpc.InvalidArgumentError, match="constants: computed for horizon 5"):
+        etmpc.EventTriggeredMPC(mpc, c5.paper_trigger(sigma=0.5, bound=0.01), constants=c5)
+    with pytest.raises(etmpc.InvalidArgumentError, match="log10_range"):
+        etmpc.calibrate_kappa(lambda k: ctrl, model, [0.0, 0.0], 5, [0.2, 0.0], target=2, log10_range=(-np.inf, 0))

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from .errors import EtmpcError, InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import Solution, Status
 
@@ -171,7 +171,8 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     With a learned compensator g it is the equilibrium of the model the controller predicts with,
     so a plant that differs from f is held at r* without an offset once g has learned the
     difference. Solved by Gauss–Newton on ‖f(r*, u) + g(r*, u) − r*‖² with a backtracking line
-    search, projected onto the input box.
+    search, projected onto the input box; where that stalls (e.g. B = 0 at u0) it starts again
+    from the box's centre and the points halfway to its corners.
 
     Parameters
     ----------
@@ -181,13 +182,13 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     reference : array_like, shape (n,)
         r*.
     compensator : LSSVR or OnlineLSSVR, optional
-        g over z = (x, u) with n outputs (an unfitted or empty one counts as g = 0).
+        g over z = (x, u) with n outputs (an empty OnlineLSSVR counts as g = 0).
     u_min, u_max : array_like of shape (m,), optional
         The input box (default unbounded).
     u0 : array_like of shape (m,), optional
         Where the iteration starts (default zeros, clipped to the box).
     tol : float, default 1e-10
-        Stops when ‖f̂(r*, u) − r*‖ ≤ tol · (1 + ‖r*‖).
+        Stops when ‖f̂(r*, u) − r*‖ ≤ tol · (1 + ‖r*‖), a number in (0, 1).
 
     Returns
     -------
@@ -196,8 +197,9 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     Raises
     ------
     InvalidArgumentError
-        No input in the box holds the model at r* (the residual stays above 1e-6 · (1 + ‖r*‖);
-        the message gives the best input and its residual), or a bad argument.
+        No input in the box holds the model at r* (the residual stays above max(tol, 1e-6) ·
+        (1 + ‖r*‖) from u0, the box's centre and its half-corners; the message gives the best
+        input found and its residual), or a bad argument (named).
 
     Examples
     --------
@@ -215,69 +217,113 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     >>> bool(np.isclose(u[0], 9.81 * np.sin(0.5)))
     True
     """
-    r = np.asarray(reference, dtype=float).reshape(-1)
-    if not np.all(np.isfinite(r)):
-        raise InvalidArgumentError("reference: contains NaN or infinite values")
-    if not (math.isfinite(tol) and tol > 0):
-        raise InvalidArgumentError(f"tol: must be a finite number > 0, got {tol}")
-    jac = _call_system(system, "jacobians", "equilibrium_input", r, np.zeros(_input_count(system)))
-    A, B = (np.atleast_2d(np.asarray(M, dtype=float)) for M in jac)
-    n = r.size
-    m = B.size // max(n, 1)
-    if A.shape != (n, n) or B.size != n * m:
-        raise InvalidArgumentError(f"reference: needs {A.shape[0]} entries for this system, got {n}")
-    lo = np.full(m, -np.inf) if u_min is None else np.asarray(u_min, dtype=float).reshape(-1)
-    hi = np.full(m, np.inf) if u_max is None else np.asarray(u_max, dtype=float).reshape(-1)
-    if lo.shape != (m,) or hi.shape != (m,) or np.any(lo > hi):
-        raise InvalidArgumentError(f"u_min, u_max: need {m} entries each with u_min <= u_max")
-    u = np.zeros(m) if u0 is None else np.asarray(u0, dtype=float).reshape(-1)
-    if u.shape != (m,) or not np.all(np.isfinite(u)):
-        raise InvalidArgumentError(f"u0: needs {m} finite entries")
-    learned = compensator is not None and getattr(compensator, "n_samples_", 1) > 0
-
-    def residual(v):
-        out = np.asarray(_call_system(system, "f", "equilibrium_input", r, v), dtype=float).reshape(-1) - r
-        if learned:
-            out = out + np.asarray(compensator.predict_one(np.concatenate([r, v])), dtype=float).reshape(-1)
-        return out
-
-    def jacobian_u(v):
-        _, Bv = _call_system(system, "jacobians", "equilibrium_input", r, v)
-        Bv = np.asarray(Bv, dtype=float).reshape(n, m)
-        if learned:
-            Bv = Bv + np.asarray(compensator.jacobian(np.concatenate([r, v])), dtype=float).reshape(n, n + m)[:, n:]
-        return Bv
-
-    u = np.clip(u, lo, hi)
-    res = residual(u)
+    u, res, r = _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol)
     scale = 1.0 + np.linalg.norm(r)
-    for _ in range(100):
-        if np.linalg.norm(res) <= tol * scale:
-            break
-        du = np.linalg.lstsq(jacobian_u(u), -res, rcond=None)[0]
-        t, improved = 1.0, False
-        while t > 1e-8:
-            trial = np.clip(u + t * du, lo, hi)
-            res_t = residual(trial)
-            if np.linalg.norm(res_t) < np.linalg.norm(res):
-                u, res, improved = trial, res_t, True
-                break
-            t *= 0.5
-        if not improved:
-            break
-    if not np.linalg.norm(res) <= 1e-6 * scale:
+    if not np.linalg.norm(res) <= max(tol, 1e-6) * scale:
         raise InvalidArgumentError(
-            f"reference: no input in the box holds the model at {r.tolist()}; the closest, u = {u.tolist()}, "
+            f"reference: no input in the box holds the model at {r.tolist()}; the closest found, u = {u.tolist()}, "
             f"leaves ‖f̂(r*, u) − r*‖ = {np.linalg.norm(res):.3g}"
         )
     return u
 
 
-def _input_count(system) -> int:
-    nu = getattr(system, "nu", None)
-    if nu is None:
-        raise InvalidArgumentError("system: needs an nu attribute (the number of inputs)")
-    return int(nu)
+def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, nu=None):
+    """(u, residual, r) of the projected Gauss–Newton search of :func:`equilibrium_input`, from u0
+    and, where that stalls above tol, from the box's centre and half-corners: the best found."""
+    from ._arrays import to_float
+
+    if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not 0 < tol < 1:
+        raise InvalidArgumentError(f"tol: must be a number in (0, 1), got {tol!r}")
+    r = to_float("reference", reference).reshape(-1)
+    if not np.all(np.isfinite(r)):
+        raise InvalidArgumentError("reference: contains NaN or infinite values")
+    n = r.size
+    m = _input_count(system, u_min, u_max, u0, nu)
+    lo = np.full(m, -np.inf) if u_min is None else to_float("u_min", u_min).reshape(-1)
+    hi = np.full(m, np.inf) if u_max is None else to_float("u_max", u_max).reshape(-1)
+    if lo.shape != (m,) or hi.shape != (m,):
+        raise InvalidArgumentError(f"u_min, u_max: need {m} entries each")
+    if np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi) or np.any(lo == np.inf) or np.any(hi == -np.inf):
+        raise InvalidArgumentError("u_min, u_max: must not be NaN, and u_min <= u_max with a finite or open side each")
+    start = np.zeros(m) if u0 is None else to_float("u0", u0).reshape(-1)
+    if start.shape != (m,) or not np.all(np.isfinite(start)):
+        raise InvalidArgumentError(f"u0: needs {m} finite entries")
+    g = compensator if compensator is not None and getattr(compensator, "n_samples_", 1) > 0 else None
+    if g is not None and not (callable(getattr(g, "predict_one", None)) and callable(getattr(g, "jacobian", None))):
+        raise InvalidArgumentError("compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR (predict_one, jacobian)")
+
+    def residual(v):
+        out = np.asarray(_call_system(system, "f", "equilibrium_input", r, v), dtype=float).reshape(-1)
+        if out.shape != (n,):
+            raise InvalidArgumentError(f"system: f(x, u) returned {out.size} values for a reference of {n} states")
+        if g is not None:
+            gv = np.asarray(g.predict_one(np.concatenate([r, v])), dtype=float).reshape(-1)
+            if gv.shape != (n,):
+                raise InvalidArgumentError(f"compensator: predicts {gv.size} outputs, the system has {n} states")
+            out = out + gv
+        return out - r
+
+    def jacobian_u(v):
+        Bv = np.asarray(_call_system(system, "jacobians", "equilibrium_input", r, v)[1], dtype=float)
+        if Bv.size != n * m:
+            raise InvalidArgumentError(f"system: jacobians(x, u) returned B with {Bv.size} entries, expected {n}×{m}")
+        Bv = Bv.reshape(n, m)
+        if g is not None:
+            J = np.asarray(g.jacobian(np.concatenate([r, v])), dtype=float)
+            if J.size != n * (n + m):
+                raise InvalidArgumentError(f"compensator: its Jacobian is {J.shape}, expected ({n}, {n + m})")
+            Bv = Bv + J.reshape(n, n + m)[:, n:]
+        return Bv
+
+    def search(u):
+        u = np.clip(u, lo, hi)
+        res = residual(u)
+        for _ in range(100):
+            if np.linalg.norm(res) <= tol * scale:
+                break
+            Bu = jacobian_u(u)
+            if not (np.all(np.isfinite(Bu)) and np.all(np.isfinite(res))):
+                break
+            du = np.linalg.lstsq(Bu, -res, rcond=None)[0]
+            t, improved = 1.0, False
+            while t > 1e-8:
+                trial = np.clip(u + t * du, lo, hi)
+                res_t = residual(trial)
+                if np.linalg.norm(res_t) < np.linalg.norm(res):
+                    u, res, improved = trial, res_t, True
+                    break
+                t *= 0.5
+            if not improved:
+                break
+        return u, res
+
+    scale = 1.0 + np.linalg.norm(r)
+    best = search(start)
+    if not np.linalg.norm(best[1]) <= tol * scale:
+        bounded = np.isfinite(lo) & np.isfinite(hi)
+        centre = np.where(bounded, (np.where(bounded, lo, 0) + np.where(bounded, hi, 0)) / 2, np.clip(0.0, lo, hi))
+        half = np.where(bounded, (np.where(bounded, hi, 1) - np.where(bounded, lo, 0)) / 2, 1.0)
+        corners = np.array(np.meshgrid(*[[-0.5, 0.5]] * m, indexing="ij")).reshape(m, -1).T
+        for c in [np.zeros(m), *corners[: 2**6]]:  # at most 64 corners
+            found = search(centre + c * half)
+            if np.linalg.norm(found[1]) < np.linalg.norm(best[1]):
+                best = found
+            if np.linalg.norm(best[1]) <= tol * scale:
+                break
+    return best[0], best[1], r
+
+
+def _input_count(system, u_min, u_max, u0, nu) -> int:
+    """m: an explicit count, else the system's ``nu``, else the size of the box or of u0."""
+    count = nu if nu is not None else getattr(system, "nu", None)
+    if count is None:
+        for given in (u_min, u_max, u0):
+            if given is not None and np.size(given) >= 1:
+                return int(np.size(given))
+        raise InvalidArgumentError("system: needs an nu attribute (the number of inputs), or give u_min/u_max or u0")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise InvalidArgumentError(f"system: nu must be an integer >= 1, got {count!r}")
+    return int(count)
 
 
 def _plant_step(plant, x, u):
@@ -468,11 +514,15 @@ class EventTriggeredMPC:
             )
         self.safety_box = (lo, hi)
         """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
-        if first_solve not in ("cold", "multistart"):
+        if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
             raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
         self.first_solve = first_solve
         """How a run's first plan is found: "cold" or "multistart"."""
-        if safety_threshold not in ("auto", "radii", "linear"):
+        if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
+            raise InvalidArgumentError(
+                f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
+            )
+        if not isinstance(safety_threshold, str) or safety_threshold not in ("auto", "radii", "linear"):
             raise InvalidArgumentError(
                 f"safety_threshold: must be 'auto', 'radii' or 'linear', got {safety_threshold!r}"
             )
@@ -520,7 +570,7 @@ class EventTriggeredMPC:
             )
         except InvalidArgumentError as exc:
             # e.g. a vehicle at rest: no linear feedback exists there; the plan rarely runs out
-            warnings.warn(f"{exc}; the terminal controller falls back to zero inputs", RuntimeWarning, stacklevel=3)
+            warnings.warn(f"{exc}; the terminal controller falls back to u_ref", RuntimeWarning, stacklevel=3)
             return lambda x: np.array(u_ref, dtype=float)
 
     def initial_eps(self) -> float:
@@ -580,17 +630,14 @@ class EventTriggeredMPC:
                 raise InvalidArgumentError(f"u_ref: needs {mpc.nu} finite entries, got {np.asarray(u_ref).shape}")
             if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
+        self._run = None  # no run in force until this one has started
         self.trigger.reset()
         if self.learner is not None:
             self.learner.clear()
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)
         if equilibrium:  # of the model the first solve predicts with
-            try:
-                ur = self._equilibrium(ref, self._compensator())
-            except Exception:
-                self._run = None  # no run in force
-                raise
+            ur = self._equilibrium(ref, self._compensator())
         self._run = _Run(
             ref,
             self._h(ref, ur),
@@ -603,6 +650,22 @@ class EventTriggeredMPC:
     def _equilibrium(self, reference, learner):
         mpc = self.mpc
         return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
+
+    def _learned_equilibrium(self, run, learner):
+        """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
+        once per run) where the learned model holds none exactly, e.g. g has picked up noise in
+        a state the input cannot reach."""
+        mpc = self.mpc
+        u, res, r = _equilibrium_search(mpc.system, run.reference, learner, mpc.u_min, mpc.u_max, run.u_ref, 1e-10)
+        if np.linalg.norm(res) > 1e-6 * (1.0 + np.linalg.norm(r)) and not run.warned_equilibrium:
+            run.warned_equilibrium = True
+            warnings.warn(
+                f"u_ref: the learned model f + g holds no input at r* exactly (‖f̂(r*, u) − r*‖ = "
+                f"{np.linalg.norm(res):.3g} at best); using that least-squares input",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return u
 
     @property
     def last_decision(self):
@@ -745,7 +808,7 @@ class EventTriggeredMPC:
             warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
             comp = self._compensator()
             if run.u_ref_equilibrium and comp is not None:
-                run.set_u_ref(self._equilibrium(run.reference, comp))
+                run.set_u_ref(self._learned_equilibrium(run, comp))
             options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
             if run.plan is None and self.first_solve == "multistart":
                 sol = mpc.solve_multistart(x, run.reference, **options)
@@ -846,6 +909,7 @@ class _Run:
     dist_pred: list = field(default_factory=list)
     u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_ref_equilibrium: bool = False
+    warned_equilibrium: bool = False
     u_refs: list = field(default_factory=list)
     allowed: list = field(default_factory=list)
 
@@ -878,14 +942,16 @@ class _Run:
         self.preds.append(xs[self.since + 1] if self.since + 1 < len(xs) else xs[-1])
 
 
-class SimulationError(RuntimeError):
-    """A plant or solver exception during :func:`simulate`; ``result`` holds the run up to the
-    failing step, and the original exception is the ``__cause__``."""
+class SimulationError(EtmpcError, RuntimeError):
+    """A plant or solver exception during :func:`simulate` (an :class:`~etmpc.errors.EtmpcError`
+    and a ``RuntimeError``); ``result`` holds the run up to the failing step (None if it was the
+    first), and the original exception is the ``__cause__``."""
 
     def __init__(self, message, result):
         super().__init__(message)
         self.result = result
-        """The :class:`SimulationResult` of the run up to the failing step."""
+        """The :class:`SimulationResult` of the run up to the failing step (None when the first
+        step failed)."""
 
 
 @dataclass(frozen=True)
@@ -1102,7 +1168,8 @@ def simulate(
         except (InvalidArgumentError, KeyboardInterrupt):
             raise
         except Exception as exc:
-            raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", controller.result()) from exc
+            partial = controller.result() if k > 0 else None  # nothing to show before the first step
+            raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", partial) from exc
         if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
             raise SimulationError(
                 f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
@@ -1194,9 +1261,14 @@ def calibrate_kappa(
         raise InvalidArgumentError(f"target: must lie in 1 … {steps} triggers, got {target}")
     if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1:
         raise InvalidArgumentError(f"iters: must be an integer >= 1, got {iters!r}")
-    lo, hi = (float(v) for v in log10_range)
-    if not lo < hi:
-        raise InvalidArgumentError(f"log10_range: must be (low, high) with low < high, got {log10_range}")
+    try:
+        lo, hi = (float(v) for v in log10_range)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"log10_range: must be two numbers (low, high), got {log10_range!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and -300 < lo < hi < 300):
+        raise InvalidArgumentError(
+            f"log10_range: must be finite (low, high) with -300 < low < high < 300, got {log10_range}"
+        )
     trials: list[tuple[float, int]] = []
     for _ in range(int(iters)):
         mid = (lo + hi) / 2

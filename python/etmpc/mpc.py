@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import to_float
-from .errors import InvalidArgumentError, NumericalError
+from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .lssvr import LSSVR, OnlineLSSVR
 
 
@@ -497,8 +497,8 @@ class MPC:
         warm_starts : sequence, optional
             The starting points, each anything :meth:`solve` takes as ``warm_start`` (None for
             its cold start). Default: the cold start and the constant inputs at the midpoints
-            between the centre of the input box and its corners (2^m of them; for an unbounded
-            input ±1), i.e. 1 + 2^m solves.
+            between the centre of the input box and its corners (2^m of them; an unbounded input
+            counts as centre 0 and half-width 1, so ±0.5), i.e. 1 + 2^m solves.
         **solve_options
             Passed to every :meth:`solve` (``tightening``, ``compensator``, ``u_ref``, ``mode``);
             ``raise_on_failure`` applies to the returned plan.
@@ -531,7 +531,14 @@ class MPC:
         raise_on_failure = bool(solve_options.pop("raise_on_failure", False))
         if "warm_start" in solve_options:
             raise InvalidArgumentError("warm_start: give the starting points as warm_starts")
-        starts = self.input_corner_guesses() if warm_starts is None else list(warm_starts)
+        if isinstance(warm_starts, (np.ndarray, Solution, WarmStart)):
+            raise InvalidArgumentError("warm_starts: give a list of starting points, e.g. [None, inputs, solution]")
+        try:
+            starts = self.input_corner_guesses() if warm_starts is None else list(warm_starts)
+        except TypeError:
+            raise InvalidTypeError(
+                f"warm_starts: must be a list of starting points, got {type(warm_starts).__name__}"
+            ) from None
         if not starts:
             raise InvalidArgumentError("warm_starts: give at least one starting point (None for the cold start)")
         best = None
@@ -559,14 +566,16 @@ class MPC:
         list
             None and 2^m arrays of shape (N, m).
         """
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float, np.integer, np.floating)):
+            raise InvalidTypeError(f"fraction: must be a number in (0, 1], got {fraction!r}")
         if not (0 < fraction <= 1):
             raise InvalidArgumentError(f"fraction: must lie in (0, 1], got {fraction}")
         lo, hi = np.asarray(self.u_min, dtype=float), np.asarray(self.u_max, dtype=float)
         bounded = np.isfinite(lo) & np.isfinite(hi)
-        centre = np.where(
-            bounded, (lo + hi) / 2, np.where(np.isfinite(lo), lo + 1, np.where(np.isfinite(hi), hi - 1, 0))
-        )
-        half = np.where(bounded, (hi - lo) / 2, 1.0)
+        lo_f, hi_f = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
+        one_sided = np.where(np.isfinite(lo), lo_f + 1, np.where(np.isfinite(hi), hi_f - 1, 0.0))
+        centre = np.where(bounded, (lo_f + hi_f) / 2, one_sided)
+        half = np.where(bounded, (hi_f - lo_f) / 2, 1.0)
         corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * self.nu, indexing="ij")).reshape(self.nu, -1).T
         return [None] + [np.tile(centre + fraction * half * c, (self.horizon, 1)) for c in corners]
 

@@ -39,12 +39,16 @@ RULE_COLOURS = {
 """Colours of the trigger rules in :func:`triggers` (matplotlib colour names); another rule is drawn in C9."""
 
 
+_NAME_ARGUMENTS = {"x": "state_names", "u": "input_names", "d": "state_names"}
+
+
 def _names(prefix, n, names):
     if names is None:
         return [f"{prefix}{i}" for i in range(n)]
-    if len(names) != n:
-        raise InvalidArgumentError(f"{prefix}_names: expected {n} names, got {len(names)}")
-    return list(names)
+    if isinstance(names, str) or len(names) != n:
+        got = "a string" if isinstance(names, str) else f"{len(names)}"
+        raise InvalidArgumentError(f"{_NAME_ARGUMENTS.get(prefix, prefix)}: expected {n} names, got {got}")
+    return [str(v) for v in names]
 
 
 def states(ax, result, names=None, which=None):
