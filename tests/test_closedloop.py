@@ -957,3 +957,22 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
         etmpc.EventTriggeredMPC(mpc, c5.paper_trigger(sigma=0.5, bound=0.01), constants=c5)
     with pytest.raises(etmpc.InvalidArgumentError, match="log10_range"):
         etmpc.calibrate_kappa(lambda k: ctrl, model, [0.0, 0.0], 5, [0.2, 0.0], target=2, log10_range=(-np.inf, 0))
+
+
+def test_a_plot_that_fails_leaves_no_figure_open(tmp_path):
+    import matplotlib.pyplot as plt
+
+    res = etmpc.simulate(
+        etmpc.Unicycle(dt=T), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger()), [0, 0, 0], 3, REF
+    )
+    plt.close("all")
+    for kw, error in [
+        ({"path": tmp_path / "a.png", "input_names": ["v"]}, etmpc.InvalidArgumentError),
+        ({"path": tmp_path / "missing" / "a.png"}, FileNotFoundError),
+        ({"path": tmp_path / "a.badsuffix"}, ValueError),
+    ]:
+        with pytest.raises(error):
+            res.plot(**kw)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^state_names:"):
+        etmpc.plot.compare([res], tmp_path / "c.png", state_names=["x"])
+    assert plt.get_fignums() == []

@@ -227,9 +227,10 @@ def plot_result(result, path=None, state_names=None, input_names=None):
         their magnitudes differ by more than 20×), inputs, solves, prediction error and, after
         learning, the disturbance.
     """
-    plt = _pyplot(path)
     n = result.states.shape[1]
     names = _names("x", n, state_names)
+    _names("u", result.inputs.shape[1], input_names)  # checked before a figure exists
+    plt = _pyplot(path)
     learned = bool(np.any(result.disturbance_predicted != 0))
     rows = n if _different_scales(np.vstack([result.states, result.reference])) else 1
     panels = rows + (4 if learned else 3)
@@ -276,9 +277,9 @@ def compare(results, path=None, state_names=None, input_names=None):
     results = list(results.values()) if isinstance(results, dict) else list(results)
     if not results:
         raise InvalidArgumentError("results: give at least one SimulationResult")
-    plt = _pyplot(path)
     n, m = results[0].states.shape[1], results[0].inputs.shape[1]
     xs, us = _names("x", n, state_names), _names("u", m, input_names)
+    plt = _pyplot(path)
     fig, ax = plt.subplots(n + m + 1, 1, figsize=(9, 2.0 * (n + m + 1)), constrained_layout=True, sharex=True)
     for j, r in enumerate(results):
         label = f"{r.name}: {int(r.triggered.sum())} solves, cost {r.summary()['closed_loop_cost']:.4g}"
@@ -302,6 +303,8 @@ def compare(results, path=None, state_names=None, input_names=None):
 def _finish(fig, plt, path):
     if path is None:
         return fig
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=110)
+    finally:  # a bad path or suffix must not leave the figure open
+        plt.close(fig)
     return None
