@@ -238,6 +238,9 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
     if not np.all(np.isfinite(r)):
         raise InvalidArgumentError("reference: contains NaN or infinite values")
     n = r.size
+    nx = getattr(system, "nx", None)
+    if isinstance(nx, (int, np.integer)) and not isinstance(nx, bool) and nx != n:
+        raise InvalidArgumentError(f"reference: needs {nx} entries for this system, got {n}")
     m = _input_count(system, u_min, u_max, u0, nu)
     lo = np.full(m, -np.inf) if u_min is None else to_float("u_min", u_min).reshape(-1)
     hi = np.full(m, np.inf) if u_max is None else to_float("u_max", u_max).reshape(-1)
