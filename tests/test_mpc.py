@@ -500,3 +500,19 @@ def test_multistart_of_an_infeasible_problem_returns_the_least_violating_plan():
         mpc.solve_multistart([0, 0, 0], REF, warm_start=None)
     with pytest.raises(etmpc.InvalidArgumentError, match="fraction"):
         mpc.input_corner_guesses(fraction=0)
+
+
+def test_predict_takes_a_single_inputs_steps_as_a_vector_and_names_bad_shapes():
+    mpc = etmpc.MPC(etmpc.LinearSystem([[0.9]], [[1.0]]), horizon=3, Q=[[1.0]], R=[[1.0]], P=[[1.0]])
+    U = np.array([0.5, -0.2, 0.1])
+    np.testing.assert_array_equal(mpc.predict([1.0], U), mpc.predict([1.0], U[:, None]))
+    np.testing.assert_allclose(mpc.predict([1.0], U)[-1], [((0.9 * 1 + 0.5) * 0.9 - 0.2) * 0.9 + 0.1])
+    paper = paper_mpc()
+    np.testing.assert_allclose(paper.predict([0, 0, 0], [1.0, 0.5]), rollout([0, 0, 0], [[1.0, 0.5]]))
+    for x0, U, arg in [
+        ([0, 0, 0], [[1, 2, 3]], "inputs"),
+        ([0, 0, 0], [np.nan, 0], "inputs"),
+        ([0, 0], [[1, 0]], "x0"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
+            paper.predict(x0, U)

@@ -587,7 +587,7 @@ class MPC:
         x0 : array_like, shape (n,)
             The initial state.
         inputs : array_like, shape (K, m)
-            The inputs, any number K of steps.
+            The inputs, any number K of steps (shape (K,) for a single input).
         compensator : LSSVR, OnlineLSSVR or None, optional
             Overrides the MPC's compensator.
 
@@ -597,9 +597,16 @@ class MPC:
             x0, x̂_1, … x̂_K.
         """
         comp = self.compensator if compensator == "default" else compensator
-        x = np.asarray(x0, dtype=np.float64).reshape(-1)
+        x = to_float("x0", x0).reshape(-1)
+        if x.shape != (self.nx,) or not np.all(np.isfinite(x)):
+            raise InvalidArgumentError(f"x0: needs {self.nx} finite entries, got shape {np.shape(x0)}")
+        U = to_float("inputs", inputs)
+        if U.ndim == 1:  # K inputs of a single-input system, or one step of several inputs
+            U = U.reshape(-1, 1) if self.nu == 1 else U.reshape(1, -1)
+        if U.ndim != 2 or U.shape[1] != self.nu or not np.all(np.isfinite(U)):
+            raise InvalidArgumentError(f"inputs: need shape (K, {self.nu}) with finite values, got {np.shape(inputs)}")
         states = [x]
-        for u in np.atleast_2d(np.asarray(inputs, dtype=np.float64)):
+        for u in U:
             nxt = np.asarray(self.system.f(x, u), dtype=np.float64).reshape(-1)
             if comp is not None:
                 nxt = nxt + np.asarray(comp.predict_one(np.concatenate([x, u])), dtype=np.float64).reshape(-1)
