@@ -976,3 +976,20 @@ def test_a_plot_that_fails_leaves_no_figure_open(tmp_path):
     with pytest.raises(etmpc.InvalidArgumentError, match="^state_names:"):
         etmpc.plot.compare([res], tmp_path / "c.png", state_names=["x"])
     assert plt.get_fignums() == []
+
+
+def test_references_and_start_states_are_checked_with_their_names():
+    ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger())
+    for call, match in [
+        (lambda: ctrl.reset([True, False, True]), "^reference: must be numbers"),
+        (lambda: ctrl.reset("ab"), "^reference: cannot be converted"),
+        (lambda: etmpc.simulate(etmpc.Unicycle(dt=T), ctrl, [np.nan, 0, 0], 3, REF), "^x0: needs 3 finite"),
+        (
+            lambda: etmpc.lqr_terminal_controller(
+                etmpc.LinearSystem(np.eye(2), np.eye(2)), np.eye(2), np.eye(2), [0, 0, 0]
+            ),
+            "^reference: needs 2",
+        ),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            call()

@@ -65,6 +65,16 @@ def unicycle_terminal_controller(reference, k_v: float = 1.0, k_w: float = 2.0, 
     return h
 
 
+def _real_vector(name, value) -> np.ndarray:
+    """A flat float vector; booleans and non-numbers are refused with an error naming ``name``."""
+    from ._arrays import to_float
+
+    arr = np.asarray(value)
+    if arr.dtype == bool:
+        raise InvalidArgumentError(f"{name}: must be numbers, got booleans")
+    return to_float(name, arr).reshape(-1)
+
+
 def _call_system(system, method: str, caller: str, *args):
     """system.<method>(*args); an exception it raises gets a note naming the method and caller."""
     try:
@@ -118,9 +128,13 @@ def lqr_terminal_controller(system, Q, R, reference, u_ref=None, u_min=None, u_m
     >>> h.K.shape, h([0.0, 0.0]), h([100.0, 0.0])
     ((1, 2), array([0.]), array([-1.]))
     """
-    r = np.asarray(reference, dtype=float).reshape(-1)
+    r = _real_vector("reference", reference)
     Q, R = np.atleast_2d(np.asarray(Q, dtype=float)), np.atleast_2d(np.asarray(R, dtype=float))
     m = R.shape[0]
+    if r.shape != (Q.shape[0],) or not np.all(np.isfinite(r)):
+        raise InvalidArgumentError(
+            f"reference: needs {Q.shape[0]} finite entries (Q is {Q.shape}), got {np.shape(reference)}"
+        )
     ur = np.zeros(m) if u_ref is None else np.asarray(u_ref, dtype=float).reshape(-1)
     A, B = (
         np.atleast_2d(np.asarray(M, dtype=float))
@@ -616,7 +630,7 @@ class EventTriggeredMPC:
             holds f at r*.
         """
         mpc = self.mpc
-        ref = np.asarray(reference, dtype=float).reshape(-1)
+        ref = _real_vector("reference", reference)
         if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
             raise InvalidArgumentError(f"reference: needs {mpc.nx} finite entries, got {np.asarray(reference).shape}")
         for c in range(mpc.nx):
@@ -1154,9 +1168,9 @@ def simulate(
     """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
-    x = np.asarray(x0, dtype=float).reshape(-1)
-    if x.shape != (controller.mpc.nx,):
-        raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} entries, got {x.size}")
+    x = _real_vector("x0", x0)
+    if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
+        raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} finite entries, got {np.shape(x0)}")
     controller.reset(reference, u_ref)
     iterator = range(steps)
     if progress:
