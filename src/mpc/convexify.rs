@@ -290,6 +290,7 @@ mod tests {
     use super::*;
     use crate::mpc::problem::Reference;
     use crate::mpc::qp::{Qp, QpData};
+    use crate::mpc::test_cases::{unicycle_problem, unicycle_stages, Lcg};
 
     /// A small unicycle-shaped problem (nx = 3, nu = 2, N = 6) with loose bounds (inactive) and
     /// deterministic pseudo-random Jacobians, offsets, linearisation point and curvature.
@@ -304,44 +305,12 @@ mod tests {
     }
 
     fn case(curvature: f64) -> Case {
-        let (nx, nu, n) = (3, 2, 6);
-        let mut seed = 12345u64;
-        let mut rnd = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
-        let pb = MpcProblem {
-            nx,
-            nu,
-            horizon: n,
-            q: vec![2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0],
-            r: vec![0.5, 0.0, 0.0, 0.5],
-            p: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            u_min: vec![-1e3; 2],
-            u_max: vec![1e3; 2],
-            x_min: vec![f64::NEG_INFINITY; 3],
-            x_max: vec![f64::INFINITY; 3],
-            terminal_alpha: None,
-        };
-        let (t, d) = (0.2, nx + nu);
-        let mut a = Vec::new();
-        let mut b = Vec::new();
-        let mut curv = Vec::new();
-        for _ in 0..n {
-            let (th, v) = (3.0 * rnd(), 2.0 * rnd());
-            let (s, c) = th.sin_cos();
-            a.push(vec![1.0, 0.0, -t * v * s, 0.0, 1.0, t * v * c, 0.0, 0.0, 1.0]);
-            b.push(vec![t * c, 0.0, t * s, 0.0, 0.0, t]);
-            // The unicycle's (θ, v) curvature pattern, scaled.
-            let mut m = vec![0.0; d * d];
-            m[2 * d + 2] = curvature * rnd();
-            let cross = curvature * rnd();
-            m[2 * d + 3] = cross;
-            m[3 * d + 2] = cross;
-            curv.push(m);
-        }
-        let offsets = (0..n).map(|_| (0..nx).map(|_| rnd()).collect()).collect();
-        let zbar = (0..n * d).map(|_| rnd()).collect();
+        let pb = unicycle_problem();
+        let (nx, d, n) = (pb.nx, pb.nx + pb.nu, pb.horizon);
+        let mut rnd = Lcg::new(12345);
+        let (a, b, curv) = unicycle_stages(&pb, &mut rnd, curvature);
+        let offsets = (0..n).map(|_| (0..nx).map(|_| rnd.next()).collect()).collect();
+        let zbar = (0..n * d).map(|_| rnd.next()).collect();
         Case { pb, a, b, offsets, curv, zbar, reference: vec![1.0, 2.0, 0.5] }
     }
 

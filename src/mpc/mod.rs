@@ -10,6 +10,8 @@ mod newton;
 mod problem;
 mod qp;
 mod sqp;
+#[cfg(test)]
+mod test_cases;
 mod tuning;
 
 pub use model::{Compensated, PredictionModel};

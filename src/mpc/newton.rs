@@ -178,6 +178,7 @@ mod tests {
     use faer::Mat;
 
     use super::*;
+    use crate::mpc::test_cases::{unicycle_problem, unicycle_stages, Lcg};
 
     /// A unicycle-shaped iterate (nx = 3, nu = 2, N = 6) with defects: pseudo-random Jacobians,
     /// f̂ values, states, inputs and a (θ, v) curvature small enough for a convex reduced Hessian.
@@ -193,43 +194,14 @@ mod tests {
     }
 
     fn case() -> Case {
-        let (nx, nu, n) = (3, 2, 6);
-        let mut seed = 777u64;
-        let mut rnd = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-        };
-        let pb = MpcProblem {
-            nx,
-            nu,
-            horizon: n,
-            q: vec![2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0],
-            r: vec![0.5, 0.0, 0.0, 0.5],
-            p: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            u_min: vec![-1e3; 2],
-            u_max: vec![1e3; 2],
-            x_min: vec![f64::NEG_INFINITY; 3],
-            x_max: vec![f64::INFINITY; 3],
-            terminal_alpha: None,
-        };
-        let (t, d) = (0.2, nx + nu);
-        let (mut a, mut b, mut curv) = (Vec::new(), Vec::new(), Vec::new());
-        for _ in 0..n {
-            let (th, v) = (3.0 * rnd(), 2.0 * rnd());
-            let (s, c) = th.sin_cos();
-            a.push(vec![1.0, 0.0, -t * v * s, 0.0, 1.0, t * v * c, 0.0, 0.0, 1.0]);
-            b.push(vec![t * c, 0.0, t * s, 0.0, 0.0, t]);
-            let mut m = vec![0.0; d * d];
-            m[2 * d + 2] = 0.3 * rnd();
-            let cross = 0.3 * rnd();
-            m[2 * d + 3] = cross;
-            m[3 * d + 2] = cross;
-            curv.push(m);
-        }
-        let x: Vec<f64> = (0..(n + 1) * nx).map(|_| rnd()).collect();
-        let u: Vec<f64> = (0..n * nu).map(|_| rnd()).collect();
+        let pb = unicycle_problem();
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let mut rnd = Lcg::new(777);
+        let (a, b, curv) = unicycle_stages(&pb, &mut rnd, 0.3);
+        let x: Vec<f64> = (0..(n + 1) * nx).map(|_| rnd.next()).collect();
+        let u: Vec<f64> = (0..n * nu).map(|_| rnd.next()).collect();
         // f̂ near x_{k+1}: small defects, as after a step.
-        let f = (0..n).map(|k| (0..nx).map(|r| x[(k + 1) * nx + r] + 0.1 * rnd()).collect()).collect();
+        let f = (0..n).map(|k| (0..nx).map(|r| x[(k + 1) * nx + r] + 0.1 * rnd.next()).collect()).collect();
         let reference = Reference::new(&pb, &[1.0, 2.0, 0.5], None).unwrap();
         Case { pb, a, b, f, curv, x, u, reference }
     }
