@@ -362,3 +362,50 @@ def test_linear_system_takes_its_matrices_by_their_names():
     np.testing.assert_array_equal(sys.B, [[1.0], [0.0]])
     with pytest.raises(TypeError):
         etmpc.LinearSystem(a=np.eye(2), b=[1.0, 0.0])
+
+
+# --- issue 22 ------------------------------------------------------------------------------------
+
+
+def test_a_failed_save_leaves_the_file_already_there_loadable(tmp_path, monkeypatch):
+    import json
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(30, 2))
+    old = etmpc.LSSVR(gamma=0.5).fit(X, np.sin(X[:, 0]))
+    path = tmp_path / "g.json"
+    old.save(path)
+    saved = path.read_bytes()
+    new = etmpc.LSSVR(gamma=0.5).fit(X, np.cos(X[:, 0]))
+
+    def full_disk(doc, fh):  # half the document written, then the disk is full
+        text = json.dumps(doc)
+        fh.write(text[: len(text) // 2])
+        fh.flush()
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(json, "dump", full_disk)
+        with pytest.raises(OSError, match="No space left"):
+            new.save(path)
+    assert path.read_bytes() == saved and sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
+    np.testing.assert_array_equal(etmpc.LSSVR.load(path).predict(X), old.predict(X))
+    # a real file-size limit: the write fails with EFBIG (SIGXFSZ ignored, as a shell's ulimit -f would)
+    child = f"""
+import resource, signal, numpy as np, etmpc
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+X = np.random.default_rng(0).normal(size=(300, 2))
+m = etmpc.LSSVR(gamma=0.5).fit(X, np.cos(X[:, 0]))
+resource.setrlimit(resource.RLIMIT_FSIZE, ({len(saved) // 2}, resource.RLIM_INFINITY))
+try:
+    m.save({str(path)!r})
+except OSError as exc:
+    print("failed", exc.errno)
+"""
+    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.split() == ["failed", "27"], proc.stderr  # EFBIG
+    assert path.read_bytes() == saved and sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
+    new.save(path)  # and a save that succeeds replaces it
+    np.testing.assert_array_equal(etmpc.LSSVR.load(path).predict(X), new.predict(X))

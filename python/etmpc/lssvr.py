@@ -16,8 +16,11 @@ the MPC's ``compensator``; the MPC then uses their Jacobians to linearise f + g.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import secrets
+import shutil
 from collections.abc import Sequence
 
 import numpy as np
@@ -347,12 +350,26 @@ class LSSVR(RegressorBase):
         Parameters
         ----------
         path : str or os.PathLike
-            The file to write; :meth:`load` restores the model bit for bit.
+            The file to write; :meth:`load` restores the model bit for bit. The model is written
+            to a temporary file in the same folder that then replaces ``path`` (``os.replace``),
+            so that a failed write (a full disk) leaves a file already there as it was.
         """
         model, single = self._fitted_pair()
         doc = {"format": _FILE_FORMAT, "single_output": single, "model": json.loads(model.to_json())}
-        with open(_path(path), "w", encoding="utf-8") as fh:
-            json.dump(doc, fh)
+        # a link is written through (its target replaced), as open(path, "w") would
+        target = os.path.realpath(_path(path))
+        folder, name = os.path.split(target)
+        tmp = os.path.join(folder, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        try:
+            with open(tmp, "x", encoding="utf-8") as fh:  # "x": the umask's permissions, as open(path, "w")
+                json.dump(doc, fh)
+            if os.path.exists(target):
+                shutil.copymode(target, tmp)
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> LSSVR:
