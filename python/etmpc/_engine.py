@@ -206,17 +206,42 @@ class CsvLog:
         self.path = Path(path)
         self.fields = dict(fields)
         recovered = self._recover() if resume and self.path.exists() else None
-        self.previous: list[dict] = recovered if recovered is not None else []
+        self.previous: list[dict] = recovered[0] if recovered is not None else []
+        # A row cut off mid-write is dropped at the first append (a resume refused before that,
+        # e.g. for rows of another run, leaves the file as it was).
+        self._keep: int | None = recovered[1] if recovered is not None else None
         if recovered is None:
-            with open(self.path, "w", newline="", encoding="utf-8") as fh:
-                csv.writer(fh).writerow(self.fields)
+            try:
+                with open(self.path, "w", newline="", encoding="utf-8") as fh:
+                    csv.writer(fh).writerow(self.fields)
+            except OSError as exc:
+                raise InvalidArgumentError(f"out: cannot write {self.path} ({exc.strerror or exc})") from None
         self._fh: TextIO | None = None  # opened at the first append, so that a refused resume leaves nothing open
 
+    def _unreadable(self, why: str) -> InvalidArgumentError:
+        return InvalidArgumentError(
+            f"resume: {self.path} is unreadable ({why}); repair or remove it, or run without resume "
+            "or into another folder (the file is left as it was)"
+        )
+
     def _recover(self):
-        data = self.path.read_bytes()
+        """``(rows, length)``: the rows of the file and the length of its complete lines, or None
+        for an empty file. Reads only: anything it cannot use raises before the file is touched."""
+        try:
+            data = self.path.read_bytes()
+        except OSError as exc:
+            raise self._unreadable(exc.strerror or str(exc)) from None
         if not data.endswith(b"\n"):
             data = data[: data.rfind(b"\n") + 1]  # a row cut off mid-write is dropped: its task runs again
-        rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self._unreadable(f"not UTF-8 text: byte {exc.start} is {data[exc.start : exc.start + 1]!r}") from None
+        reader = csv.reader(io.StringIO(text, newline=""))
+        try:
+            rows = list(reader)
+        except csv.Error as exc:  # a field over csv.field_size_limit(), a NUL byte, ...
+            raise self._unreadable(f"line {reader.line_num}: {exc}") from None
         if not rows:
             return None
         if rows[0] != list(self.fields):
@@ -224,20 +249,32 @@ class CsvLog:
                 f"resume: {self.path} has the columns {','.join(rows[0])}, not this version's {','.join(self.fields)}; "
                 "run without resume or into another folder"
             )
-        self.path.write_bytes(data)
         parsed = []
-        for cells in rows[1:]:
+        for line, cells in enumerate(rows[1:], start=2):
             if len(cells) != len(self.fields):
                 continue  # damaged: its task runs again
+            finished = dict(zip(self.fields, cells)).get("status") == "ok"
             try:
-                parsed.append({k: _parse(c, kind) for c, (k, kind) in zip(cells, self.fields.items())})
-            except ValueError:
-                continue
-        return parsed
+                row = {k: _parse(c, kind) for c, (k, kind) in zip(cells, self.fields.items())}
+            except (ValueError, RecursionError) as exc:
+                if finished:  # a finished task's record is damaged: not what a run wrote
+                    raise self._unreadable(f"line {line}: {type(exc).__name__}: {exc}") from None
+                continue  # damaged: its task runs again
+            if finished:
+                # a finished task's row has every value (only a failed row has empty outcomes);
+                # kept with a hole, the aggregates would fail after the file had been rewritten
+                empty = [k for k, kind in self.fields.items() if kind is not str and row[k] is None]
+                if empty:
+                    raise self._unreadable(f"line {line}: the finished task's row has no {', '.join(empty)}")
+            parsed.append(row)
+        return parsed, len(data)
 
     def append(self, rows) -> None:
         """Writes one task's rows and flushes them to the file."""
         if self._fh is None:
+            if self._keep is not None:
+                os.truncate(self.path, self._keep)
+                self._keep = None
             self._fh = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115 (open across appends)
             self._writer = csv.DictWriter(self._fh, fieldnames=list(self.fields))
         assert self._fh is not None

@@ -159,12 +159,99 @@ def _connect(args):
             raise InvalidArgumentError(f"--scheduler: cannot read the scheduler file {target!r} ({exc})") from None
         if not isinstance(info, dict) or not isinstance(info.get("address"), str):
             raise InvalidArgumentError(f'--scheduler: {target!r} is not a scheduler file (no "address")')
+    address = info["address"] if is_file else target
     try:
-        return distributed.Client(scheduler_file=target) if is_file else distributed.Client(target)
-    except (OSError, ValueError) as exc:  # refused or timed out (OSError), a malformed address or file (ValueError)
+        # distributed.Client's own timeout does not cover the handshake: an address that accepts
+        # and never answers would hang it. The probe says whether a scheduler answers in time.
+        _probe_scheduler(distributed, address)
+        if is_file:
+            return distributed.Client(scheduler_file=target, timeout=CONNECT_TIMEOUT)
+        return distributed.Client(target, timeout=CONNECT_TIMEOUT)
+    except Exception as exc:  # noqa: BLE001
+        # Refused or timed out (OSError), a malformed address (ValueError), and whatever a service
+        # that is not a Dask scheduler makes the handshake raise (e.g. a MemoryError for frame
+        # lengths read from an HTTP reply): all one usage error.
+        if isinstance(exc, OSError) and exc.strerror:
+            reason = exc.strerror
+        elif isinstance(exc, (TimeoutError, _NotAScheduler)):
+            reason = str(exc)
+        else:
+            reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}".rstrip(": ")
         raise InvalidArgumentError(
-            f"--scheduler: cannot connect to {target!r} ({' '.join(str(exc).split())})"
+            f"--scheduler: cannot connect to a Dask scheduler at {address!r} ({reason})"
         ) from None
+
+
+class _NotAScheduler(ValueError):
+    """What answers at a ``--scheduler`` address is not a Dask scheduler."""
+
+
+CONNECT_TIMEOUT = 10.0
+"""Seconds ``--scheduler`` waits for a Dask scheduler to answer: a refused port, an address that
+accepts but never answers, or a service that is not Dask fails within about this long."""
+
+
+def _probe_scheduler(distributed, address: str) -> None:
+    """Connects to ``address`` and asks who answers, all within :data:`CONNECT_TIMEOUT`; raises
+    what went wrong (TimeoutError, OSError, ...) or :class:`_NotAScheduler`."""
+    import asyncio
+    import threading
+
+    from distributed.comm import connect, parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme in ("tcp", "tls"):
+        # distributed retries a refused connection until its timeout (for a scheduler that is
+        # still starting); a port nobody listens on is said at once
+        import socket
+
+        with socket.create_connection(parse_host_port(location), timeout=CONNECT_TIMEOUT):
+            pass
+
+    async def ask():
+        from distributed.security import Security
+
+        args = Security().get_connection_args("client")
+        comm = await connect(address, timeout=CONNECT_TIMEOUT, **args)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    async def bounded():
+        try:
+            return await asyncio.wait_for(ask(), CONNECT_TIMEOUT)
+        except asyncio.TimeoutError:
+            raise TimeoutError(f"no answer within {CONNECT_TIMEOUT:g} s") from None
+        except OSError:
+            raise
+        except Exception as exc:  # what decoding a reply that is not Dask's protocol raises
+            raise _NotAScheduler(
+                f"its reply is not in Dask's protocol; decoding it raised {type(exc).__name__}"
+            ) from None
+
+    outcome: list = []
+
+    def run():  # a thread of its own: the caller may be inside a running event loop
+        try:
+            outcome.append((asyncio.run(bounded()), None))
+        except BaseException as exc:  # noqa: BLE001 (re-raised in the caller's thread)
+            outcome.append((None, exc))
+
+    thread = threading.Thread(target=run, name="etmpc-scheduler-probe", daemon=True)
+    thread.start()
+    thread.join(CONNECT_TIMEOUT + 5)
+    if not outcome:
+        raise TimeoutError(f"no answer within {CONNECT_TIMEOUT:g} s")
+    identity, error = outcome[0]
+    if error is not None:
+        raise error
+    kind = identity.get("type") if isinstance(identity, dict) else None
+    if not isinstance(kind, str):
+        raise _NotAScheduler(f"its reply is not a Dask server's identity ({type(identity).__name__})")
+    if kind in ("Worker", "Nanny"):
+        raise _NotAScheduler(f"this is a Dask {kind.lower()}; give its scheduler's address")
 
 
 def _report_failures(failed: list, csv_path) -> int:
