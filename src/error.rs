@@ -53,6 +53,10 @@ pub enum ModelError {
     /// The model returned something of the wrong shape or kind (a mistake in the model).
     #[error("{0}")]
     Invalid(String),
+    /// User code raised (an exception, Ctrl-C): the solve stops and the caller gets it, unlike
+    /// a `Failed` trial point, which the line search only rejects.
+    #[error("{0}")]
+    Raised(String),
 }
 
 impl From<String> for ModelError {
@@ -73,12 +77,15 @@ pub enum MpcError {
     /// The prediction model returned output of the wrong shape or kind.
     #[error("{0}")]
     InvalidModel(String),
+    /// The solve was cancelled from outside (`SolveOptions::cancel`), e.g. by Ctrl-C.
+    #[error("the solve was interrupted")]
+    Interrupted,
 }
 
 impl From<ModelError> for MpcError {
     fn from(e: ModelError) -> Self {
         match e {
-            ModelError::Failed(s) => Self::Model(s),
+            ModelError::Failed(s) | ModelError::Raised(s) => Self::Model(s),
             ModelError::Invalid(s) => Self::InvalidModel(s),
         }
     }

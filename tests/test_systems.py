@@ -247,11 +247,11 @@ class WrongBatch(WrongShapes):
 @pytest.mark.parametrize(
     "which, expected",
     [
-        ("f", r"system\.f returned shape \[2\], expected \[3\]"),
-        ("jacobians", r"output 0 of system\.jacobians returned shape \[9\], expected \[3, 3\]"),
-        ("B", r"output 1 of system\.jacobians returned shape \[3, 1\], expected \[3, 2\]"),
-        ("hessian", r"system\.hessian returned shape \[4, 4\], expected \[5, 5\]"),
-        ("f_batch", r"system\.f_batch returned shape \[3, 20\], expected \[20, 3\]"),
+        ("f", r"system\.f returned shape \(2,\), expected \(3,\) or \(3, 1\)"),
+        ("jacobians", r"output 0 of system\.jacobians returned shape \(9,\), expected \(3, 3\)"),
+        ("B", r"output 1 of system\.jacobians returned shape \(3, 1\), expected \(3, 2\)"),
+        ("hessian", r"system\.hessian returned shape \(4, 4\), expected \(5, 5\)"),
+        ("f_batch", r"system\.f_batch returned shape \(3, 20\), expected \(20, 3\)"),
     ],
 )
 def test_wrong_shapes_from_a_python_system_name_the_method_and_the_shape(which, expected):

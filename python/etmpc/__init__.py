@@ -42,6 +42,7 @@ from .closedloop import (
     unicycle_terminal_controller,
 )
 from .errors import (
+    ConcurrentUseError,
     EtmpcError,
     InvalidArgumentError,
     InvalidTypeError,
@@ -84,6 +85,7 @@ __all__ = [
     "WarmStart",
     "OnlineLSSVR",
     "errors",
+    "ConcurrentUseError",
     "EtmpcError",
     "InvalidArgumentError",
     "InvalidTypeError",

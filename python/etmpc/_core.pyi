@@ -19,6 +19,8 @@ from typing_extensions import Self
 
 __all__ = [
     "__version__",
+    "defaults",
+    "status_codes",
     "LssvrModel",
     "OnlineLssvrModel",
     "growth",
@@ -43,6 +45,9 @@ _Array: TypeAlias = npt.NDArray[np.float64]
 _Floats: TypeAlias = Sequence[float] | npt.NDArray[np.float64]
 
 __version__: str
+
+def defaults() -> dict[str, dict[str, Any]]: ...
+def status_codes() -> list[tuple[str, bool]]: ...
 
 # -- LSSVR -------------------------------------------------------------------------------------
 @final
@@ -88,8 +93,8 @@ class OnlineLssvrModel:
         kernel: str,
         gamma: float,
         c: float,
-        input_scale: _Floats | None = None,
-        drift_tol: float = 1e-09,
+        input_scale: _Floats | None,
+        drift_tol: float,
     ) -> Self: ...
     def update(self, x: _Array, y: _Array) -> None: ...
     def extend(self, x: _Array, y: _Array) -> None: ...

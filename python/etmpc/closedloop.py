@@ -9,14 +9,16 @@ measured transition to its learner. :func:`simulate` runs it against a plant and
 from __future__ import annotations
 
 import math
+import threading
 import warnings
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
-from .errors import EtmpcError, InvalidArgumentError
+from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import Solution, Status
 
@@ -344,13 +346,17 @@ def _input_count(system, u_min, u_max, u0, nu) -> int:
 
 
 def _plant_step(plant, x, u):
+    """The plant's next state; as for the MPC's systems, (n,), a column (n, 1) or a list."""
     if hasattr(plant, "f"):
-        return np.asarray(plant.f(x, u), dtype=float)
-    if hasattr(plant, "step"):
-        return np.asarray(plant.step(x, u), dtype=float)
-    if callable(plant):
-        return np.asarray(plant(x, u), dtype=float)
-    raise InvalidArgumentError("plant: must have f(x, u) or step(x, u), or be callable")
+        out = plant.f(x, u)
+    elif hasattr(plant, "step"):
+        out = plant.step(x, u)
+    elif callable(plant):
+        out = plant(x, u)
+    else:
+        raise InvalidArgumentError("plant: must have f(x, u) or step(x, u), or be callable")
+    out = np.asarray(out, dtype=float)
+    return out.reshape(-1) if out.ndim == 2 and out.shape[1] == 1 else out
 
 
 @dataclass(frozen=True)
@@ -501,8 +507,8 @@ class EventTriggeredMPC:
     ):
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
-        if int(eps_window) < 1:
-            raise InvalidArgumentError(f"eps_window: must be at least 1, got {eps_window}")
+        if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or eps_window < 1:
+            raise InvalidArgumentError(f"eps_window: must be an integer >= 1, got {eps_window!r}")
         if learner is not None and not isinstance(learner, OnlineLSSVR):
             raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
         from .bounds import Trigger
@@ -572,6 +578,21 @@ class EventTriggeredMPC:
             pretrain = (Z, D)
         self._pretrain = pretrain
         self._run: _Run | None = None
+        self._in_use = threading.RLock()
+
+    @contextmanager
+    def _exclusive(self, caller: str):
+        """One thread at a time: a second thread's call raises instead of interleaving with the
+        run in progress (the holding thread may re-enter, as :func:`simulate` does)."""
+        if not self._in_use.acquire(blocking=False):
+            raise ConcurrentUseError(
+                f"{caller}: this controller is in use by another thread (a run is one sequence of reset/step "
+                "calls); give each thread its own EventTriggeredMPC"
+            )
+        try:
+            yield
+        finally:
+            self._in_use.release()
 
     def _h(self, reference, u_ref):
         if self.terminal_controller is not None:
@@ -629,6 +650,10 @@ class EventTriggeredMPC:
             wrong shape, outside the input box, or (``"equilibrium"``) no input in the box that
             holds f at r*.
         """
+        with self._exclusive("reset"):
+            return self._reset(reference, u_ref)
+
+    def _reset(self, reference, u_ref=None) -> None:
         mpc = self.mpc
         ref = _real_vector("reference", reference)
         if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
@@ -712,6 +737,10 @@ class EventTriggeredMPC:
             Before :meth:`reset`, a wrong shape, a non-finite value, or a state observed twice
             without a step in between.
         """
+        with self._exclusive("observe"):
+            return self._observe(x)
+
+    def _observe(self, x) -> None:
         run = self._require_run()
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
@@ -793,26 +822,40 @@ class EventTriggeredMPC:
         InvalidArgumentError
             Before :meth:`reset`, or an x other than the state just observed.
         """
+        with self._exclusive("step"):
+            return self._step(x)
+
+    def _step(self, x) -> np.ndarray:
         run = self._require_run()
         if run.pending or not run.states:
             self.observe(x)
         else:
             given = np.asarray(x, dtype=float).reshape(-1)
             if given.shape != run.states[-1].shape or not np.array_equal(given, run.states[-1]):
-                raise InvalidArgumentError(
-                    "x: differs from the state observed last; step(x) acts on the newest measurement, "
-                    "observe(x) records the final one of a run"
-                )
+                if run.retry is None:
+                    raise InvalidArgumentError(
+                        "x: differs from the state observed last; step(x) acts on the newest measurement, "
+                        "observe(x) records the final one of a run"
+                    )
+                if given.shape != (self.mpc.nx,) or not np.all(np.isfinite(given)):
+                    raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {given}")
+                # The last step raised before acting: this measurement replaces the one it could not
+                # act on (nothing is learned from it, as the input applied in between is unknown).
+                run.states[-1] = given.copy()
         x = run.states[-1]
         mpc, trig, learner = self.mpc, self.trigger, self.learner
         x_err = x - run.reference
         if learner is not None and hasattr(trig, "bound"):
             trig.bound = run.eps
         e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
-        run.allowed.append(self._allowed_error(run) if run.plan is not None else math.nan)
-        decision = trig.check(x_err, e)
-        if not decision.solve:
-            decision = self._safety_check(run, x, e) or decision
+        allowed = self._allowed_error(run) if run.plan is not None else math.nan
+        if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
+            decision = run.retry
+        else:
+            decision = trig.check(x_err, e)
+            if not decision.solve:
+                decision = self._safety_check(run, x, e) or decision
+            run.retry = decision  # until this step has acted
         solve_t, solve_it, solve_st = math.nan, 0, None
         if decision.solve:
             radii = None
@@ -842,13 +885,27 @@ class EventTriggeredMPC:
         # control law (13): the rest of the plan, then the terminal controller
         assert run.plan is not None  # the first step always solves
         plan_u = run.plan.inputs
-        u = plan_u[run.since] if run.since < len(plan_u) else np.asarray(run.h(x), dtype=float)
+        u = plan_u[run.since] if run.since < len(plan_u) else self._terminal_input(run, x)
         u = np.clip(u, mpc.u_min, mpc.u_max)
+        run.retry = None
+        run.allowed.append(allowed)
         run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
         run.u_refs.append(run.u_ref.copy())
         run.since += 1
         run.pending = True
         return u.copy()
+
+    def _terminal_input(self, run, x) -> np.ndarray:
+        """h(x) once the plan has run out, checked (a wrong size or NaN would surface far from
+        its cause, as an error of the plant's input)."""
+        m = self.mpc.nu
+        u = np.asarray(run.h(x), dtype=float)
+        if u.size != m or not np.all(np.isfinite(u)):
+            raise InvalidArgumentError(
+                f"terminal_controller: h(x) returned {u.tolist()} (shape {u.shape}) {run.since} steps after the last "
+                f"solve, where the plan had run out; it must return {m} finite inputs"
+            )
+        return u.reshape(m)
 
     def result(self) -> SimulationResult:
         """The run so far, with the states up to the last observed one.
@@ -857,6 +914,10 @@ class EventTriggeredMPC:
         -------
         SimulationResult
         """
+        with self._exclusive("result"):
+            return self._result()
+
+    def _result(self) -> SimulationResult:
         run = self._require_run()
         n, m = self.mpc.nx, self.mpc.nu
         steps = len(run.inputs)
@@ -909,6 +970,8 @@ class _Run:
     qp_failures: int = 0
     tightening_skipped: int = 0
     last_decision: object = None
+    retry: Any = None
+    """The decision of a step that raised before acting: the next step acts on it."""
     model_error: float = 0.0
     assumed_bound: float = math.inf
     states: list = field(default_factory=list)
@@ -1171,29 +1234,32 @@ def simulate(
     x = _real_vector("x0", x0)
     if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
         raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} finite entries, got {np.shape(x0)}")
-    controller.reset(reference, u_ref)
-    iterator = range(steps)
-    if progress:
-        from tqdm import tqdm
+    with controller._exclusive("simulate"):
+        controller.reset(reference, u_ref)
+        iterator = range(steps)
+        if progress:
+            from tqdm import tqdm
 
-        iterator = tqdm(iterator, desc=controller.name, leave=False)
-    controller.observe(x)
-    for k in iterator:
-        try:
-            u = controller.step(x)
-            x = _plant_step(plant, x, u)
-        except (InvalidArgumentError, KeyboardInterrupt):
-            raise
-        except Exception as exc:
-            partial = controller.result() if k > 0 else None  # nothing to show before the first step
-            raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", partial) from exc
-        if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
-            raise SimulationError(
-                f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
-                controller.result(),
-            )
+            iterator = tqdm(iterator, desc=controller.name, leave=False)
         controller.observe(x)
-    return controller.result()
+        for k in iterator:
+            try:
+                u = controller.step(x)
+                x = _plant_step(plant, x, u)
+            except (KeyboardInterrupt, ConcurrentUseError):
+                raise
+            except Exception as exc:
+                # The arguments were checked above: an error here comes from the plant, the solver or
+                # a user callback (the terminal controller, the trigger), at this step.
+                partial = controller.result() if k > 0 else None  # nothing to show before the first step
+                raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", partial) from exc
+            if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
+                raise SimulationError(
+                    f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
+                    controller.result(),
+                )
+            controller.observe(x)
+        return controller.result()
 
 
 def calibrate_kappa(
@@ -1268,6 +1334,8 @@ def calibrate_kappa(
     >>> abs(int(res.triggered.sum()) - 5) <= 1     # the count is a step function of κ
     True
     """
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
     if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
         raise InvalidArgumentError(f"target: must be a trigger count or a fraction of the steps, got {target!r}")
     if isinstance(target, (float, np.floating)) and not float(target).is_integer():

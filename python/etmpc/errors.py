@@ -66,6 +66,13 @@ class ReentrantSolveError(EtmpcError, RuntimeError):
     forever.)"""
 
 
+class ConcurrentUseError(EtmpcError, RuntimeError):
+    """An :class:`~etmpc.EventTriggeredMPC` was called from a second thread while another thread
+    was inside one of its methods or ran :func:`~etmpc.simulate` with it: a run is one sequence
+    of reset/step calls, so interleaving two would mix their states. Give each thread its own
+    controller."""
+
+
 __all__ = [
     "EtmpcError",
     "InvalidArgumentError",
@@ -74,4 +81,5 @@ __all__ = [
     "ModelFormatError",
     "NumericalError",
     "ReentrantSolveError",
+    "ConcurrentUseError",
 ]

@@ -31,6 +31,8 @@ from ._estimator import RegressorBase
 from .errors import InvalidArgumentError, InvalidTypeError, ModelFormatError, NotFittedError
 
 _FILE_FORMAT = "etmpc.LSSVR"
+# The defaults are the core's (one owner); the signatures below read them.
+_BATCH, _WINDOW = _core.defaults()["lssvr"], _core.defaults()["online_lssvr"]
 
 
 def _squeeze(arr: np.ndarray, single: bool):
@@ -105,7 +107,14 @@ class LSSVR(RegressorBase):
     tune_results_: dict
     """Set by :meth:`tune`: the grid ("gammas", "cs") and its leave-one-out MSE ("loo_mse")."""
 
-    def __init__(self, *, kernel: str = "rbf", gamma: float = 0.5, c: float = 1e3, standardize: bool = True):
+    def __init__(
+        self,
+        *,
+        kernel: str = _BATCH["kernel"],
+        gamma: float = _BATCH["gamma"],
+        c: float = _BATCH["c"],
+        standardize: bool = _BATCH["standardize"],
+    ):
         self.kernel = kernel
         """The kernel, "rbf" or "laplacian" (a constructor parameter: refit after changing it)."""
         self.gamma = gamma
@@ -478,12 +487,12 @@ class OnlineLSSVR:
     def __init__(
         self,
         *,
-        window: int = 200,
-        kernel: str = "rbf",
-        gamma: float = 0.5,
-        c: float = 1e3,
+        window: int = _WINDOW["window"],
+        kernel: str = _WINDOW["kernel"],
+        gamma: float = _WINDOW["gamma"],
+        c: float = _WINDOW["c"],
         input_scale=None,
-        drift_tol: float = 1e-9,
+        drift_tol: float = _WINDOW["drift_tol"],
     ):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)):
             raise InvalidArgumentError(f"window: must be an integer >= 2, got {window!r}")

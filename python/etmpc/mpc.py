@@ -17,6 +17,9 @@ from ._arrays import to_float
 from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .lssvr import LSSVR, OnlineLSSVR
 
+# The solver's defaults are the core's (one owner); MPC's signature reads them.
+_SETTINGS = _core.defaults()["mpc"]
+
 
 class SolveError(NumericalError):
     """Raised by ``MPC.solve(..., raise_on_failure=True)`` when a QP fails or the plan ends
@@ -42,6 +45,18 @@ class Status(str, Enum):
 
     def __str__(self) -> str:
         return self.value
+
+    @property
+    def success(self) -> bool:
+        """Whether a plan with this status is usable as it is (the core's verdict)."""
+        return _SUCCESS[self.value]
+
+
+# The codes and their success are the core's; this enum names them for Python (and for type
+# checkers), and must name the same ones.
+_SUCCESS = dict(_core.status_codes())
+if {s.value for s in Status} != set(_SUCCESS):  # pragma: no cover - a build of mismatched layers
+    raise ImportError(f"etmpc.Status {sorted(s.value for s in Status)} differs from the core's {sorted(_SUCCESS)}")
 
 
 @dataclass(frozen=True)
@@ -192,6 +207,9 @@ def _per_stage(name, v, width, stages, label):
 def _dimensions(system, Q, R):
     """(n, m) from the system when it says, else from Q and R (a Python system without nx/nu)."""
     n, m = getattr(system, "nx", None), getattr(system, "nu", None)
+    for name, value in (("nx", n), ("nu", m)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
+            raise InvalidTypeError(f"system: {name} must be an integer, got {value!r}")
     if n is None:
         n = np.shape(Q)[0] if np.ndim(Q) == 2 else 1
     if m is None:
@@ -317,10 +335,10 @@ class MPC:
         x_max=None,
         compensator=None,
         terminal_alpha: float | None = None,
-        mode: str = "sqp",
-        max_iter: int = 100,
-        tol: float = 1e-8,
-        line_search: bool = True,
+        mode: str = _SETTINGS["mode"],
+        max_iter: int = _SETTINGS["max_iter"],
+        tol: float = _SETTINGS["tol"],
+        line_search: bool = _SETTINGS["line_search"],
     ):
         for name, value in (("horizon", horizon), ("max_iter", max_iter)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -358,8 +376,8 @@ class MPC:
             self.x_min,
             self.x_max,
             None if terminal_alpha is None else float(terminal_alpha),
-            str(mode),
-            int(max_iter),
+            mode,
+            max_iter,
             float(tol),
             bool(line_search),
         )

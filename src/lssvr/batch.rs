@@ -88,15 +88,11 @@ impl Lssvr {
 
     /// An error unless every prediction is finite: Σ|αᵢ| + |b| bounds |g| (k ≤ 1).
     fn check_predictions_finite(&self, arg: &'static str, why: &str) -> Result<()> {
-        let m = self.n_outputs;
-        let n = self.dual.alpha.len() / m.max(1);
-        for j in 0..m {
-            let total: f64 = (0..n).map(|i| self.dual.alpha[i * m + j].abs()).sum::<f64>() + self.dual.bias[j].abs();
-            if !total.is_finite() {
-                return Err(LssvrError::invalid(arg, why));
-            }
+        if self.dual.predicts_finite() {
+            Ok(())
+        } else {
+            Err(LssvrError::invalid(arg, why))
         }
-        Ok(())
     }
 
     fn from_parts(params: LssvrParams, scaling: InputScaling, centers: Vec<f64>, targets: Vec<f64>, n_outputs: usize) -> Result<Self> {

@@ -100,6 +100,17 @@ pub(crate) struct Dual {
     pub eta: Vec<f64>,
 }
 
+impl Dual {
+    /// Whether every prediction is finite: Σᵢ|αᵢⱼ| + |bⱼ| bounds output j, as the kernel is ≤ 1.
+    pub(crate) fn predicts_finite(&self) -> bool {
+        let m = self.bias.len();
+        (0..m).all(|j| {
+            let total: f64 = self.alpha.iter().skip(j).step_by(m.max(1)).map(|a| a.abs()).sum::<f64>() + self.bias[j].abs();
+            total.is_finite()
+        })
+    }
+}
+
 pub(crate) fn solve_dual(l: MatRef<'_, f64>, y: &[f64], m: usize) -> Dual {
     let n = l.nrows();
     let mut rhs = Mat::<f64>::from_fn(n, m + 1, |i, j| if j == 0 { 1.0 } else { y[i * m + j - 1] });

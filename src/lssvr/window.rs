@@ -244,12 +244,17 @@ impl OnlineLssvr {
         }
         factor_ok &= self.append(&z, y, &h);
         self.n_updates += 1;
-        if !factor_ok {
-            return self.refactor();
+        if factor_ok {
+            self.dual = self.finish();
         }
-        self.dual = self.finish();
-        if self.drifted() {
+        if !factor_ok || self.drifted() || !self.dual.predicts_finite() {
             self.refactor()?;
+        }
+        if !self.dual.predicts_finite() {
+            // Refused (the caller restores the window): kept, the sample would make every
+            // prediction NaN for as long as it stays in the window, and its rotations would
+            // carry the NaN into the forward solutions after it left.
+            return Err(LssvrError::invalid("y", format!("{y:?} is too large for the window's fit (α or b overflows); rescale Y")));
         }
         Ok(())
     }
@@ -419,20 +424,30 @@ impl OnlineLssvr {
         dual::bias_trick(Mat::<f64>::from_fn(n, m1, |i, j| x[i * m1 + j]))
     }
 
-    /// Checks one row r of H η = 1, r rotating with the update count.
+    /// Checks one row r of H η = 1 and of H ν = Y (ν = α + η b), r rotating with the update
+    /// count. The targets' part catches what η cannot: a sample far out of scale (say 1e150)
+    /// leaves rounding errors of its size in the forward solutions after it has left.
     fn drifted(&self) -> bool {
-        let n = self.len;
+        let (n, m) = (self.len, self.n_outputs);
         let r = (self.n_updates % n as u64) as usize;
         let live = self.live();
         let mut h = vec![0.0; n];
         simd::sq_dists(&live.point(r), live, &mut h);
         simd::kernel_in_place(self.params.kernel, &mut h);
         h[r] += 1.0 / self.params.c;
+        let tol = self.params.drift_tol;
         let hr_eta = simd::dot(&h, &self.dual.eta);
         let scale: f64 = h.iter().zip(&self.dual.eta).map(|(a, b)| (a * b).abs()).sum();
+        let y = &self.window_targets()[r * m..(r + 1) * m];
+        let targets_hold = (0..m).all(|j| {
+            let alpha = &self.dual.alpha_t[j * n..(j + 1) * n];
+            let (hr_nu, bias) = (simd::dot(&h, alpha) + hr_eta * self.dual.bias[j], self.dual.bias[j]);
+            let scale_j: f64 = h.iter().zip(alpha).map(|(a, b)| (a * b).abs()).sum::<f64>() + (hr_eta * bias).abs() + y[j].abs();
+            (hr_nu - y[j]).abs() <= tol * scale_j
+        });
         // Negated so that a NaN residual counts as drift.
         #[allow(clippy::neg_cmp_op_on_partial_ord)]
-        let drifted = !((hr_eta - 1.0).abs() <= self.params.drift_tol * scale);
+        let drifted = !((hr_eta - 1.0).abs() <= tol * scale) || !targets_hold;
         drifted
     }
 

@@ -15,5 +15,5 @@ mod test_cases;
 mod tuning;
 
 pub use model::{Compensated, PredictionModel};
-pub use problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
+pub use problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 pub use sqp::{Mpc, Solution, Status};

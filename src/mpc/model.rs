@@ -22,7 +22,7 @@ pub trait PredictionModel {
         b: &mut [f64],
         hessian: Option<(&[f64], &mut [f64])>,
     ) -> ModelResult;
-    /// Whether [`PredictionModel::weighted_hessian_stages`] is available.
+    /// Whether the Hessian blocks of [`PredictionModel::derivatives_stages`] are available.
     fn has_second_derivatives(&self) -> bool;
     /// f̂ is affine: the problem is one QP.
     fn is_affine(&self) -> bool;

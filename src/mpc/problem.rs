@@ -177,6 +177,25 @@ pub enum Mode {
     Rti,
 }
 
+/// What one solve may take besides the solver's settings.
+#[derive(Clone, Copy, Default)]
+pub struct SolveOptions<'a> {
+    /// The mode of this solve only (`None`: the settings' mode).
+    pub mode: Option<Mode>,
+    /// Asked before every SQP iteration; `true` ends the solve with
+    /// [`MpcError::Interrupted`] (the bindings check for Ctrl-C here).
+    pub cancel: Option<&'a (dyn Fn() -> bool + Sync)>,
+}
+
+impl SolveOptions<'_> {
+    pub(crate) fn check(&self) -> Result<()> {
+        match self.cancel {
+            Some(cancelled) if cancelled() => Err(MpcError::Interrupted),
+            _ => Ok(()),
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MpcSettings {
     pub mode: Mode,

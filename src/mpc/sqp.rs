@@ -10,10 +10,10 @@ use clarabel::solver::SolverStatus;
 use super::convexify::{clip_stages, convexify, Convexified};
 use super::model::PredictionModel;
 use super::newton::{next_step_size, NextQp};
-use super::problem::{Mode, MpcProblem, MpcSettings, Reference, WarmStart};
+use super::problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 use super::qp::{Qp, QpData, QpOutcome};
 use super::tuning::*;
-use crate::error::MpcError;
+use crate::error::{ModelError, MpcError};
 use crate::systems::ModelResult;
 
 type Result<T> = std::result::Result<T, MpcError>;
@@ -40,6 +40,18 @@ pub enum Status {
 }
 
 impl Status {
+    /// One of each status (details zero): the list the bindings publish, so that Python's
+    /// `Status` is checked against this one.
+    pub fn each() -> [Status; 6] {
+        [
+            Status::Converged,
+            Status::MaxIterations,
+            Status::RealTimeIteration,
+            Status::QpFailed(String::new()),
+            Status::StateBoxViolated(0.0),
+            Status::TerminalSetNotReached(0.0),
+        ]
+    }
     /// The status without its details: "converged", "max_iterations", "rti", "qp_failed",
     /// "terminal_set_not_reached".
     pub fn code(&self) -> &'static str {
@@ -375,6 +387,21 @@ impl Mpc {
         warm: &WarmStart<'_>,
         radii: Option<&[f64]>,
     ) -> Result<Solution> {
+        self.solve_with(&SolveOptions::default(), model, x0, reference, warm, radii)
+    }
+
+    /// [`Mpc::solve`] with per-solve options: another mode for this solve only (the solver's
+    /// settings stay as they are), and a cancellation check.
+    pub fn solve_with(
+        &mut self,
+        options: &SolveOptions<'_>,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        reference: &Reference,
+        warm: &WarmStart<'_>,
+        radii: Option<&[f64]>,
+    ) -> Result<Solution> {
+        let settings = MpcSettings { mode: options.mode.unwrap_or(self.settings.mode), ..self.settings };
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
         let timed = Timed { model, seconds: Cell::new(0.0) };
@@ -382,10 +409,10 @@ impl Mpc {
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut it = self.initial_iterate(model, x0, warm)?;
         let affine = model.is_affine();
-        let finest = self.settings.tol.clamp(QP_ACCURACY_FINEST.0, QP_ACCURACY_FINEST.1);
+        let finest = settings.tol.clamp(QP_ACCURACY_FINEST.0, QP_ACCURACY_FINEST.1);
         let first_accuracy = if affine {
             QP_ACCURACY_AFFINE
-        } else if self.settings.mode == Mode::Rti {
+        } else if settings.mode == Mode::Rti {
             finest
         } else {
             QP_ACCURACY_START
@@ -409,9 +436,10 @@ impl Mpc {
         let mut status = Status::MaxIterations;
         let mut multipliers = Vec::new();
         let mut last_step: Option<f64> = None;
-        for _ in 0..self.settings.max_iter {
+        for _ in 0..settings.max_iter {
+            options.check()?;
             let lin = linearise(model, &mut it, n)?;
-            let tol = self.settings.tol * it.scale();
+            let tol = settings.tol * it.scale();
             let may_certify = last_step.is_some_and(|s| s <= CERTIFY_BELOW * tol.sqrt());
             if may_certify && self.next_step_size(&it, &lin, reference, radii, &adapt).is_some_and(|s| s <= tol) {
                 status = Status::Converged;
@@ -432,9 +460,9 @@ impl Mpc {
             multipliers.clone_from(&out.dyn_duals);
             let step = self.step_size(&it, &out);
             let scale = it.scale();
-            if affine || self.settings.mode == Mode::Rti || !self.settings.line_search {
+            if affine || settings.mode == Mode::Rti || !settings.line_search {
                 self.take_full_step(&mut it, &out);
-                if self.settings.mode == Mode::Rti {
+                if settings.mode == Mode::Rti {
                     status = Status::RealTimeIteration;
                     break;
                 }
@@ -443,7 +471,7 @@ impl Mpc {
                     break;
                 }
             }
-            let (at_accuracy_floor, length) = if self.settings.line_search && self.settings.mode == Mode::Sqp {
+            let (at_accuracy_floor, length) = if settings.line_search && settings.mode == Mode::Sqp {
                 self.line_search(model, &mut it, &lin, &out, reference, radii, &mut adapt, step, scale)?
             } else {
                 (false, 1.0)
@@ -466,7 +494,7 @@ impl Mpc {
                 adapt.qp_accuracy = finest;
             }
             let quadratic = newton && accuracy_used <= finest && self.quadratic_stop(step, last_step, scale);
-            if step <= self.settings.tol * scale || at_accuracy_floor || quadratic {
+            if step <= settings.tol * scale || at_accuracy_floor || quadratic {
                 status = Status::Converged;
                 break;
             }
@@ -713,8 +741,9 @@ impl Mpc {
             xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
             let mut ft = vec![0.0; n * nx];
             if let Err(e) = model.eval_stages(&xt[..n * nx], &ut, &mut ft) {
-                // A trial point the model cannot evaluate (NaN, a domain error) is rejected.
-                if t < MIN_STEP_LENGTH {
+                // A trial point the model cannot evaluate (a compensator failure) is rejected;
+                // what user code raised is the caller's.
+                if matches!(e, ModelError::Raised(_)) || t < MIN_STEP_LENGTH {
                     return Err(e.into());
                 }
                 t *= BACKTRACK;

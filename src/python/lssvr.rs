@@ -148,7 +148,7 @@ impl PyOnline {
 #[pymethods]
 impl PyOnline {
     #[new]
-    #[pyo3(signature = (window, kernel, gamma, c, input_scale=None, drift_tol=1e-9))]
+    #[pyo3(signature = (window, kernel, gamma, c, input_scale, drift_tol))]
     fn new(window: usize, kernel: &str, gamma: f64, c: f64, input_scale: Option<Vec<f64>>, drift_tol: f64) -> PyResult<Self> {
         let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
         let inner = OnlineLssvr::new(OnlineParams { kernel, c, window, input_scale, drift_tol }).map_err(to_py)?;

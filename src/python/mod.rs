@@ -44,7 +44,7 @@ pub(crate) fn real(arg: &str, obj: &Bound<'_, PyAny>) -> PyResult<f64> {
     obj.extract::<f64>().map_err(|_| InvalidTypeError::new_err(format!("{arg}: must be a real number, got {}", describe(obj))))
 }
 
-fn describe(obj: &Bound<'_, PyAny>) -> String {
+pub(crate) fn describe(obj: &Bound<'_, PyAny>) -> String {
     let kind = obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into());
     match obj.repr() {
         Ok(r) => {
@@ -150,9 +150,48 @@ pub(crate) fn bounds_err(e: BoundsError) -> PyErr {
     InvalidArgumentError::new_err(e.to_string())
 }
 
+/// The defaults of every setting the core has, by owner: {"lssvr": {...}, "online_lssvr": {...},
+/// "mpc": {...}}. The Python layer's signatures read them from here.
+#[pyfunction]
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
+    use crate::lssvr::{LssvrParams, OnlineParams};
+    use crate::mpc::{Mode, MpcSettings};
+    use pyo3::types::PyDict;
+    let (batch, online, mpc) = (LssvrParams::default(), OnlineParams::default(), MpcSettings::default());
+    let lssvr = PyDict::new(py);
+    lssvr.set_item("kernel", batch.kernel.name())?;
+    lssvr.set_item("gamma", batch.kernel.gamma())?;
+    lssvr.set_item("c", batch.c)?;
+    lssvr.set_item("standardize", batch.standardize)?;
+    let window = PyDict::new(py);
+    window.set_item("kernel", online.kernel.name())?;
+    window.set_item("gamma", online.kernel.gamma())?;
+    window.set_item("c", online.c)?;
+    window.set_item("window", online.window)?;
+    window.set_item("drift_tol", online.drift_tol)?;
+    let solver = PyDict::new(py);
+    solver.set_item("mode", if mpc.mode == Mode::Rti { "rti" } else { "sqp" })?;
+    solver.set_item("max_iter", mpc.max_iter)?;
+    solver.set_item("tol", mpc.tol)?;
+    solver.set_item("line_search", mpc.line_search)?;
+    let all = PyDict::new(py);
+    all.set_item("lssvr", lssvr)?;
+    all.set_item("online_lssvr", window)?;
+    all.set_item("mpc", solver)?;
+    Ok(all)
+}
+
+/// Every solve status as (code, success), in the core's order.
+#[pyfunction]
+fn status_codes() -> Vec<(&'static str, bool)> {
+    crate::mpc::Status::each().iter().map(|s| (s.code(), s.is_success())).collect()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(status_codes, m)?)?;
     lssvr::register(m)?;
     bounds::register(m)?;
     systems::register(m)?;

@@ -13,7 +13,7 @@ use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
 use super::{shape2, values2, InvalidArgumentError, NumericalError, ReentrantSolveError};
 use crate::error::MpcError;
 use crate::lssvr::Expansion;
-use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, WarmStart};
+use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 use crate::systems::{Dynamics, LinearSystem, Unicycle};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -24,6 +24,7 @@ fn mpc_err(e: MpcError) -> PyErr {
     match e {
         MpcError::InvalidArgument { .. } | MpcError::InvalidModel(_) => InvalidArgumentError::new_err(e.to_string()),
         MpcError::Model(_) => NumericalError::new_err(e.to_string()),
+        MpcError::Interrupted => pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string()),
     }
 }
 
@@ -124,11 +125,24 @@ impl Solver {
     }
 }
 
-fn parse_mode(mode: &str) -> PyResult<Mode> {
-    match mode {
-        "sqp" => Ok(Mode::Sqp),
-        "rti" => Ok(Mode::Rti),
-        other => Err(InvalidArgumentError::new_err(format!("mode: unknown mode {other:?}; expected 'sqp' or 'rti'"))),
+/// Whether a signal handler raised (Ctrl-C's `KeyboardInterrupt`); the exception is kept in
+/// `raised` for the caller.
+fn pending_signal(py: Python<'_>, raised: &Mutex<Option<PyErr>>) -> bool {
+    match py.check_signals() {
+        Ok(()) => false,
+        Err(e) => {
+            *raised.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+            true
+        }
+    }
+}
+
+fn parse_mode(mode: &Bound<'_, PyAny>) -> PyResult<Mode> {
+    match mode.extract::<String>().as_deref() {
+        Ok("sqp") => Ok(Mode::Sqp),
+        Ok("rti") => Ok(Mode::Rti),
+        Ok(other) => Err(InvalidArgumentError::new_err(format!("mode: unknown mode {other:?}; expected 'sqp' or 'rti'"))),
+        Err(_) => Err(super::InvalidTypeError::new_err(format!("mode: must be 'sqp' or 'rti', got {}", super::describe(mode)))),
     }
 }
 
@@ -147,7 +161,7 @@ impl PyMpc {
     #[pyo3(signature = (system, horizon, q, r, p, u_min, u_max, x_min, x_max, terminal_alpha, mode, max_iter, tol, line_search))]
     fn new(
         system: &Bound<'_, PyAny>,
-        horizon: usize,
+        horizon: &Bound<'_, PyAny>,
         q: PyReadonlyArray2<'_, f64>,
         r: PyReadonlyArray2<'_, f64>,
         p: PyReadonlyArray2<'_, f64>,
@@ -156,11 +170,12 @@ impl PyMpc {
         x_min: Vec<f64>,
         x_max: Vec<f64>,
         terminal_alpha: Option<f64>,
-        mode: &str,
-        max_iter: usize,
+        mode: &Bound<'_, PyAny>,
+        max_iter: &Bound<'_, PyAny>,
         tol: f64,
         line_search: bool,
     ) -> PyResult<Self> {
+        let (horizon, max_iter) = (super::count("horizon", horizon)?, super::count("max_iter", max_iter)?);
         let (q, nx) = square("Q", &q)?;
         let (r, nu) = square("R", &r)?;
         let (p, np) = square("P", &p)?;
@@ -204,20 +219,11 @@ impl PyMpc {
         warm_multipliers: Option<Vec<f64>>,
         tightening: Option<Vec<f64>>,
         compensator: Option<&Bound<'py, PyAny>>,
-        mode: Option<&str>,
+        mode: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let mut inner = self.inner.lock(py)?;
-        let mut settings = *inner.settings();
-        if let Some(m) = mode {
-            settings.mode = parse_mode(m)?;
-        }
+        let mode = mode.map(parse_mode).transpose()?;
         let reference = Reference::new(&self.problem, &reference, u_ref.as_deref()).map_err(mpc_err)?;
         let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
-        if let System::Python(s) = &self.system {
-            s.take_error();
-        }
-        let saved = *inner.settings();
-        inner.set_settings(settings).map_err(mpc_err)?;
         let lssvr_ref;
         let online_ref;
         let expansion: Option<Expansion<'_>> = match compensator {
@@ -236,17 +242,33 @@ impl PyMpc {
         };
         let model = Compensated::new(self.system.dynamics(), expansion).map_err(InvalidArgumentError::new_err)?;
         let tightening = tightening.as_deref();
+        let mut inner = self.inner.lock(py)?;
+        if let System::Python(s) = &self.system {
+            s.take_error();
+        }
+        // Ctrl-C: Python only notes the signal; the solve asks between SQP iterations.
+        let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
         let result = match self.system {
             // A Python system needs the GIL for every call; the built-ins run without it.
-            System::Python(_) => inner.solve(&model, &x0, &reference, &warm, tightening),
+            System::Python(_) => {
+                let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
+                let options = SolveOptions { mode, cancel: Some(&cancel) };
+                inner.solve_with(&options, &model, &x0, &reference, &warm, tightening)
+            }
             _ => {
                 let solver = &mut *inner;
-                let (model, reference, warm) = (&model, &reference, &warm);
-                py.detach(|| solver.solve(model, &x0, reference, warm, tightening))
+                let (model, reference, warm, interrupt) = (&model, &reference, &warm, &interrupt);
+                py.detach(|| {
+                    let cancel = || Python::attach(|py| pending_signal(py, interrupt));
+                    let options = SolveOptions { mode, cancel: Some(&cancel) };
+                    solver.solve_with(&options, model, &x0, reference, warm, tightening)
+                })
             }
         };
-        inner.set_settings(saved).map_err(mpc_err)?;
         drop(inner);
+        if let Some(e) = interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            return Err(e);
+        }
         // An exception from the user's system is raised as it was (with a note saying where).
         let raised = match &self.system {
             System::Python(s) => s.take_error(),

@@ -15,6 +15,14 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLinearSystem>()
 }
 
+/// A shape as numpy prints it: (2,), (2, 1).
+fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [n] => format!("({n},)"),
+        _ => format!("({})", shape.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")),
+    }
+}
+
 fn check_point(sys: &dyn Dynamics, x: &[f64], u: &[f64]) -> PyResult<()> {
     if x.len() != sys.nx() {
         return Err(InvalidArgumentError::new_err(format!("x: expected {} states, got {}", sys.nx(), x.len())));
@@ -296,9 +304,16 @@ impl PySystem {
             derivatives: has("derivatives_batch")?,
             rollout: has("rollout")?,
         };
-        let affine = match obj.getattr("is_affine") {
-            Ok(v) => v.is_truthy()?,
-            Err(_) => false,
+        // An object without the attribute is not affine; one whose property raises is a bug
+        // in the system, reported as such.
+        let affine = match obj.getattr("is_affine").and_then(|v| v.is_truthy()) {
+            Ok(v) => v,
+            Err(e) if e.is_instance_of::<pyo3::exceptions::PyAttributeError>(obj.py()) => false,
+            Err(e) => {
+                let err = InvalidArgumentError::new_err(format!("system: reading is_affine raised {e}"));
+                err.set_cause(obj.py(), Some(e));
+                return Err(err);
+            }
         };
         Ok(Self {
             obj: obj.clone().unbind(),
@@ -327,15 +342,19 @@ impl PySystem {
                     let _ = value.call1((format!("(raised in system.{name}, called by etmpc.MPC.solve)"),));
                 }
                 *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                ModelError::Failed(message)
+                ModelError::Raised(message)
             })?;
             let parts: Vec<Bound<'_, PyAny>> = if shapes.len() == 1 {
                 vec![out]
             } else {
+                // An array is iterable too (by rows): only a tuple or list holds the outputs.
+                let tuple_like = out.is_instance_of::<pyo3::types::PyTuple>() || out.is_instance_of::<pyo3::types::PyList>();
                 let items: Vec<Bound<'_, PyAny>> = out
                     .try_iter()
                     .and_then(|i| i.collect::<PyResult<_>>())
-                    .map_err(|_| ModelError::Invalid(format!("system.{name} must return a tuple of {} arrays", shapes.len())))?;
+                    .ok()
+                    .filter(|_| tuple_like)
+                    .ok_or_else(|| ModelError::Invalid(format!("system.{name} must return a tuple of {} arrays, got {}", shapes.len(), super::describe(&out))))?;
                 if items.len() != shapes.len() {
                     return Err(ModelError::Invalid(format!("system.{name} must return {} arrays, got {}", shapes.len(), items.len())));
                 }
@@ -349,7 +368,8 @@ impl PySystem {
                     let what = if shapes.len() == 1 { format!("system.{name}") } else { format!("output {k} of system.{name}") };
                     let (shape, values) = float_values(p, &what).map_err(ModelError::Invalid)?;
                     if !expected.contains(&shape) {
-                        return Err(ModelError::Invalid(format!("{what} returned shape {shape:?}, expected {:?}", expected[0])));
+                        let expected: Vec<String> = expected.iter().map(|s| shape_text(s)).collect();
+                        return Err(ModelError::Invalid(format!("{what} returned shape {}, expected {}", shape_text(&shape), expected.join(" or "))));
                     }
                     Ok(values)
                 })
