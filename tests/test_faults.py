@@ -409,3 +409,33 @@ except OSError as exc:
     assert path.read_bytes() == saved and sorted(p.name for p in tmp_path.iterdir()) == ["g.json"]
     new.save(path)  # and a save that succeeds replaces it
     np.testing.assert_array_equal(etmpc.LSSVR.load(path).predict(X), new.predict(X))
+
+
+def test_plot_paths_that_would_write_somewhere_unexpected_are_named(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([0.005, 0.1])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+    res = etmpc.simulate(
+        etmpc.LinearSystem(A, B), etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2)), [1.0, 0.0], 4, [0, 0]
+    )
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "figs").mkdir()
+    open_before = plt.get_fignums()
+    for path, text in (
+        ("", "^path: is empty"),  # wrote a hidden ./.png
+        ("  ", "^path: is empty"),
+        ("figs", "^path: 'figs' is a folder; give a file in it such as 'figs/run.png'"),  # wrote figs.png beside it
+        (tmp_path / "figs", "^path: .* is a folder"),
+        ("new/", "^path: 'new/' is a folder"),
+        (".png", "^path: '.png' has no name before its suffix; give a file name such as 'run.png'"),  # .png.png
+        ("figs/.pdf", "^path: 'figs/.pdf' has no name before its suffix"),
+    ):
+        for draw in (res.plot, lambda p: etmpc.plot.compare([res], p)):
+            with pytest.raises(etmpc.InvalidArgumentError, match=text):
+                draw(path)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["figs"] and plt.get_fignums() == open_before
+    res.plot("figs/run.png")
+    res.plot(".hidden.png")  # a hidden file with a suffix is a name
+    res.plot("nosuffix")  # matplotlib's default format, appended
+    assert sorted(p.name for p in tmp_path.rglob("*")) == [".hidden.png", "figs", "nosuffix.png", "run.png"]

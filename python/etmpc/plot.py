@@ -21,6 +21,8 @@ Examples
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from .errors import InvalidArgumentError
@@ -195,6 +197,26 @@ def _span(result):
 _STYLES = ("-", "--", "-.", ":")
 
 
+def _check_path(path) -> None:
+    """A file name for ``savefig``, checked before a figure exists: matplotlib would write an
+    empty name as a hidden ``.png``, a folder ``figs`` as ``figs.png`` beside it and ``.png`` as
+    ``.png.png``. File objects (anything that is not a path) are left to matplotlib."""
+    if path is None or not isinstance(path, (str, bytes, os.PathLike)):
+        return
+    text = os.fsdecode(os.fspath(path))
+    if not text.strip():
+        raise InvalidArgumentError("path: is empty; give a file name such as run.png")
+    if os.path.isdir(text) or text.endswith(("/", os.sep)):
+        raise InvalidArgumentError(
+            f"path: {text!r} is a folder; give a file in it such as {os.path.join(text, 'run.png')!r}"
+        )
+    name = os.path.basename(text)
+    if name.startswith(".") and "." not in name[1:]:
+        raise InvalidArgumentError(
+            f"path: {text!r} has no name before its suffix; give a file name such as {'run' + name!r}"
+        )
+
+
 def _pyplot(path):
     import matplotlib
 
@@ -214,7 +236,9 @@ def plot_result(result, path=None, state_names=None, input_names=None):
     result : SimulationResult
         The run.
     path : str or os.PathLike, optional
-        Write the figure there (the format by the suffix) and close it.
+        Write the figure there (the format by the suffix; ``.png`` is appended to a name without
+        one) and close it. An empty path, a folder or a name that is only a suffix (``.png``) is
+        an :class:`~etmpc.InvalidArgumentError`.
     state_names : sequence of str, optional
         n labels.
     input_names : sequence of str, optional
@@ -227,6 +251,7 @@ def plot_result(result, path=None, state_names=None, input_names=None):
         their magnitudes differ by more than 20×), inputs, solves, prediction error and, after
         learning, the disturbance.
     """
+    _check_path(path)
     n = result.states.shape[1]
     names = _names("x", n, state_names)
     _names("u", result.inputs.shape[1], input_names)  # checked before a figure exists
@@ -263,7 +288,7 @@ def compare(results, path=None, state_names=None, input_names=None):
     results : sequence of SimulationResult, or dict of them
         The runs (of one system: the first gives n, m and the reference).
     path : str or os.PathLike, optional
-        Write the figure there and close it.
+        Write the figure there and close it (checked as in :func:`plot_result`).
     state_names : sequence of str, optional
         n labels.
     input_names : sequence of str, optional
@@ -274,6 +299,7 @@ def compare(results, path=None, state_names=None, input_names=None):
     matplotlib.figure.Figure or None
         The figure (n + m + 1 panels) when no ``path`` is given.
     """
+    _check_path(path)
     results = list(results.values()) if isinstance(results, dict) else list(results)
     if not results:
         raise InvalidArgumentError("results: give at least one SimulationResult")
