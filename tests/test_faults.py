@@ -439,3 +439,106 @@ def test_plot_paths_that_would_write_somewhere_unexpected_are_named(tmp_path, mo
     res.plot(".hidden.png")  # a hidden file with a suffix is a name
     res.plot("nosuffix")  # matplotlib's default format, appended
     assert sorted(p.name for p in tmp_path.rglob("*")) == [".hidden.png", "figs", "nosuffix.png", "run.png"]
+
+
+def _coulomb(kind):
+    """A mass with Coulomb friction, x = (position, velocity): piecewise in v, its Jacobian free of it."""
+    ca = pytest.importorskip("casadi")
+    sym = getattr(ca, kind)
+    x, u = sym.sym("x", 2), sym.sym("u", 1)
+    friction = {"sign": ca.sign(x[1]), "if_else": ca.if_else(x[1] > 0, 1, -1)}
+    return ca, x, u, friction
+
+
+@pytest.mark.parametrize("kind", ["SX", "MX"])
+def test_a_casadi_model_with_piecewise_terms_is_not_affine(kind):
+    ca, x, u, friction = _coulomb(kind)
+    for term in friction.values():
+        xn = ca.vertcat(x[0] + 0.1 * x[1], x[1] + 0.1 * (u[0] - term))
+        assert not etmpc.CasadiSystem(x, u, xn).is_affine  # was True: jacobian(sign(v)) is 0
+        assert not etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], u[0] - term), dt=0.1).is_affine
+    for piecewise in (ca.fabs(x[1]), ca.fmin(x[1], 1), ca.fmax(x[0], 0), ca.floor(x[1]), x[0] + (x[1] == 0)):
+        assert not etmpc.CasadiSystem(x, u, ca.vertcat(x[0] + piecewise, x[1] + u[0])).is_affine
+    linear = ca.vertcat(x[0] + 0.1 * x[1], x[1] + 0.1 * u[0] - 0.3)
+    assert etmpc.CasadiSystem(x, u, linear).is_affine
+    assert etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[1], u[0]), dt=0.1).is_affine
+    assert etmpc.CasadiSystem(x, u, ca.vertcat(x[0] + ca.sign(3.0), x[1] + u[0])).is_affine  # a constant
+
+
+def test_the_mpc_of_a_model_with_coulomb_friction_reaches_the_ipopt_optimum():
+    ca, x, u, friction = _coulomb("SX")
+    xn = ca.vertcat(x[0] + 0.1 * x[1], x[1] + 0.1 * (u[0] - friction["sign"]))
+    system = etmpc.CasadiSystem(x, u, xn)
+    N, x0 = 20, np.array([2.0, 1.0])
+    kw = dict(horizon=N, Q=np.eye(2), R=[[0.1]], P=10 * np.eye(2), u_min=[-3], u_max=[3])
+    sol = etmpc.MPC(system, **kw).solve(x0, [0.0, 0.0])
+    # the reference: IPOPT on the same problem
+    opti = ca.Opti()
+    X, U = opti.variable(2, N + 1), opti.variable(1, N)
+    F = ca.Function("F", [x, u], [xn])
+    opti.subject_to(X[:, 0] == x0)
+    cost = 10 * ca.sumsqr(X[:, N])
+    for k in range(N):
+        opti.subject_to(X[:, k + 1] == F(X[:, k], U[:, k]))
+        opti.subject_to(opti.bounded(-3, U[:, k], 3))
+        cost += ca.sumsqr(X[:, k]) + 0.1 * ca.sumsqr(U[:, k])
+    opti.minimize(cost)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
+    ref = opti.solve()
+    assert sol.status == etmpc.Status.CONVERGED and sol.iterations > 1
+    assert sol.cost == pytest.approx(ref.value(cost), rel=1e-6)  # the single QP's plan cost 2× as much
+    np.testing.assert_allclose(sol.inputs.ravel(), ref.value(U), atol=1e-4)
+
+
+def test_casadi_batch_methods_name_a_wrong_shape():
+    ca = pytest.importorskip("casadi")
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    s = etmpc.CasadiSystem(x, u, ca.vertcat(x[0] + ca.sin(x[1]), x[1] + u[0]))
+    X, U = np.ones((3, 2)), np.ones((3, 1))
+    for call, text in (
+        (lambda: s.f_batch(np.ones((3, 3)), U), r"^X: expected shape \(N, 2\) with N >= 1, got \(3, 3\)"),
+        (lambda: s.f_batch(X, np.ones((4, 1))), r"^U: expected shape \(3, 1\) \(N = 3 stages, as X\), got \(4, 1\)"),
+        (lambda: s.f_batch(np.ones((0, 2)), np.ones((0, 1))), r"^X: expected shape \(N, 2\) with N >= 1, got \(0, 2\)"),
+        (lambda: s.f_batch(np.ones(2), np.ones(1)), r"^X: expected shape \(N, 2\)"),  # was taken as N = 2
+        (lambda: s.jacobians_batch(X, np.ones((3, 2))), r"^U: expected shape \(3, 1\)"),
+        (lambda: s.hessian_batch(X, U, np.ones((2, 2))), r"^LAM: expected shape \(3, 2\)"),
+        (lambda: s.derivatives_batch(X, U, np.ones((3, 3))), r"^LAM: expected shape \(3, 2\)"),
+        (lambda: s.rollout([0.0, 0.0, 0.0], U), r"^x0: expected 2 states, got 3"),
+        (lambda: s.rollout([0.0, 0.0], np.ones((3, 2))), r"^U: expected shape \(N, 1\) with N >= 1, got \(3, 2\)"),
+        (lambda: s.rollout([0.0, 0.0], np.ones((0, 1))), r"^U: expected shape \(N, 1\)"),
+        (lambda: s.f_batch([["a", "b"]], [[1.0]]), "^X: cannot be converted to a float array"),
+        (lambda: s.hessian([0.0, 0.0], [0.0], [1.0]), "^lam: expected 2 weights, got 1"),
+    ):
+        with pytest.raises(etmpc.InvalidArgumentError, match=text):
+            call()
+    # a single input's N steps as a vector, as elsewhere
+    np.testing.assert_array_equal(s.rollout([0.0, 0.0], np.ones(3)), s.rollout([0.0, 0.0], U))
+    np.testing.assert_array_equal(s.f_batch(X, np.ones(3)), s.f_batch(X, U))
+
+
+def test_a_jit_casadi_system_leaves_no_folder_in_the_temp_folder(tmp_path, monkeypatch):
+    import shutil
+    import tempfile
+
+    ca = pytest.importorskip("casadi")
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # what TMPDIR sets
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    xn = ca.vertcat(x[0] + 0.1 * ca.sin(x[1]), x[1] + 0.1 * u[0])
+    compiled = etmpc.CasadiSystem(x, u, xn, jit=True)
+    assert list(tmp_path.iterdir()) == []  # an empty etmpc-jit-* folder per system before
+    plain = etmpc.CasadiSystem(x, u, xn)
+    X, U, LAM = np.full((4, 2), 0.3), np.full((4, 1), -0.2), np.ones((4, 2))
+    # the compiled functions work without their files
+    np.testing.assert_allclose(compiled.f_batch(X, U), plain.f_batch(X, U), rtol=1e-10)
+    for a, b in zip(compiled.derivatives_batch(X, U, LAM), plain.derivatives_batch(X, U, LAM)):
+        np.testing.assert_allclose(a, b, rtol=1e-10)
+    np.testing.assert_allclose(compiled.rollout([0.1, 0.2], U), plain.rollout([0.1, 0.2], U), rtol=1e-10)
+    mpc = etmpc.MPC(compiled, horizon=5, Q=np.eye(2), R=[[1.0]], P=np.eye(2))
+    assert mpc.solve([0.5, 0.0], [0.0, 0.0]).status == etmpc.Status.CONVERGED
+    # a failed compile (no compiler on PATH) leaves nothing either
+    monkeypatch.setenv("PATH", str(tmp_path / "nothing"))
+    with pytest.raises(etmpc.InvalidArgumentError, match="^jit: compiling the model failed"):
+        etmpc.CasadiSystem(x, u, xn, jit=True)
+    assert list(tmp_path.iterdir()) == []

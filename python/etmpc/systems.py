@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._arrays import to_float
 from .errors import InvalidArgumentError
 
 _METHODS = ("rk4", "euler")
@@ -68,6 +69,67 @@ def _check_symbols(ca, x, u):
             raise InvalidArgumentError(f"{arg}: must be a column of symbols, got shape {sym.shape}")
     if type(x) is not type(u):
         raise InvalidArgumentError(f"u: must be a {type(x).__name__} symbol like x, got {type(u).__name__}")
+
+
+# Operations that are piecewise (constant, linear or smooth between kinks or jumps): their
+# symbolic Jacobian is constant or zero on each piece, so a Jacobian free of (x, u) does not make
+# the expression affine.
+_PIECEWISE_OPS = (
+    "OP_SIGN",
+    "OP_IF_ELSE_ZERO",
+    "OP_FABS",
+    "OP_FMIN",
+    "OP_FMAX",
+    "OP_FLOOR",
+    "OP_CEIL",
+    "OP_FMOD",
+    "OP_REMAINDER",
+    "OP_COPYSIGN",
+    "OP_EQ",
+    "OP_NE",
+    "OP_LT",
+    "OP_LE",
+    "OP_NOT",
+    "OP_AND",
+    "OP_OR",
+    "OP_MMIN",
+    "OP_MMAX",
+    "OP_NORM1",
+    "OP_NORMINF",
+    "OP_LOW",
+    "OP_FIND",
+    "OP_BSPLINE",
+    "OP_CONVEXIFY",
+    # calls into functions that could not be expanded: not looked into, so not taken as affine
+    "OP_CALL",
+    "OP_MAP",
+)
+
+
+def _has_piecewise(ca, x, u, x_next) -> bool:
+    """Whether the expression x_next(x, u) evaluates a piecewise operation (sign, if_else,
+    fabs, fmin/fmax, floor, comparisons, ...) or a call that cannot be looked into."""
+    codes = {getattr(ca, name) for name in _PIECEWISE_OPS if hasattr(ca, name)}
+    fn = ca.Function("is_affine", [x, u], [x_next])
+    if fn.is_a("MXFunction"):
+        try:
+            fn = fn.expand()  # the MX graph as scalar operations, calls inlined
+        except RuntimeError:
+            pass  # an operation SX has no form of: its MX instructions are scanned (a call counts)
+    return any(fn.instruction_id(k) in codes for k in range(fn.n_instructions()))
+
+
+def _remove_jit_dir(owner, path: str) -> None:
+    """Removes a jit build folder; where a loaded library cannot be deleted (Windows), when
+    ``owner`` is collected or the interpreter exits."""
+    import shutil
+
+    try:
+        shutil.rmtree(path)
+    except OSError:
+        import weakref
+
+        weakref.finalize(owner, shutil.rmtree, path, True)
 
 
 class CasadiSystem:
@@ -128,21 +190,22 @@ class CasadiSystem:
         # Common subexpressions shared: the Jacobians and the Hessian evaluated together cost
         # about what the Hessian alone does.
         opts: dict[str, object] = {"cse": True} if isinstance(x, ca.SX) else {}
+        jit_dir = None
         if jit:
-            # CasADi writes its C source and objects to jit_options.directory (the working
-            # directory by default): keep them in a folder of their own under the system's temp.
+            # CasADi writes its C source, objects and libraries to jit_options.directory (the
+            # working directory by default): a folder of their own under the system's temp, removed
+            # once the functions are built (a loaded library needs no file), or failed to build.
             import tempfile
 
+            jit_dir = tempfile.mkdtemp(prefix="etmpc-jit-")
             opts.update(
                 {
                     "jit": True,
                     "compiler": "shell",
-                    "jit_cleanup": True,
-                    "jit_options": {
-                        "flags": ["-O2"],
-                        "verbose": False,
-                        "directory": tempfile.mkdtemp(prefix="etmpc-jit-"),
-                    },
+                    # the folder goes as a whole, below (CasADi would delete the files again
+                    # when the functions are freed, and warn that they are gone)
+                    "jit_cleanup": False,
+                    "jit_options": {"flags": ["-O2"], "verbose": False, "directory": jit_dir, "cleanup": False},
                 }
             )
         try:
@@ -158,10 +221,14 @@ class CasadiSystem:
                     f"jit: compiling the model failed (is a C compiler on PATH?): {exc}"
                 ) from None
             raise InvalidArgumentError(f"x_next: must be an expression of x and u only ({exc})") from None
+        finally:
+            if jit_dir is not None:
+                _remove_jit_dir(self, jit_dir)
         self._n, self._m = n, m
         self._batched: dict[int, tuple] = {}
-        # x_next affine in (x, u): its Jacobian does not depend on them (the MPC is one QP then)
-        self.is_affine = not ca.depends_on(ca.jacobian(x_next, z), z)
+        # x_next affine in (x, u): its Jacobian does not depend on them (the MPC is one QP then),
+        # and no piecewise operation hides in it (the Jacobian of sign(v) is 0, symbolically)
+        self.is_affine = not ca.depends_on(ca.jacobian(x_next, z), z) and not _has_piecewise(ca, x, u, x_next)
 
     @classmethod
     def from_ode(
@@ -231,7 +298,9 @@ class CasadiSystem:
     dt: float = 1.0
     """The sample time (set by :meth:`from_ode`; 1 for a discrete-time model)."""
     is_affine: bool = False
-    """Whether x_next is affine in (x, u); the MPC then solves one exact QP."""
+    """Whether x_next is affine in (x, u); the MPC then solves one exact QP. An expression with
+    a piecewise operation (``sign``, ``if_else``, ``fabs``, ``fmin``/``fmax``, ``floor``,
+    comparisons, ...) is not, even where its Jacobian does not depend on (x, u)."""
 
     @property
     def nx(self) -> int:
@@ -244,13 +313,29 @@ class CasadiSystem:
         return self._m
 
     def _point(self, x, u):
-        x = np.asarray(x, dtype=float).reshape(-1)
-        u = np.asarray(u, dtype=float).reshape(-1)
+        x = to_float("x", x).reshape(-1)
+        u = to_float("u", u).reshape(-1)
         if x.shape != (self._n,):
             raise InvalidArgumentError(f"x: expected {self._n} states, got {x.size}")
         if u.shape != (self._m,):
             raise InvalidArgumentError(f"u: expected {self._m} inputs, got {u.size}")
         return x, u
+
+    def _stages(self, X, U, LAM=None):
+        """The batch arguments as (N, n), (N, m) (and (N, n)) arrays, N >= 1 shared; a 1-D array
+        is one column where that width is 1. An error names the argument and the shape wanted."""
+        arrays = [("X", X, self._n), ("U", U, self._m)] + ([] if LAM is None else [("LAM", LAM, self._n)])
+        out, N = [], None
+        for name, value, width in arrays:
+            arr = to_float(name, value)
+            if arr.ndim == 1 and width == 1:
+                arr = arr.reshape(-1, 1)
+            if arr.ndim != 2 or arr.shape[1] != width or arr.shape[0] < 1 or (N is not None and arr.shape[0] != N):
+                want = f"(N, {width}) with N >= 1" if N is None else f"({N}, {width}) (N = {N} stages, as X)"
+                raise InvalidArgumentError(f"{name}: expected shape {want}, got {arr.shape}")
+            N = arr.shape[0]
+            out.append(arr)
+        return out
 
     def f(self, x, u) -> np.ndarray:
         """The next state x⁺ = f(x, u).
@@ -307,7 +392,10 @@ class CasadiSystem:
         numpy.ndarray, shape (n+m, n+m)
         """
         x, u = self._point(x, u)
-        return self._hess(x, u, np.asarray(lam, dtype=float).reshape(-1)).full()
+        lam = to_float("lam", lam).reshape(-1)
+        if lam.shape != (self._n,):
+            raise InvalidArgumentError(f"lam: expected {self._n} weights, got {lam.size}")
+        return self._hess(x, u, lam).full()
 
     def _maps(self, N: int):
         """f, the Jacobians and the Hessian mapped over N stages, and the N-step rollout."""
@@ -336,7 +424,7 @@ class CasadiSystem:
         numpy.ndarray, shape (N, n)
             Row k is f(X[k], U[k]).
         """
-        X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
+        X, U = self._stages(X, U)
         F = self._maps(X.shape[0])[0](X.T, U.T)
         return F.full().T
 
@@ -357,7 +445,7 @@ class CasadiSystem:
         B : numpy.ndarray, shape (N, n, m)
             ∂f/∂u at each stage.
         """
-        X, U = np.asarray(X, dtype=float), np.asarray(U, dtype=float)
+        X, U = self._stages(X, U)
         N, n, m = X.shape[0], self._n, self._m
         A, B = self._maps(N)[1](X.T, U.T)
         # Mapped outputs are concatenated horizontally: stage k is columns k·n … (k+1)·n.
@@ -379,7 +467,7 @@ class CasadiSystem:
         -------
         numpy.ndarray, shape (N, n+m, n+m)
         """
-        X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
+        X, U, LAM = self._stages(X, U, LAM)
         N, d = X.shape[0], self._n + self._m
         H = self._maps(N)[2](X.T, U.T, LAM.T)
         return H.full().reshape(d, N, d).transpose(1, 0, 2)
@@ -403,7 +491,7 @@ class CasadiSystem:
         B : numpy.ndarray, shape (N, n, m)
         H : numpy.ndarray, shape (N, n+m, n+m)
         """
-        X, U, LAM = (np.asarray(a, dtype=float) for a in (X, U, LAM))
+        X, U, LAM = self._stages(X, U, LAM)
         N, n, m = X.shape[0], self._n, self._m
         d = n + m
         A, B, H = self._maps(N)[4](X.T, U.T, LAM.T)
@@ -427,9 +515,16 @@ class CasadiSystem:
         -------
         numpy.ndarray, shape (N+1, n)
         """
-        U = np.asarray(U, dtype=float)
-        X = self._maps(U.shape[0])[3](np.asarray(x0, dtype=float).reshape(-1), U.T)
-        return np.vstack([np.asarray(x0, dtype=float).reshape(1, -1), X.full().T])
+        x0 = to_float("x0", x0).reshape(-1)
+        if x0.shape != (self._n,):
+            raise InvalidArgumentError(f"x0: expected {self._n} states, got {x0.size}")
+        U = to_float("U", U)
+        if U.ndim == 1 and self._m == 1:
+            U = U.reshape(-1, 1)
+        if U.ndim != 2 or U.shape[1] != self._m or U.shape[0] < 1:
+            raise InvalidArgumentError(f"U: expected shape (N, {self._m}) with N >= 1, got {U.shape}")
+        X = self._maps(U.shape[0])[3](x0, U.T)
+        return np.vstack([x0.reshape(1, -1), X.full().T])
 
     def __repr__(self) -> str:
         return f"CasadiSystem(nx={self._n}, nu={self._m})"
