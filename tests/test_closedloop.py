@@ -400,6 +400,59 @@ def test_the_lqr_default_stabilises_the_linearisation_and_matches_scipy():
         )
 
 
+class _CartWithItsOwnH:
+    """A double integrator (a Python system) that carries its own terminal controller."""
+
+    nx, nu, dt = 2, 1, 0.1
+
+    def __init__(self, h=None):
+        self.calls, self._h = [], h
+
+    def f(self, x, u):
+        return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]])
+
+    def jacobians(self, x, u):
+        return np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.0], [0.1]])
+
+    def terminal_controller(self, reference, u_ref, u_min, u_max):
+        self.calls.append((np.array(reference), np.array(u_ref), np.array(u_min), np.array(u_max)))
+        if self._h is not None:
+            return self._h
+        return lambda x: np.clip(-(np.asarray(x) - reference) @ [1.0, 1.5], u_min, u_max)
+
+
+def test_the_default_terminal_controller_asks_the_system_then_the_registry_then_the_lqr():
+    from etmpc.terminal import _DEFAULT_TERMINAL, _Lqr, default_terminal_controller
+
+    # 1. a system's own method, given the reference, u_ref and the input box
+    cart = _CartWithItsOwnH()
+    h = default_terminal_controller(cart, np.eye(2), [[0.1]], [0.5, 0.0], [0.2], [-1.0], [1.0])
+    assert not isinstance(h, _Lqr) and h([0.5, 0.0])[0] == 0.0 and h([10.0, 0.0])[0] == -1.0
+    np.testing.assert_array_equal(cart.calls[0][0], [0.5, 0.0])
+    assert [c.tolist() for c in cart.calls[0][1:]] == [[0.2], [-1.0], [1.0]]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^system: terminal_controller.*returned int"):
+        default_terminal_controller(_CartWithItsOwnH(h=3), np.eye(2), [[0.1]], [0.0, 0.0], [0.0], [-1.0], [1.0])
+    # ... and the controller takes it at each reset
+    mpc = etmpc.MPC(cart, horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3), safety=False)
+    ctrl.reset([0.5, 0.0])
+    assert len(cart.calls) == 2 and ctrl._run.h(np.array([0.5, 0.0]))[0] == 0.0
+    # 2. the compiled unicycle, which cannot carry the method: its registry entry, with the box
+    assert etmpc.Unicycle in _DEFAULT_TERMINAL and not hasattr(etmpc.Unicycle(dt=T), "terminal_controller")
+    h = default_terminal_controller(etmpc.Unicycle(dt=T), np.eye(3), np.eye(2), REF, [0.0, 0.0], [-1, -1], [1.5, 0.5])
+    np.testing.assert_array_equal(
+        h(np.zeros(3)), etmpc.unicycle_terminal_controller(REF, v_max=1.5, w_max=0.5)(np.zeros(3))
+    )
+    # 3. any other system: the LQR, centred on u_ref; a not stabilisable one falls back to u_ref
+    lin = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    h = default_terminal_controller(lin, np.eye(2), [[0.1]], [0.0, 0.0], [0.3], [-1.0], [1.0])
+    assert isinstance(h, _Lqr) and h.u_ref.tolist() == [0.3]
+    stuck = etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]]))
+    with pytest.warns(RuntimeWarning, match="falls back to u_ref"):
+        h = default_terminal_controller(stuck, np.eye(2), [[0.1]], [0.0, 0.0], [0.25], [-1.0], [1.0])
+    assert h(np.array([3.0, 3.0])).tolist() == [0.25]
+
+
 def test_the_sampled_lipschitz_constant_bounds_every_observed_slope_and_is_below_the_global_bound():
     rng = np.random.default_rng(3)
     Z = rng.uniform(-2, 2, size=(150, 3))  # z = (x1, x2, u)

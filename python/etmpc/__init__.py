@@ -30,17 +30,8 @@ Examples
 from . import bounds, errors, plot
 from ._core import LinearSystem, Unicycle, __version__
 from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger, Trigger
-from .closedloop import (
-    EventTriggeredMPC,
-    SafetyDecision,
-    SimulationError,
-    SimulationResult,
-    calibrate_kappa,
-    equilibrium_input,
-    lqr_terminal_controller,
-    simulate,
-    unicycle_terminal_controller,
-)
+from .calibrate import calibrate_kappa
+from .controller import EventTriggeredMPC, SafetyDecision
 from .errors import (
     ConcurrentUseError,
     EtmpcError,
@@ -53,7 +44,9 @@ from .errors import (
 )
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
+from .simulate import SimulationError, SimulationResult, simulate
 from .systems import CasadiSystem
+from .terminal import equilibrium_input, lqr_terminal_controller, unicycle_terminal_controller
 
 __all__ = [
     "__version__",

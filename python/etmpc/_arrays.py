@@ -22,6 +22,14 @@ def to_float(name: str, value) -> np.ndarray:
         raise InvalidArgumentError(f"{name}: cannot be converted to a float array ({exc})") from None
 
 
+def real_vector(name: str, value) -> np.ndarray:
+    """A flat float vector; booleans and non-numbers are refused with an error naming ``name``."""
+    arr = np.asarray(value)
+    if arr.dtype == bool:
+        raise InvalidArgumentError(f"{name}: must be numbers, got booleans")
+    return to_float(name, arr).reshape(-1)
+
+
 def as_float_array(name: str, value, ndim: int, what: str) -> np.ndarray:
     """`value` as a C-contiguous float64 array of exactly `ndim` dimensions."""
     arr = to_float(name, value)

@@ -33,11 +33,12 @@ import numpy as np
 
 from . import bounds
 from ._core import PaperTrigger, PeriodicTrigger, Unicycle
-from .closedloop import EventTriggeredMPC, simulate
-from .closedloop import calibrate_kappa as _calibrate
+from .calibrate import calibrate_kappa as _calibrate
+from .controller import EventTriggeredMPC
 from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import MPC
+from .simulate import simulate
 
 CONTROLLERS = ("standard_etmpc", "lssvr_etmpc", "periodic_mpc", "periodic_lssvr_mpc")
 """The four controllers' names, in the order of the results."""

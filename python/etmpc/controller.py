@@ -1,0 +1,683 @@
+"""The event-triggered controller: control law (13) and learning in the loop.
+
+:class:`EventTriggeredMPC` decides once per step whether to solve the optimal control problem
+(its trigger), applies the rest of the last plan otherwise, and feeds every measured transition
+to its learner. :func:`~etmpc.simulate.simulate` runs it against a plant and returns a
+:class:`~etmpc.simulate.SimulationResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import warnings
+from collections import deque
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
+
+import numpy as np
+
+from ._arrays import real_vector
+from .errors import ConcurrentUseError, InvalidArgumentError
+from .lssvr import OnlineLSSVR
+from .mpc import Solution, Status
+from .simulate import SimulationResult
+from .terminal import _equilibrium_search, _Lqr, default_terminal_controller, equilibrium_input
+
+__all__ = ["EventTriggeredMPC", "SafetyDecision"]
+
+
+@dataclass(frozen=True)
+class SafetyDecision:
+    """A solve forced by the safety rule of :class:`EventTriggeredMPC` (the fields of a
+    :class:`~etmpc.Decision`)."""
+
+    rule: str
+    """"bound_exceeded" (a measured error passed the bound the analysis assumes) or "left_box"
+    (the state left the box the constants hold for)."""
+    lhs: float
+    """The measured error (bound_exceeded) or how far the state is outside the box (left_box)."""
+    rhs: float
+    """The bound it passed (bound_exceeded), 0 for left_box."""
+    j: int
+    """Steps since the last solve."""
+    solve: bool = True
+    """Always True."""
+
+
+class EventTriggeredMPC:
+    """An MPC that re-solves only when its trigger fires (or every step for a periodic one).
+
+    Use it step by step on a real plant, or through :func:`~etmpc.simulate.simulate`:
+
+    ```python
+    ctrl.reset(reference)
+    while running:
+        u = ctrl.step(measure())   # decide, solve if needed, learn from consecutive states
+        apply(u)
+    ctrl.observe(measure())        # optional: the final state and its transition
+    res = ctrl.result()            # the SimulationResult so far
+    ```
+
+    At each :meth:`step` the controller (1) learns from the transition into the measured x, (2)
+    asks the trigger, with x − r* and the measured error e = ‖x − x̂(k|s)‖ of the plan in force,
+    and the safety rule, whether to solve, (3) solves if so, warm-started from the plan in force
+    (inputs, states and multipliers), and (4) returns the input of control law (13): the next
+    input of the plan, or h(x) once the plan is spent.
+
+    Parameters
+    ----------
+    mpc : etmpc.MPC
+        The optimal control problem; its ``system`` is the nominal model f.
+    trigger : PaperTrigger | MeasuredErrorTrigger | PeriodicTrigger
+        The event rule (anything with ``reset()``, ``solved(x_err)`` and ``check(x_err, e)``).
+        Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
+    learner : OnlineLSSVR, optional
+        The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k); None gives the
+        standard event-triggered MPC on the MPC's own model (f, or f + the fixed ``compensator``
+        the MPC was made with). :meth:`reset` empties it and gives it
+        ``pretrain`` again, so that a reused controller repeats its run.
+    terminal_controller : callable h(x) -> u, optional
+        Used by the control law (13) once the plan is spent; default, chosen at each
+        :meth:`reset` by :func:`~etmpc.terminal.default_terminal_controller`: the system's own
+        ``terminal_controller(reference, u_ref, u_min, u_max)`` where it has that method,
+        :func:`~etmpc.terminal.unicycle_terminal_controller` for the unicycle (whose
+        linearisation at rest is not stabilisable), else
+        :func:`~etmpc.terminal.lqr_terminal_controller` of the MPC's Q and R at (r*, u_ref)
+        (u_ref, with a warning, where the linearisation at the reference is not stabilisable).
+    eps_safety : float, default 1.5
+        ε is ``eps_safety`` (≥ 1) × the largest measured one-step error ‖x_(k+1) − f̂(x_k, u_k)‖
+        over the last ``eps_window`` steps (before those, from the learner's leave-one-out
+        residuals).
+    eps_window : int, default 20
+        The number of recent steps of the ε estimate.
+    tighten : bool
+        Shrink the state box by the radii of (12) with the current ε (needs ``constants``;
+        skipped, and recorded, where a tightened box would be empty).
+    pretrain : (Z, D), optional
+        Samples of z = (x, u) (l, n + m) and d = x⁺ − f(x, u) (l, n) given to the learner before
+        each run.
+    constants : Constants, optional
+        The constants of the analysis: used for the tightening, by the safety rule (the radii
+        of (12)), and recorded in the results.
+    safety : bool
+        Force a solve when the analysis' assumptions fail (rule "bound_exceeded"): the measured
+        one-step error of the prediction model passed the bound in force (ε or γ), or the
+        prediction error e(k|s) passed what that bound allows after j steps (radius j of (12)
+        when ``constants`` are given, else j × the bound); or when the state leaves
+        ``safety_box`` (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without
+        it a falling plant can run on a stale plan.
+    safety_box : (x_min, x_max), optional
+        The box the constants were computed over; default the MPC's state box.
+    safety_threshold : {"auto", "radii", "linear"}, default "auto"
+        What the safety rule allows the prediction error j steps after a solve: radius j of (12)
+        (``"radii"``, needs ``constants``), or j × the bound in force (``"linear"``); ``"auto"``
+        takes the radii where ``constants`` are given. With a large L_f̂ (states in very
+        different units) the radii grow like L_f̂ʲ and the check cannot fire after the first
+        steps (a warning says so); ``"linear"`` keeps it useful there.
+    first_solve : {"cold", "multistart"}, default "cold"
+        How a run's first plan is found: one cold solve, or :meth:`MPC.solve_multistart` (the
+        best of several starting points, ~1 + 2^m solves once per run; later solves are
+        warm-started from the plan in force and stay in its basin).
+    name : str, optional
+        Used in results; default "lssvr_etmpc" with a learner, else "standard_etmpc".
+
+    Attributes
+    ----------
+    mpc, trigger, learner
+        As given.
+    eps_safety : float
+    eps_window : int
+    tighten : bool
+        As given.
+
+    Raises
+    ------
+    InvalidArgumentError
+        A trigger without ``reset``/``solved``/``check``, a learner that is not an
+        :class:`~etmpc.OnlineLSSVR`, pre-training data of the wrong shape, or a bad option.
+
+    Examples
+    --------
+    A double integrator whose plant has 20 % more input gain than the model, solved every
+    third step:
+
+    >>> import numpy as np, etmpc
+    >>> A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([0.005, 0.1])
+    >>> mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2),
+    ...                 u_min=[-1], u_max=[1], x_min=[-5, -5], x_max=[5, 5])
+    >>> plant = etmpc.LinearSystem(A, 1.2 * B)
+    >>> ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3))
+    >>> ctrl.reset(np.zeros(2))
+    >>> x = np.array([1.0, 0.0])
+    >>> for k in range(6):
+    ...     u = ctrl.step(x)
+    ...     x = plant.f(x, u)
+    >>> ctrl.observe(x)
+    >>> res = ctrl.result()
+    >>> res.triggered.tolist(), res.trigger_rules[:2], res.states.shape
+    ([True, False, False, True, False, False], ('initial', 'periodic'), (7, 2))
+    """
+
+    def __init__(
+        self,
+        mpc,
+        trigger,
+        learner: OnlineLSSVR | None = None,
+        terminal_controller=None,
+        eps_safety: float = 1.5,
+        eps_window: int = 20,
+        tighten: bool = False,
+        pretrain=None,
+        constants=None,
+        name: str | None = None,
+        safety: bool = True,
+        safety_box=None,
+        safety_threshold: str = "auto",
+        first_solve: str = "cold",
+    ):
+        if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
+            raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
+        if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or eps_window < 1:
+            raise InvalidArgumentError(f"eps_window: must be an integer >= 1, got {eps_window!r}")
+        if learner is not None and not isinstance(learner, OnlineLSSVR):
+            raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
+        from .bounds import Trigger
+
+        if not isinstance(trigger, Trigger):
+            missing = [m for m in ("reset", "solved", "check") if not callable(getattr(trigger, m, None))]
+            raise InvalidArgumentError(
+                f"trigger: must implement etmpc.Trigger (reset, solved, check); missing {', '.join(missing)}"
+            )
+        self.mpc, self.trigger, self.learner = mpc, trigger, learner
+        self.terminal_controller = terminal_controller
+        """h(x) as given (None: the default, chosen at each :meth:`reset`)."""
+        self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
+        self.constants = constants
+        """The constants, as given (or None)."""
+        self.name = name or ("lssvr_etmpc" if learner is not None else "standard_etmpc")
+        """The name used in results."""
+        self.safety = bool(safety)
+        """Whether the safety rule is on."""
+        if safety_box is None:
+            safety_box = (mpc.x_min, mpc.x_max)
+        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
+        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
+            raise InvalidArgumentError(
+                f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max"
+            )
+        self.safety_box = (lo, hi)
+        """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
+        if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
+            raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
+        self.first_solve = first_solve
+        """How a run's first plan is found: "cold" or "multistart"."""
+        if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
+            raise InvalidArgumentError(
+                f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
+            )
+        if not isinstance(safety_threshold, str) or safety_threshold not in ("auto", "radii", "linear"):
+            raise InvalidArgumentError(
+                f"safety_threshold: must be 'auto', 'radii' or 'linear', got {safety_threshold!r}"
+            )
+        if safety_threshold == "radii" and constants is None:
+            raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
+        radii = safety_threshold == "radii" or (safety_threshold == "auto" and constants is not None)
+        self.safety_threshold = "radii" if radii else "linear"
+        """What the safety rule checks the prediction error against: "radii" or "linear"."""
+        if self.safety and radii:
+            growth = constants.radii(1.0)
+            if growth[-1] > 1e3 * mpc.horizon:
+                j = int(np.argmax(growth > 1e3))
+                warnings.warn(
+                    f"safety_threshold: radius j of (12) is {growth[-1]:.3g}·ε at j = N (L_f̂ = {constants.lfhat:.4g}); "
+                    f"from j = {j} on it allows a prediction error over 1000·ε and the safety rule's error check "
+                    "cannot fire there; safety_threshold='linear' checks it against j·ε",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+        if pretrain is not None:
+            if learner is None:
+                raise InvalidArgumentError("pretrain: needs a learner")
+            Z, D = (np.asarray(a, dtype=float) for a in pretrain)
+            if Z.ndim != 2 or Z.shape[1] != mpc.nx + mpc.nu or D.shape != (Z.shape[0], mpc.nx):
+                raise InvalidArgumentError(
+                    f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
+                    f"(l, {mpc.nx}), got {Z.shape} and {D.shape}"
+                )
+            learner.extend(Z, D)
+            pretrain = (Z, D)
+        self._pretrain = pretrain
+        self._run: _Run | None = None
+        self._in_use = threading.RLock()
+
+    @contextmanager
+    def _exclusive(self, caller: str):
+        """One thread at a time: a second thread's call raises instead of interleaving with the
+        run in progress (the holding thread may re-enter, as :func:`~etmpc.simulate.simulate` does)."""
+        if not self._in_use.acquire(blocking=False):
+            raise ConcurrentUseError(
+                f"{caller}: this controller is in use by another thread (a run is one sequence of reset/step "
+                "calls); give each thread its own EventTriggeredMPC"
+            )
+        try:
+            yield
+        finally:
+            self._in_use.release()
+
+    def _h(self, reference, u_ref):
+        if self.terminal_controller is not None:
+            return self.terminal_controller
+        mpc = self.mpc
+        return default_terminal_controller(mpc.system, mpc.Q, mpc.R, reference, u_ref, mpc.u_min, mpc.u_max)
+
+    def initial_eps(self) -> float:
+        """ε before any online data.
+
+        Returns
+        -------
+        float
+            ``eps_safety`` × the largest norm of the learner's leave-one-out residuals (rows of
+            its pre-training), or, without a learner (or data), the trigger's own ``bound`` (γ).
+        """
+        if self.learner is not None and self.learner.n_samples_ >= 2:
+            loo = np.atleast_2d(self.learner.loo_residuals())
+            return float(self.eps_safety * np.max(np.linalg.norm(loo.reshape(loo.shape[0], -1), axis=1)))
+        return float(getattr(self.trigger, "bound", 0.0))
+
+    def reset(self, reference, u_ref=None) -> None:
+        """Starts a run towards ``reference``.
+
+        The trigger forgets its solves, the learner starts again from its pre-training, no plan
+        is in force (the first :meth:`step` solves).
+
+        Parameters
+        ----------
+        reference : array_like, shape (n,)
+            r*, inside the MPC's state box.
+        u_ref : array_like of shape (m,) or "equilibrium", optional
+            The input reference of every solve's ‖u − u_ref‖²_R and the default terminal
+            controller's centre: zeros by default (the paper's ‖u‖²_R), a fixed input, or
+            ``"equilibrium"``: the input that holds the prediction model f + g at r*
+            (:func:`equilibrium_input`), recomputed with the learner at every solve, so that a
+            set point with a non-zero holding input is tracked without an offset once g has
+            learned the plant.
+
+        Raises
+        ------
+        InvalidArgumentError
+            A reference of the wrong shape, not finite, or outside the state box; a u_ref of the
+            wrong shape, outside the input box, or (``"equilibrium"``) no input in the box that
+            holds f at r*.
+        """
+        with self._exclusive("reset"):
+            return self._reset(reference, u_ref)
+
+    def _reset(self, reference, u_ref=None) -> None:
+        mpc = self.mpc
+        ref = real_vector("reference", reference)
+        if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
+            raise InvalidArgumentError(f"reference: needs {mpc.nx} finite entries, got {np.asarray(reference).shape}")
+        for c in range(mpc.nx):
+            if not (mpc.x_min[c] <= ref[c] <= mpc.x_max[c]):
+                raise InvalidArgumentError(f"reference: entry {c} = {ref[c]} lies outside the state box")
+        equilibrium = isinstance(u_ref, str)
+        if equilibrium and u_ref != "equilibrium":
+            raise InvalidArgumentError(f"u_ref: must be an array of {mpc.nu} inputs or 'equilibrium', got {u_ref!r}")
+        if u_ref is None or equilibrium:
+            ur = np.zeros(mpc.nu)
+        else:
+            ur = np.asarray(u_ref, dtype=float).reshape(-1)
+            if ur.shape != (mpc.nu,) or not np.all(np.isfinite(ur)):
+                raise InvalidArgumentError(f"u_ref: needs {mpc.nu} finite entries, got {np.asarray(u_ref).shape}")
+            if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
+                raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
+        self._run = None  # no run in force until this one has started
+        self.trigger.reset()
+        if self.learner is not None:
+            self.learner.clear()
+            if self._pretrain is not None:
+                self.learner.extend(*self._pretrain)
+        if equilibrium:  # of the model the first solve predicts with
+            ur = self._equilibrium(ref, self._compensator())
+        self._run = _Run(
+            ref,
+            self._h(ref, ur),
+            self.initial_eps(),
+            deque(maxlen=self.eps_window),
+            u_ref=ur,
+            u_ref_equilibrium=equilibrium,
+        )
+
+    def _equilibrium(self, reference, learner):
+        mpc = self.mpc
+        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
+
+    def _learned_equilibrium(self, run, learner):
+        """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
+        once per run) where the learned model holds none exactly, e.g. g has picked up noise in
+        a state the input cannot reach."""
+        mpc = self.mpc
+        u, res, r = _equilibrium_search(mpc.system, run.reference, learner, mpc.u_min, mpc.u_max, run.u_ref, 1e-10)
+        if np.linalg.norm(res) > 1e-6 * (1.0 + np.linalg.norm(r)) and not run.warned_equilibrium:
+            run.warned_equilibrium = True
+            warnings.warn(
+                f"u_ref: the learned model f + g holds no input at r* exactly (‖f̂(r*, u) − r*‖ = "
+                f"{np.linalg.norm(res):.3g} at best); using that least-squares input",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return u
+
+    @property
+    def last_decision(self):
+        """The decision of the latest :meth:`step`: a trigger's :class:`~etmpc.Decision` or a
+        :class:`SafetyDecision` (None before the first step)."""
+        return None if self._run is None or not self._run.rules else self._run.last_decision
+
+    def _require_run(self) -> _Run:
+        if self._run is None:
+            raise InvalidArgumentError("reset: call ctrl.reset(reference) first, to start a run")
+        return self._run
+
+    def observe(self, x) -> None:
+        """Records a measured state and learns from the transition of the last step into it.
+
+        :meth:`step` calls it; call it yourself for the first state before a step (optional) and
+        for the final state of a run (so that :meth:`result` has it).
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The measured state.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Before :meth:`reset`, a wrong shape, a non-finite value, or a state observed twice
+            without a step in between.
+        """
+        with self._exclusive("observe"):
+            return self._observe(x)
+
+    def _observe(self, x) -> None:
+        run = self._require_run()
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
+            raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {x}")
+        if not run.pending:
+            if run.states:
+                raise InvalidArgumentError("x: this state was already observed; call step(x) to act on it")
+            run.states.append(x.copy())
+            return
+        x_prev, u_prev = run.states[-1], run.inputs[-1]
+        f_nom = np.asarray(self.mpc.system.f(x_prev, u_prev), dtype=float)
+        z = np.concatenate([x_prev, u_prev])
+        learner = self.learner
+        g = self._compensator()
+        g_k = np.zeros(self.mpc.nx) if g is None else np.asarray(g.predict_one(z), dtype=float).reshape(-1)
+        d_k = x - f_nom
+        # the one-step error of the prediction model, and the bound the last step assumed it under
+        run.model_error = float(np.linalg.norm(d_k - g_k))
+        run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
+        run.recent.append(run.model_error)
+        if learner is not None:
+            learner.update(z, d_k)
+            run.eps = self.eps_safety * max(run.recent)
+        run.dist.append(d_k)
+        run.dist_pred.append(g_k)
+        run.states.append(x.copy())
+        run.pending = False
+
+    def _compensator(self):
+        """g of the prediction model: the learner once it has data, without a learner the MPC's
+        own (fixed) compensator, else None."""
+        if self.learner is None:
+            return self.mpc.compensator
+        return self.learner if self.learner.n_samples_ > 0 else None
+
+    def _safety_check(self, run, x, e):
+        if not self.safety:
+            return None
+        lo, hi = self.safety_box
+        outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
+        if outside > 0:
+            return SafetyDecision("left_box", outside, 0.0, run.since)
+        if run.plan is None:
+            return None
+        if run.model_error > run.assumed_bound > 0:
+            return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
+        allowed, j = self._allowed_error(run), run.since
+        if j > 0 and e > allowed:
+            return SafetyDecision("bound_exceeded", e, allowed, j)
+        return None
+
+    def _allowed_error(self, run) -> float:
+        """The prediction error the safety rule allows j = run.since steps after a solve: radius j
+        of (12) with the bound in force, or j × the bound (``safety_threshold``); NaN where the
+        rule is off or no bound is in force."""
+        bound = getattr(self.trigger, "bound", None)
+        if not self.safety or bound is None or not bound > 0:  # nothing to check e against
+            return math.nan
+        j = run.since
+        if self.safety_threshold == "radii":
+            return float(self.constants.radii(float(bound))[min(j, self.mpc.horizon)])
+        return j * float(bound)
+
+    def step(self, x) -> np.ndarray:
+        """Acts on the measured state: learns, decides, solves if needed, returns the input.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,)
+            The newest measured state (observed here unless :meth:`observe` just recorded it).
+
+        Returns
+        -------
+        numpy.ndarray, shape (m,)
+            The input of control law (13), clipped to the input box.
+
+        Raises
+        ------
+        InvalidArgumentError
+            Before :meth:`reset`, or an x other than the state just observed.
+        """
+        with self._exclusive("step"):
+            return self._step(x)
+
+    def _step(self, x) -> np.ndarray:
+        run = self._require_run()
+        if run.pending or not run.states:
+            self.observe(x)
+        else:
+            given = np.asarray(x, dtype=float).reshape(-1)
+            if given.shape != run.states[-1].shape or not np.array_equal(given, run.states[-1]):
+                if run.retry is None:
+                    raise InvalidArgumentError(
+                        "x: differs from the state observed last; step(x) acts on the newest measurement, "
+                        "observe(x) records the final one of a run"
+                    )
+                if given.shape != (self.mpc.nx,) or not np.all(np.isfinite(given)):
+                    raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {given}")
+                # The last step raised before acting: this measurement replaces the one it could not
+                # act on (nothing is learned from it, as the input applied in between is unknown).
+                run.states[-1] = given.copy()
+        x = run.states[-1]
+        mpc, trig, learner = self.mpc, self.trigger, self.learner
+        x_err = x - run.reference
+        if learner is not None and hasattr(trig, "bound"):
+            trig.bound = run.eps
+        e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
+        allowed = self._allowed_error(run) if run.plan is not None else math.nan
+        if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
+            decision = run.retry
+        else:
+            decision = trig.check(x_err, e)
+            if not decision.solve:
+                decision = self._safety_check(run, x, e) or decision
+            run.retry = decision  # until this step has acted
+        solve_t, solve_it, solve_st = math.nan, 0, None
+        if decision.solve:
+            radii = None
+            if self.tighten and self.constants is not None:
+                radii = self.constants.radii(run.eps)
+                half = (np.array(mpc.x_max) - np.array(mpc.x_min)) / 2
+                if np.any(radii[:, None] > half[None, :]):
+                    radii, run.tightening_skipped = None, run.tightening_skipped + 1
+            N = mpc.horizon
+            warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
+            comp = self._compensator()
+            if run.u_ref_equilibrium and comp is not None:
+                run.set_u_ref(self._learned_equilibrium(run, comp))
+            options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
+            if run.plan is None and self.first_solve == "multistart":
+                sol = mpc.solve_multistart(x, run.reference, **options)
+            else:
+                sol = mpc.solve(x, run.reference, warm_start=warm, **options)
+            solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
+            if not sol.success:
+                run.qp_failures += 1
+            # A plan that misses its constraints (state box, terminal set) still starts from the
+            # measured state and beats the stale one; a failed QP's plan is only the old guess.
+            if sol.status != Status.QP_FAILED or run.plan is None:
+                run.plan, run.since = sol, 0
+            trig.solved(x_err)
+        # control law (13): the rest of the plan, then the terminal controller
+        assert run.plan is not None  # the first step always solves
+        plan_u = run.plan.inputs
+        u = plan_u[run.since] if run.since < len(plan_u) else self._terminal_input(run, x)
+        u = np.clip(u, mpc.u_min, mpc.u_max)
+        run.retry = None
+        run.allowed.append(allowed)
+        run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
+        run.u_refs.append(run.u_ref.copy())
+        run.since += 1
+        run.pending = True
+        return u.copy()
+
+    def _terminal_input(self, run, x) -> np.ndarray:
+        """h(x) once the plan has run out, checked (a wrong size or NaN would surface far from
+        its cause, as an error of the plant's input)."""
+        m = self.mpc.nu
+        u = np.asarray(run.h(x), dtype=float)
+        if u.size != m or not np.all(np.isfinite(u)):
+            raise InvalidArgumentError(
+                f"terminal_controller: h(x) returned {u.tolist()} (shape {u.shape}) {run.since} steps after the last "
+                f"solve, where the plan had run out; it must return {m} finite inputs"
+            )
+        return u.reshape(m)
+
+    def result(self) -> SimulationResult:
+        """The run so far, with the states up to the last observed one.
+
+        Returns
+        -------
+        SimulationResult
+        """
+        with self._exclusive("result"):
+            return self._result()
+
+    def _result(self) -> SimulationResult:
+        run = self._require_run()
+        n, m = self.mpc.nx, self.mpc.nu
+        steps = len(run.inputs)
+        if steps == 0:
+            raise InvalidArgumentError("result: no step taken yet; call step(x) first")
+        dt = getattr(self.mpc.system, "dt", None)
+        states = np.array(run.states).reshape(-1, n)
+        return SimulationResult(
+            name=self.name,
+            reference=run.reference,
+            time=np.arange(len(states)) * (1.0 if dt is None else float(dt)),
+            states=states,
+            inputs=np.array(run.inputs).reshape(steps, m),
+            triggered=np.array(run.triggered, dtype=bool),
+            trigger_rules=tuple(run.rules),
+            trigger_sides=np.array(run.sides, dtype=float).reshape(steps, 2),
+            predicted_states=np.array(run.preds).reshape(-1, n),
+            prediction_errors=np.array(run.errs, dtype=float),
+            eps=np.array(run.eps_hist, dtype=float),
+            solve_times=np.array(run.times, dtype=float),
+            solve_iterations=np.array(run.iters, dtype=int),
+            solve_status=tuple(run.statuses),
+            disturbance=np.array(run.dist).reshape(-1, n),
+            disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
+            qp_failures=run.qp_failures,
+            tightening_skipped=run.tightening_skipped,
+            constants=self.constants.to_dict() if self.constants is not None else {},
+            Q=self.mpc.Q,
+            R=self.mpc.R,
+            P=self.mpc.P,
+            u_min=np.asarray(self.mpc.u_min, dtype=float),
+            u_max=np.asarray(self.mpc.u_max, dtype=float),
+            u_ref=np.array(run.u_refs).reshape(steps, m),
+            dt=None if dt is None else float(dt),
+            safety_threshold=np.array(run.allowed, dtype=float),
+        )
+
+
+@dataclass
+class _Run:
+    """The state of one run of a controller."""
+
+    reference: np.ndarray
+    h: Callable[[np.ndarray], np.ndarray]
+    eps: float
+    recent: deque
+    plan: Solution | None = None
+    since: int = 0
+    pending: bool = False
+    qp_failures: int = 0
+    tightening_skipped: int = 0
+    last_decision: object = None
+    retry: Any = None
+    """The decision of a step that raised before acting: the next step acts on it."""
+    model_error: float = 0.0
+    assumed_bound: float = math.inf
+    states: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)
+    triggered: list = field(default_factory=list)
+    rules: list = field(default_factory=list)
+    sides: list = field(default_factory=list)
+    preds: list = field(default_factory=list)
+    errs: list = field(default_factory=list)
+    eps_hist: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    iters: list = field(default_factory=list)
+    statuses: list = field(default_factory=list)
+    dist: list = field(default_factory=list)
+    dist_pred: list = field(default_factory=list)
+    u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    u_ref_equilibrium: bool = False
+    warned_equilibrium: bool = False
+    u_refs: list = field(default_factory=list)
+    allowed: list = field(default_factory=list)
+
+    def set_u_ref(self, u_ref) -> None:
+        """A new input reference; the default LQR terminal controller is re-centred on it."""
+        self.u_ref = u_ref
+        if isinstance(self.h, _Lqr):
+            self.h = replace(self.h, u_ref=u_ref)
+
+    def predicted(self) -> np.ndarray:
+        """x̂(k|s) from the plan in force (its last state once the plan is spent)."""
+        assert self.plan is not None  # predictions start with the first plan
+        xs = self.plan.states
+        return xs[self.since] if self.since < len(xs) else xs[-1]
+
+    def record(self, decision, e, bound, solve_t, solve_it, solve_st, u):
+        if not self.preds:
+            self.preds.append(self.states[0].copy())
+        self.last_decision = decision
+        self.triggered.append(bool(decision.solve))
+        self.rules.append(decision.rule)
+        self.sides.append((decision.lhs, decision.rhs))
+        self.errs.append(e)
+        self.eps_hist.append(bound)
+        self.times.append(solve_t)
+        self.iters.append(solve_it)
+        self.statuses.append(solve_st)
+        self.inputs.append(u)
+        xs = self.plan.states
+        self.preds.append(xs[self.since + 1] if self.since + 1 < len(xs) else xs[-1])

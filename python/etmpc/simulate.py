@@ -1,0 +1,274 @@
+"""The closed-loop simulation: :func:`simulate` runs an
+:class:`~etmpc.controller.EventTriggeredMPC` against a plant and returns a
+:class:`SimulationResult`; a failed run raises a :class:`SimulationError` with the run so far.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ._arrays import real_vector
+from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError
+
+if TYPE_CHECKING:
+    from .controller import EventTriggeredMPC
+
+__all__ = ["simulate", "SimulationResult", "SimulationError"]
+
+
+def _plant_step(plant, x, u):
+    """The plant's next state; as for the MPC's systems, (n,), a column (n, 1) or a list."""
+    if hasattr(plant, "f"):
+        out = plant.f(x, u)
+    elif hasattr(plant, "step"):
+        out = plant.step(x, u)
+    elif callable(plant):
+        out = plant(x, u)
+    else:
+        raise InvalidArgumentError("plant: must have f(x, u) or step(x, u), or be callable")
+    out = np.asarray(out, dtype=float)
+    return out.reshape(-1) if out.ndim == 2 and out.shape[1] == 1 else out
+
+
+class SimulationError(EtmpcError, RuntimeError):
+    """A plant or solver exception during :func:`simulate` (an :class:`~etmpc.errors.EtmpcError`
+    and a ``RuntimeError``); ``result`` holds the run up to the failing step (None if it was the
+    first), and the original exception is the ``__cause__``."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+        """The :class:`SimulationResult` of the run up to the failing step (None when the first
+        step failed)."""
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """One closed-loop run. Arrays are indexed by step k = 0 … steps−1 unless noted.
+
+    A frozen dataclass, like python-control's results; ``summary()`` gives the numbers of the
+    paper's table and ``plot()`` the figure.
+    """
+
+    name: str
+    """The controller's name."""
+    reference: np.ndarray
+    """r*, shape (n,)."""
+    time: np.ndarray
+    """Times of the states, shape (steps+1,): k · dt (the system's ``dt``, in its time unit),
+    or the step k for a system without ``dt``."""
+    states: np.ndarray
+    """The measured states x_0 … x_steps, shape (steps+1, n) (steps rows for a run without its
+    final observation)."""
+    inputs: np.ndarray
+    """The applied inputs, shape (steps, m)."""
+    triggered: np.ndarray
+    """Bool, shape (steps,): an optimal control problem was solved at k."""
+    trigger_rules: tuple
+    """The rule that decided at each step (steps strings): "initial", "eq19", "eq20", "eq21",
+    "measured_error", "horizon_lapse", "periodic", "bound_exceeded", "left_box" or your rule's."""
+    trigger_sides: np.ndarray
+    """The deciding inequality's left and right sides, shape (steps, 2) (NaN where none)."""
+    predicted_states: np.ndarray
+    """x̂(k|s) from the plan in force, shape (steps+1, n)."""
+    prediction_errors: np.ndarray
+    """‖x_k − x̂(k|s)‖, shape (steps,), the e given to the trigger."""
+    eps: np.ndarray
+    """The disturbance bound given to the trigger at k (ε or γ), shape (steps,); NaN for a
+    trigger without one."""
+    solve_times: np.ndarray
+    """Seconds per solve, shape (steps,), NaN where no solve."""
+    solve_iterations: np.ndarray
+    """SQP iterations (QPs) of the solve at k, shape (steps,), 0 where none."""
+    solve_status: tuple
+    """The solve's :class:`~etmpc.Status` at k (steps entries), None where none."""
+    disturbance: np.ndarray
+    """The true d(x_k, u_k) = x_(k+1) − f(x_k, u_k), shape (steps, n)."""
+    disturbance_predicted: np.ndarray
+    """g(x_k, u_k) before the update, shape (steps, n) (0 without a learner)."""
+    qp_failures: int
+    """Solves with ``success=False``."""
+    tightening_skipped: int
+    """Solves at which the tightening was skipped because a tightened box would be empty."""
+    constants: dict = field(default_factory=dict)
+    """``Constants.to_dict()`` of the controller's constants (empty without)."""
+    Q: np.ndarray | None = None
+    """The MPC's state weight (n, n), for :meth:`closed_loop_cost`."""
+    R: np.ndarray | None = None
+    """The MPC's input weight (m, m)."""
+    P: np.ndarray | None = None
+    """The MPC's terminal weight (n, n)."""
+    u_min: np.ndarray | None = None
+    """The input box's lower bounds (m,), for plots."""
+    u_max: np.ndarray | None = None
+    """The input box's upper bounds (m,), for plots."""
+    u_ref: np.ndarray | None = None
+    """The input reference of each step's cost (steps, m); None counts as zeros."""
+    dt: float | None = None
+    """The sample time (the system's ``dt``); None where the system has none and ``time``
+    counts steps."""
+    safety_threshold: np.ndarray | None = None
+    """The prediction error the safety rule allowed at each step (steps,): radius j of (12), or
+    j × the bound in force without constants; NaN where the rule was off or had no bound."""
+
+    def plot(self, path=None, state_names=None, input_names=None):
+        """The run on one figure (see :func:`etmpc.plot.plot_result`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike, optional
+            Write the figure there (PNG, PDF, … by the suffix) and close it.
+        state_names : sequence of str, optional
+            n labels (default x0, x1, …).
+        input_names : sequence of str, optional
+            m labels (default u0, u1, …).
+
+        Returns
+        -------
+        matplotlib.figure.Figure or None
+            The figure when no ``path`` is given.
+        """
+        from .plot import plot_result
+
+        return plot_result(self, path, state_names, input_names)
+
+    def closed_loop_cost(self) -> float:
+        """The MPC's own cost along the run.
+
+        Returns
+        -------
+        float
+            Σ_k ‖x_k − r*‖²_Q + ‖u_k − u_ref,k‖²_R over the steps, plus ‖x_final − r*‖²_P on
+            the final state (when the run has one after its last input).
+
+        Raises
+        ------
+        InvalidArgumentError
+            A result made without the weights.
+        """
+        if self.Q is None:
+            raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
+        err = self.states - self.reference
+        steps = len(self.inputs)
+        du = self.inputs - (0.0 if self.u_ref is None else self.u_ref)
+        stage = sum(err[k] @ self.Q @ err[k] + du[k] @ self.R @ du[k] for k in range(steps))
+        # the terminal weight only on a final state after the last input (a partial run has none)
+        terminal = err[steps] @ self.P @ err[steps] if len(self.states) > steps else 0.0
+        return float(stage + terminal)
+
+    def summary(self) -> dict:
+        """The run's numbers, as in the paper's table.
+
+        Returns
+        -------
+        dict
+            ``triggers`` (solves), ``closed_loop_cost`` (:meth:`closed_loop_cost`),
+            ``safety_solves`` (solves forced by the safety rule), ``tracking_cost``
+            = Σ_(k=0…steps) ‖x_k − r*‖², ``final_error`` = ‖x_steps − r*‖, ``input_variation``
+            = Σ_k ‖u_(k+1) − u_k‖₁, ``solve_time_median_ms``, ``solve_iterations_median`` and
+            ``qp_failures``.
+        """
+        err = self.states - self.reference
+        st = self.solve_times[np.isfinite(self.solve_times)]
+        rules = [r for r, t in zip(self.trigger_rules, self.triggered) if t]
+        return {
+            "triggers": int(self.triggered.sum()),
+            "closed_loop_cost": self.closed_loop_cost() if self.Q is not None else math.nan,
+            "safety_solves": int(sum(r in ("bound_exceeded", "left_box") for r in rules)),
+            "tracking_cost": float(np.sum(err**2)),
+            "final_error": float(np.linalg.norm(err[-1])),
+            "input_variation": float(np.sum(np.abs(np.diff(self.inputs, axis=0)))),
+            "solve_time_median_ms": float(np.median(st) * 1e3) if st.size else 0.0,
+            "solve_iterations_median": float(np.median(self.solve_iterations[self.triggered]))
+            if self.triggered.any()
+            else 0.0,
+            "qp_failures": int(self.qp_failures),
+        }
+
+
+def simulate(
+    plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False, u_ref=None
+) -> SimulationResult:
+    """Runs a controller against a plant: a thin loop over :meth:`EventTriggeredMPC.step`.
+
+    It resets the controller first, so a reused controller gives an identical run.
+
+    Parameters
+    ----------
+    plant : object or callable
+        An etmpc system, any object with ``f(x, u)`` or ``step(x, u)``, or a callable
+        ``plant(x, u)``, returning the next state (n,).
+    controller : EventTriggeredMPC
+        The controller.
+    x0 : array_like, shape (n,)
+        The initial state.
+    steps : int
+        The number of steps (≥ 1).
+    reference : array_like, shape (n,)
+        r*.
+    progress : bool, default False
+        A tqdm bar.
+    u_ref : array_like of shape (m,) or "equilibrium", optional
+        The input reference (see :meth:`EventTriggeredMPC.reset`).
+
+    Returns
+    -------
+    SimulationResult
+        With ``steps + 1`` states.
+
+    Raises
+    ------
+    SimulationError
+        The plant or the solver raised, or the plant returned a non-finite state; the partial
+        run is in ``.result``.
+    InvalidArgumentError
+        A bad argument (raised as is).
+
+    Examples
+    --------
+    The paper's plant under a periodic MPC every third step:
+
+    >>> import numpy as np, etmpc
+    >>> mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+    ...                 u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+    >>> ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3))
+    >>> res = etmpc.simulate(etmpc.Unicycle(dt=0.2, delta=0.4), ctrl, x0=[0, 0, 0], steps=10,
+    ...                      reference=[5, 8, np.pi])
+    >>> int(res.triggered.sum()), res.states.shape, sorted(res.summary())[:3]
+    (4, (11, 3), ['closed_loop_cost', 'final_error', 'input_variation'])
+    """
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    x = real_vector("x0", x0)
+    if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
+        raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} finite entries, got {np.shape(x0)}")
+    with controller._exclusive("simulate"):
+        controller.reset(reference, u_ref)
+        iterator = range(steps)
+        if progress:
+            from tqdm import tqdm
+
+            iterator = tqdm(iterator, desc=controller.name, leave=False)
+        controller.observe(x)
+        for k in iterator:
+            try:
+                u = controller.step(x)
+                x = _plant_step(plant, x, u)
+            except (KeyboardInterrupt, ConcurrentUseError):
+                raise
+            except Exception as exc:
+                # The arguments were checked above: an error here comes from the plant, the solver or
+                # a user callback (the terminal controller, the trigger), at this step.
+                partial = controller.result() if k > 0 else None  # nothing to show before the first step
+                raise SimulationError(f"step {k}: {type(exc).__name__}: {exc}", partial) from exc
+            if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
+                raise SimulationError(
+                    f"plant: returned {x} at step {k}, not a finite state of {controller.mpc.nx} entries",
+                    controller.result(),
+                )
+            controller.observe(x)
+        return controller.result()
