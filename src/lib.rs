@@ -1,7 +1,7 @@
 //! etmpc: learning-aided event-triggered model predictive control.
 //!
 //! The pure Rust core. Python bindings live behind the `python` feature in
-//! [`python`] and contain no numerical logic.
+//! `src/python/` (a private module) and contain no numerical logic.
 
 // Stage loops index several arrays (A, B, offsets, bounds) by one stage index; iterator
 // chains over four zipped slices read worse than the formulas they implement.

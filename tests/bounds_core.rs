@@ -37,7 +37,16 @@ fn empty_tightened_box_names_the_step() {
 
 #[test]
 fn paper_trigger_uses_19_then_20_21_then_lapses() {
-    let p = TriggerParams { lz: vec![1.0, 1.0, 1.0], lfhat: 1.0, alpha: 1.0, w: 2.0, sigma: 0.5, bound: 0.0 };
+    let p = TriggerParams {
+        lz: vec![1.0, 1.0, 1.0],
+        lfhat: 1.0,
+        alpha: 1.0,
+        w: 2.0,
+        sigma: 0.5,
+        bound: 0.0,
+        quiet: true,
+        quiet_limit: f64::INFINITY,
+    };
     let mut t = PaperTrigger::new(p).unwrap();
     assert_eq!(t.check(&[1.0], 0.0).unwrap().rule, Rule::Initial);
     t.solved(&[1.0]).unwrap();
@@ -52,6 +61,7 @@ fn paper_trigger_uses_19_then_20_21_then_lapses() {
 
 #[test]
 fn invalid_sigma_is_an_error() {
-    let p = TriggerParams { lz: vec![1.0], lfhat: 1.0, alpha: 1.0, w: 2.0, sigma: 1.5, bound: 0.0 };
+    let p =
+        TriggerParams { lz: vec![1.0], lfhat: 1.0, alpha: 1.0, w: 2.0, sigma: 1.5, bound: 0.0, quiet: true, quiet_limit: f64::INFINITY };
     assert!(matches!(PaperTrigger::new(p), Err(BoundsError::InvalidArgument { arg: "sigma", .. })));
 }

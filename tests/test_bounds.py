@@ -222,12 +222,24 @@ def test_growth_matches_closed_form_and_is_continuous_at_one(l, j):
     assert bounds.growth(1.0 + 1e-12, j) == pytest.approx(j, rel=1e-9)
 
 
-def reference_paper_rule(lz, lf, alpha, w, sigma, bound, x_solve, norms, e):
+def quiet_reference(lz, lf, alpha, w, sigma, bound, norm, e, j):
+    """The quiet region of docs/design.md item 16, directly: (False, "quiet", ‖x − r*‖, ρ) where
+    ‖x − r*‖ ≤ ρ = (L_Z0 ε / (σ α))^(1/w) and e ≤ (L^(j+1) − 1)/(L − 1) ε, else None."""
+    rho = (lz[0] * bound / (sigma * alpha)) ** (1 / w)
+    explained = ((lf ** (j + 1) - 1) / (lf - 1) if lf != 1 else j + 1) * bound
+    return (False, "quiet", norm, rho) if norm <= rho and e <= explained else None
+
+
+def reference_paper_rule(lz, lf, alpha, w, sigma, bound, x_solve, norms, e, quiet=True):
     """(17)–(21) evaluated directly with numpy: the decisions at j = 0, 1, …"""
     N = len(lz)
     G = lambda j: (lf**j - 1) / (lf - 1) if lf != 1 else j  # noqa: E731
     out = []
     for j in range(len(norms)):
+        q = quiet_reference(lz, lf, alpha, w, sigma, bound, norms[j], e[j], j) if quiet else None
+        if q is not None:
+            out.append(q)
+            continue
         if j >= N:
             out.append((True, "horizon_lapse", math.nan, math.nan))
             continue
@@ -260,20 +272,20 @@ trigger_cases = st.fixed_dictionaries(
 )
 
 
-@given(trigger_cases)
-def test_paper_trigger_agrees_with_numpy(p):
+@given(trigger_cases, st.booleans())
+def test_paper_trigger_agrees_with_numpy(p, quiet):
     rng = np.random.default_rng(p["seed"])
     lz = np.sort(rng.uniform(0.1, 5.0, p["n"]))[::-1]
     alpha, w = rng.uniform(0.2, 2.0), rng.choice([1.0, 2.0, 1.5])
     x_solve = rng.uniform(0, 3, 3)
     xs = rng.uniform(-3, 3, (p["steps"], 3))
     es = rng.uniform(0, 0.5, p["steps"])
-    trig = etmpc.PaperTrigger(list(lz), p["lf"], alpha, w, p["sigma"], p["bound"])
+    trig = etmpc.PaperTrigger(list(lz), p["lf"], alpha, w, p["sigma"], p["bound"], quiet)
     assert trig.check(x_solve, 0.0).rule == "initial"
     trig.solved(x_solve)
     got = [trig.check(x, e) for x, e in zip(xs, es)]
     ref = reference_paper_rule(
-        lz, p["lf"], alpha, w, p["sigma"], p["bound"], np.linalg.norm(x_solve), np.linalg.norm(xs, axis=1), es
+        lz, p["lf"], alpha, w, p["sigma"], p["bound"], np.linalg.norm(x_solve), np.linalg.norm(xs, axis=1), es, quiet
     )
     for d, (solve, rule, lhs, rhs) in zip(got, ref):
         assert (d.solve, d.rule) == (solve, rule)
@@ -294,6 +306,10 @@ def test_measured_error_trigger_agrees_with_numpy(p):
     norms = np.linalg.norm(xs, axis=1)
     for j, (x, e) in enumerate(zip(xs, es)):
         d = trig.check(x, e)
+        q = quiet_reference(lz, p["lf"], alpha, w, p["sigma"], p["bound"], norms[j], e, j)
+        if q is not None:
+            assert (d.solve, d.rule) == q[:2] and d.lhs == pytest.approx(q[2]) and d.rhs == pytest.approx(q[3])
+            continue
         if j >= p["n"]:
             assert d.solve and d.rule == "horizon_lapse"
             continue
@@ -304,7 +320,9 @@ def test_measured_error_trigger_agrees_with_numpy(p):
 
 
 def first_fire(bound, norms, es, lz):
-    trig = etmpc.PaperTrigger(list(lz), 1.1, 1.0, 2.0, 0.5, bound)
+    # The rules as written: the quiet region grows with ε, so with it a larger ε may well delay
+    # an event inside it (that is its purpose).
+    trig = etmpc.PaperTrigger(list(lz), 1.1, 1.0, 2.0, 0.5, bound, quiet=False)
     trig.solved([1.0, 1.0, 1.0])
     for t, (n, e) in enumerate(zip(norms, es)):
         if trig.check([n, 0.0, 0.0], e).solve:

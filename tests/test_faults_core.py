@@ -338,3 +338,13 @@ def test_eps_window_must_be_a_positive_integer(eps_window):
 def test_calibrate_kappa_names_bad_steps(steps):
     with pytest.raises(etmpc.InvalidArgumentError, match="^steps: must be an integer >= 1"):
         etmpc.calibrate_kappa(lambda k: None, None, [0, 0], steps, [0, 0], target=1)
+
+
+@pytest.mark.parametrize("value", ["no", 1, None])
+def test_is_affine_must_be_a_bool(value):
+    system = ScalarInputSystem()
+    system.is_affine = value
+    with pytest.raises(etmpc.InvalidTypeError, match="^system: is_affine must be True or False"):
+        _scalar_mpc(system)
+    system.is_affine = np.bool_(False)
+    assert _scalar_mpc(system).solve([1, 0], [0, 0]).success

@@ -44,7 +44,7 @@ from .errors import (
 )
 from .lssvr import LSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
-from .simulate import SimulationError, SimulationResult, simulate
+from .simulation import SimulationError, SimulationResult, simulate
 from .systems import CasadiSystem
 from .terminal import equilibrium_input, lqr_terminal_controller, unicycle_terminal_controller
 

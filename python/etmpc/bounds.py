@@ -404,6 +404,11 @@ class Constants:
     sources: dict = field(default_factory=dict)
     """Where each constant came from: ``{"lf": "computed" | "sampled" | "given", "lg": …, "lv": …,
     "lc": …, "alpha_w": …}`` (empty when built directly)."""
+    x_min: tuple | None = None
+    """The lower corner of the state box the constants were computed over (None when built
+    directly). :class:`~etmpc.EventTriggeredMPC`'s safety rule defaults to this box."""
+    x_max: tuple | None = None
+    """The upper corner of that box."""
 
     def __post_init__(self):
         for name in ("lf", "lv", "lc", "alpha", "w", "kappa"):
@@ -507,7 +512,7 @@ class Constants:
         """
         return feasibility_eps_bound(alpha_phi, alpha_v, self.lv, self.lfhat, int(self.horizon))
 
-    def paper_trigger(self, sigma: float, bound: float) -> PaperTrigger:
+    def paper_trigger(self, sigma: float, bound: float, quiet: bool = True) -> PaperTrigger:
         """The paper's rule (19)–(21) with these constants.
 
         Parameters
@@ -516,15 +521,18 @@ class Constants:
             σ ∈ (0, 1).
         bound : float
             The disturbance bound: ε for a learned model, γ for the nominal one (state units).
+        quiet : bool, default True
+            No solve within the quiet region ‖x − r*‖ ≤ ρ(bound) around r* (rule "quiet",
+            see :class:`~etmpc.PaperTrigger`); False gives the rules exactly as written.
 
         Returns
         -------
         PaperTrigger
             With ``lz`` = κ·L_Z_j, ``lfhat`` = L_f̂ and this α and w.
         """
-        return PaperTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound)
+        return PaperTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound, quiet)
 
-    def measured_error_trigger(self, sigma: float, bound: float = 0.0) -> MeasuredErrorTrigger:
+    def measured_error_trigger(self, sigma: float, bound: float = 0.0, quiet: bool = True) -> MeasuredErrorTrigger:
         """The measured-error rule (Eqtami et al.) with these constants.
 
         Parameters
@@ -532,13 +540,15 @@ class Constants:
         sigma : float
             σ ∈ (0, 1).
         bound : float, default 0
-            A disturbance bound, for reporting and the safety rule (the rule itself ignores it).
+            A disturbance bound: for the quiet region (0: none), reporting and the safety rule.
+        quiet : bool, default True
+            No solve within the quiet region of ``bound`` (see :class:`~etmpc.PaperTrigger`).
 
         Returns
         -------
         MeasuredErrorTrigger
         """
-        return MeasuredErrorTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound)
+        return MeasuredErrorTrigger(list(self.lz), self.lfhat, self.alpha, self.w, sigma, bound, quiet)
 
     def with_kappa(self, kappa: float) -> Constants:
         """The same constants with another κ (checked like the constructor's).
@@ -689,6 +699,8 @@ class Constants:
             horizon=int(horizon),
             kappa=float(kappa),
             sources=sources,
+            x_min=tuple(_vec("x_min", x_min)),
+            x_max=tuple(_vec("x_max", x_max)),
         )
 
 

@@ -10,7 +10,7 @@ import warnings
 import numpy as np
 
 from .errors import InvalidArgumentError
-from .simulate import simulate
+from .simulation import simulate
 
 __all__ = ["calibrate_kappa"]
 

@@ -90,7 +90,12 @@ def _paper(args) -> int:
 
     _check_out(args.out)
     summary, results = paper.run_paper(
-        steps=args.steps, kappa=args.kappa, sigma=args.sigma, progress=args.progress, safety=not args.no_safety
+        steps=args.steps,
+        kappa=args.kappa,
+        sigma=args.sigma,
+        progress=args.progress,
+        safety=not args.no_safety,
+        quiet=not args.no_quiet,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -426,6 +431,9 @@ def main(argv=None) -> int:
     p.add_argument("--progress", action="store_true", help="show a progress bar per controller")
     p.add_argument(
         "--no-safety", action="store_true", help="the paper's trigger rules alone, without etmpc's safety rule"
+    )
+    p.add_argument(
+        "--no-quiet", action="store_true", help="the trigger rules exactly as written, without the quiet region near r*"
     )
     p.set_defaults(func=_paper)
     p = sub.add_parser("sweep", help="compare the controllers over a grid of δ and random starts/goals")

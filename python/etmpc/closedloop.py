@@ -2,8 +2,8 @@
 
 * :mod:`etmpc.controller`: :class:`~etmpc.controller.EventTriggeredMPC` and
   :class:`~etmpc.controller.SafetyDecision` (the controller and its run state);
-* :mod:`etmpc.simulate`: :func:`~etmpc.simulate.simulate`,
-  :class:`~etmpc.simulate.SimulationResult` and :class:`~etmpc.simulate.SimulationError` (the
+* :mod:`etmpc.simulation`: :func:`~etmpc.simulation.simulate`,
+  :class:`~etmpc.simulation.SimulationResult` and :class:`~etmpc.simulation.SimulationError` (the
   loop and its result);
 * :mod:`etmpc.calibrate`: :func:`~etmpc.calibrate.calibrate_kappa`;
 * :mod:`etmpc.terminal`: :func:`~etmpc.terminal.unicycle_terminal_controller`,
@@ -18,7 +18,7 @@ import from ``etmpc`` or from the modules above instead.
 
 from .calibrate import calibrate_kappa
 from .controller import EventTriggeredMPC, SafetyDecision
-from .simulate import SimulationError, SimulationResult, simulate
+from .simulation import SimulationError, SimulationResult, simulate
 from .terminal import equilibrium_input, lqr_terminal_controller, unicycle_terminal_controller
 
 __all__ = [

@@ -2,8 +2,8 @@
 
 :class:`EventTriggeredMPC` decides once per step whether to solve the optimal control problem
 (its trigger), applies the rest of the last plan otherwise, and feeds every measured transition
-to its learner. :func:`~etmpc.simulate.simulate` runs it against a plant and returns a
-:class:`~etmpc.simulate.SimulationResult`.
+to its learner. :func:`~etmpc.simulation.simulate` runs it against a plant and returns a
+:class:`~etmpc.simulation.SimulationResult`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from ._arrays import real_vector
 from .errors import ConcurrentUseError, InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import Solution, Status
-from .simulate import SimulationResult
+from .simulation import SimulationResult
 from .terminal import _equilibrium_search, _Lqr, default_terminal_controller, equilibrium_input
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
@@ -49,7 +49,7 @@ class SafetyDecision:
 class EventTriggeredMPC:
     """An MPC that re-solves only when its trigger fires (or every step for a periodic one).
 
-    Use it step by step on a real plant, or through :func:`~etmpc.simulate.simulate`:
+    Use it step by step on a real plant, or through :func:`~etmpc.simulation.simulate`:
 
     ```python
     ctrl.reset(reference)
@@ -109,7 +109,10 @@ class EventTriggeredMPC:
         ``safety_box`` (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without
         it a falling plant can run on a stale plan.
     safety_box : (x_min, x_max), optional
-        The box the constants were computed over; default the MPC's state box.
+        The box the constants hold on: by default the box ``constants`` were computed over
+        (:attr:`Constants.x_min <etmpc.bounds.Constants.x_min>`), else the MPC's state box. It
+        also limits the triggers' quiet region (``quiet_limit``: the distance from r* to its
+        boundary).
     safety_threshold : {"auto", "radii", "linear"}, default "auto"
         What the safety rule allows the prediction error j steps after a solve: radius j of (12)
         (``"radii"``, needs ``constants``), or j × the bound in force (``"linear"``); ``"auto"``
@@ -200,8 +203,9 @@ class EventTriggeredMPC:
         """The name used in results."""
         self.safety = bool(safety)
         """Whether the safety rule is on."""
-        if safety_box is None:
-            safety_box = (mpc.x_min, mpc.x_max)
+        if safety_box is None:  # where the constants hold, else the MPC's box
+            box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
+            safety_box = box if None not in box else (mpc.x_min, mpc.x_max)
         lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
         if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
             raise InvalidArgumentError(
@@ -255,7 +259,7 @@ class EventTriggeredMPC:
     @contextmanager
     def _exclusive(self, caller: str):
         """One thread at a time: a second thread's call raises instead of interleaving with the
-        run in progress (the holding thread may re-enter, as :func:`~etmpc.simulate.simulate` does)."""
+        run in progress (the holding thread may re-enter, as :func:`~etmpc.simulation.simulate` does)."""
         if not self._in_use.acquire(blocking=False):
             raise ConcurrentUseError(
                 f"{caller}: this controller is in use by another thread (a run is one sequence of reset/step "
@@ -341,6 +345,9 @@ class EventTriggeredMPC:
                 self.learner.extend(*self._pretrain)
         if equilibrium:  # of the model the first solve predicts with
             ur = self._equilibrium(ref, self._compensator())
+        if hasattr(self.trigger, "quiet_limit"):
+            lo, hi = self.safety_box
+            self.trigger.quiet_limit = float(np.min(np.minimum(ref - lo, hi - ref), initial=np.inf))
         self._run = _Run(
             ref,
             self._h(ref, ur),
@@ -437,14 +444,16 @@ class EventTriggeredMPC:
             return self.mpc.compensator
         return self.learner if self.learner.n_samples_ > 0 else None
 
-    def _safety_check(self, run, x, e):
+    def _safety_check(self, run, x, e, quiet: bool):
         if not self.safety:
             return None
         lo, hi = self.safety_box
         outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
         if outside > 0:
             return SafetyDecision("left_box", outside, 0.0, run.since)
-        if run.plan is None:
+        # In the quiet region the trigger has checked e against the radius Lemma 1 allows, and an
+        # ε below the real error only shrinks that region: the error checks add nothing there.
+        if run.plan is None or quiet:
             return None
         if run.model_error > run.assumed_bound > 0:
             return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
@@ -515,7 +524,7 @@ class EventTriggeredMPC:
         else:
             decision = trig.check(x_err, e)
             if not decision.solve:
-                decision = self._safety_check(run, x, e) or decision
+                decision = self._safety_check(run, x, e, decision.rule == "quiet") or decision
             run.retry = decision  # until this step has acted
         solve_t, solve_it, solve_st = math.nan, 0, None
         if decision.solve:

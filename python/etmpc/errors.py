@@ -68,7 +68,7 @@ class ReentrantSolveError(EtmpcError, RuntimeError):
 
 class ConcurrentUseError(EtmpcError, RuntimeError):
     """An :class:`~etmpc.EventTriggeredMPC` was called from a second thread while another thread
-    was inside one of its methods or ran :func:`~etmpc.simulate.simulate` with it: a run is one sequence
+    was inside one of its methods or ran :func:`~etmpc.simulation.simulate` with it: a run is one sequence
     of reset/step calls, so interleaving two would mix their states. Give each thread its own
     controller."""
 

@@ -38,7 +38,7 @@ from .controller import EventTriggeredMPC
 from .errors import InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import MPC
-from .simulate import simulate
+from .simulation import simulate
 
 CONTROLLERS = ("standard_etmpc", "lssvr_etmpc", "periodic_mpc", "periodic_lssvr_mpc")
 """The four controllers' names, in the order of the results."""
@@ -82,6 +82,8 @@ class Setting:
     """The seed of the pre-training samples."""
     safety: bool = True
     """etmpc's safety rule on (False: the paper's rules alone)."""
+    quiet: bool = True
+    """The triggers' quiet region near r* on (False: the rules exactly as written)."""
 
     @property
     def Q(self):
@@ -251,7 +253,9 @@ def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
     if name.startswith("periodic"):
         trig = PeriodicTrigger(every=1)
     else:
-        trig = PaperTrigger(list(constants.lz), constants.lfhat, constants.alpha, constants.w, s.sigma, gamma_bound(s))
+        trig = PaperTrigger(
+            list(constants.lz), constants.lfhat, constants.alpha, constants.w, s.sigma, gamma_bound(s), s.quiet
+        )
     return EventTriggeredMPC(
         _mpc(s),
         trig,
@@ -320,7 +324,12 @@ def calibrate_kappa(s: Setting, target: int = PAPER_BASELINE_TRIGGERS, iters: in
 
 
 def run_paper(
-    steps: int = 60, kappa: float | None = None, sigma: float = 0.5, progress: bool = False, safety: bool = True
+    steps: int = 60,
+    kappa: float | None = None,
+    sigma: float = 0.5,
+    progress: bool = False,
+    safety: bool = True,
+    quiet: bool = True,
 ):
     """The experiment of Section VI: the four controllers with shared constants (``etmpc paper``).
 
@@ -336,6 +345,8 @@ def run_paper(
         A tqdm bar per controller.
     safety : bool, default True
         etmpc's safety rule; False runs the paper's trigger rules alone.
+    quiet : bool, default True
+        The triggers' quiet region near r*; False gives the rules exactly as written.
 
     Returns
     -------
@@ -352,7 +363,7 @@ def run_paper(
         raise InvalidArgumentError(f"sigma: must lie in (0, 1), got {sigma}")
     if kappa is not None and not (math.isfinite(kappa) and kappa > 0):
         raise InvalidArgumentError(f"kappa: must be finite and > 0, got {kappa}")
-    s = Setting(steps=int(steps), sigma=float(sigma), safety=bool(safety))
+    s = Setting(steps=int(steps), sigma=float(sigma), safety=bool(safety), quiet=bool(quiet))
     t0 = time.perf_counter()
     calibrated = kappa is None
     if calibrated:

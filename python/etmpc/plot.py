@@ -37,6 +37,7 @@ RULE_COLOURS = {
     "periodic": "C7",
     "bound_exceeded": "C3",
     "left_box": "C6",
+    "quiet": "0.85",
 }
 """Colours of the trigger rules in :func:`triggers` (matplotlib colour names); another rule is drawn in C9."""
 
@@ -102,7 +103,8 @@ def inputs(ax, result, names=None):
 
 def triggers(ax, result):
     """The steps where the optimal control problem was solved, coloured by the rule that decided
-    (:data:`RULE_COLOURS`), with each rule's count in the legend.
+    (:data:`RULE_COLOURS`), with each rule's count in the legend; the steps a trigger spent in its
+    quiet region near r* (rule "quiet") are shaded.
 
     Parameters
     ----------
@@ -114,6 +116,12 @@ def triggers(ax, result):
     k = np.arange(len(result.triggered))
     t = result.time[: len(k)]
     rules = np.array(result.trigger_rules, dtype=object)
+    quiet = rules == "quiet"
+    if quiet.any():
+        ax.fill_between(
+            t, 0, 1.4, where=quiet, step="mid", color=RULE_COLOURS["quiet"], lw=0,
+            label=f"quiet region ({int(quiet.sum())} steps)",
+        )  # fmt: skip
     for rule in dict.fromkeys(r for r, t in zip(rules, result.triggered) if t):
         sel = result.triggered & (rules == rule)
         ax.stem(

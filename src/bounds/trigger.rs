@@ -3,6 +3,13 @@
 //! Time indices: the last solve happened at step s (state x_s). At step t = s + 1 + j the rule
 //! for index j is checked; j = 0 is the paper's "k" (the first step after the solve), so its
 //! x_{k−1} is x_s. Reaching j = N (the plan's horizon) forces a solve.
+//!
+//! The quiet region. (19) cannot hold for any error the bound ε explains once
+//! α‖x − r*‖^w < L_Z₀ ε / σ, and (15) guarantees no decrease of J* there, solve or not: inside
+//! the ball ‖x − r*‖ ≤ ρ(ε) = (L_Z₀ ε / (σ α))^{1/w} the rules would fire at every step on
+//! errors a re-solve cannot remove (the model's own). There the bound-based triggers stay
+//! quiet (rule "quiet", the horizon lapse included: control law (13) goes on with h) while the
+//! measured error stays within what Lemma 1 lets ε explain, (L_f̂^{j+1} − 1)/(L_f̂ − 1) ε.
 
 use super::constants::{check_alpha_w, growth};
 use super::{check_lipschitz, check_nonnegative, Result};
@@ -25,6 +32,8 @@ pub enum Rule {
     HorizonLapse,
     /// Time-triggered.
     Periodic,
+    /// Within the quiet region ‖x − r*‖ ≤ ρ(ε) with an error ε explains: no solve.
+    Quiet,
 }
 
 impl Rule {
@@ -37,6 +46,7 @@ impl Rule {
             Rule::MeasuredError => "measured_error",
             Rule::HorizonLapse => "horizon_lapse",
             Rule::Periodic => "periodic",
+            Rule::Quiet => "quiet",
         }
     }
 }
@@ -75,6 +85,12 @@ pub struct TriggerParams {
     pub sigma: f64,
     /// The disturbance bound: ε for the learned model, γ for the nominal one.
     pub bound: f64,
+    /// Stay quiet within ρ(ε) of r* (see the module notes); false gives the rules as written.
+    pub quiet: bool,
+    /// The largest ρ(ε) for which the quiet region holds: the distance from r* to the boundary
+    /// of the box the constants hold on (∞: unknown). A larger ρ means the neighbourhood of
+    /// Theorem 1 does not fit in that box, the guarantee is void, and the rules decide.
+    pub quiet_limit: f64,
 }
 
 impl TriggerParams {
@@ -90,7 +106,11 @@ impl TriggerParams {
         if !(self.sigma > 0.0 && self.sigma < 1.0) {
             return Err(BoundsError::invalid("sigma", format!("must lie in (0, 1), got {}", self.sigma)));
         }
-        check_nonnegative("bound", self.bound)
+        check_nonnegative("bound", self.bound)?;
+        if !(self.quiet_limit >= 0.0) {
+            return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {}", self.quiet_limit)));
+        }
+        Ok(())
     }
 
     pub fn horizon(&self) -> usize {
@@ -106,6 +126,29 @@ impl TriggerParams {
 
     fn weighted(&self, norm: f64) -> f64 {
         self.alpha * norm.powf(self.w)
+    }
+
+    /// ρ(ε) = (L_Z₀ ε / (σ α))^{1/w}: the radius around r* within which (19) fails for every
+    /// error of size ε (0 where the quiet region is off).
+    pub fn quiet_radius(&self) -> f64 {
+        if !self.quiet {
+            return 0.0;
+        }
+        let rho = (self.lz[0] * self.bound / (self.sigma * self.alpha)).powf(1.0 / self.w);
+        if rho <= self.quiet_limit {
+            rho
+        } else {
+            0.0
+        }
+    }
+
+    /// Sets the quiet region's limit (≥ 0; ∞ for none).
+    pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
+        if !(limit >= 0.0) {
+            return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {limit}")));
+        }
+        self.quiet_limit = limit;
+        Ok(())
     }
 }
 
@@ -176,6 +219,10 @@ impl Tracker {
             return Ok(Err(Decision::forced(Rule::Initial, 0)));
         }
         let j = self.since.push(&self.params, n);
+        let (p, radius) = (&self.params, self.params.quiet_radius());
+        if n <= radius && e <= growth(p.lfhat, j + 1) * p.bound {
+            return Ok(Err(Decision { solve: false, rule: Rule::Quiet, j, lhs: n, rhs: radius }));
+        }
         if j >= self.params.horizon() {
             return Ok(Err(Decision::forced(Rule::HorizonLapse, j)));
         }
@@ -200,6 +247,9 @@ impl PaperTrigger {
     }
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
         self.t.params.set_bound(bound)
+    }
+    pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
+        self.t.params.set_quiet_limit(limit)
     }
     /// Forgets every solve and restores the initial bound (a new run).
     pub fn reset(&mut self) {
@@ -253,6 +303,9 @@ impl MeasuredErrorTrigger {
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
         self.t.params.set_bound(bound)
     }
+    pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
+        self.t.params.set_quiet_limit(limit)
+    }
     /// Forgets every solve and restores the initial bound (a new run).
     pub fn reset(&mut self) {
         self.t.reset();
@@ -303,5 +356,129 @@ impl PeriodicTrigger {
                 Decision { solve: *k >= self.every, rule: Rule::Periodic, j, lhs: f64::NAN, rhs: f64::NAN }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(bound: f64, quiet: bool) -> TriggerParams {
+        TriggerParams { lz: vec![4.0, 3.0, 2.0], lfhat: 1.5, alpha: 2.0, w: 2.0, sigma: 0.5, bound, quiet, quiet_limit: f64::INFINITY }
+    }
+
+    #[test]
+    fn the_quiet_radius_is_where_19_fails_for_an_error_of_size_bound() {
+        let p = params(0.01, true);
+        let rho = p.quiet_radius();
+        assert!((rho - (4.0f64 * 0.01 / (0.5 * 2.0)).sqrt()).abs() < 1e-15);
+        // On the boundary, (19) with e = bound holds with equality; inside it fails.
+        let mut t = PaperTrigger::new(params(0.01, false)).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[rho]).unwrap();
+        let d = t.check(&[rho], 0.01).unwrap();
+        assert_eq!(d.rule, Rule::Eq19);
+        assert!((d.lhs - d.rhs).abs() <= 1e-15 * d.rhs);
+        assert_eq!(params(0.01, false).quiet_radius(), 0.0);
+    }
+
+    #[test]
+    fn inside_the_quiet_region_no_rule_fires_not_even_the_lapse() {
+        let mut quiet = PaperTrigger::new(params(0.01, true)).unwrap();
+        let mut written = PaperTrigger::new(params(0.01, false)).unwrap();
+        let x = [0.05]; // ρ = 0.2
+        for t in [&mut quiet, &mut written] {
+            t.check(&x, 0.0).unwrap();
+            t.solved(&x).unwrap();
+        }
+        for j in 0..10 {
+            let d = quiet.check(&x, 0.01).unwrap();
+            assert_eq!((d.rule, d.solve, d.j), (Rule::Quiet, false, j));
+            assert!((d.lhs - 0.05).abs() < 1e-15 && (d.rhs - 0.2).abs() < 1e-15);
+        }
+        // The negative control: the rules as written fire at once (19), and lapse at j = N.
+        assert!(written.check(&x, 0.01).unwrap().solve);
+    }
+
+    #[test]
+    fn the_quiet_region_ends_where_the_state_leaves_it_or_the_error_outgrows_the_bound() {
+        let mut t = PaperTrigger::new(params(0.01, true)).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[0.05]).unwrap();
+        // an error beyond what ε explains after one step (growth(1) ε = ε)
+        let d = t.check(&[0.05], 0.011).unwrap();
+        assert_eq!(d.rule, Rule::Eq19);
+        assert!(d.solve);
+        t.solved(&[0.05]).unwrap();
+        // outside ρ = 0.2: the rules decide again
+        let d = t.check(&[0.3], 0.0).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::Eq19, false));
+        // after j steps ε explains (L^{j+1} − 1)/(L − 1) ε: 2.5 ε at j = 1
+        let d = t.check(&[0.05], 0.0249).unwrap();
+        assert_eq!(d.rule, Rule::Quiet);
+        let d = t.check(&[0.05], 0.0476).unwrap();
+        assert_ne!(d.rule, Rule::Quiet);
+    }
+
+    #[test]
+    fn a_quiet_region_wider_than_the_constants_box_is_void() {
+        let mut p = params(0.01, true);
+        p.quiet_limit = 0.19; // ρ = 0.2 would reach outside the box
+        assert_eq!(p.quiet_radius(), 0.0);
+        let mut t = PaperTrigger::new(p).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[0.05]).unwrap();
+        let d = t.check(&[0.05], 0.01).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::Eq19, true));
+        t.set_quiet_limit(0.2).unwrap();
+        t.solved(&[0.05]).unwrap();
+        assert_eq!(t.check(&[0.05], 0.01).unwrap().rule, Rule::Quiet);
+        assert!(t.set_quiet_limit(f64::NAN).is_err() && t.set_quiet_limit(-1.0).is_err());
+    }
+
+    #[test]
+    fn the_measured_error_rule_has_the_same_quiet_region() {
+        let mut t = MeasuredErrorTrigger::new(params(0.01, true)).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[0.05]).unwrap();
+        assert_eq!(t.check(&[0.05], 0.01).unwrap().rule, Rule::Quiet);
+        let mut t = MeasuredErrorTrigger::new(params(0.01, false)).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[0.05]).unwrap();
+        let d = t.check(&[0.05], 0.01).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::MeasuredError, true));
+    }
+
+    #[test]
+    fn rule_20_sums_the_weighted_norms_since_the_solve_and_21_takes_the_increment() {
+        let mut t = PaperTrigger::new(params(0.1, false)).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[1.0]).unwrap();
+        t.check(&[1.0], 0.0).unwrap();
+        let d = t.check(&[2.0], 0.0).unwrap();
+        // j = 1: L_Z1 (L − 1)/(L − 1)... growth(1.5, 1) = 1; Σ α‖x‖² = 2 (1 + 4) = 10
+        let (lhs20, rhs20) = (3.0 * growth(1.5, 1) * 0.1, 0.5 * 10.0);
+        let (lhs21, rhs21) = (3.0 * growth(1.5, 1) * 0.1 - 4.0 * growth(1.5, 0) * 0.1, 0.5 * 2.0);
+        assert!(!d.solve);
+        let tighter = if rhs20 - lhs20 <= rhs21 - lhs21 { (lhs20, rhs20) } else { (lhs21, rhs21) };
+        assert!((d.lhs - tighter.0).abs() < 1e-15 && (d.rhs - tighter.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn periodic_solves_every_k_steps() {
+        let mut t = PeriodicTrigger::new(3).unwrap();
+        assert_eq!(t.check().rule, Rule::Initial);
+        t.solved();
+        let pattern: Vec<bool> = (0..6)
+            .map(|_| {
+                let d = t.check();
+                if d.solve {
+                    t.solved();
+                }
+                d.solve
+            })
+            .collect();
+        assert_eq!(pattern, [false, false, true, false, false, true]);
+        assert!(PeriodicTrigger::new(0).is_err());
     }
 }

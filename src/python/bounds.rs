@@ -333,8 +333,8 @@ impl PyDecision {
     }
 }
 
-fn params(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64) -> TriggerParams {
-    TriggerParams { lz, lfhat, alpha, w, sigma, bound }
+fn params(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64, quiet: bool) -> TriggerParams {
+    TriggerParams { lz, lfhat, alpha, w, sigma, bound, quiet, quiet_limit: f64::INFINITY }
 }
 
 macro_rules! bound_trigger {
@@ -348,9 +348,9 @@ macro_rules! bound_trigger {
         #[pymethods]
         impl $py {
             #[new]
-            #[pyo3(signature = (lz, lfhat, alpha, w, sigma, bound))]
-            fn new(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64) -> PyResult<Self> {
-                Ok(Self { inner: <$rust>::new(params(lz, lfhat, alpha, w, sigma, bound)).map_err(bounds_err)? })
+            #[pyo3(signature = (lz, lfhat, alpha, w, sigma, bound, quiet=true))]
+            fn new(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64, quiet: bool) -> PyResult<Self> {
+                Ok(Self { inner: <$rust>::new(params(lz, lfhat, alpha, w, sigma, bound, quiet)).map_err(bounds_err)? })
             }
             /// Forgets every solve and restores the initial bound: the state of a new run.
             fn reset(&mut self) {
@@ -421,6 +421,29 @@ macro_rules! bound_trigger {
             fn set_bound(&mut self, bound: f64) -> PyResult<()> {
                 self.inner.set_bound(bound).map_err(bounds_err)
             }
+            /// Whether the trigger stays quiet within ρ(bound) of r* (rule "quiet").
+            #[getter]
+            fn quiet(&self) -> bool {
+                self.inner.params().quiet
+            }
+            /// ρ = (L_Z_0 · bound / (σ α))^(1/w), the quiet region's radius around r* for the
+            /// bound in force (0 with ``quiet=False``, or where ρ passes ``quiet_limit``).
+            #[getter]
+            fn quiet_radius(&self) -> f64 {
+                self.inner.params().quiet_radius()
+            }
+            /// The largest quiet radius that counts: the distance from r* to the boundary of the
+            /// box the constants hold on (``EventTriggeredMPC.reset`` sets it; inf: none). Where
+            /// ρ is larger, Theorem 1's neighbourhood leaves that box, the guarantee is void and
+            /// the rules decide.
+            #[getter]
+            fn quiet_limit(&self) -> f64 {
+                self.inner.params().quiet_limit
+            }
+            #[setter]
+            fn set_quiet_limit(&mut self, limit: f64) -> PyResult<()> {
+                self.inner.set_quiet_limit(limit).map_err(bounds_err)
+            }
         }
     };
 }
@@ -436,7 +459,11 @@ bound_trigger!(
     /// * 1 ≤ j ≤ N − 1, rule "eq20": L_Z_j (L_f̂ʲ − 1)/(L_f̂ − 1) `bound` ≤ σ α Σ ‖x_t‖^w over the
     ///   steps since the solve, and rule "eq21": the increase of that left side from j − 1 to j
     ///   against σ α ‖x_(s+1)‖^w;
-    /// * j = N, rule "horizon_lapse": a solve is forced.
+    /// * j = N, rule "horizon_lapse": a solve is forced;
+    /// * at any j, rule "quiet" (no solve): ‖x − r*‖ ≤ ρ = (L_Z_0 `bound` / (σ α))^(1/w), where
+    ///   (19) fails for every error of size `bound` and (15) promises no decrease of the cost,
+    ///   solve or not, while e ≤ (L_f̂^(j+1) − 1)/(L_f̂ − 1) `bound` (Lemma 1): the trigger does not
+    ///   fire on the model's own error at rest (sides: ‖x − r*‖ and ρ).
     ///
     /// A solve is due when a left side exceeds its right side. The first check of a run (no solve
     /// yet) returns rule "initial". (20)–(21) use the disturbance bound, not the measured error, so
@@ -457,6 +484,8 @@ bound_trigger!(
     /// bound : float
     ///     The disturbance bound ≥ 0: ε for the learned model, γ for the nominal one (state
     ///     units). `EventTriggeredMPC` sets it to its ε estimate at every step when it learns.
+    /// quiet : bool, default True
+    ///     Stay quiet within ρ of r*; False gives the rules exactly as the paper writes them.
     ///
     /// Raises
     /// ------
@@ -488,7 +517,10 @@ bound_trigger!(
     /// sigma : float
     ///     σ ∈ (0, 1).
     /// bound : float
-    ///     A disturbance bound ≥ 0, for reporting only.
+    ///     A disturbance bound ≥ 0: for the quiet region (rule "quiet", as in `PaperTrigger`)
+    ///     and for reporting.
+    /// quiet : bool, default True
+    ///     Stay quiet within ρ of r*; False gives the rule as written.
     PyMeasuredErrorTrigger,
     bounds::MeasuredErrorTrigger,
     "MeasuredErrorTrigger"

@@ -306,8 +306,17 @@ impl PySystem {
         };
         // An object without the attribute is not affine; one whose property raises is a bug
         // in the system, reported as such.
-        let affine = match obj.getattr("is_affine").and_then(|v| v.is_truthy()) {
-            Ok(v) => v,
+        let affine = match obj.getattr("is_affine") {
+            // A bool (Python's or numpy's) only: "no" would otherwise read as True.
+            Ok(v) if v.is_instance_of::<pyo3::types::PyBool>() || v.get_type().name().is_ok_and(|n| n == "bool" || n == "bool_") => {
+                v.is_truthy()?
+            }
+            Ok(v) => {
+                return Err(super::InvalidTypeError::new_err(format!(
+                    "system: is_affine must be True or False, got {}",
+                    super::describe(&v)
+                )));
+            }
             Err(e) if e.is_instance_of::<pyo3::exceptions::PyAttributeError>(obj.py()) => false,
             Err(e) => {
                 let err = InvalidArgumentError::new_err(format!("system: reading is_affine raised {e}"));
@@ -349,12 +358,14 @@ impl PySystem {
             } else {
                 // An array is iterable too (by rows): only a tuple or list holds the outputs.
                 let tuple_like = out.is_instance_of::<pyo3::types::PyTuple>() || out.is_instance_of::<pyo3::types::PyList>();
-                let items: Vec<Bound<'_, PyAny>> = out
-                    .try_iter()
-                    .and_then(|i| i.collect::<PyResult<_>>())
-                    .ok()
-                    .filter(|_| tuple_like)
-                    .ok_or_else(|| ModelError::Invalid(format!("system.{name} must return a tuple of {} arrays, got {}", shapes.len(), super::describe(&out))))?;
+                let items: Vec<Bound<'_, PyAny>> =
+                    out.try_iter().and_then(|i| i.collect::<PyResult<_>>()).ok().filter(|_| tuple_like).ok_or_else(|| {
+                        ModelError::Invalid(format!(
+                            "system.{name} must return a tuple of {} arrays, got {}",
+                            shapes.len(),
+                            super::describe(&out)
+                        ))
+                    })?;
                 if items.len() != shapes.len() {
                     return Err(ModelError::Invalid(format!("system.{name} must return {} arrays, got {}", shapes.len(), items.len())));
                 }
@@ -369,7 +380,11 @@ impl PySystem {
                     let (shape, values) = float_values(p, &what).map_err(ModelError::Invalid)?;
                     if !expected.contains(&shape) {
                         let expected: Vec<String> = expected.iter().map(|s| shape_text(s)).collect();
-                        return Err(ModelError::Invalid(format!("{what} returned shape {}, expected {}", shape_text(&shape), expected.join(" or "))));
+                        return Err(ModelError::Invalid(format!(
+                            "{what} returned shape {}, expected {}",
+                            shape_text(&shape),
+                            expected.join(" or ")
+                        )));
                     }
                     Ok(values)
                 })

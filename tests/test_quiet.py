@@ -1,0 +1,109 @@
+"""The triggers' quiet region near r* (docs/design.md, item 16) in the closed loop: an inverted
+pendulum whose plant is 30 % heavier with friction, held by the learned event-triggered MPC."""
+
+import numpy as np
+import pytest
+
+import etmpc
+
+ca = pytest.importorskip("casadi")
+
+DT, N = 0.05, 20
+X_BOX = ([-0.4, -3.0], [0.4, 3.0])  # where the constants are computed
+STEPS = 120
+
+
+def pendulum(mass, friction):
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    length = 0.5
+    xdot = ca.vertcat(
+        x[1], 9.81 / length * ca.sin(x[0]) - friction * x[1] / (mass * length**2) + u[0] / (mass * length**2)
+    )
+    return etmpc.CasadiSystem.from_ode(x, u, xdot, dt=DT, method="rk4")
+
+
+@pytest.fixture(scope="module")
+def setting():
+    model, plant = pendulum(1.0, 0.0), pendulum(1.3, 0.2)
+    Q, R, P = np.diag([10.0, 1.0]), np.array([[0.1]]), np.diag([50.0, 5.0])
+    mpc = etmpc.MPC(model, horizon=N, Q=Q, R=R, P=P, u_min=[-3], u_max=[3], x_min=[-1, -6], x_max=[1, 6], max_iter=30)
+    rng = np.random.default_rng(0)
+    Z = rng.uniform([*X_BOX[0], -3], [*X_BOX[1], 3], size=(300, 3))
+    D = np.array([plant.f(z[:2], z[2:]) - model.f(z[:2], z[2:]) for z in Z])
+    g = etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e4, input_scale=[0.4, 3.0, 3.0])
+    g.extend(Z, D)
+    consts = etmpc.Constants.compute(
+        model, Q=Q, R=R, P=P, x_min=X_BOX[0], x_max=X_BOX[1], u_min=[-3], u_max=[3], reference=[0, 0],
+        horizon=N, compensator=g, lg="sampled", lg_samples=Z,
+    )  # fmt: skip
+    gamma = float(np.max(np.linalg.norm(D, axis=1)))
+
+    def run(kappa, quiet=True, learn=True):
+        c = consts.with_kappa(kappa)
+        learner = dict(learner=etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e4, input_scale=[0.4, 3.0, 3.0]))
+        ctrl = etmpc.EventTriggeredMPC(
+            mpc, c.paper_trigger(sigma=0.5, bound=gamma, quiet=quiet), constants=c, safety_threshold="linear",
+            **(dict(learner | {"pretrain": (Z, D)}) if learn else {}),
+        )  # fmt: skip
+        return etmpc.simulate(plant, ctrl, [0.25, 0.0], STEPS, [0, 0]), c
+
+    return run
+
+
+def test_at_rest_the_learned_controller_stops_solving_and_the_rules_as_written_do_not(setting):
+    quiet, c = setting(1e-6)
+    written, _ = setting(1e-6, quiet=False)
+    # the negative control: the rules as written solve at (nearly) every step at rest
+    assert written.triggered[-30:].sum() >= 25
+    assert quiet.triggered[-30:].sum() == 0
+    assert quiet.triggered.sum() <= written.triggered.sum() / 10
+    # the same control quality, and the plant stays where the constants hold
+    assert quiet.closed_loop_cost() == pytest.approx(written.closed_loop_cost(), rel=0.02)
+    assert np.all(np.abs(quiet.states[:, 0]) <= X_BOX[1][0])
+
+
+def test_every_quiet_step_lies_in_the_ball_the_analysis_gives(setting):
+    """ρ recomputed from the constants and the bound in force at each step (independently of the
+    trigger): each quiet step has ‖x − r*‖ ≤ ρ; each step inside ρ with the error small was quiet."""
+    res, c = setting(1e-9)
+    rules = np.array(res.trigger_rules)
+    assert (rules == "quiet").sum() >= 30
+    rho = (c.lz[0] * res.eps / (0.5 * c.alpha)) ** (1 / c.w)
+    norms = np.linalg.norm(res.states[:-1], axis=1)
+    quiet = rules == "quiet"
+    np.testing.assert_allclose(res.trigger_sides[quiet, 0], norms[quiet], rtol=1e-12)
+    np.testing.assert_allclose(res.trigger_sides[quiet, 1], rho[quiet], rtol=1e-9)
+    assert np.all(norms[quiet] <= rho[quiet])
+    # outside it, no step is quiet
+    assert not np.any(quiet & (norms > rho))
+
+
+def test_a_quiet_region_wider_than_the_constants_box_is_void_and_the_nominal_controller_holds(setting):
+    """With γ (the nominal model's bound) ρ passes the box's half-width: the guarantee is void,
+    the rules decide, and the pendulum is held as without the quiet region."""
+    quiet, _ = setting(1e-3, learn=False)
+    written, _ = setting(1e-3, quiet=False, learn=False)
+    assert "quiet" not in quiet.trigger_rules
+    np.testing.assert_array_equal(quiet.triggered, written.triggered)
+    assert np.abs(quiet.states[-1]).max() < 1e-3
+
+
+def test_the_plot_shades_exactly_the_quiet_steps(setting):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    res, _ = setting(1e-9)
+    fig, ax = plt.subplots()
+    etmpc.plot.triggers(ax, res)
+    (band,) = [c for c in ax.collections if c.get_label().startswith("quiet region")]
+    quiet = np.array(res.trigger_rules) == "quiet"
+    assert band.get_label() == f"quiet region ({quiet.sum()} steps)"
+    # the shaded polygons cover the quiet steps' times and no solve's
+    covered = np.zeros(len(quiet), dtype=bool)
+    for path in band.get_paths():
+        xs = path.vertices[:, 0]
+        covered |= (res.time[: len(quiet)] >= xs.min()) & (res.time[: len(quiet)] <= xs.max())
+    assert np.all(covered[quiet]) and not np.any(covered & res.triggered & ~quiet)
+    plt.close(fig)
