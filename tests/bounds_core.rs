@@ -23,7 +23,7 @@ fn lz_matches_equation_17() {
 
 #[test]
 fn unicycle_lipschitz_is_the_jacobian_norm_at_the_worst_heading() {
-    let l = bounds::unicycle_state_lipschitz(0.2, 2.0, 0.0).unwrap();
+    let l = etmpc::systems::Unicycle::new(0.2, 0.0).unwrap().state_lipschitz(2.0).unwrap();
     // ‖I + a e₃ᵀ‖₂ with ‖a‖ = 0.4: largest root of σ² − 0.4σ − 1 = 0
     assert!((l * l - 0.4 * l - 1.0).abs() < 1e-12);
 }

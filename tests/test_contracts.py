@@ -70,3 +70,32 @@ def test_a_solution_s_success_is_its_status_s():
     for x0, mode in (([0, 0, 0], "sqp"), ([1, 1, 0], "rti")):
         sol = mpc.solve(x0, [1, 2, 0], mode=mode)
         assert sol.success is sol.status.success
+
+
+def test_a_system_owns_its_lipschitz_constant():
+    """Constants.compute asks the system (no isinstance on a concrete class): the Unicycle's exact
+    L_f, and any object's own state_lipschitz, recorded as computed; without one, sampling."""
+    box = dict(x_min=[-10, -10, -np.pi], x_max=[10, 10, 2 * np.pi], u_min=[-2, -2], u_max=[2, 2])
+    weights = dict(Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), reference=[5, 8, np.pi], horizon=5)
+    uni = etmpc.Unicycle(dt=0.2, delta=0.4)
+    c = etmpc.Constants.compute(uni, **weights, **box)
+    assert c.lf == etmpc.bounds.unicycle_state_lipschitz(0.2, 2.0, 0.4) == uni.state_lipschitz([-2, -2], [2, 2])
+    assert c.sources["lf"] == "computed"
+
+    class Own:
+        nx, nu = 3, 2
+
+        def f(self, x, u):
+            return uni.f(x, u)
+
+        def jacobians(self, x, u):
+            return uni.jacobians(x, u)
+
+        def state_lipschitz(self, u_min, u_max):
+            return 1.75
+
+    own = etmpc.Constants.compute(Own(), **weights, **box)
+    assert (own.lf, own.sources["lf"]) == (1.75, "computed")
+    del Own.state_lipschitz
+    sampled = etmpc.Constants.compute(Own(), **weights, **box)
+    assert sampled.sources["lf"] == "sampled" and sampled.lf <= c.lf * 1.0001

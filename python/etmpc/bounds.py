@@ -596,7 +596,8 @@ class Constants:
     ) -> Constants:
         """Computes every constant not given, and records how (``sources``).
 
-        * L_f: exact for :class:`~etmpc.Unicycle` (over |v| ≤ max(|u_min[0]|, |u_max[0]|)), else
+        * L_f: the system's own ``state_lipschitz(u_min, u_max)`` where it has one (exact for
+          :class:`~etmpc.Unicycle`, over |v| ≤ max(|u_min[0]|, |u_max[0]|)), else
           :func:`sampled_state_lipschitz` over the box.
         * L_g: the compensator's ``lipschitz_bound()`` (0 without one; valid everywhere, loose),
           or with ``lg="sampled"`` :func:`sampled_lipschitz` over ``lg_samples`` (z = (x, u)
@@ -645,9 +646,8 @@ class Constants:
         """
         sources = {}
         if lf is None:
-            if isinstance(system, _core.Unicycle):
-                v_max = max(abs(float(np.asarray(u_min)[0])), abs(float(np.asarray(u_max)[0])))
-                lf = unicycle_state_lipschitz(system.dt, v_max, system.delta)
+            if callable(getattr(system, "state_lipschitz", None)):  # the system knows its own L_f
+                lf = float(system.state_lipschitz(_vec("u_min", u_min), _vec("u_max", u_max)))
                 sources["lf"] = "computed"
             else:
                 lf = sampled_state_lipschitz(system, x_min, x_max, u_min, u_max, samples, safety, seed)

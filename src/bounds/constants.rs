@@ -141,21 +141,6 @@ pub(crate) fn check_alpha_w(alpha: f64, w: f64) -> Result<()> {
     Ok(())
 }
 
-/// Exact state-Lipschitz constant of the unicycle x⁺ = x + T[(1+δ) v cos θ, v sin θ, ω] over
-/// |v| ≤ v_max: ∂f/∂x = I + a e₃ᵀ with a ⊥ e₃, ‖a‖ ≤ s = T v_max max(|1+δ|, 1), and
-/// ‖I + a e₃ᵀ‖₂ = (s + √(s² + 4)) / 2, attained at the worst θ.
-pub fn unicycle_state_lipschitz(dt: f64, v_max: f64, delta: f64) -> Result<f64> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(BoundsError::invalid("dt", format!("must be finite and > 0, got {dt}")));
-    }
-    check_nonnegative("v_max", v_max)?;
-    if !delta.is_finite() {
-        return Err(BoundsError::invalid("delta", format!("must be finite, got {delta}")));
-    }
-    let s = dt * v_max * (1.0 + delta).abs().max(1.0);
-    Ok((s + (s * s + 4.0).sqrt()) / 2.0)
-}
-
 /// Lipschitz constant of V(x) = ‖x − r‖²_P over a box: max ‖2P(x − r)‖ over the box, which a
 /// convex function attains at a vertex. `p` is row-major n × n (symmetric).
 pub fn quadratic_lipschitz(p: &[f64], lo: &[f64], hi: &[f64], r: &[f64]) -> Result<f64> {

@@ -527,3 +527,139 @@ fn matrix_sqrt(p: &[f64], n: usize) -> Vec<f64> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mpc::test_cases::{unicycle_problem, unicycle_stages, Lcg};
+    use faer::linalg::solvers::Solve;
+
+    /// The QP by condensing: x = F u + g from the dynamics rows, then the normal equations of
+    /// Σ‖xᵢ − rᵢ‖²_W + Σ‖uᵢ‖²_R (a dense, independent solve; bounds inactive).
+    fn condensed(pb: &MpcProblem, a: &[Vec<f64>], b: &[Vec<f64>], c: &[Vec<f64>], r: &[f64]) -> Vec<f64> {
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let (m, rows) = (n * nu, n * nx);
+        let (mut f, mut g) = (Mat::<f64>::zeros(rows, m), vec![0.0; rows]);
+        for i in 0..n {
+            // x_{i+1} = A_i x_i + B_i u_i + c_i (x_0's part is in c_0)
+            for row in 0..nx {
+                let out = i * nx + row;
+                g[out] = c[i][row];
+                if i > 0 {
+                    for k in 0..nx {
+                        g[out] += a[i][row * nx + k] * g[(i - 1) * nx + k];
+                        for col in 0..m {
+                            f[(out, col)] += a[i][row * nx + k] * f[((i - 1) * nx + k, col)];
+                        }
+                    }
+                }
+                for k in 0..nu {
+                    f[(out, i * nu + k)] += b[i][row * nu + k];
+                }
+            }
+        }
+        let weight = |i: usize| if i == n { &pb.p } else { &pb.q };
+        let mut h = Mat::<f64>::zeros(m, m);
+        let mut rhs = Mat::<f64>::zeros(m, 1);
+        for i in 0..n {
+            for k in 0..nu {
+                for l in 0..nu {
+                    h[(i * nu + k, i * nu + l)] += pb.r[k * nu + l];
+                }
+            }
+        }
+        for i in 1..=n {
+            let w = weight(i);
+            for p in 0..nx {
+                for q in 0..nx {
+                    let wpq = w[p * nx + q];
+                    let (rp, rq) = ((i - 1) * nx + p, (i - 1) * nx + q);
+                    for col in 0..m {
+                        rhs[(col, 0)] -= f[(rp, col)] * wpq * (g[rq] - r[i * nx + q]);
+                        for col2 in 0..m {
+                            h[(col, col2)] += f[(rp, col)] * wpq * f[(rq, col2)];
+                        }
+                    }
+                }
+            }
+        }
+        let u = h.llt(Side::Lower).expect("R > 0").solve(&rhs);
+        (0..m).map(|i| u[(i, 0)]).collect()
+    }
+
+    fn data<'a>(a: &'a [Vec<f64>], b: &'a [Vec<f64>], c: &'a [Vec<f64>], reference: &'a Reference, zbar: &'a [f64]) -> QpData<'a> {
+        QpData {
+            a,
+            b,
+            offsets: c,
+            reference,
+            radii: None,
+            curvature: None,
+            x_linear: None,
+            zbar,
+            accuracy: 1e-10,
+            violation_price: 1e3,
+            equilibrate: false,
+        }
+    }
+
+    #[test]
+    fn an_unconstrained_qp_equals_the_condensed_normal_equations() {
+        let pb = unicycle_problem();
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        for seed in 0..5 {
+            let mut rnd = Lcg::new(seed);
+            let (a, b, _) = unicycle_stages(&pb, &mut rnd, 0.0);
+            let c: Vec<Vec<f64>> = (0..n).map(|_| (0..nx).map(|_| rnd.next()).collect()).collect();
+            let r: Vec<f64> = (0..(n + 1) * nx).map(|_| 2.0 * rnd.next()).collect();
+            let reference = Reference::new(&pb, &r, None).unwrap();
+            let zbar = vec![0.0; n * (nx + nu)];
+            let out = Qp::new(&pb, 200, false).solve(&data(&a, &b, &c, &reference, &zbar));
+            assert!(matches!(out.status, SolverStatus::Solved));
+            let u = condensed(&pb, &a, &b, &c, &r);
+            let scale = 1.0 + u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (got, want) in out.z[..n * nu].iter().zip(&u) {
+                assert!((got - want).abs() <= 1e-7 * scale, "seed {seed}: {got} vs {want}");
+            }
+            // the states are the dynamics' rollout of those inputs
+            let mut x = c[0].clone();
+            for (k, v) in x.iter_mut().enumerate() {
+                *v += (0..nu).map(|l| b[0][k * nu + l] * out.z[l]).sum::<f64>();
+            }
+            for (k, v) in x.iter().enumerate() {
+                assert!((out.z[n * nu + k] - v).abs() <= 1e-8 * scale);
+            }
+        }
+    }
+
+    #[test]
+    fn an_input_bound_holds_and_is_reported_active() {
+        let mut pb = unicycle_problem();
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let mut rnd = Lcg::new(7);
+        let (a, b, _) = unicycle_stages(&pb, &mut rnd, 0.0);
+        let c: Vec<Vec<f64>> = (0..n).map(|_| vec![0.0; nx]).collect();
+        let r: Vec<f64> = (0..=n).flat_map(|_| [3.0, 3.0, 1.0]).collect();
+        let reference = Reference::new(&pb, &r, None).unwrap();
+        let zbar = vec![0.0; n * (nx + nu)];
+        let free = Qp::new(&pb, 200, false).solve(&data(&a, &b, &c, &reference, &zbar));
+        let peak = free.z[..n * nu].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        // a box that cuts the unconstrained optimum: every input inside it, some at it
+        let cap = 0.5 * peak;
+        pb.u_min = vec![-cap; nu];
+        pb.u_max = vec![cap; nu];
+        let out = Qp::new(&pb, 200, false).solve(&data(&a, &b, &c, &reference, &zbar));
+        assert!(matches!(out.status, SolverStatus::Solved));
+        let u = &out.z[..n * nu];
+        assert!(u.iter().all(|v| v.abs() <= cap * (1.0 + 1e-8)));
+        let at_bound: Vec<bool> = u.iter().map(|v| (v.abs() - cap).abs() <= 1e-6 * cap).collect();
+        assert!(at_bound.iter().any(|&b| b));
+        for (i, active) in out.input_active.iter().enumerate() {
+            if let Some(bound) = active {
+                assert!(at_bound[i] && (u[i] - bound).abs() <= 1e-6 * cap, "input {i}");
+            }
+        }
+        // the negative control: without the box the optimum leaves it
+        assert!(peak > cap * 1.5);
+    }
+}

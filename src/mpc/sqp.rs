@@ -1011,3 +1011,44 @@ fn cost_slope(pb: &MpcProblem, x: &[f64], u: &[f64], dx: &[f64], du: &[f64], r: 
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_filter_takes_a_sufficient_decrease_of_either_measure_and_nothing_else() {
+        let f = Filter::new(1.0);
+        // violation down by more than γ_θ θ₀: accepted for the violation
+        assert_eq!(f.accepts(1.0, 5.0, 0.5, 6.0, 1.0, 1.0), Some(FilterStep::Violation));
+        // cost down by more than γ_J θ₀ at the same violation: accepted as well
+        assert_eq!(f.accepts(1.0, 5.0, 1.0, 4.0, 1.0, 1.0), Some(FilterStep::Violation));
+        // neither decreases enough: rejected
+        assert_eq!(f.accepts(1.0, 5.0, 1.0, 5.0, 1.0, 1.0), None);
+        // NaN, and a violation above θ_max = 10⁴ θ₀
+        assert_eq!(f.accepts(1.0, 5.0, f64::NAN, 0.0, 1.0, 1.0), None);
+        assert_eq!(f.accepts(1.0, 5.0, 2e4, 0.0, 1.0, 1.0), None);
+    }
+
+    #[test]
+    fn a_filter_entry_rejects_the_points_it_dominates() {
+        let mut f = Filter::new(1.0);
+        f.add(1.0, 5.0);
+        // dominated by (θ, J) = (1, 5) (up to the margins): rejected although better than θ₀ = 2
+        assert_eq!(f.accepts(2.0, 9.0, 1.0, 5.0, 1.0, 1.0), None);
+        // better in the violation than the entry: accepted
+        assert_eq!(f.accepts(2.0, 9.0, 0.5, 6.0, 1.0, 1.0), Some(FilterStep::Violation));
+        // a new entry that dominates the old one replaces it
+        f.add(0.5, 4.0);
+        assert_eq!(f.entries.len(), 1);
+    }
+
+    #[test]
+    fn near_feasibility_a_descent_step_needs_armijo_on_the_cost() {
+        let f = Filter::new(1.0);
+        let (theta0, j0, slope) = (1e-6, 5.0, -1.0);
+        // switching condition holds (tiny θ₀, descent): Armijo on J decides
+        assert_eq!(f.accepts(theta0, j0, 0.0, j0 - 1e-3, 1.0, slope), Some(FilterStep::Cost));
+        assert_eq!(f.accepts(theta0, j0, 0.0, j0 - 1e-6 * ARMIJO, 1.0, slope), None);
+    }
+}

@@ -254,7 +254,7 @@ fn cost_decrease_bound_j(lzj: f64, lfhat: f64, eps: f64, alpha: f64, w: f64, nor
 #[pyfunction]
 #[pyo3(signature = (dt, v_max, delta=0.0))]
 fn unicycle_state_lipschitz(dt: f64, v_max: f64, delta: f64) -> PyResult<f64> {
-    bounds::unicycle_state_lipschitz(dt, v_max, delta).map_err(bounds_err)
+    crate::systems::Unicycle::new(dt, delta).and_then(|u| u.state_lipschitz(v_max)).map_err(bounds_err)
 }
 
 /// The Lipschitz constant of ‖x − r‖²_P over a finite box: max ‖2P(x − r)‖, attained at a

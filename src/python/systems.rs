@@ -115,6 +115,29 @@ impl PyUnicycle {
     fn nu(&self) -> usize {
         2
     }
+    /// The exact Lipschitz constant L_f of f in x over the input box (Assumption 1): with
+    /// v_max = max(|u_min[0]|, |u_max[0]|), ‖∂f/∂x‖₂ ≤ (s + √(s² + 4))/2, s = T v_max max(|1+δ|, 1).
+    /// `Constants.compute` takes it from here for any system that has this method.
+    ///
+    /// Parameters
+    /// ----------
+    /// u_min, u_max : sequence of float, length 2
+    ///     The input box (finite speed bounds).
+    ///
+    /// Returns
+    /// -------
+    /// float
+    ///     L_f ≥ 1.
+    fn state_lipschitz(&self, u_min: Vec<f64>, u_max: Vec<f64>) -> PyResult<f64> {
+        if u_min.len() != 2 || u_max.len() != 2 {
+            return Err(InvalidArgumentError::new_err(format!(
+                "u_min: the unicycle has 2 inputs, got {} and {} bounds",
+                u_min.len(),
+                u_max.len()
+            )));
+        }
+        self.inner.state_lipschitz(u_min[0].abs().max(u_max[0].abs())).map_err(bounds_err)
+    }
     /// The next state x⁺ = f(x, u).
     ///
     /// Parameters

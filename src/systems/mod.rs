@@ -150,6 +150,17 @@ impl Unicycle {
         }
         Ok(Self { dt, delta })
     }
+
+    /// The exact state-Lipschitz constant L_f over |v| ≤ v_max: ∂f/∂x = I + a e₃ᵀ with a ⊥ e₃,
+    /// ‖a‖ ≤ s = T v_max max(|1+δ|, 1), and ‖I + a e₃ᵀ‖₂ = (s + √(s² + 4)) / 2, attained at the
+    /// worst θ. (A system-specific constant: the system owns it, the bounds only read it.)
+    pub fn state_lipschitz(&self, v_max: f64) -> Result<f64> {
+        if !(v_max.is_finite() && v_max >= 0.0) {
+            return Err(BoundsError::invalid("v_max", format!("must be finite and >= 0, got {v_max}")));
+        }
+        let s = self.dt * v_max * (1.0 + self.delta).abs().max(1.0);
+        Ok((s + (s * s + 4.0).sqrt()) / 2.0)
+    }
 }
 
 impl Dynamics for Unicycle {
