@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from test_systems import UNICYCLE, PythonUnicycle
+from fixtures import UNICYCLE, PythonUnicycle
 
 import etmpc
 
@@ -348,3 +348,15 @@ def test_is_affine_must_be_a_bool(value):
         _scalar_mpc(system)
     system.is_affine = np.bool_(False)
     assert _scalar_mpc(system).solve([1, 0], [0, 0]).success
+
+
+def test_an_rti_controller_s_first_plan_is_a_full_solve_and_its_later_ones_real_time_iterations():
+    rti = etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, "mode": "rti"})
+    sqp = etmpc.MPC(etmpc.Unicycle(dt=0.2), **UNICYCLE)
+    ctrl = etmpc.EventTriggeredMPC(rti, etmpc.PeriodicTrigger(every=2))
+    res = etmpc.simulate(etmpc.Unicycle(dt=0.2, delta=0.4), ctrl, X0, 6, R)
+    assert res.solve_status[0] == "converged" and set(res.solve_status[2::2]) == {"rti"}
+    # the first plan is the SQP's (a cold RTI plan is one QP from the guess, far from it)
+    full, one_qp = sqp.solve(X0, R), rti.solve(X0, R)
+    np.testing.assert_allclose(res.inputs[:2], full.inputs[:2], rtol=1e-9, atol=1e-8)
+    assert np.abs(one_qp.inputs[:2] - full.inputs[:2]).max() > 1e-2

@@ -120,7 +120,9 @@ class EventTriggeredMPC:
         different units) the radii grow like L_f̂ʲ and the check cannot fire after the first
         steps (a warning says so); ``"linear"`` keeps it useful there.
     first_solve : {"cold", "multistart"}, default "cold"
-        How a run's first plan is found: one cold solve, or :meth:`MPC.solve_multistart` (the
+        How a run's first plan is found (always by SQP, also for an MPC in ``mode="rti"``, whose
+        later steps each take one real-time iteration from the plan in force): one cold solve,
+        or :meth:`MPC.solve_multistart` (the
         best of several starting points, ~1 + 2^m solves once per run; later solves are
         warm-started from the plan in force and stay in its basin).
     name : str, optional
@@ -540,6 +542,10 @@ class EventTriggeredMPC:
             if run.u_ref_equilibrium and comp is not None:
                 run.set_u_ref(self._learned_equilibrium(run, comp))
             options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
+            if run.plan is None:
+                # A real-time iteration improves the plan in force; with none yet (the first step of
+                # a run) the plan is a full solve, as a cold RTI plan is one QP from the guess.
+                options["mode"] = "sqp"
             if run.plan is None and self.first_solve == "multistart":
                 sol = mpc.solve_multistart(x, run.reference, **options)
             else:
