@@ -26,6 +26,7 @@ from scipy.spatial.distance import cdist
 from sklearn.kernel_ridge import KernelRidge
 
 import etmpc
+from etmpc.experiments import paper
 
 D, M, GAMMA, C = 5, 3, 0.5, 1e3
 PAUSE = 0.3  # seconds between blocks, for spinning BLAS threads to park
@@ -130,19 +131,10 @@ def bench_mpc(repeats):
     to call IPOPT from Python; the ratio to it is the one that counts)."""
     import casadi as ca
 
-    N, T = 20, 0.2
-    Q, R, P, r = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3), np.array([5, 8, np.pi])
-    mpc = etmpc.MPC(
-        etmpc.Unicycle(dt=T),
-        horizon=N,
-        Q=Q,
-        R=R,
-        P=P,
-        u_min=[-2, -2],
-        u_max=[2, 2],
-        x_min=[-10, -10, -np.inf],
-        x_max=[10, 10, np.inf],
-    )
+    s = paper.Setting()  # N = 20, T = 0.2, Q = 2I, R = 0.5I, P = I, |u| ≤ 2, |r^x|, |r^y| ≤ 10
+    N, T = s.horizon, s.dt
+    Q, R, P, r = s.Q, s.R, s.P, np.array(s.reference)
+    mpc = paper.mpc(s)
 
     def step(x, u):
         return ca.vertcat(x[0] + T * u[0] * ca.cos(x[2]), x[1] + T * u[0] * ca.sin(x[2]), x[2] + T * u[1])
@@ -232,10 +224,8 @@ def bench_loop():
     import casadi as ca
     import do_mpc
 
-    from etmpc import paper
-
-    T, N, r = 0.2, 20, np.array([5.0, 8.0, np.pi])
     s = paper.Setting()
+    T, N, r = s.dt, s.horizon, np.array(s.reference)
     consts = paper.constants_for(s)
     ours = paper.run_one("periodic_mpc", s, consts)
     model = do_mpc.model.Model("discrete")
@@ -276,14 +266,23 @@ def bench_loop():
     }
 
 
-def _peers_and_models():
-    """tests/ocp.py (the MPC's problem as a CasADi NLP for IPOPT and fatrop) and tests/models.py."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    sys.path.insert(0, os.path.join(here, "..", "tests"))
-    import models
-    import ocp
+_FIXTURES = []
 
-    return ocp, models
+
+def _fixtures():
+    """tests/fixtures.py, the set-ups the tests and benches share (the CasADi models, and the
+    MPC's problem as a CasADi NLP for IPOPT and fatrop), loaded from its path once: tests/ is not
+    put on sys.path, where its modules could shadow others."""
+    if not _FIXTURES:
+        import importlib.util
+
+        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "fixtures.py")
+        spec = importlib.util.spec_from_file_location("etmpc_bench_fixtures", path)
+        assert spec is not None and spec.loader is not None, path
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        _FIXTURES.append(module)
+    return _FIXTURES[0]
 
 
 def _peer_args(f, setup, n, m):
@@ -296,15 +295,15 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
     """Cold starts (zero inputs, states at x0) on two CasADi-defined 4-state systems: a cart-pole
     from its ODE (RK4, 2 substeps, N = 40) and a kinematic bicycle in discrete time (N = 30),
     against IPOPT and fatrop via nlpsol on the same discretisation and initial guess."""
-    ocp, models = _peers_and_models()
+    fixtures = _fixtures()
     rng = np.random.default_rng(11)
     samplers = {
         "cartpole": (
-            models.cartpole,
+            fixtures.cartpole,
             lambda: [rng.uniform(-1, 1), rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)],
         ),
         "bicycle": (
-            models.bicycle,
+            fixtures.bicycle,
             lambda: [rng.uniform(-15, 15), rng.uniform(-15, 15), rng.uniform(-np.pi, np.pi), rng.uniform(0, 6)],
         ),
     }
@@ -314,7 +313,7 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
         N, n, m = setup["horizon"], system.nx, system.nu
         mpc = etmpc.MPC(system, **setup)
         args = _peer_args(system._f, setup, n, m)
-        peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
+        peers = {"ipopt": fixtures.Peer("ipopt", *args), "fatrop": fixtures.Peer("fatrop", *args)}
         rows = []
         for _ in range(starts_per_system):
             x0 = np.array(sample())
@@ -363,32 +362,23 @@ def bench_casadi_systems(starts_per_system: int, repeats: int):
 def _unicycle_problem():
     import casadi as ca
 
-    T = 0.2
+    s = paper.Setting()
+    T = s.dt
     x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("unicycle", [x, u], [x + T * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])])
-    setup = dict(
-        horizon=20,
-        Q=2 * np.eye(3),
-        R=0.5 * np.eye(2),
-        P=np.eye(3),
-        u_min=[-2, -2],
-        u_max=[2, 2],
-        x_min=[-10, -10, -np.inf],
-        x_max=[10, 10, np.inf],
-    )
-    return f, setup, np.array([5.0, 8.0, np.pi])
+    return f, s.mpc_options(), np.array(s.reference)
 
 
 def bench_paper_ocp(repeats: int, n_random: int):
     """The paper's OCP from 8 fixed and `n_random` random cold starts (zero inputs, states at
     x0; x, y ∈ [−9, 9], θ ∈ [−π, π], seed 7): etmpc against fatrop and IPOPT on the same NLP, and
     etmpc's `solve_multistart` (the cold start and 4 constant-input starts) beside them."""
-    ocp, _ = _peers_and_models()
+    fixtures = _fixtures()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
     args = _peer_args(f, setup, 3, 2)
-    peers = {"ipopt": ocp.Peer("ipopt", *args), "fatrop": ocp.Peer("fatrop", *args)}
+    peers = {"ipopt": fixtures.Peer("ipopt", *args), "fatrop": fixtures.Peer("fatrop", *args)}
     rng = np.random.default_rng(7)
     starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
     starts += [[rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-np.pi, np.pi)] for _ in range(n_random)]
@@ -444,7 +434,7 @@ def bench_paper_loop(steps: int = 60):
     guess (inputs and states, last row repeated). Each step's plan is also compared with a tol =
     1e-13 etmpc solve from the same guess (untimed): the input error says how accurate each
     solver's plan is, so that times are compared at equal accuracy."""
-    ocp, _ = _peers_and_models()
+    fixtures = _fixtures()
     f, setup, r = _unicycle_problem()
     N = setup["horizon"]
     args = _peer_args(f, setup, 3, 2)
@@ -475,7 +465,7 @@ def bench_paper_loop(steps: int = 60):
                 x = plant.f(x, u)
                 states.append(x)
         else:
-            peer = ocp.Peer(name, *args)
+            peer = fixtures.Peer(name, *args)
             J, X, U, _ = peer.solve(x, np.tile(x, (N + 1, 1)), np.zeros((N, 2)), r)
             for k in range(steps):
                 if k > 0:

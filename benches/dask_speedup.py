@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     from distributed import Client, LocalCluster
 
     import etmpc
-    from etmpc import paper, sweep
+    from etmpc.experiments import paper, sweep
 
     deltas = [float(d) for d in args.deltas.split(",") if d.strip()]
     kappa = args.kappa
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
         LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
         Client(cluster) as client,
     ):
-        client.run(lambda: __import__("etmpc.sweep"))
+        client.run(lambda: __import__("etmpc.experiments.sweep"))
         startup_seconds = time.perf_counter() - t0
         t0 = time.perf_counter()
         remote, _, _ = sweep.run_sweep(**grid, executor=client)

@@ -1,10 +1,114 @@
-"""The MPC's problem as a CasADi NLP, for IPOPT and fatrop as independent solvers (tests and
-benches/compare.py). Stage-ordered multiple shooting, as DESIGN.md sets the peers up:
-w = [x0, u0, x1, u1, …, xN], dynamics x_{k+1} − f(x_k, u_k) = 0, x0 fixed by its bounds."""
+"""Fixtures the tests and the benches share: one module, so that no set-up is written twice.
+
+* The paper's unicycle MPC: :func:`etmpc.experiments.paper.mpc` and
+  ``paper.Setting().mpc_options()`` own it (N = 20, Q = 2I, R = 0.5I, P = I, |v|, |ω| ≤ 2,
+  |r^x|, |r^y| ≤ 10); ``UNICYCLE`` below is those options, for systems other than the built-in.
+* ``PythonUnicycle``: the same unicycle written in Python, with its exact second derivatives.
+* CasADi models beyond the paper's unicycle (``cartpole``, ``bicycle``), with their MPC set-ups.
+* The MPC's problem as a CasADi NLP (``ocp_nlp``) and ``Peer``, IPOPT or fatrop on it as
+  independent solvers. Stage-ordered multiple shooting, as DESIGN.md sets the peers up:
+  w = [x0, u0, x1, u1, …, xN], dynamics x_{k+1} − f(x_k, u_k) = 0, x0 fixed by its bounds.
+
+CasADi is imported only by the functions that need it. The tests import this module by name
+(pytest puts tests/ on the path); ``benches/compare.py`` loads this one file by its path.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+
+from etmpc.experiments import paper
+
+UNICYCLE = paper.Setting().mpc_options()
+"""The paper's MPC arguments besides the system (``MPC(system, **UNICYCLE)``)."""
+
+
+class PythonUnicycle:
+    """The paper's unicycle written in Python, with its exact second derivatives."""
+
+    nx, nu, dt = 3, 2, 0.2
+
+    def f(self, x, u):
+        return x + self.dt * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+
+    def jacobians(self, x, u):
+        t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
+        return np.array([[1, 0, -t * u[0] * s], [0, 1, t * u[0] * c], [0, 0, 1]]), np.array(
+            [[t * c, 0], [t * s, 0], [0, t]]
+        )
+
+    def hessian(self, x, u, lam):
+        t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
+        H = np.zeros((5, 5))
+        H[2, 2] = -t * u[0] * (lam[0] * c + lam[1] * s)
+        H[2, 3] = H[3, 2] = t * (-lam[0] * s + lam[1] * c)
+        return H
+
+
+# --- CasADi models ---------------------------------------------------------------------------
+
+
+def cartpole_ode(x, u, mc=1.0, mp=0.1, length=0.5, g=9.81):
+    """ẋ of a cart-pole, x = (p, θ, ṗ, θ̇) with θ = 0 upright (open-loop unstable), u the force."""
+    import casadi as ca
+
+    th, v, w = x[1], x[2], x[3]
+    s, c = ca.sin(th), ca.cos(th)
+    den = mc + mp * s**2
+    acc = (u[0] + mp * s * (length * w**2 - g * c)) / den
+    alpha = (-u[0] * c - mp * length * w**2 * c * s + (mc + mp) * g * s) / (length * den)
+    return ca.vertcat(v, w, acc, alpha)
+
+
+def cartpole(dt=0.05, substeps=2, jit=False, **params):
+    """The cart-pole from its ODE (RK4), with its MPC set-up: N = 40, |u| ≤ 20, |p| ≤ 2."""
+    import casadi as ca
+
+    import etmpc
+
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
+    system = etmpc.CasadiSystem.from_ode(
+        x, u, cartpole_ode(x, u, **params), dt=dt, method="rk4", substeps=substeps, jit=jit
+    )
+    Q = np.diag([1.0, 10.0, 0.1, 0.1])
+    setup = dict(
+        horizon=40,
+        Q=Q,
+        R=np.array([[0.01]]),
+        P=10 * Q,
+        u_min=[-20],
+        u_max=[20],
+        x_min=[-2, -np.inf, -np.inf, -np.inf],
+        x_max=[2, np.inf, np.inf, np.inf],
+    )
+    return system, setup
+
+
+def bicycle(dt=0.1, wheelbase=2.5, jit=False):
+    """A kinematic bicycle in discrete time (forward Euler), x = (p_x, p_y, ψ, v), u = (a, δ),
+    with its MPC set-up: N = 30, |a| ≤ 3, |δ| ≤ 0.5, |v| ≤ 10, a 40 m square."""
+    import casadi as ca
+
+    import etmpc
+
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
+    psi, v = x[2], x[3]
+    x_next = x + dt * ca.vertcat(v * ca.cos(psi), v * ca.sin(psi), v * ca.tan(u[1]) / wheelbase, u[0])
+    system = etmpc.CasadiSystem(x, u, x_next, jit=jit)
+    setup = dict(
+        horizon=30,
+        Q=np.diag([1.0, 1.0, 0.5, 0.1]),
+        R=np.diag([0.1, 1.0]),
+        P=np.diag([10.0, 10.0, 5.0, 1.0]),
+        u_min=[-3, -0.5],
+        u_max=[3, 0.5],
+        x_min=[-20, -20, -np.inf, -10],
+        x_max=[20, 20, np.inf, 10],
+    )
+    return system, setup
+
+
+# --- peers: the MPC's problem as a CasADi NLP --------------------------------------------------
 
 
 def ocp_nlp(f, n, m, N, Q, R, P, u_min, u_max, x_min, x_max, terminal_alpha=None):

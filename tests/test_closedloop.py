@@ -11,26 +11,16 @@ import numpy as np
 import pytest
 
 import etmpc
-from etmpc import paper
 from etmpc.cli import main
+from etmpc.experiments import paper
 
 T = 0.2
 REF = [5.0, 8.0, math.pi]
 
 
 def nominal_mpc(**kw):
-    return etmpc.MPC(
-        etmpc.Unicycle(dt=T),
-        horizon=10,
-        Q=2 * np.eye(3),
-        R=0.5 * np.eye(2),
-        P=np.eye(3),
-        u_min=[-2, -2],
-        u_max=[2, 2],
-        x_min=[-10, -10, -np.inf],
-        x_max=[10, 10, np.inf],
-        **kw,
-    )
+    """The paper's MPC (etmpc.experiments.paper.mpc) with the horizon N = 10."""
+    return paper.mpc(paper.Setting(horizon=10), **kw)
 
 
 def test_periodic_loop_solves_every_step_and_records_a_consistent_history():
@@ -135,7 +125,7 @@ def test_bad_closed_loop_input():
 
 
 def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
-    from etmpc import sweep
+    from etmpc.experiments import sweep
 
     kappa = 5.7e-5
     rows1, agg1, _ = sweep.run_sweep([0.0, 0.6], trials=1, steps=25, jobs=1, kappa=kappa, progress=False)
@@ -187,7 +177,7 @@ class ReverseExecutor(concurrent.futures.ThreadPoolExecutor):
 
 
 def test_sweep_on_any_executor_keeps_task_order_and_a_lost_task_becomes_failed_rows(tmp_path):
-    from etmpc import sweep
+    from etmpc.experiments import sweep
 
     deltas = [0.0, 0.3, 0.6]
     serial, serial_agg, _ = sweep.run_sweep(deltas, trials=1, steps=20, kappa=KAPPA, progress=False)
@@ -221,7 +211,7 @@ def test_sweep_on_any_executor_keeps_task_order_and_a_lost_task_becomes_failed_r
 
 
 def test_a_resumed_sweep_runs_only_the_missing_tasks_and_ends_as_a_full_run(tmp_path):
-    from etmpc import sweep
+    from etmpc.experiments import sweep
 
     full, part = tmp_path / "full", tmp_path / "part"
     args = {"deltas": [0.0, 0.6], "trials": 2, "steps": 20, "kappa": KAPPA, "progress": False}
@@ -252,7 +242,7 @@ def test_a_resumed_sweep_runs_only_the_missing_tasks_and_ends_as_a_full_run(tmp_
 
 
 def test_the_csv_log_drops_a_row_cut_off_mid_write_before_appending(tmp_path):
-    from etmpc._engine import CsvLog
+    from etmpc.experiments._engine import CsvLog
 
     fields = {"a": int, "status": str, "b": list, "error": str}
     path = tmp_path / "log.csv"
@@ -593,7 +583,7 @@ def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
     by_kappa = {r["kappa"]: r["triggers"] for r in saved["controllers"]["standard_etmpc"]}
     assert by_kappa[1.0] == 12 and by_kappa[1e-6] < 12  # every step at κ = 1, few solves at 1e-6
     # the front keeps only rows no other row beats in both solves and cost
-    from etmpc.tradeoff import front
+    from etmpc.experiments.tradeoff import front
 
     rows = [
         {"triggers": 3, "closed_loop_cost": 10.0},
@@ -604,7 +594,7 @@ def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
 
 
 def test_a_lost_tradeoff_task_is_listed_as_failed_and_left_out_of_its_front(tmp_path):
-    from etmpc import tradeoff
+    from etmpc.experiments import tradeoff
 
     with ReverseExecutor(4, lose={2}) as ex:
         result = tradeoff.run_tradeoff([1e-6, 1.0], [0.5], steps=12, progress=False, executor=ex, out=tmp_path)
@@ -917,9 +907,7 @@ def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
     # until its next solve.
     x0 = [-5.0, 2.0, -1.0]
 
-    def paper_mpc():  # the paper's horizon, N = 20
-        box = dict(u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
-        return etmpc.MPC(etmpc.Unicycle(dt=T), horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), **box)
+    paper_mpc = paper.mpc  # the paper's horizon, N = 20
 
     runs = {}
     for first in ("cold", "multistart"):

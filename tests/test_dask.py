@@ -7,9 +7,10 @@ import math
 
 import pytest
 
-from etmpc import paper, sweep, tradeoff
-from etmpc._engine import DASK_RETRIES, run_tasks
+import etmpc
 from etmpc.cli import main
+from etmpc.experiments import paper, sweep, tradeoff
+from etmpc.experiments._engine import DASK_RETRIES, run_tasks
 
 distributed = pytest.importorskip("distributed")
 
@@ -40,7 +41,7 @@ def table(path):
 
 def test_the_workers_run_this_etmpc(client):
     # otherwise the comparisons below could pass against another installed copy
-    here = paper.__file__.rsplit("/", 1)[0]
+    here = etmpc.__file__.rsplit("/", 1)[0]
     assert set(client.run(lambda: __import__("etmpc").__file__.rsplit("/", 1)[0]).values()) == {here}
 
 

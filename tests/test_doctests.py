@@ -8,8 +8,9 @@ import pytest
 
 import etmpc
 
+# subpackages included (etmpc.experiments.*)
 MODULES = ["etmpc"] + sorted(
-    m.name for m in pkgutil.iter_modules(etmpc.__path__, "etmpc.") if not m.name.endswith("_core")
+    m.name for m in pkgutil.walk_packages(etmpc.__path__, "etmpc.") if not m.name.endswith("_core")
 )
 
 
@@ -24,3 +25,4 @@ def test_the_documented_modules_have_examples():
     # A negative control: the collection above must find the examples that exist.
     attempted = {name: doctest.testmod(importlib.import_module(name)).attempted for name in MODULES}
     assert attempted["etmpc.lssvr"] >= 2 and sum(attempted.values()) >= 10, attempted
+    assert attempted["etmpc.experiments.paper"] >= 2 and attempted["etmpc.experiments.tradeoff"] >= 2, attempted

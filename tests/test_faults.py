@@ -5,6 +5,7 @@ import pytest
 
 import etmpc
 from etmpc.cli import main
+from etmpc.experiments import paper
 
 
 def test_a_kernel_matrix_too_large_for_memory_is_a_memory_error():
@@ -133,16 +134,10 @@ def test_a_forked_child_fits_after_the_parent_used_threads():
     assert queue.get(timeout=5) == expected
 
 
-def _paper_mpc():
-    return etmpc.MPC(
-        etmpc.Unicycle(dt=0.2),
-        horizon=10,
-        Q=2 * np.eye(3),
-        R=0.5 * np.eye(2),
-        P=np.eye(3),
-        u_min=[-2, -2],
-        u_max=[2, 2],
-    )
+def _paper_mpc(system=None):
+    """The paper's MPC (etmpc.experiments.paper) with N = 10 and no state box."""
+    options = {**paper.Setting(horizon=10).mpc_options(), "x_min": None, "x_max": None}
+    return etmpc.MPC(etmpc.Unicycle(dt=0.2) if system is None else system, **options)
 
 
 @pytest.mark.parametrize("python_system", [False, True])
@@ -150,11 +145,9 @@ def test_one_mpc_solved_from_several_threads_gives_the_serial_answers(python_sys
     import threading
 
     if python_system:
-        from test_systems import PythonUnicycle
+        from fixtures import PythonUnicycle
 
-        mpc = etmpc.MPC(
-            PythonUnicycle(), horizon=10, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3), u_min=[-2, -2], u_max=[2, 2]
-        )
+        mpc = _paper_mpc(PythonUnicycle())
     else:
         mpc = _paper_mpc()
     r = np.array([5.0, 8.0, np.pi])

@@ -4,15 +4,18 @@ import numpy as np
 import pytest
 
 import etmpc
+from etmpc.experiments import paper
 
-N, T = 20, 0.2
-Q, R, P = 2 * np.eye(3), 0.5 * np.eye(2), np.eye(3)
+# the paper's set-up (etmpc.experiments.paper owns it): N = 20, T = 0.2, Q = 2I, R = 0.5I, P = I
+SETUP = paper.Setting().mpc_options()
+N, T = SETUP["horizon"], paper.Setting().dt
+Q, R, P = SETUP["Q"], SETUP["R"], SETUP["P"]
 REF = np.array([5.0, 8.0, np.pi])
-BOXES = dict(u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+BOXES = {k: SETUP[k] for k in ("u_min", "u_max", "x_min", "x_max")}
 
 
 def paper_mpc(**kw):
-    return etmpc.MPC(etmpc.Unicycle(dt=T), horizon=N, Q=Q, R=R, P=P, **{**BOXES, **kw})
+    return paper.mpc(**kw)
 
 
 def rollout(x0, U, delta=0.0):
@@ -305,9 +308,8 @@ def test_shifted_is_the_control_law_13():
     ],
 )
 def test_bad_set_up_names_the_argument(kwargs, arg):
-    base = dict(horizon=N, Q=Q, R=R, P=P, **BOXES)
     with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
-        etmpc.MPC(etmpc.Unicycle(dt=T), **{**base, **kwargs})
+        etmpc.MPC(etmpc.Unicycle(dt=T), **{**SETUP, **kwargs})
 
 
 def test_bad_solve_input_names_the_argument():
@@ -354,7 +356,7 @@ def pendulum():
 def test_an_unstable_plant_with_a_state_box_solves_from_a_falling_guess_like_ipopt():
     # The guess is zero inputs and their rollout: the pendulum falls through the box, and the
     # first linearised QP with the hard box is infeasible (it was qp_failed: PrimalInfeasible).
-    from ocp import Peer
+    from fixtures import Peer
 
     system, s = pendulum()
     mpc = etmpc.MPC(system, **s)
@@ -397,7 +399,7 @@ def test_qps_without_the_state_boxes_are_used_only_where_their_plan_keeps_the_bo
     # must fall back to the boxed QPs and end at IPOPT's optimum of the boxed problem. Where the
     # boxes stay inactive the solve is that of the same problem without them.
     ca = pytest.importorskip("casadi")
-    from ocp import Peer
+    from fixtures import Peer
 
     x, u = ca.SX.sym("x", 3), ca.SX.sym("u", 2)
     f = ca.Function("f", [x, u], [x + T * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])])

@@ -8,8 +8,7 @@ import etmpc
 
 ca = pytest.importorskip("casadi")
 
-from models import bicycle, cartpole  # noqa: E402
-from ocp import Peer  # noqa: E402
+from fixtures import UNICYCLE, Peer, PythonUnicycle, bicycle, cartpole  # noqa: E402
 
 
 def peer(solver, system, setup, terminal_alpha=None):
@@ -166,40 +165,6 @@ def test_a_per_stage_python_system_gives_the_batched_result_and_evaluates_no_poi
     np.testing.assert_allclose(sol.inputs, batched.inputs, atol=1e-10)
     # the final rollout revisits plan points; the SQP itself evaluated none twice
     assert_no_point_in_two_calls(per_stage.points[: -setup["horizon"]])
-
-
-class PythonUnicycle:
-    """The paper's unicycle written in Python, with its exact second derivatives."""
-
-    nx, nu, dt = 3, 2, 0.2
-
-    def f(self, x, u):
-        return x + self.dt * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
-
-    def jacobians(self, x, u):
-        t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
-        return np.array([[1, 0, -t * u[0] * s], [0, 1, t * u[0] * c], [0, 0, 1]]), np.array(
-            [[t * c, 0], [t * s, 0], [0, t]]
-        )
-
-    def hessian(self, x, u, lam):
-        t, (s, c) = self.dt, (np.sin(x[2]), np.cos(x[2]))
-        H = np.zeros((5, 5))
-        H[2, 2] = -t * u[0] * (lam[0] * c + lam[1] * s)
-        H[2, 3] = H[3, 2] = t * (-lam[0] * s + lam[1] * c)
-        return H
-
-
-UNICYCLE = dict(
-    horizon=20,
-    Q=2 * np.eye(3),
-    R=0.5 * np.eye(2),
-    P=np.eye(3),
-    u_min=[-2, -2],
-    u_max=[2, 2],
-    x_min=[-10, -10, -np.inf],
-    x_max=[10, 10, np.inf],
-)
 
 
 def test_a_python_system_with_hessian_takes_the_built_in_systems_exact_newton_steps():

@@ -2,8 +2,8 @@
 
 After the build, the names in the site's ``objects.inv`` (what mkdocstrings rendered) are compared
 with the public names of the installed package: every name in a module's ``__all__`` (or, without
-one, every non-underscore name the module defines), in every public module, and every public
-member of every public class. A public callable without a docstring is reported too. Each miss
+one, every non-underscore name the module defines), in every public module (subpackages
+included), and every public member of every public class. A public callable without a docstring is reported too. Each miss
 is a warning, so ``mkdocs build --strict`` fails on it.
 """
 
@@ -61,8 +61,11 @@ def on_post_build(config, **kwargs) -> None:
     import etmpc
 
     documented = _inventory(config["site_dir"])
+    # subpackages included (etmpc.experiments.*); a module under a private name is skipped
     modules = ["etmpc"] + sorted(
-        m.name for m in pkgutil.iter_modules(etmpc.__path__, "etmpc.") if not m.name.rsplit(".", 1)[1].startswith("_")
+        m.name
+        for m in pkgutil.walk_packages(etmpc.__path__, "etmpc.")
+        if not any(part.startswith("_") for part in m.name.split(".")[1:])
     )
     # a documented object may carry any of its paths (etmpc.Decision is etmpc.bounds.Decision)
     by_object: dict[int, set[str]] = {}

@@ -8,6 +8,8 @@
   :class:`WarmStart`.
 * Systems: :class:`Unicycle`, :class:`LinearSystem`, :class:`CasadiSystem` (any CasADi model), or
   any Python object with ``f`` and ``jacobians`` (see :mod:`etmpc.systems`).
+* The paper's experiment and the studies behind the command line: :mod:`etmpc.experiments`
+  (``paper``, ``tradeoff``, ``sweep``, ``demo``; not imported by ``import etmpc``).
 
 All numerics run in the Rust core (``etmpc._core``). ``etmpc.__version__`` is the package's
 version (one source: ``Cargo.toml``).

@@ -1,8 +1,8 @@
 """The ``etmpc`` command line: ``etmpc paper``, ``etmpc tradeoff``, ``etmpc sweep`` and ``etmpc demo``.
 
-Argument parsing only: each subcommand calls the function of :mod:`etmpc.paper`,
-:mod:`etmpc.tradeoff`, :mod:`etmpc.sweep` or :mod:`etmpc.demo` and prints a table (or JSON with
-``--json``). ``etmpc <command> --help`` lists the options.
+Argument parsing only: each subcommand calls the function of :mod:`etmpc.experiments.paper`,
+:mod:`etmpc.experiments.tradeoff`, :mod:`etmpc.experiments.sweep` or :mod:`etmpc.experiments.demo`
+and prints a table (or JSON with ``--json``). ``etmpc <command> --help`` lists the options.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def _seed(text: str) -> int:
 
 
 def _demo(args) -> int:
-    from . import demo
+    from .experiments import demo
 
     if args.window < 2:
         print("etmpc demo: error: --window must be at least 2", file=sys.stderr)
@@ -86,7 +86,7 @@ def _print_table(summary: dict) -> None:
 
 
 def _paper(args) -> int:
-    from . import paper
+    from .experiments import paper
 
     _check_out(args.out)
     summary, results = paper.run_paper(
@@ -128,7 +128,7 @@ def _paper(args) -> int:
 
 
 def _default_kappas():
-    from .tradeoff import DEFAULT_KAPPAS
+    from .experiments.tradeoff import DEFAULT_KAPPAS
 
     return DEFAULT_KAPPAS
 
@@ -272,7 +272,7 @@ def _report_failures(failed: list, csv_path) -> int:
 
 
 def _sweep(args) -> int:
-    from . import sweep
+    from .experiments import sweep
 
     _check_engine_args(args)
     _check_out(args.out)
@@ -313,7 +313,7 @@ def _sweep(args) -> int:
 
 
 def _tradeoff(args) -> int:
-    from . import tradeoff
+    from .experiments import tradeoff
 
     _check_engine_args(args)
     _check_out(args.out)

@@ -1,6 +1,6 @@
 """Independent tasks run in this process, on a local process pool, on any
 :class:`concurrent.futures.Executor` or on a Dask cluster, and their rows logged to a CSV file
-as they finish (what :mod:`etmpc.sweep` and :mod:`etmpc.tradeoff` share)."""
+as they finish (what :mod:`etmpc.experiments.sweep` and :mod:`etmpc.experiments.tradeoff` share)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from .errors import InvalidArgumentError
+from ..errors import InvalidArgumentError
 
 #: Re-runs of a task that raised on a Dask worker before it is recorded as failed. A worker that
 #: disappears mid-task is handled apart from this: the scheduler re-runs its tasks elsewhere up

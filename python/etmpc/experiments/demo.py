@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .lssvr import LSSVR, OnlineLSSVR
+from ..lssvr import LSSVR, OnlineLSSVR
 
 DT = 0.2
 """The sample time T of the paper's unicycle (seconds)."""
@@ -45,7 +45,7 @@ def disturbance(Z: np.ndarray, delta: float = DELTA, dt: float = DT) -> np.ndarr
     Examples
     --------
     >>> import numpy as np
-    >>> from etmpc import demo
+    >>> from etmpc.experiments import demo
     >>> demo.disturbance(np.array([[0, 0, 0, 2.0, 0], [0, 0, np.pi / 2, 2.0, 0]])).round(6)
     array([0.16, 0.  ])
     """

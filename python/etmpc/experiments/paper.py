@@ -15,7 +15,7 @@ start or goal, another σ) is a few lines:
 
 Examples
 --------
->>> from etmpc import paper
+>>> from etmpc.experiments import paper
 >>> s = paper.Setting(steps=10, delta=0.2)
 >>> consts = paper.constants_for(s, kappa=1e-4)
 >>> res = paper.run_one("lssvr_etmpc", s, consts)
@@ -31,14 +31,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import bounds
-from ._core import PaperTrigger, PeriodicTrigger, Unicycle
-from .calibrate import calibrate_kappa as _calibrate
-from .controller import EventTriggeredMPC
-from .errors import InvalidArgumentError
-from .lssvr import OnlineLSSVR
-from .mpc import MPC
-from .simulation import simulate
+from .. import bounds
+from .._core import PaperTrigger, PeriodicTrigger, Unicycle
+from ..calibrate import calibrate_kappa as _calibrate
+from ..controller import EventTriggeredMPC
+from ..errors import InvalidArgumentError
+from ..lssvr import OnlineLSSVR
+from ..mpc import MPC
+from ..simulation import simulate
 
 CONTROLLERS = ("standard_etmpc", "lssvr_etmpc", "periodic_mpc", "periodic_lssvr_mpc")
 """The four controllers' names, in the order of the results."""
@@ -106,6 +106,27 @@ class Setting:
         # fixed scaling of z = (x, u) for the online learner: box half-widths (θ by π)
         return [self.pos_max, self.pos_max, math.pi, self.v_max, self.w_max]
 
+    def mpc_options(self) -> dict:
+        """The MPC's arguments besides the system: ``horizon``, ``Q``, ``R``, ``P``, the input box
+        (|v| ≤ v_max, |ω| ≤ w_max) and the state box (|r^x|, |r^y| ≤ pos_max, θ free).
+
+        Returns
+        -------
+        dict
+            Keyword arguments of :class:`~etmpc.MPC` (fresh arrays on every call), as
+            :func:`mpc` passes them.
+        """
+        return {
+            "horizon": self.horizon,
+            "Q": self.Q,
+            "R": self.R,
+            "P": self.P,
+            "u_min": [-self.v_max, -self.w_max],
+            "u_max": [self.v_max, self.w_max],
+            "x_min": [-self.pos_max, -self.pos_max, -np.inf],
+            "x_max": [self.pos_max, self.pos_max, np.inf],
+        }
+
     def as_dict(self) -> dict:
         """The setting as a JSON-ready dict (with Q, R, P as lists), as in ``summary.json``."""
         return {
@@ -130,18 +151,30 @@ class Setting:
         }
 
 
-def _mpc(s: Setting) -> MPC:
-    return MPC(
-        Unicycle(dt=s.dt),
-        horizon=s.horizon,
-        Q=s.Q,
-        R=s.R,
-        P=s.P,
-        u_min=[-s.v_max, -s.w_max],
-        u_max=[s.v_max, s.w_max],
-        x_min=[-s.pos_max, -s.pos_max, -np.inf],
-        x_max=[s.pos_max, s.pos_max, np.inf],
-    )
+def mpc(s: Setting | None = None, **overrides) -> MPC:
+    """The experiment's MPC: ``MPC(Unicycle(dt=s.dt), **s.mpc_options())``.
+
+    Parameters
+    ----------
+    s : Setting, optional
+        The experiment (default ``Setting()``, the paper's).
+    **overrides
+        Replace or add :class:`~etmpc.MPC` arguments (e.g. ``x_min=None`` for no state box,
+        ``mode="rti"``).
+
+    Returns
+    -------
+    MPC
+
+    Examples
+    --------
+    >>> from etmpc.experiments import paper
+    >>> m = paper.mpc(paper.Setting(horizon=10))
+    >>> m.horizon, m.solve([0, 0, 0], [5, 8, 3.14]).status.value
+    (10, 'converged')
+    """
+    s = Setting() if s is None else s
+    return MPC(Unicycle(dt=s.dt), **{**s.mpc_options(), **overrides})
 
 
 def pretraining_data(s: Setting):
@@ -257,7 +290,7 @@ def controller(name: str, s: Setting, constants) -> EventTriggeredMPC:
             list(constants.lz), constants.lfhat, constants.alpha, constants.w, s.sigma, gamma_bound(s), s.quiet
         )
     return EventTriggeredMPC(
-        _mpc(s),
+        mpc(s),
         trig,
         learner=_learner(s) if learned else None,
         pretrain=pretraining_data(s) if learned else None,
@@ -406,7 +439,7 @@ def figure(results: dict, path, s: Setting | None = None) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from . import plot
+    from .. import plot
 
     runs = [results[k] for k in CONTROLLERS if k in results] or list(results.values())
     if not runs:

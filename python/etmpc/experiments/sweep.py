@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from . import paper
 from ._engine import check_engine, run_logged, write_csv
-from .errors import InvalidArgumentError
 
 FIELDS = {
     "delta": float,
@@ -141,7 +141,7 @@ def run_sweep(
     out=None,
     resume: bool = False,
 ):
-    """The four controllers of :mod:`etmpc.paper` over ``deltas`` × ``trials`` random start/goal pairs.
+    """The four controllers of :mod:`etmpc.experiments.paper` over ``deltas`` × ``trials`` random start/goal pairs.
 
     Parameters
     ----------

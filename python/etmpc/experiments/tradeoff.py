@@ -11,7 +11,7 @@ Examples
 --------
 The front and its comparison need no runs:
 
->>> from etmpc import tradeoff
+>>> from etmpc.experiments import tradeoff
 >>> rows = [{"triggers": 3, "closed_loop_cost": 10.0}, {"triggers": 5, "closed_loop_cost": 12.0},
 ...         {"triggers": 6, "closed_loop_cost": 8.0}]
 >>> [r["triggers"] for r in tradeoff.front(rows)]     # (5, 12) is beaten by (3, 10)
@@ -29,16 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from . import paper
 from ._engine import check_engine, run_logged
-from .errors import InvalidArgumentError
 
 DEFAULT_KAPPAS = tuple(float(k) for k in np.logspace(-6, 0, 19))
 """κ from 1e-6 (only the horizon lapse triggers) to 1 (every step triggers), 19 values."""
 DEFAULT_SIGMAS = (0.3, 0.5, 0.8)
 """The σ of the default trade-off."""
 EVENT_TRIGGERED = ("standard_etmpc", "lssvr_etmpc")
-"""The controllers compared (the names of :data:`etmpc.paper.CONTROLLERS`)."""
+"""The controllers compared (the names of :data:`etmpc.experiments.paper.CONTROLLERS`)."""
 
 FIELDS = {
     "controller": str,
@@ -132,7 +132,7 @@ def run_tradeoff(
     progress : bool
         A tqdm bar over finished tasks.
     executor : concurrent.futures.Executor or distributed.Client, optional
-        Runs the tasks instead of ``jobs`` (see :func:`etmpc.sweep.run_sweep`).
+        Runs the tasks instead of ``jobs`` (see :func:`etmpc.experiments.sweep.run_sweep`).
     out : path-like, optional
         A folder: each task's row is appended to ``out/tradeoff.csv`` as it finishes, and the
         file is rewritten in task order at the end.
