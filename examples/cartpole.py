@@ -86,9 +86,7 @@ def main(argv=None) -> dict:
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)
         if kind == "standard_etmpc":
-            return etmpc.EventTriggeredMPC(
-                mpc, trig, constants=c, name=kind, safety_box=X_BOX, safety=safety, safety_threshold="linear"
-            )
+            return etmpc.EventTriggeredMPC(mpc, trig, constants=c, name=kind, safety_box=X_BOX, safety=safety)
         return etmpc.EventTriggeredMPC(
             mpc,
             trig,
@@ -97,7 +95,6 @@ def main(argv=None) -> dict:
             constants=c,
             name=kind,
             safety_box=X_BOX,
-            safety_threshold="linear",
         )
 
     kappa = etmpc.calibrate_kappa(

@@ -340,17 +340,25 @@ def test_the_safety_rule_forces_solves_on_a_plant_that_runs_away():
     assert np.abs(safe.states).max() <= 1.0 + 1e-9 and np.abs(safe.states[-1]).max() < 0.3  # held and brought back
     # The recorded threshold is the one the rule used: every error-forced solve passed it, every
     # step that did not solve stayed within it; with the rule off nothing is recorded.
+    # Here every forced solve is the one-step error above the bound in force (0.01 < the drift's).
     sides = dict(zip(("lhs", "rhs"), safe.trigger_sides.T))
-    forced = np.array([r == "bound_exceeded" for r in safe.trigger_rules]) & (safe.prediction_errors > 0)
-    assert forced.any()
-    np.testing.assert_allclose(sides["rhs"][forced], safe.safety_threshold[forced])
-    assert np.all(safe.prediction_errors[forced] > safe.safety_threshold[forced])
+    exceeded = np.array([r == "bound_exceeded" for r in safe.trigger_rules])
+    assert exceeded.any() and np.all(sides["rhs"][exceeded] == 0.01) and np.all(sides["lhs"][exceeded] > 0.01)
     assert np.all(np.isnan(unsafe.safety_threshold))
+    # The default threshold ("measured"), recomputed from the recorded one-step errors: their sum
+    # since the last solve (plus the 1e-9 rounding floor).
+    m = np.linalg.norm(safe.disturbance - safe.disturbance_predicted, axis=1)
+    expected, total = np.full(len(safe.triggered), np.nan), 0.0
+    for k in range(1, len(safe.triggered)):
+        total = (0.0 if safe.triggered[k - 1] else total) + m[k - 1]
+        expected[k] = total + 1e-9 * (1 + np.linalg.norm(safe.states[k]))
+    np.testing.assert_allclose(safe.safety_threshold[1:], expected[1:], rtol=1e-12)
     # In the paper's run most steps do not solve: there the error stayed within the threshold.
     s = paper.Setting()
     run = paper.run_one("lssvr_etmpc", s, paper.constants_for(s, kappa=5.709e-5))  # the calibrated κ
-    quiet = ~run.triggered & np.isfinite(run.safety_threshold)
-    assert quiet.sum() >= 10 and np.all(run.prediction_errors[quiet] <= run.safety_threshold[quiet])
+    # (The quiet region's steps defer to the trigger's own error check, Lemma 1's radius.)
+    kept = ~run.triggered & np.isfinite(run.safety_threshold) & (np.array(run.trigger_rules) != "quiet")
+    assert kept.sum() >= 5 and np.all(run.prediction_errors[kept] <= run.safety_threshold[kept])
 
 
 def test_a_plant_exception_keeps_the_partial_run():
@@ -880,10 +888,11 @@ def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_abo
 
     trig = consts(5.0).paper_trigger(sigma=0.5, bound=0.01)
     with pytest.warns(RuntimeWarning, match="safety_threshold: radius j of \\(12\\) is .*cannot fire"):
-        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0))
+        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0), safety_threshold="radii")
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a modest L_f̂ (1.005), or the linear rule: no warning
-        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(1.0))
+        warnings.simplefilter("error")  # a modest L_f̂ (1.005), or another rule: no warning
+        etmpc.EventTriggeredMPC(mpc, trig, constants=consts(1.0), safety_threshold="radii")
+        assert etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0)).safety_threshold == "measured"
         linear = etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0), safety_threshold="linear")
     drift = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.1, 1.02]]), B)
     res = etmpc.simulate(drift, linear, [1.0, 0.0], 10, [0.0, 0.0])

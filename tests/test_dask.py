@@ -10,7 +10,7 @@ import pytest
 import etmpc
 from etmpc.cli import main
 from etmpc.experiments import paper, sweep, tradeoff
-from etmpc.experiments._engine import DASK_RETRIES, run_tasks
+from etmpc.experiments._engine import run_tasks
 
 distributed = pytest.importorskip("distributed")
 
@@ -68,7 +68,6 @@ def test_a_dask_tradeoff_gives_the_in_process_rows(client, tmp_path):
 
 
 def test_a_raising_task_is_a_failed_row_and_the_others_finish(client, tmp_path):
-    assert DASK_RETRIES >= 1
     outcomes = [(2.0, None), (None, "ValueError: math domain error"), (3.0, None)]
     assert run_tasks(math.sqrt, [4.0, -1.0, 9.0], executor=client) == outcomes
     assert run_tasks(math.sqrt, [4.0, -1.0, 9.0]) == outcomes  # in this process

@@ -38,12 +38,12 @@ def setting():
     )  # fmt: skip
     gamma = float(np.max(np.linalg.norm(D, axis=1)))
 
-    def run(kappa, quiet=True, learn=True):
+    def run(kappa, quiet=True, learn=True, **options):
         c = consts.with_kappa(kappa)
         learner = dict(learner=etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e4, input_scale=[0.4, 3.0, 3.0]))
         ctrl = etmpc.EventTriggeredMPC(
-            mpc, c.paper_trigger(sigma=0.5, bound=gamma, quiet=quiet), constants=c, safety_threshold="linear",
-            **(dict(learner | {"pretrain": (Z, D)}) if learn else {}),
+            mpc, c.paper_trigger(sigma=0.5, bound=gamma, quiet=quiet), constants=c,
+            **{"safety_threshold": "linear", **options}, **(dict(learner | {"pretrain": (Z, D)}) if learn else {}),
         )  # fmt: skip
         return etmpc.simulate(plant, ctrl, [0.25, 0.0], STEPS, [0, 0]), c
 
@@ -107,3 +107,17 @@ def test_the_plot_shades_exactly_the_quiet_steps(setting):
         covered |= (res.time[: len(quiet)] >= xs.min()) & (res.time[: len(quiet)] <= xs.max())
     assert np.all(covered[quiet]) and not np.any(covered & res.triggered & ~quiet)
     plt.close(fig)
+
+
+@pytest.mark.parametrize("kappa", [1e-9, 1e-8])
+def test_under_default_safety_settings_the_nominal_controller_keeps_the_pendulum_up(setting, kappa):
+    """With a tiny κ the paper's rules let a stale plan run; the default safety threshold (the
+    measured one-step errors since the solve, summed) fires at the onset of the divergence. The
+    negative control: the linear threshold j·γ lets the pendulum fall (to 3.6 rad)."""
+    safe, _ = setting(kappa, learn=False, safety_threshold="auto")
+    fallen, _ = setting(kappa, learn=False, safety_threshold="linear")
+    assert np.abs(fallen.states[:, 0]).max() > 3
+    # held inside the box the constants hold on (an offset or a small oscillation remains: the
+    # nominal model is 30 % light and the plan runs between solves)
+    assert np.all(np.abs(safe.states[:, 0]) <= X_BOX[1][0]) and abs(safe.states[-1, 0]) < 0.2
+    assert "left_box" not in safe.trigger_rules and safe.triggered.sum() < STEPS / 2

@@ -70,9 +70,7 @@ def controller(kind: str, kappa: float, safety: bool = True) -> etmpc.EventTrigg
         return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
     trigger = c.paper_trigger(sigma=0.5, bound=gamma)
     if kind == "standard_etmpc":
-        return etmpc.EventTriggeredMPC(
-            mpc, trigger, constants=c, name=kind, safety_box=X_BOX, safety=safety, safety_threshold="linear"
-        )
+        return etmpc.EventTriggeredMPC(mpc, trigger, constants=c, name=kind, safety_box=X_BOX, safety=safety)
     return etmpc.EventTriggeredMPC(
         mpc,
         trigger,
@@ -81,7 +79,6 @@ def controller(kind: str, kappa: float, safety: bool = True) -> etmpc.EventTrigg
         constants=c,
         name=kind,
         safety_box=X_BOX,
-        safety_threshold="linear",
     )
 
 

@@ -104,21 +104,25 @@ class EventTriggeredMPC:
     safety : bool
         Force a solve when the analysis' assumptions fail (rule "bound_exceeded"): the measured
         one-step error of the prediction model passed the bound in force (ε or γ), or the
-        prediction error e(k|s) passed what that bound allows after j steps (radius j of (12)
-        when ``constants`` are given, else j × the bound); or when the state leaves
-        ``safety_box`` (rule "left_box"). The paper's rules relax as ‖x − r*‖ grows, so without
-        it a falling plant can run on a stale plan.
+        prediction error e(k|s) passed what the measured one-step errors since the solve explain
+        (``safety_threshold``); or when the state leaves ``safety_box`` (rule "left_box"). The
+        paper's rules relax as ‖x − r*‖ grows, so without it a falling plant can run on a stale
+        plan.
     safety_box : (x_min, x_max), optional
         The box the constants hold on: by default the box ``constants`` were computed over
         (:attr:`Constants.x_min <etmpc.bounds.Constants.x_min>`), else the MPC's state box. It
         also limits the triggers' quiet region (``quiet_limit``: the distance from r* to its
         boundary).
-    safety_threshold : {"auto", "radii", "linear"}, default "auto"
-        What the safety rule allows the prediction error j steps after a solve: radius j of (12)
-        (``"radii"``, needs ``constants``), or j × the bound in force (``"linear"``); ``"auto"``
-        takes the radii where ``constants`` are given. With a large L_f̂ (states in very
-        different units) the radii grow like L_f̂ʲ and the check cannot fire after the first
-        steps (a warning says so); ``"linear"`` keeps it useful there.
+    safety_threshold : {"auto", "measured", "radii", "linear"}, default "auto"
+        What the safety rule allows the prediction error j steps after a solve. ``"measured"``
+        (and ``"auto"``): the sum of the one-step errors of f̂ measured since the solve. To first
+        order the deviation from the plan evolves as δᵢ₊₁ = Aᵢδᵢ + dᵢ, so dynamics that do not
+        amplify it keep ‖δ_j‖ ≤ Σ‖dᵢ‖; a larger error means the plant is running away from the
+        plan faster than its model errors explain, which only feedback stops (an unstable plant
+        on a stale plan crosses it at the onset of the divergence, not at a worst-case radius).
+        ``"radii"``: radius j of (12) with the bound in force (needs ``constants``; it grows like
+        L_f̂ʲ and stops firing after the first steps where L_f̂ is large, a warning says so);
+        ``"linear"``: j × the bound.
     first_solve : {"cold", "multistart"}, default "cold"
         How a run's first plan is found (always by SQP, also for an MPC in ``mode="rti"``, whose
         later steps each take one real-time iteration from the plan in force): one cold solve,
@@ -223,15 +227,15 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(
                 f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
             )
-        if not isinstance(safety_threshold, str) or safety_threshold not in ("auto", "radii", "linear"):
+        if not isinstance(safety_threshold, str) or safety_threshold not in ("auto", "measured", "radii", "linear"):
             raise InvalidArgumentError(
-                f"safety_threshold: must be 'auto', 'radii' or 'linear', got {safety_threshold!r}"
+                f"safety_threshold: must be 'auto', 'measured', 'radii' or 'linear', got {safety_threshold!r}"
             )
         if safety_threshold == "radii" and constants is None:
             raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
-        radii = safety_threshold == "radii" or (safety_threshold == "auto" and constants is not None)
-        self.safety_threshold = "radii" if radii else "linear"
-        """What the safety rule checks the prediction error against: "radii" or "linear"."""
+        radii = safety_threshold == "radii"
+        self.safety_threshold = "measured" if safety_threshold == "auto" else safety_threshold
+        """What the safety rule checks the prediction error against: "measured", "radii" or "linear"."""
         if self.safety and radii:
             growth = constants.radii(1.0)
             if growth[-1] > 1e3 * mpc.horizon:
@@ -431,6 +435,7 @@ class EventTriggeredMPC:
         run.model_error = float(np.linalg.norm(d_k - g_k))
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
         run.recent.append(run.model_error)
+        run.error_sum += run.model_error
         if learner is not None:
             learner.update(z, d_k)
             run.eps = self.eps_safety * max(run.recent)
@@ -465,11 +470,18 @@ class EventTriggeredMPC:
         return None
 
     def _allowed_error(self, run) -> float:
-        """The prediction error the safety rule allows j = run.since steps after a solve: radius j
-        of (12) with the bound in force, or j × the bound (``safety_threshold``); NaN where the
-        rule is off or no bound is in force."""
+        """The prediction error the safety rule allows j = run.since steps after a solve
+        (``safety_threshold``): the one-step errors measured since the solve, summed; radius j
+        of (12) with the bound in force; or j × the bound. NaN where the rule is off or the
+        trigger has no bound (a periodic one), and for radii and linear where the bound is 0."""
         bound = getattr(self.trigger, "bound", None)
-        if not self.safety or bound is None or not bound > 0:  # nothing to check e against
+        # A trigger without a bound (periodic) makes no claim about the error to check.
+        if not self.safety or bound is None:
+            return math.nan
+        if self.safety_threshold == "measured":
+            # rounding: a model without error predicts the plant to ~1e-15, not exactly
+            return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
+        if not bound > 0:  # nothing to check e against
             return math.nan
         j = run.since
         if self.safety_threshold == "radii":
@@ -556,7 +568,7 @@ class EventTriggeredMPC:
             # A plan that misses its constraints (state box, terminal set) still starts from the
             # measured state and beats the stale one; a failed QP's plan is only the old guess.
             if sol.status != Status.QP_FAILED or run.plan is None:
-                run.plan, run.since = sol, 0
+                run.plan, run.since, run.error_sum = sol, 0, 0.0
             trig.solved(x_err)
         # control law (13): the rest of the plan, then the terminal controller
         assert run.plan is not None  # the first step always solves
@@ -646,6 +658,8 @@ class _Run:
     qp_failures: int = 0
     tightening_skipped: int = 0
     last_decision: object = None
+    error_sum: float = 0.0
+    """Σ of the one-step errors of f̂ measured since the plan in force was solved."""
     retry: Any = None
     """The decision of a step that raised before acting: the next step acts on it."""
     model_error: float = 0.0
