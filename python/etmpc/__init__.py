@@ -32,7 +32,7 @@ Examples
 from . import bounds, errors, plot
 from ._core import LinearSystem, Unicycle, __version__
 from .bounds import Constants, Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger, Trigger
-from .calibrate import calibrate_kappa
+from .calibrate import Tradeoff, calibrate_kappa, kappa_tradeoff
 from .controller import EventTriggeredMPC, SafetyDecision
 from .errors import (
     ConcurrentUseError,
@@ -73,6 +73,8 @@ __all__ = [
     "equilibrium_input",
     "lqr_terminal_controller",
     "calibrate_kappa",
+    "kappa_tradeoff",
+    "Tradeoff",
     "MPC",
     "Solution",
     "SolveError",

@@ -1,18 +1,20 @@
-"""Calibration of the scale κ of the analysis' constants: :func:`calibrate_kappa` finds the κ
-whose closed loop triggers a target number of solves.
+"""The scale κ of the analysis' constants: :func:`calibrate_kappa` finds the κ whose closed loop
+triggers a target number of solves; :func:`kappa_tradeoff` runs controllers of any system over a
+κ grid and returns their fronts of closed-loop cost against solves.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import InvalidArgumentError
 from .simulation import simulate
 
-__all__ = ["calibrate_kappa"]
+__all__ = ["Tradeoff", "calibrate_kappa", "front", "kappa_tradeoff"]
 
 
 def calibrate_kappa(
@@ -141,3 +143,187 @@ def calibrate_kappa(
             stacklevel=2,
         )
     return (kappa, count) if full_output else kappa
+
+
+@dataclass(frozen=True)
+class Tradeoff:
+    """Closed-loop cost against solves over κ, per controller (:func:`kappa_tradeoff`)."""
+
+    points: dict
+    """Controller name → list of ``{"kappa", "triggers", "closed_loop_cost"}``, one per κ in the
+    given order; both values are means over the starts (NaN where a run failed)."""
+    fronts: dict
+    """Controller name → the lower-left front of its points (:func:`front`): the κ no other κ
+    beats in both solves and cost, by number of solves."""
+    failed: list
+    """``{"controller", "kappa", "x0", "error"}`` of every run that raised."""
+    steps: int
+    """Closed-loop steps of each run."""
+
+    def best_with_at_most(self, n: float) -> dict:
+        """Each controller's lowest mean closed-loop cost with at most ``n`` mean solves (inf: none)."""
+        return {
+            name: min((p["closed_loop_cost"] for p in pts if p["triggers"] <= n), default=math.inf)
+            for name, pts in self.fronts.items()
+        }
+
+    def plot(self, path=None):
+        """The points and fronts of every controller: mean solves against mean closed-loop cost.
+
+        Parameters
+        ----------
+        path : str or path-like, optional
+            Where to save the figure (its suffix picks the format); None returns the figure.
+        """
+        from .plot import _check_path, _finish, _pyplot
+
+        _check_path(path)
+        plt = _pyplot(path)
+        fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+        for i, (name, pts) in enumerate(self.points.items()):
+            ok = [p for p in pts if math.isfinite(p["closed_loop_cost"])]
+            ax.scatter([p["triggers"] for p in ok], [p["closed_loop_cost"] for p in ok], s=12, color=f"C{i}", alpha=0.5)
+            fr = self.fronts[name]
+            ax.step([p["triggers"] for p in fr], [p["closed_loop_cost"] for p in fr], where="post", color=f"C{i}",
+                    label=f"{name} (front)")  # fmt: skip
+        ax.set(xlabel=f"solves in {self.steps} steps (mean over starts)", ylabel="closed-loop cost (mean)")
+        ax.set_title("closed-loop cost against solves over κ")
+        ax.legend(fontsize=8)
+        return _finish(fig, plt, path)
+
+
+def front(points) -> list[dict]:
+    """The lower-left front of (solves, cost) points: those no other point beats in both.
+
+    Parameters
+    ----------
+    points : list of dict
+        Each with ``"triggers"`` and ``"closed_loop_cost"`` (non-finite costs are skipped).
+
+    Returns
+    -------
+    list of dict
+        By number of solves; their costs strictly decrease.
+    """
+    out, best = [], math.inf
+    finite = [p for p in points if math.isfinite(p["closed_loop_cost"]) and math.isfinite(p["triggers"])]
+    for p in sorted(finite, key=lambda p: (p["triggers"], p["closed_loop_cost"])):
+        if p["closed_loop_cost"] < best:
+            out.append(p)
+            best = p["closed_loop_cost"]
+    return out
+
+
+def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, u_ref=None, progress: bool = False):
+    """Closed-loop cost against the number of solves over a grid of κ, for any system.
+
+    One κ mixes fewer solves with the model's quality; comparing controllers at one κ cannot
+    say which tracks better *for the same number of solves*. This runs each controller at every
+    κ from every start and returns, per controller, the mean solves and mean closed-loop cost per
+    κ and their lower-left front (what ``etmpc tradeoff --system`` prints and draws).
+
+    Parameters
+    ----------
+    plant : object or callable
+        As in :func:`~etmpc.simulate`.
+    make_controllers : callable
+        ``make_controllers(kappa)`` returns an :class:`~etmpc.EventTriggeredMPC`, or a dict of
+        them by name (e.g. the nominal and the learned controller with constants scaled by κ).
+    kappas : sequence of float
+        The κ grid (finite, > 0).
+    x0s : array_like, shape (n,) or (k, n)
+        One start or several; the outcomes are means over them.
+    steps : int
+        Closed-loop steps of each run (≥ 1).
+    reference : array_like, shape (n,)
+        r*.
+    u_ref : array_like or "equilibrium", optional
+        As in :func:`~etmpc.simulate`.
+    progress : bool, default False
+        A tqdm bar over the runs.
+
+    Returns
+    -------
+    Tradeoff
+
+    Raises
+    ------
+    InvalidArgumentError
+        A bad argument, or ``make_controllers`` returning something that is not a controller.
+        A run that raises does not: it is listed in ``failed`` and its κ's point is NaN.
+
+    Examples
+    --------
+    >>> import numpy as np, etmpc
+    >>> sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    >>> plant = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.006, 0.12])
+    >>> box = dict(x_min=[-2, -2], x_max=[2, 2], u_min=[-1], u_max=[1])
+    >>> mpc = etmpc.MPC(sys, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    >>> base = etmpc.Constants.compute(sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), reference=[0, 0],
+    ...                                horizon=10, **box)
+    >>> def make(kappa):
+    ...     return {"nominal": etmpc.EventTriggeredMPC(mpc, base.with_kappa(kappa).paper_trigger(0.5, 0.01))}
+    >>> t = etmpc.kappa_tradeoff(plant, make, [1e-9, 1e-3, 1.0], [[1.0, 0.0], [-1.0, 0.5]], 20, [0, 0])
+    >>> [p["kappa"] for p in t.points["nominal"]], t.failed
+    ([1e-09, 0.001, 1.0], [])
+    >>> t.points["nominal"][0]["triggers"] <= t.points["nominal"][-1]["triggers"]
+    True
+    """
+    try:
+        grid = [float(k) for k in kappas]
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"kappas: must be numbers, got {kappas!r}") from None
+    if not grid or any(not (math.isfinite(k) and k > 0) for k in grid):
+        raise InvalidArgumentError(f"kappas: need finite values > 0, got {grid}")
+    starts = np.atleast_2d(np.asarray(x0s, dtype=float))
+    if starts.ndim != 2 or starts.shape[0] < 1 or not np.all(np.isfinite(starts)):
+        raise InvalidArgumentError(
+            f"x0s: must be one start (n,) or starts (k, n) of finite values, got {np.shape(x0s)}"
+        )
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    if not callable(make_controllers):
+        raise InvalidArgumentError("make_controllers: must be callable, make_controllers(kappa) -> controller(s)")
+    from .controller import EventTriggeredMPC
+
+    def controllers(kappa) -> dict:
+        made = make_controllers(kappa)
+        made = made if isinstance(made, dict) else {getattr(made, "name", "controller"): made}
+        bad = [n for n, c in made.items() if not isinstance(c, EventTriggeredMPC)]
+        if not made or bad:
+            raise InvalidArgumentError(
+                f"make_controllers: must return an EventTriggeredMPC or a dict of them, got {type(made).__name__}"
+                + (f" with {bad}" if bad else "")
+            )
+        return made
+
+    runs = [(k, c) for k in grid for c in range(len(starts))]
+    if progress:
+        from tqdm import tqdm
+
+        runs = tqdm(runs, desc="kappa_tradeoff", leave=False)
+    outcomes: dict = {}
+    failed: list = []
+    made: dict = {}
+    for kappa, c in runs:
+        if c == 0:
+            made = controllers(kappa)
+        for name, ctrl in made.items():
+            try:
+                res = simulate(plant, ctrl, starts[c], int(steps), reference, u_ref=u_ref)
+                value = (float(res.triggered.sum()), float(res.closed_loop_cost()))
+            except (KeyboardInterrupt, InvalidArgumentError):
+                raise
+            except Exception as exc:
+                failed.append({"controller": name, "kappa": kappa, "x0": starts[c].tolist(), "error": f"{exc}"})
+                value = (math.nan, math.nan)
+            outcomes.setdefault(name, {}).setdefault(kappa, []).append(value)
+
+    def mean(values, i) -> float:
+        return float(np.mean([v[i] for v in values]))
+
+    points = {
+        name: [{"kappa": k, "triggers": mean(per[k], 0), "closed_loop_cost": mean(per[k], 1)} for k in grid]
+        for name, per in outcomes.items()
+    }
+    return Tradeoff(points, {n: front(p) for n, p in points.items()}, failed, int(steps))

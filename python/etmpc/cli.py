@@ -312,11 +312,81 @@ def _sweep(args) -> int:
     return _report_failures(failed, Path(args.out) / "sweep.csv")
 
 
+def _load_system(spec: str) -> dict:
+    """FUNCTION() of MODULE:FUNCTION (a module name or a .py path), checked to be a set-up dict."""
+    import importlib
+    import importlib.util
+
+    module_name, sep, func_name = spec.rpartition(":")
+    if not sep or not module_name or not func_name:
+        raise InvalidArgumentError(f"--system: expected MODULE:FUNCTION, got {spec!r}")
+    try:
+        if module_name.endswith(".py"):
+            loader = importlib.util.spec_from_file_location(Path(module_name).stem, module_name)
+            if loader is None or not Path(module_name).is_file():
+                raise ImportError(f"no file {module_name}")
+            module = importlib.util.module_from_spec(loader)
+            loader.loader.exec_module(module)  # type: ignore[union-attr]
+        else:
+            module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise InvalidArgumentError(f"--system: cannot import {module_name!r} ({exc})") from None
+    func = getattr(module, func_name, None)
+    if not callable(func):
+        raise InvalidArgumentError(f"--system: {module_name!r} has no function {func_name!r}")
+    setup = func()
+    missing = [
+        k for k in ("plant", "make_controllers", "x0s", "reference") if not isinstance(setup, dict) or k not in setup
+    ]
+    if missing:
+        raise InvalidArgumentError(f"--system: {spec}() must return a dict with {', '.join(missing)}")
+    return setup
+
+
+def _tradeoff_system(args) -> int:
+    """``etmpc tradeoff --system``: :func:`etmpc.kappa_tradeoff` on the user's set-up."""
+    from .calibrate import kappa_tradeoff
+
+    if args.scheduler is not None or args.jobs > 1 or args.resume:
+        raise InvalidArgumentError("--system: runs in this process; drop --scheduler, --jobs and --resume")
+    setup = _load_system(args.system)
+    kappas = setup.get("kappas", args.kappas)
+    steps = int(setup.get("steps", args.steps))
+    result = kappa_tradeoff(
+        setup["plant"], setup["make_controllers"], kappas, setup["x0s"], steps, setup["reference"],
+        u_ref=setup.get("u_ref"), progress=not args.json,
+    )  # fmt: skip
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {"points": result.points, "fronts": result.fronts, "failed": result.failed, "steps": result.steps}
+    (out / "tradeoff.json").write_text(json.dumps(doc, indent=2) + "\n")
+    result.plot(out / "tradeoff.png")
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 1 if result.failed else 0
+    names = list(result.fronts)
+    counts = sorted({p["triggers"] for pts in result.fronts.values() for p in pts})
+    print(
+        f"trade-off of {args.system} over {len(kappas)} κ, {steps} steps;"
+        " best mean closed-loop cost with at most n solves:"
+    )
+    print("  " + f"{'n':>6}" + "".join(f"{name:>18}" for name in names))
+    for n in counts:
+        best = result.best_with_at_most(n)
+        print("  " + f"{n:>6.1f}" + "".join(f"{best[name]:>18.4g}" for name in names))
+    print(f"wrote {args.out}/tradeoff.json and tradeoff.png")
+    for f in result.failed:
+        print(f"failed: {f['controller']} at κ = {f['kappa']:.3g} from {f['x0']}: {f['error']}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
 def _tradeoff(args) -> int:
     from .experiments import tradeoff
 
-    _check_engine_args(args)
     _check_out(args.out)
+    if args.system is not None:
+        return _tradeoff_system(args)
+    _check_engine_args(args)
     client = _connect(args)
     try:
         result = tradeoff.run_tradeoff(
@@ -473,6 +543,14 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="results/tradeoff", help="output folder (default: results/tradeoff)")
     _engine_arguments(p, "tradeoff.csv")
     p.add_argument("--json", action="store_true", help="print the result as JSON (no progress bar)")
+    p.add_argument(
+        "--system",
+        metavar="MODULE:FUNCTION",
+        default=None,
+        help="your own system instead of the paper's: FUNCTION() in MODULE (importable, or a .py path) returns "
+        "a dict with plant, make_controllers (kappa -> controller or dict of them), x0s, reference and "
+        "optionally kappas, steps, u_ref (see etmpc.kappa_tradeoff)",
+    )
     p.set_defaults(func=_tradeoff)
     args = parser.parse_args(argv)
     try:
