@@ -198,3 +198,25 @@ def test_a_tuned_window_picks_the_loo_best_pair_in_its_own_units_and_equals_the_
     assert etmpc.LSSVR.tune(Z, D, gammas, cs).input_scale_.tolist() != [1.0, 1.0]
     with pytest.raises(etmpc.InvalidArgumentError, match="^input_scale:"):
         etmpc.OnlineLSSVR.tune(Z, D, gammas, cs, input_scale=[1.0, -1.0])
+
+
+@pytest.mark.parametrize("outputs", [None, 2])
+def test_an_online_model_pickles_and_predicts_as_before(outputs):
+    import pickle
+
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(60, 3))
+    Y = rng.normal(size=(60,) if outputs is None else (60, outputs))
+    w = etmpc.OnlineLSSVR(window=40, gamma=0.7, c=1e3, input_scale=[1.0, 2.0, 0.5])
+    w.extend(X, Y)
+    copy = pickle.loads(pickle.dumps(w))
+    assert copy.window == 40 and copy.n_samples_ == 40 and copy.input_scale == w.input_scale
+    np.testing.assert_allclose(copy.predict(X[:7]), w.predict(X[:7]), rtol=1e-9, atol=1e-12)
+    assert copy.predict(X[:7]).shape == w.predict(X[:7]).shape
+    # it goes on learning like the original
+    copy.update(X[0], Y[0])
+    w.update(X[0], Y[0])
+    np.testing.assert_allclose(copy.predict(X[:7]), w.predict(X[:7]), rtol=1e-9, atol=1e-12)
+    # an empty model pickles too and stays empty
+    empty = pickle.loads(pickle.dumps(etmpc.OnlineLSSVR(window=5)))
+    assert empty.n_samples_ == 0 and empty.window == 5

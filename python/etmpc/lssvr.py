@@ -636,6 +636,25 @@ class OnlineLSSVR:
         """Refactors K + I/c of the current window from scratch (counted in :attr:`n_refactors_`)."""
         self._core.refit()
 
+    def __getstate__(self) -> dict:
+        # The compiled window does not pickle: its parameters and samples do (for Dask and
+        # multiprocessing). Unpickled, the window is refitted from them, which equals the original
+        # to rounding; the update and refactor counters start again.
+        state = {k: v for k, v in self.__dict__.items() if k != "_core"}
+        if self._single is not None:
+            state["_window"] = (self._core.window_inputs(), self._core.window_targets())
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        window = state.pop("_window", None)
+        self.__dict__.update(state)
+        single = self._single
+        self.clear()
+        if window is not None:
+            X, Y = window
+            self._core.extend(np.ascontiguousarray(X), np.ascontiguousarray(Y))
+            self._single = single
+
     def _check_fitted(self):
         if self._single is None:
             raise NotFittedError("This OnlineLSSVR has no samples yet: call update() first")
