@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..calibrate import front
 from ..errors import InvalidArgumentError
 from . import paper
 from ._engine import check_engine, run_logged
@@ -84,27 +85,6 @@ def _row(task, value, error) -> dict:
     if error is not None:
         return {**row, "status": "failed", "error": error}
     return {**row, **{k: FIELDS[k](value[1][k]) for k in OUTCOMES}, "status": "ok", "error": ""}
-
-
-def front(rows) -> list[dict]:
-    """The lower-left front of (solves, closed-loop cost): the rows no other row beats in both.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Each with ``"triggers"`` and ``"closed_loop_cost"``.
-
-    Returns
-    -------
-    list of dict
-        The front's rows, by number of solves (their costs strictly decrease).
-    """
-    out, best = [], math.inf
-    for r in sorted(rows, key=lambda r: (r["triggers"], r["closed_loop_cost"])):
-        if r["closed_loop_cost"] < best:
-            out.append(r)
-            best = r["closed_loop_cost"]
-    return out
 
 
 def run_tradeoff(
