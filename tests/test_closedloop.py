@@ -1032,7 +1032,7 @@ def test_references_and_start_states_are_checked_with_their_names():
     ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger())
     for call, match in [
         (lambda: ctrl.reset([True, False, True]), "^reference: must be numbers"),
-        (lambda: ctrl.reset("ab"), "^reference: cannot be converted"),
+        (lambda: ctrl.reset("ab"), "^reference: must be numbers, got strings"),
         (lambda: etmpc.simulate(etmpc.Unicycle(dt=T), ctrl, [np.nan, 0, 0], 3, REF), "^x0: needs 3 finite"),
         (
             lambda: etmpc.lqr_terminal_controller(

@@ -315,12 +315,6 @@ def _run_with(plant, ctrl):
 # a failure (XPASS) once fixed: drop the marker then.
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a measurement with |x| > ~1.3e154 (whose norm overflows) or one the learner refuses is "
-    "refused naming e, bound or y, and the run is stuck: the next step(x_new) says 'x: differs "
-    "from the state observed last' or 'bound: must be finite' (the failed observe kept its error)",
-)
 @settings(max_examples=10, deadline=None, phases=[Phase.explicit, Phase.generate])
 @example(kind="paper", glitch=1e200, at=3)
 @example(kind="paper+learner", glitch=1.7e308, at=3)
@@ -340,11 +334,6 @@ def test_after_a_refused_glitch_the_next_measurement_is_taken(kind, glitch, at):
         named(refused, "x")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="step/observe/reset take x and reference through np.asarray(dtype=float): a string, a "
-    "dict or an int beyond float range gives a raw ValueError, TypeError or OverflowError",
-)
 @settings(max_examples=10, deadline=None, phases=[Phase.explicit, Phase.generate])
 @example(op="step", value=["a", "b"])
 @given(
@@ -364,11 +353,6 @@ def test_measurements_of_the_wrong_kind_are_named(op, value):
     named(info.value, "x", "reference")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a trigger whose first check does not ask for a solve, or returns no decision, fails with "
-    "a bare AssertionError or AttributeError instead of an error naming the trigger",
-)
 @pytest.mark.parametrize("decision", ["never solves", "None"])
 def test_a_trigger_that_breaks_its_contract_is_named(decision):
     from types import SimpleNamespace
@@ -389,12 +373,6 @@ def test_a_trigger_that_breaks_its_contract_is_named(decision):
         ctrl.step(_X0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="OnlineLSSVR: a huge but accepted target (1e16, 1e200) leaves this window's predictions "
-    "wrong right after the update that drops it (by 6.6 for 1e16, 8.8e184 for 1e200), though the window "
-    "holds only good samples; the next update refactors and corrects them",
-)
 @pytest.mark.parametrize("huge", [1e16, 1e200])
 def test_a_huge_target_leaves_no_trace_once_it_left_the_window(huge):
     w = etmpc.OnlineLSSVR(window=6, gamma=0.5, c=100.0)
@@ -501,7 +479,6 @@ def test_a_bad_flag_value_is_a_one_line_usage_error_naming_the_flag(tmp_path_fac
     _assert_usage_error(code, err, flag)
 
 
-@pytest.mark.xfail(strict=True, reason="demo --window 2**64: a raw OverflowError traceback, exit 1")
 def test_a_window_beyond_int64_is_a_usage_error(tmp_path):
     code, err = _main([*_with(_FAST["demo"], "--window", str(2**64)), f"--out={tmp_path}"])
     _assert_usage_error(code, err, "--window")
@@ -591,11 +568,6 @@ def test_resume_on_a_damaged_cell_resumes_or_is_named_and_leaves_the_file(tmp_pa
         assert (out / "sweep.csv").read_bytes() == before
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="resume: a finished row naming a controller this version does not run gives a raw "
-    "KeyError traceback, exit 1",
-)
 def test_resume_names_a_row_of_an_unknown_controller(tmp_path_factory):
     out = tmp_path_factory.mktemp("resume")
     (out / "sweep.csv").write_text(_finished_sweep(tmp_path_factory).replace("standard_etmpc", "bogus_etmpc", 1))

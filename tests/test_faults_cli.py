@@ -162,3 +162,19 @@ def test_a_sweep_csv_that_is_a_folder_is_named_without_resume_too(tmp_path, caps
     assert main([*SWEEP, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"etmpc sweep: error: out: cannot write {tmp_path / 'sweep.csv'} (")
+
+
+def test_resume_and_a_fresh_run_refuse_a_fifo_and_a_device_instead_of_blocking(tmp_path, capsys):
+    import os
+
+    fifo = tmp_path / "fifo"
+    fifo.mkdir()
+    os.mkfifo(fifo / "sweep.csv")
+    dev = tmp_path / "dev"
+    dev.mkdir()
+    (dev / "sweep.csv").symlink_to("/dev/zero")
+    for folder, resume in [(fifo, True), (fifo, False), (dev, True)]:
+        args = [*SWEEP, "--out", str(folder)] + (["--resume"] if resume else [])
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert ("is unreadable (not a regular file)" if resume else "is not a regular file") in err, err

@@ -330,7 +330,7 @@ def test_an_is_affine_property_that_raises_is_reported():
 @pytest.mark.parametrize("eps_window", [2.5, "x", True, 0])
 def test_eps_window_must_be_a_positive_integer(eps_window):
     mpc = _scalar_mpc(ScalarInputSystem())
-    with pytest.raises(etmpc.InvalidArgumentError, match="^eps_window: must be an integer >= 1"):
+    with pytest.raises(etmpc.InvalidArgumentError, match="^eps_window: must be an integer in 1"):
         etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2), eps_window=eps_window)
 
 
@@ -360,3 +360,65 @@ def test_an_rti_controller_s_first_plan_is_a_full_solve_and_its_later_ones_real_
     full, one_qp = sqp.solve(X0, R), rti.solve(X0, R)
     np.testing.assert_allclose(res.inputs[:2], full.inputs[:2], rtol=1e-9, atol=1e-8)
     assert np.abs(one_qp.inputs[:2] - full.inputs[:2]).max() > 1e-2
+
+
+def test_objects_of_the_wrong_kind_are_refused_when_the_controller_is_made():
+    mpc = _scalar_mpc(ScalarInputSystem())
+    trig = etmpc.PeriodicTrigger(every=2)
+    for kwargs, match in [
+        ({"mpc": None}, "^mpc: must be an etmpc.MPC"),
+        ({"constants": {}}, "^constants: must be an etmpc.Constants"),
+        ({"terminal_controller": 5}, "^terminal_controller: must be a function"),
+        ({"eps_window": 2**64}, "^eps_window: must be an integer in"),
+        ({"eps_safety": "x"}, "^eps_safety:"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            etmpc.EventTriggeredMPC(**{"mpc": mpc, "trigger": trig, **kwargs})
+    with pytest.raises(etmpc.InvalidArgumentError, match="^controller: must be an etmpc.EventTriggeredMPC"):
+        etmpc.simulate(ScalarInputSystem(), mpc, [1, 0], 3, [0, 0])
+    with pytest.raises(etmpc.InvalidArgumentError, match="^make_controller: must be callable"):
+        etmpc.calibrate_kappa(None, ScalarInputSystem(), [1, 0], 3, [0, 0], target=1)
+    broken = ScalarInputSystem()
+    broken.f = 3
+    with pytest.raises(etmpc.InvalidTypeError, match="^system: f must be a method"):
+        _scalar_mpc(broken)
+
+
+def test_a_trigger_that_breaks_its_contract_is_named_at_the_step():
+    class NeverFirst:
+        def reset(self):
+            pass
+
+        def solved(self, x_err):
+            pass
+
+        def check(self, x_err, e):
+            from types import SimpleNamespace
+
+            return SimpleNamespace(solve=False, rule="mine", j=0, lhs=0.0, rhs=0.0)
+
+    ctrl = etmpc.EventTriggeredMPC(_scalar_mpc(ScalarInputSystem()), NeverFirst())
+    ctrl.reset([0, 0])
+    with pytest.raises(etmpc.InvalidArgumentError, match="^trigger: "):
+        ctrl.step([1, 0])
+
+
+def test_save_names_paths_it_cannot_write_and_takes_long_names(tmp_path):
+    import os
+
+    m = etmpc.LSSVR().fit(np.random.default_rng(0).normal(size=(10, 2)), np.arange(10.0))
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "file").write_text("x")
+    for path, match in [
+        ("", "^path: is empty"),
+        (tmp_path, "is a folder"),
+        (tmp_path / "no" / "m.json", "does not exist"),
+        (tmp_path / "file" / "m.json", "does not exist"),
+        (tmp_path / "fifo", "not a regular file"),
+    ]:
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            m.save(path)
+    assert (tmp_path / "fifo").exists() and not (tmp_path / "fifo").is_file()  # left alone
+    long = tmp_path / ("m" * 250)
+    m.save(long)
+    np.testing.assert_array_equal(etmpc.LSSVR.load(long).predict([[0.5, 0.5]]), m.predict([[0.5, 0.5]]))

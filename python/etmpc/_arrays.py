@@ -18,7 +18,7 @@ def to_float(name: str, value) -> np.ndarray:
         return arr.astype(np.float64, copy=False)
     except TypeError as exc:
         raise InvalidTypeError(f"{name}: cannot be converted to a float array ({exc})") from None
-    except ValueError as exc:
+    except (ValueError, OverflowError) as exc:
         raise InvalidArgumentError(f"{name}: cannot be converted to a float array ({exc})") from None
 
 
@@ -27,6 +27,8 @@ def real_vector(name: str, value) -> np.ndarray:
     arr = np.asarray(value)
     if arr.dtype == bool:
         raise InvalidArgumentError(f"{name}: must be numbers, got booleans")
+    if arr.dtype.kind in "US":  # numpy would parse "2" as 2.0
+        raise InvalidArgumentError(f"{name}: must be numbers, got strings {value!r}")
     return to_float(name, arr).reshape(-1)
 
 

@@ -109,6 +109,8 @@ def calibrate_kappa(
         raise InvalidArgumentError(
             f"log10_range: must be finite (low, high) with -300 < low < high < 300, got {log10_range}"
         )
+    if not callable(make_controller):
+        raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
     trials: list[tuple[float, int]] = []
     for _ in range(int(iters)):
         mid = (lo + hi) / 2

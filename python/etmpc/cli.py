@@ -486,7 +486,7 @@ def main(argv=None) -> int:
     p = sub.add_parser("demo", help="fit the LSSVR compensator to the paper's disturbance and report its error")
     p.add_argument("--out", default="results", help="folder for compensator.png and summary.json (default: results)")
     p.add_argument("--samples", type=_positive_int, default=400, help="training samples (default: 400)")
-    p.add_argument("--window", type=int, default=200, help="OnlineLSSVR window (default: 200)")
+    p.add_argument("--window", type=_positive_int, default=200, help="OnlineLSSVR window (default: 200)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed, >= 0 (default: 0)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_demo)

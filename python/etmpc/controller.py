@@ -186,10 +186,23 @@ class EventTriggeredMPC:
         safety_threshold: str = "auto",
         first_solve: str = "cold",
     ):
+        from .bounds import Constants
+        from .mpc import MPC
+
+        if not isinstance(mpc, MPC):
+            raise InvalidArgumentError(f"mpc: must be an etmpc.MPC, got {type(mpc).__name__}")
+        if constants is not None and not isinstance(constants, Constants):
+            raise InvalidArgumentError(f"constants: must be an etmpc.Constants or None, got {type(constants).__name__}")
+        if terminal_controller is not None and not callable(terminal_controller):
+            raise InvalidArgumentError(
+                f"terminal_controller: must be a function h(x) -> u or None, got {type(terminal_controller).__name__}"
+            )
+        if isinstance(eps_safety, bool) or not isinstance(eps_safety, (int, float, np.integer, np.floating)):
+            raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety!r}")
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
-        if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or eps_window < 1:
-            raise InvalidArgumentError(f"eps_window: must be an integer >= 1, got {eps_window!r}")
+        if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or not 0 < eps_window <= 1e9:
+            raise InvalidArgumentError(f"eps_window: must be an integer in 1 … 10⁹, got {eps_window!r}")
         if learner is not None and not isinstance(learner, OnlineLSSVR):
             raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
         from .bounds import Trigger
@@ -236,7 +249,7 @@ class EventTriggeredMPC:
         radii = safety_threshold == "radii"
         self.safety_threshold = "measured" if safety_threshold == "auto" else safety_threshold
         """What the safety rule checks the prediction error against: "measured", "radii" or "linear"."""
-        if self.safety and radii:
+        if self.safety and radii and constants is not None:  # radii needs constants (checked above)
             growth = constants.radii(1.0)
             if growth[-1] > 1e3 * mpc.horizon:
                 j = int(np.argmax(growth > 1e3))
@@ -414,11 +427,19 @@ class EventTriggeredMPC:
         with self._exclusive("observe"):
             return self._observe(x)
 
-    def _observe(self, x) -> None:
-        run = self._require_run()
-        x = np.asarray(x, dtype=float).reshape(-1)
+    def _measurement(self, run, x) -> np.ndarray:
+        """A measured state, checked before anything records it: n finite numbers whose distance
+        from r* does not overflow (the triggers' norms)."""
+        x = real_vector("x", x)
         if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
             raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {x}")
+        if not np.isfinite(np.linalg.norm(x - run.reference)):
+            raise InvalidArgumentError(f"x: {x} is too far from the reference (‖x − r*‖ overflows); a glitch?")
+        return x
+
+    def _observe(self, x) -> None:
+        run = self._require_run()
+        x = self._measurement(run, x)
         if not run.pending:
             if run.states:
                 raise InvalidArgumentError("x: this state was already observed; call step(x) to act on it")
@@ -432,12 +453,16 @@ class EventTriggeredMPC:
         g_k = np.zeros(self.mpc.nx) if g is None else np.asarray(g.predict_one(z), dtype=float).reshape(-1)
         d_k = x - f_nom
         # the one-step error of the prediction model, and the bound the last step assumed it under
-        run.model_error = float(np.linalg.norm(d_k - g_k))
+        model_error = float(np.linalg.norm(d_k - g_k))
+        if not math.isfinite(model_error):
+            raise InvalidArgumentError(f"x: {x} is too far from the model's prediction (its error overflows)")
+        if learner is not None:  # first: a refused sample leaves the run as it was
+            learner.update(z, d_k)
+        run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
         if learner is not None:
-            learner.update(z, d_k)
             run.eps = self.eps_safety * max(run.recent)
         run.dist.append(d_k)
         run.dist_pred.append(g_k)
@@ -484,7 +509,7 @@ class EventTriggeredMPC:
         if not bound > 0:  # nothing to check e against
             return math.nan
         j = run.since
-        if self.safety_threshold == "radii":
+        if self.safety_threshold == "radii" and self.constants is not None:
             return float(self.constants.radii(float(bound))[min(j, self.mpc.horizon)])
         return j * float(bound)
 
@@ -514,15 +539,14 @@ class EventTriggeredMPC:
         if run.pending or not run.states:
             self.observe(x)
         else:
-            given = np.asarray(x, dtype=float).reshape(-1)
+            given = real_vector("x", x)
             if given.shape != run.states[-1].shape or not np.array_equal(given, run.states[-1]):
                 if run.retry is None:
                     raise InvalidArgumentError(
                         "x: differs from the state observed last; step(x) acts on the newest measurement, "
                         "observe(x) records the final one of a run"
                     )
-                if given.shape != (self.mpc.nx,) or not np.all(np.isfinite(given)):
-                    raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {given}")
+                given = self._measurement(run, given)
                 # The last step raised before acting: this measurement replaces the one it could not
                 # act on (nothing is learned from it, as the input applied in between is unknown).
                 run.states[-1] = given.copy()
@@ -536,7 +560,7 @@ class EventTriggeredMPC:
         if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
             decision = run.retry
         else:
-            decision = trig.check(x_err, e)
+            decision = _checked(trig.check(x_err, e), first=run.plan is None)
             if not decision.solve:
                 decision = self._safety_check(run, x, e, decision.rule == "quiet") or decision
             run.retry = decision  # until this step has acted
@@ -642,6 +666,20 @@ class EventTriggeredMPC:
             dt=None if dt is None else float(dt),
             safety_threshold=np.array(run.allowed, dtype=float),
         )
+
+
+def _checked(decision, first: bool):
+    """A trigger's decision, held to the :class:`~etmpc.Trigger` contract (a user's rule may not)."""
+    solve = getattr(decision, "solve", None)
+    if not isinstance(solve, (bool, np.bool_)) or not isinstance(getattr(decision, "rule", None), str):
+        raise InvalidArgumentError(
+            f"trigger: check must return a decision with a bool solve and a str rule, got {decision!r}"
+        )
+    if first and not solve:
+        raise InvalidArgumentError(
+            f"trigger: its first check of a run (no plan yet) must ask for a solve (rule 'initial'), got {decision!r}"
+        )
+    return decision
 
 
 @dataclass

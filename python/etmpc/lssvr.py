@@ -365,10 +365,19 @@ class LSSVR(RegressorBase):
         """
         model, single = self._fitted_pair()
         doc = {"format": _FILE_FORMAT, "single_output": single, "model": json.loads(model.to_json())}
+        if os.fspath(_path(path)) == "":
+            raise InvalidArgumentError("path: is empty")
         # a link is written through (its target replaced), as open(path, "w") would
         target = os.path.realpath(_path(path))
         folder, name = os.path.split(target)
-        tmp = os.path.join(folder, f".{name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        if os.path.isdir(target):
+            raise InvalidArgumentError(f"path: {os.fspath(path)!r} is a folder; give a file in it")
+        if os.path.exists(target) and not os.path.isfile(target):
+            raise InvalidArgumentError(f"path: {os.fspath(path)!r} is not a regular file (a device or a FIFO)")
+        if not os.path.isdir(folder):
+            raise InvalidArgumentError(f"path: the folder {folder!r} does not exist")
+        # the temporary name is the target's, shortened where it would pass the name limit
+        tmp = os.path.join(folder, f".{name[:200]}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
         try:
             with open(tmp, "x", encoding="utf-8") as fh:  # "x": the umask's permissions, as open(path, "w")
                 json.dump(doc, fh)

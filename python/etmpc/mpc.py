@@ -206,6 +206,9 @@ def _per_stage(name, v, width, stages, label):
 
 def _dimensions(system, Q, R):
     """(n, m) from the system when it says, else from Q and R (a Python system without nx/nu)."""
+    for method in ("f", "jacobians"):
+        if hasattr(system, method) and not callable(getattr(system, method)):
+            raise InvalidTypeError(f"system: {method} must be a method {method}(x, u), got {getattr(system, method)!r}")
     n, m = getattr(system, "nx", None), getattr(system, "nu", None)
     for name, value in (("nx", n), ("nu", m)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):

@@ -241,6 +241,10 @@ def simulate(
     >>> int(res.triggered.sum()), res.states.shape, sorted(res.summary())[:3]
     (4, (11, 3), ['closed_loop_cost', 'final_error', 'input_variation'])
     """
+    from .controller import EventTriggeredMPC
+
+    if not isinstance(controller, EventTriggeredMPC):
+        raise InvalidArgumentError(f"controller: must be an etmpc.EventTriggeredMPC, got {type(controller).__name__}")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
     x = real_vector("x0", x0)

@@ -107,7 +107,7 @@ impl TriggerParams {
             return Err(BoundsError::invalid("sigma", format!("must lie in (0, 1), got {}", self.sigma)));
         }
         check_nonnegative("bound", self.bound)?;
-        if !(self.quiet_limit >= 0.0) {
+        if self.quiet_limit.is_nan() || self.quiet_limit < 0.0 {
             return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {}", self.quiet_limit)));
         }
         Ok(())
@@ -144,7 +144,7 @@ impl TriggerParams {
 
     /// Sets the quiet region's limit (≥ 0; ∞ for none).
     pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
-        if !(limit >= 0.0) {
+        if limit.is_nan() || limit < 0.0 {
             return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {limit}")));
         }
         self.quiet_limit = limit;

@@ -25,6 +25,10 @@ use super::kernel::Kernel;
 use super::simd::{self, Centers};
 use crate::error::{LssvrError, Result};
 
+/// How much larger than every target that stays a dropped one must be for the window to be
+/// refactored (its rounding errors, ~1e-16 of it, would pass 1e-8 of the rest).
+const OUTLIER_RATIO: f64 = 1e8;
+
 /// Hyper-parameters of the sliding-window model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OnlineParams {
@@ -230,6 +234,15 @@ impl OnlineLssvr {
         simd::sq_dists(&z, stay, &mut h);
         simd::kernel_in_place(self.params.kernel, &mut h);
 
+        // A dropped target far larger than every one that stays leaves rounding errors of its
+        // size in the forward solutions (the rotations mix it into the other rows): refactor.
+        let outlier_leaves = full && {
+            let m = self.n_outputs;
+            let largest = |rows: &[f64]| rows.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let t = self.window_targets();
+            let (dropped, staying) = (largest(&t[..m]), largest(&t[m..]).max(largest(y)));
+            dropped > OUTLIER_RATIO * staying
+        };
         let mut factor_ok = if full {
             self.drop_oldest_and_substitute(&mut h)
         } else {
@@ -247,7 +260,7 @@ impl OnlineLssvr {
         if factor_ok {
             self.dual = self.finish();
         }
-        if !factor_ok || self.drifted() || !self.dual.predicts_finite() {
+        if !factor_ok || outlier_leaves || self.drifted() || !self.dual.predicts_finite() {
             self.refactor()?;
         }
         if !self.dual.predicts_finite() {

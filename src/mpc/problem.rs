@@ -6,6 +6,9 @@ use crate::error::MpcError;
 
 type Result<T> = std::result::Result<T, MpcError>;
 
+/// The largest weight entry: a cost ‖x‖²_W with entries of x up to 1e100 still fits in a double.
+const MAX_WEIGHT: f64 = 1e100;
+
 /// min Σᵢ₌₀^{N−1} ‖xᵢ − rᵢ‖²_Q + ‖uᵢ − u_refᵢ‖²_R + ‖x_N − r_N‖²_P over boxes on u and x, with an
 /// optional terminal ellipsoid (x_N − r_N)ᵀP(x_N − r_N) ≤ α_v. Matrices are row-major.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,6 +93,13 @@ impl MpcProblem {
             ));
         }
         for (arg, m, n, strict) in [("Q", &self.q, nx, false), ("R", &self.r, nu, true), ("P", &self.p, nx, false)] {
+            // A cost ‖x‖²_W overflows for weights this large (and the eigenvalues come out inf).
+            if let Some(w) = m.iter().find(|w| w.abs() > MAX_WEIGHT) {
+                return Err(MpcError::invalid(
+                    arg,
+                    format!("entries must be at most {MAX_WEIGHT:e} in size (a cost of such weights overflows), got {w:e}"),
+                ));
+            }
             let ev = sym_eigenvalues(arg, m, n)?;
             let min = ev.iter().copied().fold(f64::INFINITY, f64::min);
             let max = ev.iter().copied().fold(0.0f64, |a, b| a.max(b.abs()));

@@ -377,7 +377,7 @@ impl Mpc {
     }
 
     /// Solves (11) from x₀ towards `reference`, starting from `warm` (see
-    /// [`Mpc::initial_iterate`]), with state boxes tightened by
+    /// `Mpc::initial_iterate`), with state boxes tightened by
     /// `radii[j]` at step j when given.
     pub fn solve(
         &mut self,

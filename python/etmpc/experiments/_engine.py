@@ -187,6 +187,10 @@ def _parse(text: str, kind):
     return kind(text)
 
 
+MAX_LOG_BYTES = 1 << 30
+"""The largest CSV log ``--resume`` reads (a sweep's rows take a few hundred bytes each)."""
+
+
 class CsvLog:
     """A CSV file that rows are appended to as their tasks finish, flushed per task, so that an
     interrupted run keeps what finished.
@@ -211,6 +215,8 @@ class CsvLog:
         # e.g. for rows of another run, leaves the file as it was).
         self._keep: int | None = recovered[1] if recovered is not None else None
         if recovered is None:
+            if self.path.exists() and not self.path.is_file():  # a FIFO would block the open
+                raise InvalidArgumentError(f"out: cannot write {self.path} (it exists and is not a regular file)")
             try:
                 with open(self.path, "w", newline="", encoding="utf-8") as fh:
                     csv.writer(fh).writerow(self.fields)
@@ -228,6 +234,11 @@ class CsvLog:
         """``(rows, length)``: the rows of the file and the length of its complete lines, or None
         for an empty file. Reads only: anything it cannot use raises before the file is touched."""
         try:
+            # a FIFO would block and a device (a link to /dev/zero) never end: regular files only
+            if not self.path.is_file():
+                raise self._unreadable("not a regular file")
+            if self.path.stat().st_size > MAX_LOG_BYTES:
+                raise self._unreadable(f"larger than {MAX_LOG_BYTES} bytes, not a log this program wrote")
             data = self.path.read_bytes()
         except OSError as exc:
             raise self._unreadable(exc.strerror or str(exc)) from None
@@ -266,6 +277,9 @@ class CsvLog:
                 empty = [k for k, kind in self.fields.items() if kind is not str and row[k] is None]
                 if empty:
                     raise self._unreadable(f"line {line}: the finished task's row has no {', '.join(empty)}")
+                negative = [k for k, kind in self.fields.items() if kind is int and row[k] < 0]
+                if negative:  # every integer column is a count, a step or a seed
+                    raise self._unreadable(f"line {line}: the finished task's row has a negative {', '.join(negative)}")
             parsed.append(row)
         return parsed, len(data)
 
@@ -288,7 +302,7 @@ class CsvLog:
 
 
 def run_logged(
-    fn, tasks, key, rows_of, *, csv_path, fields, resume, rows_per_task, row_order=None, **engine
+    fn, tasks, key, rows_of, *, csv_path, fields, resume, rows_per_task, row_order=None, controllers=None, **engine
 ) -> list[dict]:
     """Runs the tasks with :func:`run_tasks` and returns their rows in task order.
 
@@ -301,7 +315,7 @@ def run_logged(
         csv_path = Path(csv_path)
         csv_path.parent.mkdir(parents=True, exist_ok=True)
         log = CsvLog(csv_path, fields, resume)
-        done = finished_tasks(log.previous, [key(t) for t in tasks], key, rows_per_task, str(log.path))
+        done = finished_tasks(log.previous, [key(t) for t in tasks], key, rows_per_task, str(log.path), controllers)
     todo = [i for i, t in enumerate(tasks) if key(t) not in done]
     fresh: dict = {}
 
@@ -334,7 +348,7 @@ def write_csv(path, fields, rows) -> None:
     os.replace(tmp, path)
 
 
-def finished_tasks(previous, keys, key_of, rows_per_task: int, source: str) -> dict:
+def finished_tasks(previous, keys, key_of, rows_per_task: int, source: str, controllers=None) -> dict:
     """The tasks a resumed run can skip: ``{key: rows}`` for each key of ``keys`` with
     ``rows_per_task`` rows of status "ok" among ``previous`` (failed tasks run again).
 
@@ -348,6 +362,11 @@ def finished_tasks(previous, keys, key_of, rows_per_task: int, source: str) -> d
             raise InvalidArgumentError(
                 f"resume: {source} holds a row of another run (task {key}); resume with the same parameters, "
                 "or run without resume or into another folder"
+            )
+        if controllers is not None and row.get("controller") not in controllers:
+            raise InvalidArgumentError(
+                f"resume: {source} is unreadable (a row of the controller {row.get('controller')!r}, which this "
+                f"run does not have: {', '.join(controllers)}); run without resume or into another folder"
             )
         if row["status"] == "ok":
             by_key.setdefault(key, {})[row.get("controller")] = row

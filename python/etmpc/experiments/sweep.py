@@ -223,6 +223,7 @@ def run_sweep(
         resume=resume,
         rows_per_task=len(paper.CONTROLLERS),
         row_order=lambda r: order[r["controller"]],
+        controllers=paper.CONTROLLERS,
         executor=executor,
         jobs=jobs,
         progress=progress,

@@ -158,6 +158,7 @@ def run_tradeoff(
         fields=FIELDS,
         resume=resume,
         rows_per_task=1,
+        controllers=EVENT_TRIGGERED,
         executor=executor,
         jobs=jobs,
         progress=progress,
