@@ -56,14 +56,14 @@ print(f"L_f = {consts.lf:.3f}, L_g = {consts.lg:.3f}, L_V = {consts.lv:.1f}, L_c
 
 
 def controller(kind: str, kappa: float, safety: bool = True) -> etmpc.EventTriggeredMPC:
-    c = consts.with_kappa(kappa)
+    scaled = consts.with_kappa(kappa)
     if kind == "periodic_mpc":
         return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
-    trigger = c.paper_trigger(sigma=0.5, bound=gamma)
+    trigger = scaled.paper_trigger(sigma=0.5, bound=gamma)
     if kind == "standard_etmpc":
-        return etmpc.EventTriggeredMPC(mpc, trigger, constants=c, name=kind, safety_box=X_BOX, safety=safety)
+        return etmpc.EventTriggeredMPC(mpc, trigger, constants=scaled, name=kind, safety_box=X_BOX, safety=safety)
     return etmpc.EventTriggeredMPC(
-        mpc, trigger, learner=learner(), pretrain=(Z, D), constants=c, name=kind, safety_box=X_BOX
+        mpc, trigger, learner=learner(), pretrain=(Z, D), constants=scaled, name=kind, safety_box=X_BOX
     )
 
 

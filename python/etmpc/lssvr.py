@@ -4,8 +4,8 @@ The compensator learns the unknown part d of x⁺ = f(x, u) + d(x, u) from sampl
 z = (x, u) ∈ R^(n+m) and targets d ∈ R^n, so that the prediction model f̂ = f + g is closer to
 the plant (ε, the bound on ‖d − g‖, is smaller than γ, the bound on ‖d‖).
 
-* :class:`LSSVR` fits a batch of samples once (and :meth:`LSSVR.tune` picks γ and c by
-  leave-one-out); use it for a compensator trained offline.
+* :class:`LSSVR` fits a batch of samples once (and :meth:`LSSVR.tune` picks the kernel width β and
+  the weight c by leave-one-out); use it for a compensator trained offline.
 * :class:`OnlineLSSVR` keeps the last W samples and updates its fit in O(W²) per sample; use it
   inside the closed loop (``EventTriggeredMPC(learner=...)``).
 
@@ -57,9 +57,9 @@ class LSSVR(RegressorBase):
     """Least-squares support vector regression with a radial kernel and a bias.
 
     Solves the dual of min ½‖w‖² + c/2 Σ ξᵢ² s.t. yᵢ = ⟨w, φ(xᵢ)⟩ + b + ξᵢ with one Cholesky
-    factor of K + I/c shared by all outputs; g(x) = Σᵢ αᵢ k(x, xᵢ) + b. The bordered KKT system of
+    factor of K + I/c shared by all outputs; g(x) = Σᵢ aᵢ k(x, xᵢ) + b. The bordered KKT system of
     Section V is solved without an LU: with H = K + I/c, solve Hη = 1 and Hν = Y, then
-    b = 1ᵀν / 1ᵀη and α = ν − η bᵀ. A fit costs O(l³/3) for l samples, a prediction O(l·d).
+    b = 1ᵀν / 1ᵀη and a = ν − η bᵀ. A fit costs O(l³/3) for l samples, a prediction O(l·d).
 
     The estimator follows scikit-learn's conventions (keyword-only constructor,
     ``get_params``/``set_params``, ``fit`` returns self, fitted attributes end in ``_``, ``score``
@@ -68,10 +68,10 @@ class LSSVR(RegressorBase):
     Parameters
     ----------
     kernel : {"rbf", "laplacian"}, default "rbf"
-        ``"rbf"``: k = exp(−γ‖a − b‖²). ``"laplacian"``: k = exp(−γ‖a − b‖), the paper's form
-        exp(c₁‖a − b‖/c₂) with γ = −c₁/c₂.
+        ``"rbf"``: k(z, z') = exp(−β‖z − z'‖²). ``"laplacian"``: k = exp(−β‖z − z'‖), the paper's
+        form exp(c₁‖z − z'‖/c₂) with β = −c₁/c₂.
     gamma : float > 0, default 0.5
-        Kernel width γ, in 1/(input unit)² for "rbf" (1/(input unit) for "laplacian"), measured
+        The kernel width β, in 1/(input unit)² for "rbf" (1/(input unit) for "laplacian"), measured
         in standardised units when ``standardize``.
     c : float > 0, default 1e3
         Weight of the squared errors; large c interpolates the data, small c smooths.
@@ -81,7 +81,7 @@ class LSSVR(RegressorBase):
     Attributes
     ----------
     alpha_ : numpy.ndarray, shape (l,) or (l, n_outputs)
-        The dual coefficients αᵢ (1-D when fit with 1-D y).
+        The dual coefficients aᵢ (1-D when fit with 1-D y).
     bias_ : float or numpy.ndarray of shape (n_outputs,)
         The bias b.
     n_samples_ : int
@@ -118,7 +118,7 @@ class LSSVR(RegressorBase):
         self.kernel = kernel
         """The kernel, "rbf" or "laplacian" (a constructor parameter: refit after changing it)."""
         self.gamma = gamma
-        """The kernel width γ."""
+        """The kernel width β."""
         self.c = c
         """The weight c of the squared errors."""
         self.standardize = standardize
@@ -200,7 +200,7 @@ class LSSVR(RegressorBase):
         y : array_like, shape (l,) or (l, n_outputs)
             The targets.
         gammas : sequence of float
-            The kernel widths γ to try (> 0).
+            The kernel widths β to try (> 0).
         cs : sequence of float
             The weights c to try (> 0).
         kernel : {"rbf", "laplacian"}, default "rbf"
@@ -341,7 +341,7 @@ class LSSVR(RegressorBase):
     def lipschitz_bound(self) -> float:
         """A global upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b.
 
-        It is L_k ‖(Σᵢ |αᵢⱼ|)ⱼ‖ / minₖ sₖ, with L_k the kernel's Lipschitz constant and sₖ the
+        It is L_k ‖(Σᵢ |aᵢⱼ|)ⱼ‖ / minₖ sₖ, with L_k the kernel's Lipschitz constant and sₖ the
         input scales (so in the original units). Valid everywhere, and usually 10²–10³× larger than the slopes g has
         on its data: :func:`etmpc.bounds.sampled_lipschitz` estimates those.
 
@@ -468,7 +468,7 @@ class OnlineLSSVR:
     kernel : {"rbf", "laplacian"}, default "rbf"
         The kernel, as in :class:`LSSVR`.
     gamma : float > 0, default 0.5
-        Kernel width γ, in the scaled units x / ``input_scale``.
+        The kernel width β, in the scaled units z / ``input_scale``.
     c : float > 0, default 1e3
         Weight of the squared errors.
     input_scale : array_like of shape (d,), optional
@@ -530,7 +530,7 @@ class OnlineLSSVR:
         in the window's own units (inputs divided by ``input_scale``, not standardised), filled
         with the last ``window`` rows of the data.
 
-        :meth:`LSSVR.tune` standardises by default, so its γ is not the window's; this picks the
+        :meth:`LSSVR.tune` standardises by default, so its β is not the window's; this picks the
         pair by :meth:`LSSVR.tune` on ``X / input_scale`` without standardising (the window and
         that batch fit agree on the same samples to rounding).
 
@@ -747,7 +747,7 @@ class OnlineLSSVR:
 
     @property
     def alpha_(self) -> np.ndarray:
-        """The dual coefficients, shape (n_samples_,) or (n_samples_, n_outputs), oldest first."""
+        """The dual coefficients aᵢ, shape (n_samples_,) or (n_samples_, n_outputs), oldest first."""
         return _squeeze(self._check_fitted().alpha, bool(self._single))
 
     @property

@@ -84,7 +84,7 @@ class DemoSummary:
     dt: float
     """T (seconds)."""
     gamma: float
-    """The tuned kernel width γ."""
+    """The tuned kernel width β (the ``gamma`` argument)."""
     c: float
     """The tuned weight c."""
     fit_seconds: float

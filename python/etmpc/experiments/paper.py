@@ -75,7 +75,7 @@ class Setting:
     window: int = 400
     """The OnlineLSSVR window W."""
     gamma_kernel: float = 0.5
-    """The compensator's kernel width γ (in units scaled by :attr:`input_scale`)."""
+    """The compensator's kernel width β (its ``gamma``, in units scaled by :attr:`input_scale`)."""
     c: float = 1e4
     """The compensator's weight c."""
     seed: int = 0
