@@ -25,11 +25,13 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - User guide:
+      - How it works: guide/concepts.md
       - The compensator: guide/compensator.md
       - Bounds and triggers: guide/triggers.md
       - The MPC: guide/mpc.md
       - The closed loop: guide/closed-loop.md
       - Your own system: guide/your-system.md
+      - "A 4-state system: the cart-pole": guide/cartpole.md
       - Experiments: guide/experiments.md
   - Examples: examples.md
   - API reference:

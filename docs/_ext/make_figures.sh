@@ -8,6 +8,7 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 cd "$work"
 img="$root/docs/img" snip="$root/docs/snippets"
+python "$root/docs/_ext/concept_figures.py" "$img"   # the drawings of guide/concepts.md
 etmpc paper --out results > "$snip/paper.txt"
 etmpc demo --out results > "$snip/demo.txt"
 python "$root/examples/pendulum.py" --out results/pendulum > "$snip/pendulum.txt"
