@@ -34,9 +34,25 @@ def block_diagram(path):
     w, h = 2.3, 1.25
     box(ax, (0.3, 3.6), w, h, "plant", "x⁺ = f(x, u) + d(x, u)\nd unknown", "#f2f2f2")
     box(ax, (3.4, 3.6), w, h, "learner g", "OnlineLSSVR: learns\nd_k = x_(k+1) − f(x_k, u_k)", "#dbe9f6")
-    box(ax, (6.5, 3.6), w, h, "ε estimate", "eps_safety × the largest\none-step error of f + g\nover eps_window steps", "#dbe9f6")
+    box(
+        ax,
+        (6.5, 3.6),
+        w,
+        h,
+        "ε estimate",
+        "eps_safety × the largest\none-step error of f + g\nover eps_window steps",
+        "#dbe9f6",
+    )
     box(ax, (6.5, 1.1), w, h, "trigger", "paper rules (19)–(21),\nquiet region, horizon lapse,\nsafety rule", "#fde9c9")
-    box(ax, (3.4, 1.1), w, h, "MPC", "solves (11) on f + g\nfrom x: a plan of N inputs\n(only when triggered)", "#e2f0d9")
+    box(
+        ax,
+        (3.4, 1.1),
+        w,
+        h,
+        "MPC",
+        "solves (11) on f + g\nfrom x: a plan of N inputs\n(only when triggered)",
+        "#e2f0d9",
+    )
     box(ax, (0.3, 1.1), w, h, "control law (13)", "the plan's input j,\nthen h(x) once the\nplan is spent", "#e2f0d9")
     arrow(ax, (2.6, 4.22), (3.4, 4.22), "x_k", (3.0, 4.45))
     arrow(ax, (5.7, 4.22), (6.5, 4.22), "errors", (6.1, 4.45))
@@ -46,8 +62,8 @@ def block_diagram(path):
     arrow(ax, (3.4, 1.72), (2.6, 1.72), "plan", (3.0, 2.0))
     arrow(ax, (4.55, 3.6), (4.55, 2.35), "f + g", (4.95, 2.95))
     arrow(ax, (1.45, 2.35), (1.45, 3.6), "u_k", (1.15, 2.95))
-    ax.text(5.5, 0.45, "once per sample k: learn from the last transition, decide, solve if told to, apply the next input",
-            ha="center", fontsize=9)  # fmt: skip
+    note = "once per sample k: learn from the last transition, decide, solve if told to, apply the next input"
+    ax.text(5.5, 0.45, note, ha="center", fontsize=9)  # fmt: skip
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
