@@ -8,6 +8,8 @@
 * The MPC's problem as a CasADi NLP (``ocp_nlp``) and ``Peer``, IPOPT or fatrop on it as
   independent solvers. Stage-ordered multiple shooting, as DESIGN.md sets the peers up:
   w = [x0, u0, x1, u1, …, xN], dynamics x_{k+1} − f(x_k, u_k) = 0, x0 fixed by its bounds.
+* What a figure draws: ``png_size`` (a written PNG's pixels), ``has_line`` and ``by_gid`` (the
+  data of an axis' lines), so that plot tests check the data drawn, not a file's size.
 
 CasADi is imported only by the functions that need it. The tests import this module by name
 (pytest puts tests/ on the path); ``benches/compare.py`` loads this one file by its path.
@@ -196,3 +198,33 @@ class Peer:
         out = self.solver(x0=self._guess(X, U), p=self._params(x0, x_ref, u_ref), **self._bounds(x0))
         X, U = self.split(out["x"].full())
         return float(out["f"]), X, U, bool(self.solver.stats()["success"])
+
+
+def png_size(path):
+    """(width, height) in pixels of a PNG file, from its header; raises on anything else."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    assert head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR", f"{path} is not a PNG"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def lines_of(ax):
+    """The (x, y) data of every Line2D of an axis, as float arrays."""
+    return [(np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)) for ln in ax.get_lines()]
+
+
+def has_line(ax, x, y):
+    """Whether the axis draws a line with exactly this data (NaN matching NaN)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return any(
+        a.shape == x.shape and b.shape == y.shape and np.array_equal(a, x, equal_nan=True)
+        and np.array_equal(b, y, equal_nan=True)
+        for a, b in lines_of(ax)
+    )  # fmt: skip
+
+
+def by_gid(ax, gid):
+    """The line of an axis with this gid."""
+    found = [ln for ln in ax.get_lines() if ln.get_gid() == gid]
+    assert len(found) == 1, f"{len(found)} lines with gid {gid!r}"
+    return np.asarray(found[0].get_xdata(), float), np.asarray(found[0].get_ydata(), float)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+from fixtures import png_size
 
 from etmpc.cli import main
 
@@ -19,7 +20,7 @@ def test_demo_writes_figure_and_summary(tmp_path, capsys):
         "fit_seconds": printed["fit_seconds"],
         "predict_one_microseconds": printed["predict_one_microseconds"],
     }
-    assert (tmp_path / "compensator.png").stat().st_size > 10_000
+    assert png_size(tmp_path / "compensator.png") == (1560, 456)  # 13 × 3.8 in at 120 dpi
     # a working compensator explains most of the disturbance on fresh points
     assert saved["test_rmse"] < 0.25 * saved["disturbance_max_abs"]
     assert saved["sampled_max_jacobian_norm"] <= saved["lipschitz_bound"]

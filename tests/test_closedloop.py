@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from fixtures import by_gid, has_line, png_size
 
 import etmpc
 from etmpc.cli import main
@@ -93,7 +94,7 @@ def test_paper_cli_writes_figure_and_summary(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert printed["controllers"] == saved["controllers"] and saved["steps"] == 20
-    assert (tmp_path / "figure1.png").stat().st_size > 20_000
+    assert png_size(tmp_path / "figure1.png") == (1650, 880)  # 15 × 8 in at 110 dpi
     for row in saved["controllers"].values():
         assert set(row) >= {"triggers", "tracking_cost", "final_error", "input_variation", "solve_time_median_ms"}
 
@@ -135,7 +136,7 @@ def test_sweep_writes_csv_json_figure_and_parallel_equals_serial(tmp_path):
     lines = (tmp_path / "sweep.csv").read_text().splitlines()
     assert lines[0].startswith("delta,trial,controller") and len(lines) == 1 + len(rows1)
     assert json.loads((tmp_path / "sweep.json").read_text())["kappa"] == kappa
-    assert (tmp_path / "sweep.png").stat().st_size > 10_000
+    assert png_size(tmp_path / "sweep.png") == (1210, 440)  # 11 × 4 in at 110 dpi
     # without a disturbance the periodic controllers still solve every step
     assert agg1["periodic_mpc"]["0.0"]["triggers"] == 25
     with pytest.raises(etmpc.InvalidArgumentError, match="^deltas:"):
@@ -548,12 +549,21 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
     ):
         results.append(etmpc.simulate(plant, ctrl, np.ones(n), 12, np.zeros(n)))
     for r in results:
-        r.plot(tmp_path / f"{r.name}.png")
-        assert (tmp_path / f"{r.name}.png").stat().st_size > 10_000
+        fig = r.plot()
+        _check_drawn(fig, r)
+        r.plot(tmp_path / f"{r.name}.png")  # the same figure, written: 9 in wide at 110 dpi
+        assert png_size(tmp_path / f"{r.name}.png")[0] == 990
+    fig = etmpc.plot.compare(results)
+    for j, r in enumerate(results):
+        for i in range(n):  # each run's states, and its cumulative solves in the last panel
+            assert has_line(fig.axes[i], r.time, r.states[:, i])
+        assert has_line(fig.axes[-1], r.time[:-1], np.cumsum(r.triggered))
+        legend = fig.axes[0].get_legend().get_texts()[j].get_text()
+        assert legend.startswith(f"{r.name}: {int(r.triggered.sum())} solves")
     etmpc.plot.compare(results, tmp_path / "compare.png")
-    assert (tmp_path / "compare.png").stat().st_size > 10_000
+    assert png_size(tmp_path / "compare.png") == (990, 220 * (n + m + 1))
     fig = results[1].plot()
-    assert len(fig.axes) == 5  # the learned run has the disturbance panel
+    assert len(fig.axes) == 6  # the learned run has the disturbance panel
     # A LinearSystem has no sample time: the axes count steps; the unicycle's show time.
     assert results[0].dt is None and {a.get_xlabel() for a in fig.axes} == {"step k"}
     timed = etmpc.simulate(
@@ -565,12 +575,52 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 
 
+def _check_drawn(fig, r):
+    """plot_result's panels draw the run's own arrays: states, inputs, the rules' two sides, the
+    prediction error against the bound and, after learning, the disturbance."""
+    n, m = r.states.shape[1], r.inputs.shape[1]
+    rows = len(fig.axes) - (5 if np.any(r.disturbance_predicted != 0) else 4)
+    ax = fig.axes
+    for i in range(n):
+        assert has_line(ax[i if rows > 1 else 0], r.time, r.states[:, i])
+    for i in range(m):
+        assert has_line(ax[rows], r.time[:-1], r.inputs[:, i])
+    sides = r.trigger_sides
+    for gid, col in (("lhs", 0), ("rhs", 1)):
+        x, y = by_gid(ax[rows + 2], gid)
+        np.testing.assert_array_equal(x, r.time[:-1])
+        np.testing.assert_array_equal(y, np.where(sides[:, col] > 0, sides[:, col], np.nan))
+    assert np.isfinite(by_gid(ax[rows + 2], "lhs")[1]).sum() == np.sum(sides[:, 0] > 0)
+    x, y = by_gid(ax[rows + 3], "error")
+    np.testing.assert_array_equal(y, np.where(r.prediction_errors > 0, r.prediction_errors, np.nan))
+    assert "multi-step" in ax[rows + 3].get_title() and "one-step bound" in ax[rows + 3].get_title()
+    if np.any(np.isfinite(r.eps)):
+        np.testing.assert_array_equal(by_gid(ax[rows + 3], "bound")[1], r.eps)
+    if len(ax) > rows + 4:
+        for i in range(n):
+            assert has_line(ax[rows + 4], r.time[:-1], r.disturbance[:, i])
+            assert has_line(ax[rows + 4], r.time[:-1], r.disturbance_predicted[:, i])
+
+
+def test_the_result_plot_draws_the_rule_sides_of_a_paper_trigger():
+    # A run whose rules have sides: the panel draws them, left and right, at every step with one.
+    s = paper.Setting(steps=12)
+    consts = paper.constants_for(s, kappa=5.709e-5)
+    res = paper.run_one("lssvr_etmpc", s, consts)
+    assert np.sum(res.trigger_sides[:, 0] > 0) >= 5  # the negative control: there are sides to draw
+    _check_drawn(res.plot(), res)
+
+
 def test_the_paper_figure_takes_any_subset_of_its_runs(tmp_path):
     s = paper.Setting(steps=8)
     consts = paper.constants_for(s)
     runs = {"periodic_mpc": paper.run_one("periodic_mpc", s, consts)}
     paper.figure(runs, tmp_path / "fig.png", s)
-    assert (tmp_path / "fig.png").stat().st_size > 10_000
+    assert png_size(tmp_path / "fig.png") == (1650, 880)
+    r = runs["periodic_mpc"]
+    fig = paper.figure(runs)  # (a) the path, (d) the inputs of the one run given
+    assert has_line(fig.axes[0], r.states[:, 0], r.states[:, 1])
+    assert has_line(fig.axes[3], r.time[:-1], r.inputs[:, 0]) and has_line(fig.axes[3], r.time[:-1], r.inputs[:, 1])
 
 
 def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
@@ -580,7 +630,7 @@ def test_tradeoff_runs_on_a_small_grid_and_writes_its_files(tmp_path, capsys):
     )
     printed = json.loads(capsys.readouterr().out)
     saved = json.loads((out / "tradeoff.json").read_text())
-    assert (out / "tradeoff.png").stat().st_size > 10_000
+    assert png_size(out / "tradeoff.png") == (880, 550)  # 8 × 5 in at 110 dpi
     for data in (printed, saved):
         rows = data["controllers"]["standard_etmpc"]
         assert {r["kappa"] for r in rows} == {1e-6, 1.0} and set(data["controllers"]) == {

@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 import pytest
+from fixtures import png_size
 
 pytest.importorskip("casadi")
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -20,7 +21,9 @@ def load(name):
 @pytest.mark.parametrize("name", ["pendulum", "cartpole"])
 def test_example_runs_and_the_learned_controller_solves_less_at_a_similar_cost(tmp_path, name):
     summary = load(name).main(["--steps", "25", "--out", str(tmp_path)])
-    assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    # plot.compare of 3 runs: one panel per state and input and the solves, 9 in wide at 110 dpi
+    n = {"pendulum": 2, "cartpole": 4}[name]
+    assert png_size(tmp_path / f"{name}.png") == (990, 220 * (n + 2))
     assert json.loads((tmp_path / "summary.json").read_text())["runs"].keys() == summary["runs"].keys()
     runs = summary["runs"]
     assert runs["lssvr_etmpc"]["triggers"] < runs["periodic_mpc"]["triggers"] == 25

@@ -1,7 +1,7 @@
 """Figures of closed-loop runs for any number of states and inputs.
 
-Axis-level functions (``states``, ``inputs``, ``triggers``, ``prediction_error``,
-``disturbance``) draw one panel of a :class:`~etmpc.SimulationResult` into a matplotlib axis;
+Axis-level functions (``states``, ``inputs``, ``triggers``, ``rule_sides``,
+``prediction_error``, ``disturbance``) draw one panel of a :class:`~etmpc.SimulationResult` into a matplotlib axis;
 :func:`plot_result` (also ``SimulationResult.plot``) puts them on one figure and :func:`compare`
 overlays several runs. matplotlib is imported when a figure is made, with the Agg backend when a
 file is written. Times are in the system's seconds (``result.time``), steps are k.
@@ -14,8 +14,8 @@ Examples
 >>> res = etmpc.simulate(etmpc.LinearSystem(A, 1.2 * B), etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2)),
 ...                      x0=[1.0, 0.0], steps=8, reference=[0.0, 0.0])
 >>> fig = etmpc.plot.plot_result(res, state_names=["position", "velocity"], input_names=["force"])
->>> len(fig.axes)          # states, inputs, solves, prediction error (and the disturbance with a learner)
-4
+>>> len(fig.axes)          # states, inputs, solves, rule sides, prediction error (and the disturbance with a learner)
+5
 >>> fig = etmpc.plot.compare([res, res])    # or res.plot("run.png") / compare(..., "compare.png") to write
 """
 
@@ -142,9 +142,48 @@ def triggers(ax, result):
     ax.legend(fontsize=7, ncol=2)
 
 
+def rule_sides(ax, result):
+    """The two sides of the rule that decided each step (``result.trigger_sides``), on a log scale:
+    the left side (solid) and the right side (dashed); a step whose left side passes its right
+    side solved. Each left-side marker has its rule's colour (:data:`RULE_COLOURS`).
+
+    The sides' units are the rule's: a bound on the cost increase against σ times the guaranteed
+    decrease for (19)–(21) and ``measured_error``, the distance from r* against the quiet
+    region's radius for ``quiet``, an error against its threshold for ``bound_exceeded``. Forced
+    steps (``initial``, ``horizon_lapse``, ``periodic``) have no sides, and sides ≤ 0 have no
+    place on a log scale: both are left out.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axis to draw into.
+    result : SimulationResult
+        The run.
+    """
+    sides = np.asarray(result.trigger_sides, dtype=float)
+    t = result.time[: len(sides)]
+    lhs, rhs = (np.where(sides[:, i] > 0, sides[:, i], np.nan) for i in (0, 1))
+    ax.semilogy(t, lhs, color="k", lw=1, label="left side: cost increase bound (or error, distance)", gid="lhs")
+    ax.semilogy(t, rhs, color="k", ls="--", lw=1, label="right side: σ × guaranteed decrease (or threshold)", gid="rhs")
+    rules = np.array(result.trigger_rules, dtype=object)
+    for rule in dict.fromkeys(rules):
+        sel = (rules == rule) & np.isfinite(lhs)
+        if sel.any():
+            ax.plot(t[sel], lhs[sel], "o", ms=3.5, color=RULE_COLOURS.get(rule, "C9"), label=rule, gid=f"lhs:{rule}")
+    title = f"rule sides, {result.name}: a solve where left > right"
+    ax.set(xlabel=_time_label(result), xlim=_span(result), title=title)
+    ax.legend(fontsize=7, ncol=2)
+
+
 def prediction_error(ax, result):
-    """The measured prediction error ‖x_k − x̂(k|s)‖, the disturbance bound in force (ε or γ,
-    dashed) and the error the safety rule allows (dotted), on a log scale.
+    """The measured prediction error e(k|s) = ‖x_k − x̂(k|s)‖, the disturbance bound in force (ε or
+    γ, dashed) and the error the safety rule allows (dotted), on a log scale.
+
+    The error is multi-step: x̂(k|s) is the plan's prediction j + 1 steps after its solve at s,
+    so it grows along a plan and is 0 at a solve. The bound is on one-step errors
+    ‖x_(k+1) − f̂(x_k, u_k)‖; it is drawn for scale, not as a limit of the error shown (Lemma 1's
+    j-step radius is (L_f̂^j − 1)/(L_f̂ − 1) times it). The safety rule's threshold is the one
+    the error is checked against.
 
     Parameters
     ----------
@@ -156,14 +195,18 @@ def prediction_error(ax, result):
     t = result.time[: len(result.prediction_errors)]
     # An exact prediction (e = 0, as at a solve) has no place on a log scale: left out.
     e = np.where(result.prediction_errors > 0, result.prediction_errors, np.nan)
-    ax.semilogy(t, e, label="‖x_k − x̂(k|s)‖")
+    ax.semilogy(t, e, label="e(k|s): multi-step error since the solve", gid="error")
     if np.any(np.isfinite(result.eps)):
-        ax.semilogy(t, result.eps[: len(t)], "k--", lw=1, label="one-step bound in force (ε or γ)")
+        ax.semilogy(t, result.eps[: len(t)], "k--", lw=1, label="one-step bound in force (ε or γ)", gid="bound")
     allowed = getattr(result, "safety_threshold", None)
     if allowed is not None and np.any(np.isfinite(allowed) & (allowed > 0)):
         shown = np.where(allowed > 0, allowed, np.nan)[: len(t)]
-        ax.semilogy(t, shown, color="C3", ls=":", lw=1, label="safety rule's threshold (radius j)")
-    ax.set(xlabel=_time_label(result), xlim=_span(result), title=f"prediction error, {result.name}")
+        ax.semilogy(t, shown, color="C3", ls=":", lw=1, label="safety rule's threshold", gid="threshold")
+    ax.set(
+        xlabel=_time_label(result),
+        xlim=_span(result),
+        title=f"prediction error, {result.name}: multi-step e(k|s) against the one-step bound",
+    )
     ax.legend(fontsize=8)
 
 
@@ -236,8 +279,9 @@ def _pyplot(path):
 
 
 def plot_result(result, path=None, state_names=None, input_names=None):
-    """One run on one figure: states, inputs, solves with their rules, prediction error against
-    its bound and, where a learner ran, the disturbance against its prediction.
+    """One run on one figure: states, inputs, solves with their rules, the rules' two sides,
+    prediction error against its bound and, where a learner ran, the disturbance against its
+    prediction.
 
     Parameters
     ----------
@@ -256,8 +300,8 @@ def plot_result(result, path=None, state_names=None, input_names=None):
     -------
     matplotlib.figure.Figure or None
         The figure when no ``path`` is given: the states (one panel, or one per state where
-        their magnitudes differ by more than 20×), inputs, solves, prediction error and, after
-        learning, the disturbance.
+        their magnitudes differ by more than 20×), inputs, solves, rule sides, prediction error
+        and, after learning, the disturbance.
     """
     _check_path(path)
     n = result.states.shape[1]
@@ -266,16 +310,17 @@ def plot_result(result, path=None, state_names=None, input_names=None):
     plt = _pyplot(path)
     learned = bool(np.any(result.disturbance_predicted != 0))
     rows = n if _different_scales(np.vstack([result.states, result.reference])) else 1
-    panels = rows + (4 if learned else 3)
+    panels = rows + (5 if learned else 4)
     heights = [1.6 if rows > 1 else 2.6] * rows + [2.6] * (panels - rows)
     fig, ax = plt.subplots(panels, 1, figsize=(9, sum(heights)), constrained_layout=True, height_ratios=heights)
     for i in range(rows):
         states(ax[i], result, names, which=[i] if rows > 1 else None)
     inputs(ax[rows], result, input_names)
     triggers(ax[rows + 1], result)
-    prediction_error(ax[rows + 2], result)
+    rule_sides(ax[rows + 2], result)
+    prediction_error(ax[rows + 3], result)
     if learned:
-        disturbance(ax[rows + 3], result, [f"d({name})" for name in names])
+        disturbance(ax[rows + 4], result, [f"d({name})" for name in names])
     return _finish(fig, plt, path)
 
 

@@ -418,7 +418,7 @@ def run_paper(
     return summary, results
 
 
-def figure(results: dict, path, s: Setting | None = None) -> None:
+def figure(results: dict, path=None, s: Setting | None = None):
     """The six panels of Fig. 1, drawn with :mod:`etmpc.plot` and written to ``path``.
 
     (a) the paths, (b)–(c) the solve instants of the two event-triggered controllers, (d)–(e)
@@ -429,17 +429,20 @@ def figure(results: dict, path, s: Setting | None = None) -> None:
     results : dict
         Name → SimulationResult; whichever of the paper's runs it holds (as from
         :func:`run_paper`).
-    path : str or os.PathLike
-        The file (PNG by default).
+    path : str or os.PathLike, optional
+        The file (PNG by default); None returns the figure instead.
     s : Setting, optional
         Unused; kept for callers that pass it.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        The figure when no ``path`` is given.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from .. import plot
+
+    plot._check_path(path)
+    plt = plot._pyplot(path)
 
     runs = [results[k] for k in CONTROLLERS if k in results] or list(results.values())
     if not runs:
@@ -469,5 +472,4 @@ def figure(results: dict, path, s: Setting | None = None) -> None:
     a.set(xlabel="time [s]", ylabel="[m]", title="(f) uncertainty and its prediction")
     for a in ax.flat[len(event) + 1 : 3]:
         a.axis("off")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return plot._finish(fig, plt, path)
