@@ -46,7 +46,9 @@ nav:
       - Errors: api/errors.md
       - Command line: api/cli.md
   - Design: design.md
-  - Performance: performance.md
+  - Performance:
+      - performance.md
+      - Method notes: performance-notes.md
   - Changelog: changelog.md
 
 markdown_extensions:
