@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from .errors import AssumptionWarning, CalibrationWarning, InvalidArgumentError
 from .simulation import simulate
 
 __all__ = ["Tradeoff", "calibrate_kappa", "front", "kappa_tradeoff"]
@@ -25,7 +25,7 @@ def calibrate_kappa(
     reference,
     target,
     iters: int = 14,
-    log10_range: tuple[float, float] = (-30.0, 5.0),
+    log10_range: tuple[float, float] | None = None,
     full_output: bool = False,
     u_ref=None,
 ):
@@ -101,6 +101,10 @@ def calibrate_kappa(
         raise InvalidArgumentError(f"target: must lie in 1 … {steps} triggers, got {target}")
     if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1:
         raise InvalidArgumentError(f"iters: must be an integer >= 1, got {iters!r}")
+    if not callable(make_controller):
+        raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
+    if log10_range is None:
+        log10_range = _default_bracket(make_controller, reference)
     try:
         lo, hi = (float(v) for v in log10_range)
     except (TypeError, ValueError):
@@ -109,42 +113,225 @@ def calibrate_kappa(
         raise InvalidArgumentError(
             f"log10_range: must be finite (low, high) with -300 < low < high < 300, got {log10_range}"
         )
-    if not callable(make_controller):
-        raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
-    trials: list[tuple[float, int]] = []
-    for _ in range(int(iters)):
-        mid = (lo + hi) / 2
-        triggers = int(simulate(plant, make_controller(10**mid), x0, steps, reference, u_ref=u_ref).triggered.sum())
-        trials.append((10**mid, triggers))
-        if triggers > target:
-            hi = mid
-        else:
-            lo = mid
+    tol = max(CALIBRATION_TOLERANCE * target, 1.0)
+    trials: list[_Trial] = []
+
+    def trial(log10_kappa: float) -> _Trial:
+        ctrl = make_controller(10**log10_kappa)
+        with warnings.catch_warnings():  # a trial's broken assumptions are reported with its count
+            warnings.simplefilter("ignore", AssumptionWarning)
+            res = simulate(plant, ctrl, x0, steps, reference, u_ref=u_ref)
+        broken = dict(getattr(ctrl, "assumption_violations", {}) or {})
+        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken)
+        trials.append(t)
+        return t
+
+    def done(t: _Trial) -> bool:
+        return abs(t.count - target) <= tol
+
+    # A coarse scan of the bracket, then one loop: bisect the first pair of neighbours (by κ) whose
+    # counts straddle the target, increasing or decreasing (the learned controller's count falls
+    # with κ until the quiet region turns void); a pair narrower than JUMP_RESOLUTION is a jump and
+    # hands over to the next; with no straddling pair, refine around the count closest to the target
+    # (a dip or a peak between two scan points).
+    scan = np.linspace(lo, hi, max(2, min(SCAN_POINTS, int(iters)))) if iters > 1 else np.array([lo])
+    for x in scan:
+        if done(trial(float(x))):
+            break
+    while not done(trials[-1]) and len(trials) < iters:
+        pts = sorted(trials, key=lambda t: t.log10)
+        pairs = [(p, q) for p, q in zip(pts, pts[1:]) if (p.count - target) * (q.count - target) < 0]
+        open_pairs = [(p, q) for p, q in pairs if q.log10 - p.log10 > JUMP_RESOLUTION]
+        if open_pairs:
+            p, q = open_pairs[0]
+            trial((p.log10 + q.log10) / 2)
+            continue
+        if pairs:  # only jumps are left
+            break
+        i = min(range(len(pts)), key=lambda i: (abs(pts[i].count - target), -i))
+        gaps = [(pts[j + 1].log10 - pts[j].log10, j) for j in (i - 1, i) if 0 <= j < len(pts) - 1]
+        gap, j = max(gaps, default=(0.0, 0))
+        if gap <= JUMP_RESOLUTION:
+            break
+        trial((pts[j].log10 + pts[j + 1].log10) / 2)
+    pts = sorted(trials, key=lambda t: t.log10)
+    jump = next(
+        ((p, q) for p, q in zip(pts, pts[1:]) if (p.count - target) * (q.count - target) < 0),
+        None,
+    )  # the first pair of neighbours that straddles the target: a jump, or the bracket left
     # The last of the closest trials: later ones lie nearer the jump the bisection converges to.
-    kappa, count = min(reversed(trials), key=lambda t: abs(t[1] - target))
-    if abs(count - target) > max(1.0, 0.25 * target):
-        below = max((t for t in trials if t[1] <= target), default=None, key=lambda t: t[0])
-        above = min((t for t in trials if t[1] > target), default=None, key=lambda t: t[0])
-        jump = ""
-        if below is None:
-            jump = (
-                f"; even κ = {min(t[0] for t in trials):.3g} triggers {min(t[1] for t in trials)} times: widen "
-                "log10_range downwards (large Lipschitz constants, e.g. of states in very different units, need "
-                "κ far below 1e-30; scaling the states helps)"
-            )
-        elif above is None:
-            jump = f"; even κ = {max(t[0] for t in trials):.3g} triggers fewer: widen log10_range upwards"
-        elif below and above:
-            jump = (
-                f"; the count jumps from {below[1]} (κ = {below[0]:.3g}) to {above[1]} (κ = {above[0]:.3g}) and no κ"
-                " between gives another (a state that settles away from r* makes the rules fire at every step or"
-                " only at horizon lapses)"
-            )
-        warnings.warn(
-            f"calibrate_kappa: the closest trigger count to the target {target:g} is {count} (κ = {kappa:.3g}){jump}",
-            stacklevel=2,
+    best = min(reversed(trials), key=lambda t: abs(t.count - target))
+    if not done(best):
+        warnings.warn(_calibration_failure(trials, target, tol, jump), CalibrationWarning, stacklevel=2)
+    return (best.kappa, best.count) if full_output else best.kappa
+
+
+SCAN_POINTS = 5
+"""The points of calibrate_kappa's first, even scan of log10 κ over the bracket (the ends
+included): enough to find where the count crosses the target in either direction over the
+default bracket of 10 decades (one every 2.5 decades), leaving most of the iterations to bisect."""
+CALIBRATION_TOLERANCE = 0.2
+"""calibrate_kappa's tolerance: a count within ±20 % of the target (at least ±1 solve, counts are
+integers) meets it and ends the search."""
+BRACKET_AROUND_UNIT = (-8.0, 2.0)
+"""calibrate_kappa's default bracket in decades around κ₁ = σ α D^w/(L_Z_0 · bound), the κ of
+ν = 1 (design note 17) read from a controller it makes. Measured on six systems: the counts move
+between ν = 10⁻⁸ (the safety rule's solves, more where the quiet region is small) and the jump at
+ν ≈ 1 where the quiet region turns void; above, a solve at nearly every step (the unicycle's count
+still rises up to ν = 10²)."""
+FALLBACK_BRACKET = (-30.0, 5.0)
+"""The bracket where a controller does not give κ₁ (a trigger without lz, σ, α, w and a bound > 0,
+or a box without a finite boundary around r*): the κ of useful counts has been seen from 1e-66
+to 1e-4."""
+JUMP_RESOLUTION = 0.01
+"""The bracket width in decades of κ below which calibrate_kappa calls what remains a jump of the
+count (a 2.3 % change of κ): the count is a step function of κ, and no bisection splits a step."""
+
+_RULES = {
+    "initial": "the run's first solve",
+    "eq19": "rule (19): the measured one-step error against the stage cost of the solve's state",
+    "eq20": "rule (20): the worst-case error of the bound against the stage costs since the solve",
+    "eq21": "rule (21): the growth of (20)'s left side against the stage cost after the solve",
+    "horizon_lapse": "the horizon lapse (the plan spent after N steps)",
+    "measured_error": "the measured-error rule",
+    "periodic": "the periodic rule",
+    "bound_exceeded": "the safety rule (a measured error beyond what the bound or the one-step errors explain)",
+    "left_box": "the safety rule (the state left the box the constants hold on)",
+}
+
+
+@dataclass(frozen=True)
+class _Trial:
+    kappa: float
+    log10: float
+    count: int
+    rules: dict
+    """Solves by rule, and "quiet": the number of quiet steps."""
+    broken: dict
+    """The run's failed assumptions (EventTriggeredMPC.assumption_violations)."""
+
+
+def _default_bracket(make_controller, reference) -> tuple[float, float]:
+    """log10 κ₁ + :data:`BRACKET_AROUND_UNIT`, κ₁ read from ``make_controller(1.0)``'s trigger
+    and safety box; :data:`FALLBACK_BRACKET` where they do not give it."""
+    ctrl = make_controller(1.0)
+    trig = getattr(ctrl, "trigger", None)
+    try:
+        lz0, sigma, alpha, w, bound = (
+            float(trig.lz[0]), float(trig.sigma), float(trig.alpha), float(trig.w), float(trig.bound)
+        )  # fmt: skip
+        lo, hi = ctrl.safety_box
+        r = np.asarray(reference, dtype=float).reshape(-1)
+        D = float(np.min(np.minimum(r - np.asarray(lo, dtype=float), np.asarray(hi, dtype=float) - r)))
+        unit = sigma * alpha * D**w / (lz0 * bound)
+    except (AttributeError, TypeError, ValueError, IndexError, ZeroDivisionError):
+        return FALLBACK_BRACKET
+    if not (math.isfinite(unit) and unit > 0 and D > 0):
+        return FALLBACK_BRACKET
+    centre = math.log10(unit)
+    return (max(centre + BRACKET_AROUND_UNIT[0], -299.0), min(centre + BRACKET_AROUND_UNIT[1], 299.0))
+
+
+def _rule_counts(res) -> dict:
+    rules = np.asarray(res.trigger_rules, dtype=object)
+    fired = rules[np.asarray(res.triggered, dtype=bool)]
+    counts = {str(r): int((fired == r).sum()) for r in set(fired.tolist())}
+    counts["quiet"] = int((rules == "quiet").sum())
+    return counts
+
+
+def _non_monotone(trials, tol) -> str | None:
+    """The first pair of trials where a larger κ gives fewer solves by more than ``tol``."""
+    ordered = sorted(trials, key=lambda t: t.kappa)
+    for i, a in enumerate(ordered):
+        for b in ordered[i + 1 :]:
+            if b.count < a.count - tol:
+                return f"{a.count} solves at κ = {a.kappa:.3g} but {b.count} at the larger κ = {b.kappa:.3g}"
+    return None
+
+
+def _jump_cause(a: _Trial, b: _Trial) -> str:
+    """What changed between two trials, read from their trigger rules."""
+    names = sorted((set(a.rules) | set(b.rules)) - {"quiet"})
+    change = {r: b.rules.get(r, 0) - a.rules.get(r, 0) for r in names}
+    up = max(change, key=lambda r: change[r], default=None)
+    down = min(change, key=lambda r: change[r], default=None)
+    parts = []
+    if up is not None and change[up] > 0:
+        parts.append(
+            f"{_RULES.get(up, 'rule ' + repr(up))} ({up!r}) fires {b.rules.get(up, 0)} times at κ = {b.kappa:.3g} "
+            f"against {a.rules.get(up, 0)} at κ = {a.kappa:.3g}"
         )
-    return (kappa, count) if full_output else kappa
+    if down is not None and change[down] < 0:
+        parts.append(f"{down!r} {a.rules.get(down, 0)} → {b.rules.get(down, 0)}")
+    qa, qb = a.rules.get("quiet", 0), b.rules.get("quiet", 0)
+    if qa > 0 and qb == 0:
+        parts.append(
+            f"the quiet region is void at κ = {b.kappa:.3g} ({qa} quiet steps at κ = {a.kappa:.3g}, none above): its "
+            "radius ρ = (κ L_Z_0 bound/(σα))^(1/w) passed the box the constants hold on, and the rules as written "
+            "fire at rest on the model's own error"
+        )
+    elif qa > qb:
+        parts.append(f"quiet steps {qa} → {qb}")
+    return "; ".join(parts)
+
+
+def _calibration_failure(trials, target, tol, jump) -> str:
+    best = min(reversed(trials), key=lambda t: abs(t.count - target))
+    head = f"calibrate_kappa: the closest trigger count to the target {target:g} is {best.count} (κ = {best.kappa:.3g})"
+    smallest, largest = min(trials, key=lambda t: t.kappa), max(trials, key=lambda t: t.kappa)
+    if jump is not None:
+        a, b = sorted(jump, key=lambda t: t.kappa)
+        bisected = b.log10 - a.log10 <= JUMP_RESOLUTION
+        why = (
+            f"; the count jumps from {a.count} (κ = {a.kappa:.3g}) to {b.count} (κ = {b.kappa:.3g}) and "
+            + (
+                "no κ between gives another"
+                if bisected
+                else f"the iterations ran out with the bracket still {b.log10 - a.log10:.2g} decades wide"
+            )
+            + f": {_jump_cause(a, b) or 'the same rules fire on both sides'}"
+        )
+    else:
+        above = all(t.count > target for t in trials)
+        # where the count comes closest: at the small end, the large end, or inside the bracket
+        ends = sorted(trials, key=lambda t: t.kappa)
+        extreme = (min if above else max)(ends, key=lambda t: (t.count, -t.kappa if above else t.kappa))
+        word = "fewer" if above else "more"
+        if extreme is ends[0] or extreme.count == ends[0].count:
+            why = f"; even κ = {smallest.kappa:.3g} triggers {smallest.count} times: widen log10_range downwards" + (
+                " (large Lipschitz constants, e.g. of states in very different units, need κ far below 1e-30; "
+                "scaling the states helps)"
+                if above
+                else ""
+            )
+        elif extreme is ends[-1]:
+            why = f"; even κ = {largest.kappa:.3g} triggers {largest.count} times: widen log10_range upwards"
+            if above:
+                why += " (the count falls as κ grows here: the quiet region widens with κ)"
+        else:
+            why = (
+                f"; no trial triggers {word} than {extreme.count} times (κ = {extreme.kappa:.3g}, inside the bracket: "
+                f"the count {'falls and then rises' if above else 'rises and then falls'} with κ)"
+            )
+        if above and set(extreme.rules) - {"quiet", "initial"} <= {"bound_exceeded", "left_box"}:
+            why += (
+                f"; every solve at κ = {extreme.kappa:.3g} is the safety rule's ({_RULES['bound_exceeded']}), "
+                "which κ does not scale: no κ may reach the target"
+            )
+        if not above and largest.rules.get("quiet", 0) > 0:
+            why += (
+                f"; {largest.rules['quiet']} steps were quiet at κ = {largest.kappa:.3g}: a larger κ widens the quiet "
+                "region until it turns void, where the rules fire at nearly every step, so no κ may reach the target"
+            )
+    bad = _non_monotone(trials, tol)
+    if bad is not None:
+        why += f"; the count is not monotone in κ ({bad}), so the bisection may have missed a κ that meets the target"
+    broken = sorted({a for t in trials for a in t.broken})
+    if broken:
+        names = {"box": "the state left the constants' box", "bound": "a one-step error passed the trigger's bound"}
+        why += "; assumptions failed in the trial runs (" + ", ".join(names.get(a, a) for a in broken) + ")"
+    return head + why
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ._arrays import real_vector
-from .errors import ConcurrentUseError, InvalidArgumentError
+from .errors import AssumptionWarning, ConcurrentUseError, InvalidArgumentError
 from .lssvr import OnlineLSSVR
 from .mpc import Solution, Status
 from .simulation import SimulationResult
@@ -272,6 +272,13 @@ class EventTriggeredMPC:
             learner.extend(Z, D)
             pretrain = (Z, D)
         self._pretrain = pretrain
+        self._recorded_constants = _resolved(constants, trigger)
+        # The box the analysis' constants hold on, for the run-time check of that assumption: a
+        # trigger with a bound makes claims only there (a periodic one makes none).
+        box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
+        self._assumption_box = (
+            tuple(np.asarray(b, dtype=float) for b in box) if None not in box and hasattr(trigger, "bound") else None
+        )
         self._run: _Run | None = None
         self._in_use = threading.RLock()
 
@@ -460,6 +467,27 @@ class EventTriggeredMPC:
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
+        # (a relative margin: a disturbance exactly at γ is not a failure, its rounding is not either)
+        if model_error > run.assumed_bound * (1 + 1e-9) > 0 and "bound" not in run.violations:
+            k = len(run.states) - 1  # the step whose transition this is
+            run.violations["bound"] = k
+            which = (
+                "ε, the learned model's bound (3) ‖d − g‖ ≤ ε, estimated from the errors measured so far"
+                if learner is not None
+                else "γ, the nominal model's disturbance bound (6) ‖d‖ ≤ γ"
+            )
+            warnings.warn(
+                f"assumption failed at step {k}: the plant's one-step error ‖x⁺ − f̂(x, u)‖ = {model_error:.4g} exceeds "
+                f"{run.assumed_bound:.4g} = {which}; Lemma 1 and the rules (19)–(21) assume it does not, so the "
+                "trigger guarantees nothing while it does"
+                + (
+                    " (the safety rule solves: rule 'bound_exceeded')"
+                    if self.safety
+                    else "; the safety rule is off (safety=False), so nothing forces a solve"
+                ),
+                AssumptionWarning,
+                stacklevel=4,
+            )
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
         if learner is not None:
@@ -553,6 +581,7 @@ class EventTriggeredMPC:
         x = run.states[-1]
         mpc, trig, learner = self.mpc, self.trigger, self.learner
         x_err = x - run.reference
+        self._check_box_assumption(run, x)
         if learner is not None and hasattr(trig, "bound"):
             trig.bound = run.eps
         e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
@@ -607,6 +636,40 @@ class EventTriggeredMPC:
         run.pending = True
         return u.copy()
 
+    @property
+    def assumption_violations(self) -> dict:
+        """The assumptions of the analysis that failed in the current run, each with the first
+        step it failed at: ``"box"`` (the state outside the box the constants were computed over)
+        and ``"bound"`` (a one-step error of the prediction model above the trigger's bound, γ or
+        ε). Each also raised an :class:`~etmpc.errors.AssumptionWarning` once, when it first
+        failed. Empty before a run and when none failed."""
+        return {} if self._run is None else dict(self._run.violations)
+
+    def _check_box_assumption(self, run, x) -> None:
+        """Assumptions 1–3 hold on the box the constants were computed over: warn once per run
+        when the state leaves it (the constants, the quiet region and the rules say nothing there)."""
+        if self._assumption_box is None or "box" in run.violations:
+            return
+        lo, hi = self._assumption_box
+        outside = np.concatenate([lo - x, x - hi])
+        if not np.any(outside > 0):
+            return
+        k = len(run.states) - 1
+        run.violations["box"] = k
+        i = int(np.argmax(outside)) % len(x)
+        warnings.warn(
+            f"assumption failed at step {k}: the state is outside the box the constants were computed over (x[{i}] = "
+            f"{x[i]:.4g} outside [{lo[i]:.4g}, {hi[i]:.4g}]); L_f, L_V, L_c and so the rules (19)–(21) and the quiet "
+            "region hold only inside it"
+            + (
+                " (the safety rule solves while the state is outside: rule 'left_box')"
+                if self.safety and _inside(self.safety_box, lo, hi)
+                else "; the safety box is not that box, or the safety rule is off, so nothing forces a solve there"
+            ),
+            AssumptionWarning,
+            stacklevel=4,
+        )
+
     def _terminal_input(self, run, x) -> np.ndarray:
         """h(x) once the plan has run out, checked (a wrong size or NaN would surface far from
         its cause, as an error of the plant's input)."""
@@ -656,7 +719,7 @@ class EventTriggeredMPC:
             disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
             qp_failures=run.qp_failures,
             tightening_skipped=run.tightening_skipped,
-            constants=self.constants.to_dict() if self.constants is not None else {},
+            constants=self._recorded_constants.to_dict() if self._recorded_constants is not None else {},
             Q=self.mpc.Q,
             R=self.mpc.R,
             P=self.mpc.P,
@@ -666,6 +729,25 @@ class EventTriggeredMPC:
             dt=None if dt is None else float(dt),
             safety_threshold=np.array(run.allowed, dtype=float),
         )
+
+
+def _inside(safety_box, lo, hi) -> bool:
+    """Whether the safety box lies within the box (lo, hi): then a state outside the latter is
+    outside the former too, and the safety rule's left_box fires."""
+    return bool(np.all(safety_box[0] >= lo - 1e-12) and np.all(safety_box[1] <= hi + 1e-12))
+
+
+def _resolved(constants, trigger):
+    """The constants as the results record them: with the raw κ the trigger uses where they
+    scale relative to it (read from the trigger's L_Z_0)."""
+    if constants is None or getattr(constants, "kappa", 1.0) is not None:
+        return constants
+    try:
+        kappa = float(trigger.lz[0]) / float(constants.lz_unscaled[0])
+    except (AttributeError, TypeError, ValueError, IndexError):
+        return constants
+    sources = {**constants.sources, "kappa": f"relative: kappa_rel = {constants.kappa_rel:g}"}
+    return replace(constants, kappa=kappa, kappa_rel=None, sources=sources)
 
 
 def _checked(decision, first: bool):
@@ -720,6 +802,8 @@ class _Run:
     warned_equilibrium: bool = False
     u_refs: list = field(default_factory=list)
     allowed: list = field(default_factory=list)
+    violations: dict = field(default_factory=dict)
+    """Assumption → the first step it failed at (EventTriggeredMPC.assumption_violations)."""
 
     def set_u_ref(self, u_ref) -> None:
         """A new input reference; the default LQR terminal controller is re-centred on it."""

@@ -73,8 +73,28 @@ class ConcurrentUseError(EtmpcError, RuntimeError):
     controller."""
 
 
+class EtmpcWarning(UserWarning):
+    """Base class of etmpc's own warnings (filter it to silence or raise them all)."""
+
+
+class CalibrationWarning(EtmpcWarning):
+    """:func:`~etmpc.calibrate_kappa` could not meet its target to ±20 %: the message gives the
+    closest count, the counts on both sides of the jump and what changed between them (the
+    rules that fired, a quiet region that turned void), or that the count is not monotone in κ."""
+
+
+class AssumptionWarning(EtmpcWarning):
+    """An assumption of the analysis failed at run time in :class:`~etmpc.EventTriggeredMPC`
+    (once per run and assumption): the state left the box the constants were computed over, or
+    the plant's one-step error exceeded the bound the trigger assumes (γ or ε). The message names
+    the assumption, the step and the numbers; the triggers' guarantees do not hold from there on."""
+
+
 __all__ = [
     "EtmpcError",
+    "EtmpcWarning",
+    "CalibrationWarning",
+    "AssumptionWarning",
     "InvalidArgumentError",
     "InvalidTypeError",
     "NotFittedError",

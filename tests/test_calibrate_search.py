@@ -1,0 +1,95 @@
+"""calibrate_kappa meets its target to ±20 % or says why not: a scan and bisection in log κ that
+follows the count in either direction, a jump named with the rules that fire on each side (the
+quiet region turning void, checked against the κ of ν = 1 computed from the constants), a count
+that is not monotone in κ, and solves that only the safety rule makes."""
+
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+import etmpc
+from etmpc.errors import CalibrationWarning
+
+SYS = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+MPC = etmpc.MPC(SYS, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+
+
+def periodic(every_of_kappa):
+    def make(kappa):
+        return etmpc.EventTriggeredMPC(MPC, etmpc.PeriodicTrigger(every=every_of_kappa(kappa)), safety=False)
+
+    return make
+
+
+def count(make, kappa, steps=40):
+    return int(etmpc.simulate(SYS, make(kappa), [1.0, 0.0], steps, [0, 0]).triggered.sum())
+
+
+def test_a_count_that_falls_with_kappa_is_followed_to_its_target():
+    # every grows with log κ: 40 solves at κ = 1e-30, 1 at κ = 1e5 (the learned controller's shape)
+    make = periodic(lambda k: max(1, int(np.log10(k) + 31)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        kappa, n = etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=5, full_output=True)
+    assert abs(n - 5) <= 1 and n == count(make, kappa)
+
+
+def test_a_count_that_is_not_monotone_is_detected():
+    # 40 solves below 1e-20 and above 1e-5, 1 between: 20 lies on two jumps
+    make = periodic(lambda k: 50 if 1e-20 <= k < 1e-5 else 1)
+    with pytest.warns(CalibrationWarning) as caught:
+        kappa, n = etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=20, iters=20, full_output=True)
+    (w,) = [w for w in caught if issubclass(w.category, CalibrationWarning)]
+    message = str(w.message)
+    assert n in (1, 40) and n == count(make, kappa)
+    assert re.search(r"jumps from \d+ \(κ = \S+\) to \d+ \(κ = \S+\) and no κ between gives another", message)
+    assert "not monotone in κ" in message
+    # the negative control: a reachable target on the same controller says nothing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=40)
+
+
+@pytest.fixture(scope="module")
+def thermal():
+    pytest.importorskip("casadi")
+    import kappa_systems
+
+    return kappa_systems.thermal()
+
+
+def test_the_jump_where_the_quiet_region_turns_void_is_named_at_nu_1(thermal):
+    """The nominal thermal model: 1 solve while the quiet region of γ fits in the box, ~79 when
+    it is void. The jump the warning names brackets κ₁ = σ α D^w/(L_Z_0 γ), computed here from
+    the constants, and its counts are those of runs on either side of κ₁."""
+    s = thermal
+    with pytest.warns(CalibrationWarning) as caught:
+        etmpc.calibrate_kappa(lambda k: s.controller("standard_etmpc", kappa=k, safety=False), s.plant, s.x0,
+                              s.steps, s.ref, target=0.25)  # fmt: skip
+    (message,) = [str(w.message) for w in caught if issubclass(w.category, CalibrationWarning)]
+    m = re.search(r"jumps from (\d+) \(κ = (\S+)\) to (\d+) \(κ = (\S+)\)", message)
+    assert m, message
+    below, k_below, above, k_above = int(m[1]), float(m[2]), int(m[3]), float(m[4])
+    unit = 0.5 * s.consts.alpha * s.consts.box_distance**s.consts.w / (s.consts.lz_unscaled[0] * s.gamma)
+    assert k_below < unit * 1.002 and k_above > unit * 0.998 and k_above / k_below < 1.05
+    near = {f: s.run("standard_etmpc", kappa=f * unit, safety=False) for f in (0.99, 1.01)}
+    assert (near[0.99].triggered.sum(), near[1.01].triggered.sum()) == (below, above)
+    assert below <= 4 and above >= 70
+    # the cause, read from the runs' trigger_rules: (19) fires at rest once the quiet region is void
+    assert "'eq19'" in message and "the quiet region is void" in message
+    assert "quiet" in near[0.99].trigger_rules and "quiet" not in near[1.01].trigger_rules
+
+
+def test_solves_that_only_the_safety_rule_makes_are_named():
+    pytest.importorskip("casadi")
+    import kappa_systems
+
+    s = kappa_systems.pendulum(steps=40)
+    with pytest.warns(CalibrationWarning, match="is the safety rule's .* which κ does not scale") as caught:
+        kappa, n = etmpc.calibrate_kappa(lambda k: s.controller("lssvr_etmpc", kappa=k), s.plant, s.x0, s.steps,
+                                         s.ref, target=1, iters=6, full_output=True)  # fmt: skip
+    res = s.run("lssvr_etmpc", kappa=kappa)
+    assert n > 2 and set(np.array(res.trigger_rules)[res.triggered]) <= {"initial", "bound_exceeded"}
+    assert len([w for w in caught if issubclass(w.category, CalibrationWarning)]) == 1
