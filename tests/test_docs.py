@@ -12,7 +12,8 @@ How a page is read (the conventions for whoever writes the docs):
 * ``<!-- docs-test: same-as PATH -->`` before a ```text block: the block is a copy of the file
   (an output ``docs/_ext/make_figures.sh`` wrote), kept inline so that GitHub shows it.
 * ``--8<-- "PATH"`` lines inside a block are replaced by the file, as pymdownx.snippets does.
-* :data:`PAGE_SETUP` names the pages whose blocks continue another page's.
+* :data:`PAGE_SETUP` holds the set-up a page declares in its prose ("with mpc, plant and r of
+  getting started"): lines of that other page, run first.
 
 Tracebacks name the page and its line. Without docs/ (the wheel's tests run from a copy of
 tests/ alone) the tests skip.
@@ -35,11 +36,20 @@ PAGES = sorted(
     str(p.relative_to(ROOT)) for p in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))] if p.is_file()
 )
 
+UNICYCLE_SETUP = """\
+import numpy as np
+import etmpc
+
+model, plant, r = etmpc.Unicycle(dt=0.2), etmpc.Unicycle(dt=0.2, delta=0.4), [5, 8, np.pi]
+mpc = etmpc.MPC(model, horizon=20, Q=2 * np.eye(3), R=0.5 * np.eye(2), P=np.eye(3),
+                u_min=[-2, -2], u_max=[2, 2], x_min=[-10, -10, -np.inf], x_max=[10, 10, np.inf])
+"""
+
 PAGE_SETUP = {
     # "with mpc, plant and r of getting started"
-    "docs/guide/triggers.md": "docs/getting-started.md",
+    "docs/guide/triggers.md": ("docs/getting-started.md", UNICYCLE_SETUP),
 }
-"""Page -> the page whose blocks run first (the setup it declares in its prose)."""
+"""Page -> (the page the set-up comes from, its lines, run before the page's blocks)."""
 
 SKIPPED = {
     ("docs/examples.md", "run by tests/test_examples.py"): 2,
@@ -153,7 +163,10 @@ def docs_env(tmp_path, monkeypatch):
 def test_the_python_blocks_of_a_page_run_and_print_what_it_shows(page, docs_env):
     namespace: dict = {"__name__": "__docs__"}
     if page in PAGE_SETUP:
-        run_page(PAGE_SETUP[page], namespace)
+        source, code = PAGE_SETUP[page]
+        shown = "".join(b.code for b in blocks(source) if b.lang == "python")
+        assert all(line in shown.splitlines() for line in code.splitlines()), f"the set-up is not {source}'s"
+        exec(code, namespace)
     run_page(page, namespace)
 
 
