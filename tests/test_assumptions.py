@@ -45,7 +45,8 @@ def test_the_nominal_controller_swings_the_pendulum_up_and_names_the_box_it_star
     first = int(np.argmax(err > swing.gamma * (1 + 1e-9)))
     assert err.max() > swing.gamma and ctrl.assumption_violations["bound"] == first
     (bound,) = [m for m in found if "one-step error" in m]
-    assert bound.startswith(f"assumption failed at step {first}") and "γ, the nominal model's disturbance bound" in bound
+    assert bound.startswith(f"assumption failed at step {first}")
+    assert "γ, the nominal model's disturbance bound" in bound
 
 
 def test_without_the_safety_rule_it_falls_and_the_warnings_say_nothing_forces_a_solve(swing):

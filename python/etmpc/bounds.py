@@ -60,13 +60,14 @@ from . import _core
 from .errors import InvalidArgumentError
 
 DEFAULT_KAPPA_REL = 1e-3
-"""The default relative κ ν of :meth:`Constants.compute` (design note 17): the quiet region of the
-trigger's bound has the radius ν^(1/w) D, 0.55 D for w = 2. Measured on six systems (the
-pendulum, the cart-pole, the paper's unicycle, a thermal model, a double integrator with drag,
-and the held-out Van der Pol oscillator): the count is a step function of ν that jumps at ν ≈ 1
-(the quiet region void) from the safety rule's solves to a solve at nearly every step; below it
-the learned controller's solves fall slowly with ν. 0.3 stays a factor 3 clear of the jump and
-gives solve counts within 2× of calibrate_kappa(target=0.25) where a κ can reach that target."""
+"""The relative κ ν that :meth:`Constants.compute` gives by default (design note 17): κ = ν σ α
+D^w / (L_Z_0 · bound), so the quiet region of the trigger's bound has the radius ν^(1/w) D,
+0.03 D for w = 2, three decades below ν = 1 where it fills the box and the count jumps to a solve
+at nearly every step. Chosen on five systems (the pendulum and cart-pole examples, the paper's
+unicycle, a thermal model, a double integrator with drag) against calibrate_kappa(target=0.25):
+within 2× of its count on 7 of their 10 controllers and on 3 of 4 of two held-out systems, at a
+closed-loop cost no worse than the calibrated κ's; ν = 0.3 met the count as often but let the
+nominal pendulum's quiet region cover half its box (4× the periodic MPC's cost)."""
 
 growth = _core.growth
 lz = _core.lz
@@ -379,9 +380,11 @@ class Constants:
     """The constants of the analysis, and where each came from.
 
     Build them with :meth:`compute` (every constant not given is computed or sampled), or
-    directly. ``kappa`` scales every L_Z_j: rigorous constants make the trigger rules fire at
-    every step on most systems (κ·L_Z_0 ≈ 1.5·10⁵·κ on the paper's unicycle), and κ (found with
-    :func:`~etmpc.calibrate_kappa`) is the honest knob that trades solves against guarantees.
+    directly. κ scales every L_Z_j: rigorous constants make the trigger rules fire at every step
+    on most systems (κ·L_Z_0 ≈ 1.5·10⁵·κ on the paper's unicycle), and κ is the honest knob that
+    trades solves against guarantees. Set it relative to the rules (:attr:`kappa_rel`, ν; the
+    default of :meth:`compute`, :data:`DEFAULT_KAPPA_REL`), or raw (:attr:`kappa`, e.g. found with
+    :func:`~etmpc.calibrate_kappa`; the default of constants built directly, κ = 1).
 
     Examples
     --------
@@ -548,6 +551,7 @@ class Constants:
         """
         if self.kappa is not None:
             return float(self.kappa)
+        assert self.kappa_rel is not None  # __post_init__: a relative κ has its ν
         return float(self.kappa_rel * self.kappa_unit(sigma, bound))
 
     def lz_for(self, sigma: float, bound: float) -> np.ndarray:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -29,18 +30,26 @@ def calibrate_kappa(
     full_output: bool = False,
     u_ref=None,
 ):
-    """The scale κ of the constants L_Z_j whose closed loop triggers closest to a target.
+    """The raw scale κ of the constants L_Z_j whose closed loop triggers a target number of solves.
 
-    Bisection on log₁₀ κ over ``log10_range``: a larger κ makes the rules (19)–(21) stricter, so
-    the count grows with κ. Unscaled (κ = 1) the analysis' constants make every step trigger on
-    most systems; the κ that gives a useful number of solves differs by orders of magnitude
-    between systems (seen from 1e-66 to 1e-4; the default range covers 1e-30 … 1e5).
+    A search in log₁₀ κ over ``log10_range``: by default 10⁻⁸ … 10² times κ₁ = σ α D^w/(L_Z_0 ·
+    bound), the κ of ν = 1 (design note 17), read from ``make_controller(1.0)``'s trigger and
+    safety box (−30 … 5 where they do not give it). First :data:`SCAN_POINTS` even points, then
+    bisection on the first pair of neighbours whose counts straddle the target, in either
+    direction (a larger κ makes the rules stricter, but it also widens the quiet region, so a
+    learned controller's count falls with κ until the region turns void); with no straddling
+    pair, refinement around the count closest to the target. The search stops at the first count
+    within ±20 % of the target (:data:`CALIBRATION_TOLERANCE`, at least ±1).
 
-    The count is a step function of κ and can jump: where the state settles at an offset from
-    r* (a model mismatch that moves the equilibrium), the rules fire either at every step or only
-    at the horizon lapses, with nothing in between. A warning (``UserWarning``) then says so, with
-    the counts on both sides of the jump, when the closest count misses the target by more than
-    max(1, 25 %) of it; check the count you get (``full_output=True``).
+    The count is a step function of κ and can jump (where the quiet region turns void, the rules
+    fire at nearly every step at rest; where the state settles at an offset, only at the lapses or
+    at every step). Where no trial meets the target, a :class:`~etmpc.errors.CalibrationWarning`
+    (a ``UserWarning``) says why: the counts and κ on both sides of the jump and what changed
+    between them, read from the runs' ``trigger_rules`` (which rule fires more, a quiet region
+    that turned void); a count that is not monotone in κ; solves that only the safety rule makes
+    (which κ does not scale); or which way to widen the bracket. Check the count you get
+    (``full_output=True``). The trial runs' :class:`~etmpc.errors.AssumptionWarning` are not
+    repeated (the warning names the assumptions that failed).
 
     Parameters
     ----------
@@ -58,9 +67,9 @@ def calibrate_kappa(
     target : int or float
         A trigger count (1 … steps), or a fraction of ``steps`` in (0, 1).
     iters : int, default 14
-        Bisection steps (one :func:`simulate` each).
-    log10_range : (float, float), default (-30, 5)
-        The bracket of log₁₀ κ.
+        The most trial runs (one :func:`simulate` each), the scan included.
+    log10_range : (float, float), optional
+        The bracket of log₁₀ κ; default log₁₀ κ₁ + (−8, 2), or (−30, 5).
     full_output : bool, default False
         Also return the trigger count of the returned κ.
     u_ref : array_like of shape (m,) or "equilibrium", optional
@@ -69,8 +78,8 @@ def calibrate_kappa(
     Returns
     -------
     float, or (float, int) with ``full_output``
-        The κ of the trial whose count was closest to the target (of equally close ones, the
-        last, nearest the bracket's end), and with ``full_output`` its trigger count.
+        The κ of the first trial within ±20 % of the target, else of the trial closest to it (of
+        equally close ones, the last), and with ``full_output`` its trigger count.
 
     Examples
     --------
@@ -215,7 +224,7 @@ def _default_bracket(make_controller, reference) -> tuple[float, float]:
     """log10 κ₁ + :data:`BRACKET_AROUND_UNIT`, κ₁ read from ``make_controller(1.0)``'s trigger
     and safety box; :data:`FALLBACK_BRACKET` where they do not give it."""
     ctrl = make_controller(1.0)
-    trig = getattr(ctrl, "trigger", None)
+    trig: Any = getattr(ctrl, "trigger", None)
     try:
         lz0, sigma, alpha, w, bound = (
             float(trig.lz[0]), float(trig.sigma), float(trig.alpha), float(trig.w), float(trig.bound)

@@ -108,6 +108,10 @@ class EventTriggeredMPC:
         (``safety_threshold``); or when the state leaves ``safety_box`` (rule "left_box"). The
         paper's rules relax as ‖x − r*‖ grows, so without it a falling plant can run on a stale
         plan.
+        Independently of it, the controller warns once per run
+        (:class:`~etmpc.errors.AssumptionWarning`) when an assumption of the analysis fails: the
+        state outside the box the constants were computed over, or a one-step error above the
+        trigger's bound (:attr:`assumption_violations`).
     safety_box : (x_min, x_max), optional
         The box the constants hold on: by default the box ``constants`` were computed over
         (:attr:`Constants.x_min <etmpc.bounds.Constants.x_min>`), else the MPC's state box. It
