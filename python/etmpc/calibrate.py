@@ -78,8 +78,8 @@ def calibrate_kappa(
     Returns
     -------
     float, or (float, int) with ``full_output``
-        The κ of the first trial within ±20 % of the target, else of the trial closest to it (of
-        equally close ones, the last), and with ``full_output`` its trigger count.
+        The κ of the trial whose count was closest to the target (of equally close ones, the
+        last, nearest the jump the bisection converges to), and with ``full_output`` its count.
 
     Examples
     --------
@@ -138,6 +138,9 @@ def calibrate_kappa(
     def done(t: _Trial) -> bool:
         return abs(t.count - target) <= tol
 
+    def exact(t: _Trial) -> bool:  # nothing closer to find
+        return abs(t.count - target) < 0.5
+
     # A coarse scan of the bracket, then one loop: bisect the first pair of neighbours (by κ) whose
     # counts straddle the target, increasing or decreasing (the learned controller's count falls
     # with κ until the quiet region turns void); a pair narrower than JUMP_RESOLUTION is a jump and
@@ -145,9 +148,9 @@ def calibrate_kappa(
     # (a dip or a peak between two scan points).
     scan = np.linspace(lo, hi, max(2, min(SCAN_POINTS, int(iters)))) if iters > 1 else np.array([lo])
     for x in scan:
-        if done(trial(float(x))):
+        if exact(trial(float(x))):
             break
-    while not done(trials[-1]) and len(trials) < iters:
+    while not exact(trials[-1]) and len(trials) < iters:
         pts = sorted(trials, key=lambda t: t.log10)
         pairs = [(p, q) for p, q in zip(pts, pts[1:]) if (p.count - target) * (q.count - target) < 0]
         open_pairs = [(p, q) for p, q in pairs if q.log10 - p.log10 > JUMP_RESOLUTION]
@@ -180,8 +183,8 @@ SCAN_POINTS = 5
 included): enough to find where the count crosses the target in either direction over the
 default bracket of 10 decades (one every 2.5 decades), leaving most of the iterations to bisect."""
 CALIBRATION_TOLERANCE = 0.2
-"""calibrate_kappa's tolerance: a count within ±20 % of the target (at least ±1 solve, counts are
-integers) meets it and ends the search."""
+"""calibrate_kappa's tolerance: a closest count within ±20 % of the target (at least ±1 solve,
+counts are integers) meets it; a farther one is reported (:class:`~etmpc.errors.CalibrationWarning`)."""
 BRACKET_AROUND_UNIT = (-8.0, 2.0)
 """calibrate_kappa's default bracket in decades around κ₁ = σ α D^w/(L_Z_0 · bound), the κ of
 ν = 1 (design note 17) read from a controller it makes. Measured on six systems: the counts move
