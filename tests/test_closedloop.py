@@ -919,14 +919,16 @@ def test_states_of_very_different_magnitudes_get_a_panel_each_and_the_names_reac
     ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner)
     res = etmpc.simulate(lambda x, u: A @ x + B @ u + 0.01, ctrl, [1.0, 100.0], 8, [0.0, 0.0])
     fig = res.plot(state_names=["conc", "temp"])
-    assert len(fig.axes) == 2 + 4  # conc and temp apart, inputs, solves, error, disturbance
+    titles = [ax.get_title() for ax in fig.axes]
+    # conc and temp apart, inputs, solves, rule sides, error, disturbance
+    assert len(fig.axes) == 2 + 5, titles
     labels = [t.get_text() for t in fig.axes[-1].get_legend().get_texts()]
     assert "true d(conc)" in labels and "predicted d(temp)" in labels
     B2 = np.array([[0.1], [0.2]])
     mpc2 = etmpc.MPC(etmpc.LinearSystem(A, B2), horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2))
     ctrl2 = etmpc.EventTriggeredMPC(mpc2, etmpc.PeriodicTrigger())
     similar = etmpc.simulate(lambda x, u: A @ x + B2 @ u, ctrl2, [1.0, 2.0], 8, [0, 0])
-    assert len(similar.plot().axes) == 1 + 3
+    assert len(similar.plot().axes) == 1 + 4  # the states together, inputs, solves, sides, error
 
 
 def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_about():

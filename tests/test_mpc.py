@@ -56,12 +56,23 @@ def ipopt(x0, U0, terminal_alpha=None):
     return float(sol.value(J)), np.atleast_2d(sol.value(U)).T
 
 
-@pytest.mark.parametrize("x0", [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5], [-8, 8, -2]])
-def test_converged_sqp_reaches_the_ipopt_cost(x0):
-    sol = paper_mpc().solve(x0, REF)
-    J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))
-    assert sol.status == "converged"
-    assert abs(sol.cost - J_ipopt) <= 1e-4 * J_ipopt
+STARTS = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [5, 8, np.pi + 0.1], [1, 1, 0.5], [-8, 8, -2]]
+
+
+def test_converged_sqp_ends_at_local_minima_mostly_ipopts():
+    # Each converged plan is a local minimum (IPOPT started from it stays at its cost), and from
+    # all but one of these cold starts it is the one IPOPT reaches from the same cold start:
+    # from (−8, 8, −2) the SQP's path ends in another minimum of this non-convex problem (the
+    # fixed-point test below shows IPOPT's is one of the SQP's too).
+    at_ipopt = 0
+    for x0 in STARTS:
+        sol = paper_mpc().solve(x0, REF)
+        assert sol.status == "converged", x0
+        J_local, _ = ipopt(x0, sol.inputs)
+        assert abs(sol.cost - J_local) <= 1e-6 * J_local, x0
+        J_ipopt, _ = ipopt(x0, np.zeros((N, 2)))
+        at_ipopt += abs(sol.cost - J_ipopt) <= 1e-6 * J_ipopt
+    assert at_ipopt >= len(STARTS) - 1
 
 
 @pytest.mark.parametrize("x0", [[0, 0, 0], [-5, 2, -1], [-8, 8, -2], [9, -9, 1.5]])

@@ -183,6 +183,11 @@ struct Iterate {
 }
 
 impl Iterate {
+    /// A trial point becomes the iterate.
+    fn take(&mut self, tr: Trial) {
+        (self.x, self.u, self.f) = (tr.x, tr.u, Some(tr.f));
+    }
+
     /// 1 + its largest entry: the tolerance's scale.
     fn scale(&self) -> f64 {
         1.0 + self.u.iter().chain(&self.x).fold(0.0f64, |m, v| m.max(v.abs()))
@@ -227,6 +232,8 @@ struct Adaptive {
     pinned: Vec<bool>,
     /// The line search's filter (made at the first line search, from its violation).
     filter: Option<Filter>,
+    /// The last line search shortened the step (the next one relaxes the filter's merit bound).
+    shortened: bool,
     /// The next QP is solved with equilibrated data (the last fallback of `solve_qp_or_recover`).
     equilibrate: bool,
 }
@@ -274,6 +281,69 @@ impl Filter {
         self.entries.retain(|&(th, jf)| !(th >= entry.0 && jf >= entry.1));
         self.entries.push(entry);
     }
+}
+
+/// What the line search measures its trial points from: the base iterate, the QP's step, θ and
+/// J at the base, J's slope along the step, and the merit's penalty.
+struct Direction {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    dx: Vec<f64>,
+    du: Vec<f64>,
+    step: f64,
+    theta0: f64,
+    j0: f64,
+    cost_slope: f64,
+    mu: f64,
+    /// How far the filter may raise the merit (see `dir_accepts`).
+    merit_slack: f64,
+}
+
+impl Direction {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        mpc: &Mpc,
+        it: &Iterate,
+        lin: &Linearisation,
+        out: &QpOutcome,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        mu: f64,
+        step: f64,
+    ) -> Self {
+        let pb = &mpc.problem;
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let (u_qp, x_qp) = out.z.split_at(n * nu);
+        let du: Vec<f64> = u_qp.iter().zip(&it.u).map(|(a, b)| a - b).collect();
+        let dx: Vec<f64> = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| a - b).collect();
+        let theta0 = mpc.violation(&lin.f.concat(), &it.x, reference, radii);
+        let j0 = cost(pb, &it.x, &it.u, reference);
+        let cost_slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference);
+        Self { x: it.x.clone(), u: it.u.clone(), dx, du, step, theta0, j0, cost_slope, mu, merit_slack: FILTER_MERIT_SLACK }
+    }
+}
+
+/// A trial point of the line search: its inputs, states, f̂ at its stages, θ and J.
+struct Trial {
+    x: Vec<f64>,
+    u: Vec<f64>,
+    f: Vec<f64>,
+    theta: f64,
+    j: f64,
+}
+
+/// Whether a trial point at step length t is acceptable from a direction's base point, and how:
+/// an Armijo decrease of the ℓ₁ merit (reported as a cost step), or the filter's acceptance
+/// with the merit raised by at most the direction's `merit_slack`.
+fn dir_accepts(dir: &Direction, filter: &Filter, tr: &Trial, t: f64) -> Option<FilterStep> {
+    let slope = dir.cost_slope - dir.mu * dir.theta0;
+    let (merit0, merit) = (dir.j0 + dir.mu * dir.theta0, tr.j + dir.mu * tr.theta);
+    if merit <= merit0 + ARMIJO * t * slope.min(0.0) {
+        return Some(FilterStep::Cost);
+    }
+    // The filter may not let the violation grow without bound: unbounded, it let the unicycle's
+    // start at the origin detour (40 instead of 9 iterations).
+    filter.accepts(dir.theta0, dir.j0, tr.theta, tr.j, t, dir.cost_slope).filter(|_| merit <= merit0 * (1.0 + dir.merit_slack))
 }
 
 /// Running totals of a solve.
@@ -430,6 +500,7 @@ impl Mpc {
             relax_boxes: self.qp.has_state_bounds() && within_boxes(&self.problem, &it.x[nx..], radii, RELAX_MARGIN),
             pinned: vec![false; n * nu],
             filter: None,
+            shortened: false,
             equilibrate: false,
         };
         let mut counters = Counters::default();
@@ -471,6 +542,7 @@ impl Mpc {
                     break;
                 }
             }
+            it.duals = Some(out.dyn_duals.clone());
             let (at_accuracy_floor, length) = if settings.line_search && settings.mode == Mode::Sqp {
                 self.line_search(model, &mut it, &lin, &out, reference, radii, &mut adapt, step, scale)?
             } else {
@@ -479,7 +551,6 @@ impl Mpc {
             if length < MIN_STEP_LENGTH && adapt.elastic && adapt.restarts < MAX_ROLLOUT_RESTARTS {
                 restart_from_rollout(model, x0, &mut it, &mut adapt, n)?;
             }
-            it.duals = Some(out.dyn_duals.clone());
             let accuracy_used = adapt.qp_accuracy;
             self.update(&mut adapt, &it, &out, step, scale, finest);
             // A full exact Newton step that contracted (or the first from a primal–dual warm
@@ -697,14 +768,15 @@ impl Mpc {
         it.f = None;
     }
 
-    /// Backtracking line search. A trial point is accepted when the ℓ₁ merit J + μ·θ (θ: the
-    /// dynamics defect, state-box and terminal-set violation) decreases enough, or when the
-    /// filter accepts it (IPOPT's rule: J or θ decreases enough against the current point and no
-    /// filter entry dominates it) and the merit rises by at most `FILTER_MERIT_SLACK`. The merit alone, with μ above the large multipliers of these
-    /// problems, cut most steps to a quarter where the full step lowered both J and θ a little
-    /// less than the linear model promised. Returns whether the SQP sits at the QPs' accuracy
-    /// floor: no decrease along a step this small (the iterate is then left as it is), and the
-    /// step length taken.
+    /// The step from the iterate along the QP's direction. A trial point is accepted when the ℓ₁
+    /// merit J + μ·θ (θ: the dynamics defect, state-box and terminal-set violation) decreases
+    /// enough, or when the filter accepts it (IPOPT's rule: J or θ decreases enough against the
+    /// current point and no filter entry dominates it) and the merit rises by at most
+    /// `FILTER_VIOLATION_GROWTH`; else the step is halved. The merit alone, with μ above the
+    /// large multipliers of these problems, cut most steps to a quarter where the full step
+    /// lowered both J and θ a little less than the linear model promised. Returns whether the SQP
+    /// sits at the QPs' accuracy floor (no decrease along a step this small; the iterate is then
+    /// left as it is) and the step length taken.
     #[allow(clippy::too_many_arguments)]
     fn line_search(
         &self,
@@ -718,52 +790,94 @@ impl Mpc {
         step: f64,
         scale: f64,
     ) -> Result<(bool, f64)> {
-        let pb = &self.problem;
-        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
-        let (u_qp, x_qp) = out.z.split_at(n * nu);
-        let du: Vec<f64> = u_qp.iter().zip(&it.u).map(|(a, b)| a - b).collect();
-        let dx: Vec<f64> = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| a - b).collect();
         let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
         adapt.mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
-        let f0: Vec<f64> = lin.f.concat();
-        let violation = |f: &[f64], x: &[f64]| {
-            defect(f, x, nx) + box_violation(pb, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx))
-        };
-        let (theta0, j0) = (violation(&f0, &it.x), cost(pb, &it.x, &it.u, reference));
-        let cost_slope = cost_slope(pb, &it.x, &it.u, &dx, &du, reference);
-        let slope = cost_slope - adapt.mu * theta0;
-        let filter = adapt.filter.get_or_insert_with(|| Filter::new(theta0));
-        let mut t = 1.0;
-        loop {
-            let mut ut: Vec<f64> = it.u.iter().zip(&du).map(|(a, d)| a + t * d).collect();
-            clamp(&mut ut, pb);
-            let mut xt = it.x.clone();
-            xt[nx..].iter_mut().zip(&dx).for_each(|(a, d)| *a += t * d);
-            let mut ft = vec![0.0; n * nx];
-            if let Err(e) = model.eval_stages(&xt[..n * nx], &ut, &mut ft) {
-                // A trial point the model cannot evaluate (a compensator failure) is rejected;
-                // what user code raised is the caller's.
-                if matches!(e, ModelError::Raised(_)) || t < MIN_STEP_LENGTH {
-                    return Err(e.into());
+        let mut dir = Direction::new(self, it, lin, out, reference, radii, adapt.mu, step);
+        if adapt.shortened {
+            dir.merit_slack = FILTER_MERIT_SLACK_AFTER_SHORTENED;
+        }
+        let mut filter = adapt.filter.take().unwrap_or_else(|| Filter::new(dir.theta0));
+        let full = self.trial(model, &dir, 1.0, reference, radii)?;
+        let mut taken = None;
+        if let Some(tr) = full {
+            if let Some(how) = dir_accepts(&dir, &filter, &tr, 1.0) {
+                if how == FilterStep::Violation {
+                    filter.add(dir.theta0, dir.j0);
                 }
+                it.take(tr);
+                taken = Some((false, 1.0));
+            }
+        }
+        adapt.shortened = taken.is_none();
+        let result = match taken {
+            Some(t) => Ok(t),
+            None => self.backtrack(model, it, &dir, BACKTRACK, &mut filter, reference, radii, scale),
+        };
+        adapt.filter = Some(filter);
+        result
+    }
+
+    /// The point at step length t along a direction, or None where the model cannot evaluate it
+    /// (a compensator failure; what user code raised is the caller's).
+    fn trial(
+        &self,
+        model: &dyn PredictionModel,
+        dir: &Direction,
+        t: f64,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+    ) -> Result<Option<Trial>> {
+        let pb = &self.problem;
+        let (nx, n) = (pb.nx, pb.horizon);
+        let mut u: Vec<f64> = dir.u.iter().zip(&dir.du).map(|(a, d)| a + t * d).collect();
+        clamp(&mut u, pb);
+        let mut x = dir.x.clone();
+        x[nx..].iter_mut().zip(&dir.dx).for_each(|(a, d)| *a += t * d);
+        let mut f = vec![0.0; n * nx];
+        match model.eval_stages(&x[..n * nx], &u, &mut f) {
+            Ok(()) => {}
+            Err(e) if matches!(e, ModelError::Raised(_)) || t < MIN_STEP_LENGTH => return Err(e.into()),
+            Err(_) => return Ok(None),
+        }
+        let theta = self.violation(&f, &x, reference, radii);
+        let j = cost(pb, &x, &u, reference);
+        Ok(Some(Trial { x, u, f, theta, j }))
+    }
+
+    /// θ: the dynamics defect, the state boxes' and the terminal set's violation.
+    fn violation(&self, f: &[f64], x: &[f64], reference: &Reference, radii: Option<&[f64]>) -> f64 {
+        let (nx, n) = (self.problem.nx, self.problem.horizon);
+        defect(f, x, nx) + box_violation(&self.problem, x, radii) + self.qp.terminal_violation(&x[n * nx..], reference.state(n, nx))
+    }
+
+    /// Backtracking from step length `t` along a direction from its base point: the first
+    /// acceptable trial becomes the iterate. Returns whether the SQP sits at the QPs' accuracy
+    /// floor and the length taken.
+    #[allow(clippy::too_many_arguments)]
+    fn backtrack(
+        &self,
+        model: &dyn PredictionModel,
+        it: &mut Iterate,
+        dir: &Direction,
+        mut t: f64,
+        filter: &mut Filter,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        scale: f64,
+    ) -> Result<(bool, f64)> {
+        loop {
+            let Some(tr) = self.trial(model, dir, t, reference, radii)? else {
                 t *= BACKTRACK;
                 continue;
-            }
-            let (theta, j) = (violation(&ft, &xt), cost(pb, &xt, &ut, reference));
-            let merit = j + adapt.mu * theta <= j0 + adapt.mu * theta0 + ARMIJO * t * slope.min(0.0);
-            let by_filter = filter.accepts(theta0, j0, theta, j, t, cost_slope);
-            // The filter may not take the merit far up: unbounded, it let far starts detour
-            // (42 instead of 8 iterations from the origin) and end in worse minima.
-            let merit_bounded = j + adapt.mu * theta <= (j0 + adapt.mu * theta0) * (1.0 + FILTER_MERIT_SLACK);
-            let by_filter = by_filter.filter(|_| merit_bounded);
-            let accepted = merit || by_filter.is_some();
-            if accepted || t < MIN_STEP_LENGTH {
-                if by_filter == Some(FilterStep::Violation) {
-                    filter.add(theta0, j0);
+            };
+            let how = dir_accepts(dir, filter, &tr, t);
+            if how.is_some() || t < MIN_STEP_LENGTH {
+                if how == Some(FilterStep::Violation) {
+                    filter.add(dir.theta0, dir.j0);
                 }
-                let at_floor = !accepted && step <= self.settings.tol.sqrt() * scale;
+                let at_floor = how.is_none() && dir.step <= self.settings.tol.sqrt() * scale;
                 if !at_floor {
-                    (it.u, it.x, it.f) = (ut, xt, Some(ft));
+                    it.take(tr);
                 }
                 return Ok((at_floor, t));
             }
@@ -907,6 +1021,7 @@ fn restart_from_rollout(model: &dyn PredictionModel, x0: &[f64], it: &mut Iterat
     it.x = rollout(model, x0, &it.u, n)?;
     it.f = Some(it.x[nx..].to_vec());
     adapt.filter = None;
+    adapt.shortened = false;
     adapt.restarts += 1;
     Ok(())
 }

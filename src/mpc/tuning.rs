@@ -94,11 +94,16 @@ pub(crate) const FILTER_S_THETA: f64 = 1.1;
 pub(crate) const FILTER_S_COST: f64 = 2.3;
 pub(crate) const FILTER_THETA_MAX: f64 = 1e4;
 pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;
-/// A point the filter accepts must not raise the ℓ₁ merit by more than this fraction. Measured
-/// over 68 unicycle and 30 bicycle starts (median iterations, starts at the best peer's minimum):
-/// unbounded 12.5 / 7, 44/68; 0 (merit monotone) 18.5 / 7.5, 48/68 with 6 non-converged; 0.05
-/// 10.5 / 7, 50/68; 0.1 11 / 7.5, 50/68; 0.3 10.5 / 7, 48/68.
+/// A point the filter accepts must not raise the ℓ₁ merit by more than this fraction, or by the
+/// second right after a line search that shortened the step. Unbounded, the filter let far
+/// unicycle starts detour into worse minima, a unicycle without input bounds diverge (J = 2e8)
+/// and two of three starts against a binding state box crawl to 100 iterations; the first bound
+/// alone cut the swing-up's full steps (θ rises tenfold while J falls) to an eighth, 58 SQP
+/// iterations against full steps' 21. Suite medians (docs/performance-notes.md; swing-up /
+/// unicycle / bicycle, full steps 21 / 9 / 7.5): 0.1 alone 58 / 9 / 8; 0.1 then 1 26 / 8.5 /
+/// 7.5; 0.1 growing tenfold per shortened step 24 / 8.5 / 7.5 but the unbounded unicycle diverged.
 pub(crate) const FILTER_MERIT_SLACK: f64 = 0.1;
+pub(crate) const FILTER_MERIT_SLACK_AFTER_SHORTENED: f64 = 1.0;
 
 /// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
 /// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
