@@ -529,3 +529,31 @@ def test_predict_takes_a_single_inputs_steps_as_a_vector_and_names_bad_shapes():
     ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=f"^{arg}:"):
             paper.predict(x0, U)
+
+
+def test_the_line_search_takes_the_full_steps_of_a_swing_up_and_converges_where_they_fail():
+    # A cart-pole swung up from hanging (N = 20, |F| <= 80, weights 1e3): the full SQP steps raise
+    # the dynamics' defects tenfold while they lower the cost, and a merit bound of 10 % cut them
+    # to an eighth (58 SQP iterations against 21). The default must stay within 1.3x of full
+    # steps where full steps converge, and converge from the starts where they do not.
+    ca = pytest.importorskip("casadi")
+    from fixtures import cartpole_ode
+
+    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
+    system = etmpc.CasadiSystem.from_ode(x, u, cartpole_ode(x, u), dt=0.05, method="rk4")
+    Qs = np.diag([1e3, 1e3, 1.0, 1.0])
+    setup = dict(horizon=20, Q=Qs, R=[[1e-2]], P=Qs, u_min=[-80], u_max=[80])
+    default, full = etmpc.MPC(system, **setup), etmpc.MPC(system, **setup, line_search=False)
+    rng = np.random.default_rng(0)
+    ratios, rescued = [], 0
+    for _ in range(12):
+        x0 = np.array([0.0, np.pi, 0.0, 0.0]) + rng.normal(scale=0.1, size=4)
+        a, b = default.solve(x0, np.zeros(4)), full.solve(x0, np.zeros(4))
+        assert a.status == "converged"
+        if b.status == "converged":
+            ratios.append(a.iterations / b.iterations)
+            assert a.cost <= b.cost * (1 + 1e-6)  # the same minimum or a better one
+        else:
+            rescued += 1
+    assert rescued >= 1, "the negative control: some start must defeat full steps"
+    assert np.median(ratios) <= 1.3, ratios
