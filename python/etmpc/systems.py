@@ -40,6 +40,8 @@ A double integrator written by hand (``is_affine`` lets the MPC solve it with on
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from ._arrays import to_float
@@ -130,6 +132,34 @@ def _remove_jit_dir(owner, path: str) -> None:
         import weakref
 
         weakref.finalize(owner, shutil.rmtree, path, True)
+
+
+class _Evaluator:
+    """A CasADi function called through its buffer: the arguments are copied into arrays made once
+    and the results read from others, without the DM conversions of a plain call (about 50 µs a
+    call; f over 20 cart-pole stages took 148 µs, through the buffer 25 µs). A buffer writes only
+    a result's nonzeros, so sparse results are made dense first. One call at a time (a lock): the
+    arrays are shared."""
+
+    def __init__(self, ca, fun):
+        if any(not fun.sparsity_out(i).is_dense() for i in range(fun.n_out())):
+            ins = fun.mx_in()
+            fun = ca.Function(f"{fun.name()}_dense", ins, [ca.densify(o) for o in fun.call(ins)])
+        self._args = [np.zeros(fun.size_in(i), order="F") for i in range(fun.n_in())]
+        self._results = [np.zeros(fun.size_out(i), order="F") for i in range(fun.n_out())]
+        self._buffer, self._trigger = fun.buffer()
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a.reshape(-1, order="F")))
+        for i, r in enumerate(self._results):
+            self._buffer.set_res(i, memoryview(r.reshape(-1, order="F")))
+        self._lock = threading.Lock()
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        with self._lock:
+            for dst, src in zip(self._args, args):
+                dst[...] = np.reshape(src, dst.shape)
+            self._trigger()
+            return [r.copy() for r in self._results]
 
 
 class CasadiSystem:
@@ -398,16 +428,23 @@ class CasadiSystem:
         return self._hess(x, u, lam).full()
 
     def _maps(self, N: int):
-        """f, the Jacobians and the Hessian mapped over N stages, and the N-step rollout."""
+        """f, the Jacobians, the Hessian and the derivatives mapped over N stages, and the N-step
+        rollout, each a callable of arrays returning its results as arrays."""
         if N not in self._batched:
-            self._batched[N] = (
+            ca = _casadi()
+            funs = (
                 self._f.map(N),
                 self._jac.map(N),
                 self._hess.map(N),
                 self._f.mapaccum(N),
                 self._derivatives.map(N),
             )
+            self._batched[N] = tuple(_Evaluator(ca, fun) for fun in funs)
         return self._batched[N]
+
+    def __getstate__(self):
+        # the mapped functions' buffers and locks are made again where they are needed
+        return {**self.__dict__, "_batched": {}}
 
     def f_batch(self, X, U) -> np.ndarray:
         """f at N stages in one call.
@@ -425,8 +462,8 @@ class CasadiSystem:
             Row k is f(X[k], U[k]).
         """
         X, U = self._stages(X, U)
-        F = self._maps(X.shape[0])[0](X.T, U.T)
-        return F.full().T
+        (F,) = self._maps(X.shape[0])[0](X.T, U.T)
+        return F.T
 
     def jacobians_batch(self, X, U) -> tuple[np.ndarray, np.ndarray]:
         """The Jacobians at N stages in one call.
@@ -449,7 +486,7 @@ class CasadiSystem:
         N, n, m = X.shape[0], self._n, self._m
         A, B = self._maps(N)[1](X.T, U.T)
         # Mapped outputs are concatenated horizontally: stage k is columns k·n … (k+1)·n.
-        return A.full().reshape(n, N, n).transpose(1, 0, 2), B.full().reshape(n, N, m).transpose(1, 0, 2)
+        return A.reshape(n, N, n).transpose(1, 0, 2), B.reshape(n, N, m).transpose(1, 0, 2)
 
     def hessian_batch(self, X, U, LAM) -> np.ndarray:
         """The Hessians of λᵀf at N stages in one call.
@@ -469,8 +506,8 @@ class CasadiSystem:
         """
         X, U, LAM = self._stages(X, U, LAM)
         N, d = X.shape[0], self._n + self._m
-        H = self._maps(N)[2](X.T, U.T, LAM.T)
-        return H.full().reshape(d, N, d).transpose(1, 0, 2)
+        (H,) = self._maps(N)[2](X.T, U.T, LAM.T)
+        return H.reshape(d, N, d).transpose(1, 0, 2)
 
     def derivatives_batch(self, X, U, LAM):
         """The Jacobians and the Hessians of λᵀf at N stages in one call: what an SQP iteration
@@ -496,9 +533,9 @@ class CasadiSystem:
         d = n + m
         A, B, H = self._maps(N)[4](X.T, U.T, LAM.T)
         return (
-            A.full().reshape(n, N, n).transpose(1, 0, 2),
-            B.full().reshape(n, N, m).transpose(1, 0, 2),
-            H.full().reshape(d, N, d).transpose(1, 0, 2),
+            A.reshape(n, N, n).transpose(1, 0, 2),
+            B.reshape(n, N, m).transpose(1, 0, 2),
+            H.reshape(d, N, d).transpose(1, 0, 2),
         )
 
     def rollout(self, x0, U) -> np.ndarray:
@@ -523,8 +560,8 @@ class CasadiSystem:
             U = U.reshape(-1, 1)
         if U.ndim != 2 or U.shape[1] != self._m or U.shape[0] < 1:
             raise InvalidArgumentError(f"U: expected shape (N, {self._m}) with N >= 1, got {U.shape}")
-        X = self._maps(U.shape[0])[3](x0, U.T)
-        return np.vstack([x0.reshape(1, -1), X.full().T])
+        (X,) = self._maps(U.shape[0])[3](x0, U.T)
+        return np.vstack([x0.reshape(1, -1), X.T])
 
     def __repr__(self) -> str:
         return f"CasadiSystem(nx={self._n}, nu={self._m})"
