@@ -17,4 +17,4 @@ pub mod systems;
 mod python;
 
 pub use error::{BoundsError, LssvrError, MpcError};
-pub use lssvr::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+pub use lssvr::{FixedSizeLssvr, FixedSizeParams, Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};

@@ -1,7 +1,7 @@
 """etmpc: learning-aided event-triggered model predictive control.
 
-* The compensator g of x⁺ = f(x, u) + d(x, u): :class:`LSSVR` (batch) and :class:`OnlineLSSVR`
-  (sliding window).
+* The compensator g of x⁺ = f(x, u) + d(x, u): :class:`LSSVR` (batch), :class:`OnlineLSSVR`
+  (sliding window) and :class:`FixedSizeLSSVR` (M prototypes, any number of samples, streaming).
 * The bounds and trigger rules of Sections III–IV: :mod:`etmpc.bounds`, :class:`Constants`,
   :class:`PaperTrigger`, :class:`MeasuredErrorTrigger`, :class:`PeriodicTrigger`.
 * The linearised MPC on Clarabel: :class:`MPC`, :class:`Solution`, :class:`Status`,
@@ -44,7 +44,7 @@ from .errors import (
     NumericalError,
     ReentrantSolveError,
 )
-from .lssvr import LSSVR, OnlineLSSVR
+from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
 from .mpc import MPC, Solution, SolveError, Status, WarmStart
 from .simulation import SimulationError, SimulationResult, simulate
 from .systems import CasadiSystem
@@ -64,6 +64,7 @@ __all__ = [
     "LinearSystem",
     "CasadiSystem",
     "LSSVR",
+    "FixedSizeLSSVR",
     "EventTriggeredMPC",
     "SimulationResult",
     "SimulationError",

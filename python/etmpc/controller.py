@@ -20,7 +20,7 @@ import numpy as np
 
 from ._arrays import real_vector
 from .errors import AssumptionWarning, ConcurrentUseError, InvalidArgumentError
-from .lssvr import OnlineLSSVR
+from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
 from .simulation import SimulationResult
 from .terminal import _equilibrium_search, _Lqr, default_terminal_controller, equilibrium_input
@@ -73,8 +73,10 @@ class EventTriggeredMPC:
     trigger : PaperTrigger | MeasuredErrorTrigger | PeriodicTrigger
         The event rule (anything with ``reset()``, ``solved(x_err)`` and ``check(x_err, e)``).
         Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
-    learner : OnlineLSSVR, optional
-        The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k); None gives the
+    learner : OnlineLSSVR or FixedSizeLSSVR, optional
+        The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k) (a
+        :class:`~etmpc.FixedSizeLSSVR` learns by ``partial_fit`` and keeps what it learned early;
+        a window forgets what left it); None gives the
         standard event-triggered MPC on the MPC's own model (f, or f + the fixed ``compensator``
         the MPC was made with). :meth:`reset` empties it and gives it
         ``pretrain`` again, so that a reused controller repeats its run.
@@ -149,7 +151,7 @@ class EventTriggeredMPC:
     ------
     InvalidArgumentError
         A trigger without ``reset``/``solved``/``check``, a learner that is not an
-        :class:`~etmpc.OnlineLSSVR`, pre-training data of the wrong shape, or a bad option.
+        :class:`~etmpc.OnlineLSSVR` or :class:`~etmpc.FixedSizeLSSVR`, pre-training data of the wrong shape, or a bad option.
 
     Examples
     --------
@@ -177,7 +179,7 @@ class EventTriggeredMPC:
         self,
         mpc,
         trigger,
-        learner: OnlineLSSVR | None = None,
+        learner: OnlineLSSVR | FixedSizeLSSVR | None = None,
         terminal_controller=None,
         eps_safety: float = 1.5,
         eps_window: int = 20,
@@ -207,8 +209,10 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety}")
         if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or not 0 < eps_window <= 1e9:
             raise InvalidArgumentError(f"eps_window: must be an integer in 1 … 10⁹, got {eps_window!r}")
-        if learner is not None and not isinstance(learner, OnlineLSSVR):
-            raise InvalidArgumentError(f"learner: must be an etmpc.OnlineLSSVR or None, got {type(learner).__name__}")
+        if learner is not None and not isinstance(learner, (OnlineLSSVR, FixedSizeLSSVR)):
+            raise InvalidArgumentError(
+                f"learner: must be an etmpc.OnlineLSSVR, an etmpc.FixedSizeLSSVR or None, got {type(learner).__name__}"
+            )
         from .bounds import Trigger
 
         if not isinstance(trigger, Trigger):
@@ -313,11 +317,19 @@ class EventTriggeredMPC:
         -------
         float
             ``eps_safety`` × the largest norm of the learner's leave-one-out residuals (rows of
-            its pre-training), or, without a learner (or data), the trigger's own ``bound`` (γ).
+            its pre-training; for a :class:`~etmpc.FixedSizeLSSVR`, which keeps no samples, its
+            residuals on the pre-training), or, without a learner (or data), the trigger's own
+            ``bound`` (γ).
         """
         if self.learner is not None and self.learner.n_samples_ >= 2:
-            loo = np.atleast_2d(self.learner.loo_residuals())
-            return float(self.eps_safety * np.max(np.linalg.norm(loo.reshape(loo.shape[0], -1), axis=1)))
+            if hasattr(self.learner, "loo_residuals"):
+                res = np.atleast_2d(self.learner.loo_residuals())
+            elif self._pretrain is not None:
+                Z, D = self._pretrain
+                res = D - np.asarray(self.learner.predict(Z)).reshape(D.shape)
+            else:
+                return float(getattr(self.trigger, "bound", 0.0))
+            return float(self.eps_safety * np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
         return float(getattr(self.trigger, "bound", 0.0))
 
     def reset(self, reference, u_ref=None) -> None:

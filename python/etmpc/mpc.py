@@ -15,7 +15,7 @@ import numpy as np
 from . import _core
 from ._arrays import to_float
 from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
-from .lssvr import LSSVR, OnlineLSSVR
+from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
 
 # The solver's defaults are the core's (one owner); MPC's signature reads them.
 _SETTINGS = _core.defaults()["mpc"]
@@ -227,7 +227,11 @@ def _compensator_core(comp):
         return comp._fitted()
     if isinstance(comp, OnlineLSSVR):
         return comp._core
-    raise InvalidArgumentError(f"compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR, got {type(comp).__name__}")
+    if isinstance(comp, FixedSizeLSSVR):
+        return comp._fitted()
+    raise InvalidArgumentError(
+        f"compensator: must be an etmpc.LSSVR, etmpc.OnlineLSSVR or etmpc.FixedSizeLSSVR, got {type(comp).__name__}"
+    )
 
 
 def _check_compensator(comp, n, m):

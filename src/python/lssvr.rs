@@ -7,11 +7,12 @@ use pyo3::prelude::*;
 
 use super::{interruptible, matrix, shape2, to_py, values1, values2, INTERRUPTIBLE_ENTRIES};
 use crate::lssvr::Rows;
-use crate::{Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+use crate::{FixedSizeLssvr, FixedSizeParams, Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLssvr>()?;
-    m.add_class::<PyOnline>()
+    m.add_class::<PyOnline>()?;
+    m.add_class::<PyFixedSize>()
 }
 
 /// A fitted batch LSSVR (the Python class `etmpc.LSSVR` wraps it).
@@ -248,5 +249,177 @@ impl PyOnline {
     #[getter]
     fn n_refactors(&self) -> u64 {
         self.read().n_refactors()
+    }
+}
+
+/// The fixed-size LSSVR (the Python class `etmpc.FixedSizeLSSVR` wraps it). Behind a read–write
+/// lock as [`PyOnline`]: `partial_fit` waits for readers (without the GIL).
+#[pyclass(module = "etmpc._core", name = "FixedSizeLssvrModel", frozen)]
+pub(crate) struct PyFixedSize {
+    inner: RwLock<FixedSizeLssvr>,
+}
+
+impl PyFixedSize {
+    pub(crate) fn read(&self) -> RwLockReadGuard<'_, FixedSizeLssvr> {
+        self.inner.read().unwrap_or_else(|p| p.into_inner())
+    }
+    fn write(&self) -> RwLockWriteGuard<'_, FixedSizeLssvr> {
+        self.inner.write().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+#[pymethods]
+impl PyFixedSize {
+    #[staticmethod]
+    #[pyo3(signature = (x, y, prototypes, given, kernel, gamma, c, candidates, tol, standardize, input_scale))]
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        y: PyReadonlyArray2<'_, f64>,
+        prototypes: usize,
+        given: Option<PyReadonlyArray2<'_, f64>>,
+        kernel: &str,
+        gamma: f64,
+        c: f64,
+        candidates: usize,
+        tol: f64,
+        standardize: bool,
+        input_scale: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
+        let params = FixedSizeParams { kernel, c, prototypes, candidates, tol, standardize, input_scale };
+        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
+        let (xv, yv) = (values2(&x).into_owned(), values2(&y).into_owned());
+        let gv = given.as_ref().map(|g| (shape2(g), values2(g).into_owned()));
+        let work = move || {
+            let g = match &gv {
+                Some(((gn, gd), v)) => Some(Rows::new("prototypes", v, *gn, *gd)?),
+                None => None,
+            };
+            FixedSizeLssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?, g)
+        };
+        let inner = if n.saturating_mul(prototypes) >= INTERRUPTIBLE_ENTRIES { interruptible(py, work)? } else { py.detach(work) }
+            .map_err(to_py)?;
+        Ok(Self { inner: RwLock::new(inner) })
+    }
+
+    /// All rows or none: on an error the model is as before.
+    fn partial_fit(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>, y: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
+        let (xv, yv) = (values2(&x), values2(&y));
+        py.detach(|| self.write().partial_fit(Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?)).map_err(to_py)
+    }
+
+    fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (n, d) = shape2(&x);
+        let xv = values2(&x);
+        let (out, m) = py
+            .detach(|| {
+                let model = self.read();
+                Ok((model.predict(Rows::new("X", &xv, n, d)?)?, model.n_outputs()))
+            })
+            .map_err(to_py)?;
+        Ok(matrix(py, out, n, m))
+    }
+
+    fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(self.read().predict_one(&values1(&x)).map_err(to_py)?.into_pyarray(py))
+    }
+
+    fn jacobian<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let model = self.read();
+        let jac = model.jacobian(&values1(&x)).map_err(to_py)?;
+        Ok(matrix(py, jac, model.n_outputs(), model.n_features()))
+    }
+
+    fn lipschitz_bound(&self) -> f64 {
+        self.read().lipschitz_bound()
+    }
+
+    fn to_json(&self) -> String {
+        self.read().to_json()
+    }
+
+    #[staticmethod]
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let inner = py.detach(|| FixedSizeLssvr::from_json(text)).map_err(to_py)?;
+        Ok(Self { inner: RwLock::new(inner) })
+    }
+
+    #[getter]
+    fn prototypes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let model = self.read();
+        matrix(py, model.prototypes(), model.n_prototypes(), model.n_features())
+    }
+    #[getter]
+    fn beta<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let model = self.read();
+        matrix(py, model.beta(), model.n_prototypes(), model.n_outputs())
+    }
+    #[getter]
+    fn weights<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let model = self.read();
+        matrix(py, model.weights().to_vec(), model.n_prototypes(), model.n_outputs())
+    }
+    #[getter]
+    fn bias<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.read().bias().to_vec().into_pyarray(py)
+    }
+    #[getter]
+    fn n_prototypes(&self) -> usize {
+        self.read().n_prototypes()
+    }
+    #[getter]
+    fn n_samples(&self) -> u64 {
+        self.read().n_samples()
+    }
+    #[getter]
+    fn n_features(&self) -> usize {
+        self.read().n_features()
+    }
+    #[getter]
+    fn n_outputs(&self) -> usize {
+        self.read().n_outputs()
+    }
+    #[getter]
+    fn input_shift<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.read().scaling().shift.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn input_scale<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.read().scaling().scale.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn kernel(&self) -> &'static str {
+        self.read().params().kernel.name()
+    }
+    #[getter]
+    fn gamma(&self) -> f64 {
+        self.read().params().kernel.gamma()
+    }
+    #[getter]
+    fn c(&self) -> f64 {
+        self.read().params().c
+    }
+    #[getter]
+    fn max_prototypes(&self) -> usize {
+        self.read().params().prototypes
+    }
+    #[getter]
+    fn candidates(&self) -> usize {
+        self.read().params().candidates
+    }
+    #[getter]
+    fn tol(&self) -> f64 {
+        self.read().params().tol
+    }
+    #[getter]
+    fn standardize(&self) -> bool {
+        self.read().params().standardize
+    }
+    #[getter]
+    fn fixed_input_scale(&self) -> Option<Vec<f64>> {
+        self.read().params().input_scale.clone()
     }
 }

@@ -151,7 +151,7 @@ pub(crate) fn bounds_err(e: BoundsError) -> PyErr {
 }
 
 /// The defaults of every setting the core has, by owner: {"lssvr": {...}, "online_lssvr": {...},
-/// "mpc": {...}}. The Python layer's signatures read them from here.
+/// "fixed_size_lssvr": {...}, "mpc": {...}}. The Python layer's signatures read them from here.
 #[pyfunction]
 fn defaults(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
     use crate::lssvr::{LssvrParams, OnlineParams};
@@ -169,6 +169,16 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
     window.set_item("c", online.c)?;
     window.set_item("window", online.window)?;
     window.set_item("drift_tol", online.drift_tol)?;
+    let fixed = crate::lssvr::FixedSizeParams::default();
+    let fs = PyDict::new(py);
+    fs.set_item("prototypes", fixed.prototypes)?;
+    fs.set_item("kernel", fixed.kernel.name())?;
+    fs.set_item("gamma", fixed.kernel.gamma())?;
+    fs.set_item("c", fixed.c)?;
+    fs.set_item("tol", fixed.tol)?;
+    fs.set_item("standardize", fixed.standardize)?;
+    fs.set_item("candidates_per_prototype", crate::lssvr::CANDIDATES_PER_PROTOTYPE)?;
+    fs.set_item("chunk", crate::lssvr::CHUNK)?;
     let solver = PyDict::new(py);
     solver.set_item("mode", if mpc.mode == Mode::Rti { "rti" } else { "sqp" })?;
     solver.set_item("max_iter", mpc.max_iter)?;
@@ -177,6 +187,7 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, pyo3::types::PyDict>> {
     let all = PyDict::new(py);
     all.set_item("lssvr", lssvr)?;
     all.set_item("online_lssvr", window)?;
+    all.set_item("fixed_size_lssvr", fs)?;
     all.set_item("mpc", solver)?;
     Ok(all)
 }

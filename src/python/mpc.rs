@@ -8,7 +8,7 @@ use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::lssvr::{PyLssvr, PyOnline};
+use super::lssvr::{PyFixedSize, PyLssvr, PyOnline};
 use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
 use super::{shape2, values2, InvalidArgumentError, NumericalError, ReentrantSolveError};
 use crate::error::MpcError;
@@ -226,6 +226,7 @@ impl PyMpc {
         let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
         let lssvr_ref;
         let online_ref;
+        let fixed_ref;
         let expansion: Option<Expansion<'_>> = match compensator {
             None => None,
             Some(c) => {
@@ -235,8 +236,13 @@ impl PyMpc {
                 } else if let Ok(m) = c.cast::<PyOnline>() {
                     online_ref = m.get().read();
                     Some(online_ref.expansion().map_err(super::to_py)?)
+                } else if let Ok(m) = c.cast::<PyFixedSize>() {
+                    fixed_ref = m.get().read();
+                    Some(fixed_ref.expansion())
                 } else {
-                    return Err(InvalidArgumentError::new_err("compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR"));
+                    return Err(InvalidArgumentError::new_err(
+                        "compensator: must be an etmpc.LSSVR, etmpc.OnlineLSSVR or etmpc.FixedSizeLSSVR",
+                    ));
                 }
             }
         };
