@@ -69,3 +69,25 @@ def test_check_estimator():
     assert failed == {}
     xfailed = {r["check_name"] for r in results if r["status"] == "xfail"}
     assert xfailed <= set(EXPECTED_FAILED_CHECKS)
+
+
+def test_check_estimator_fixed_size():
+    from sklearn.utils.estimator_checks import check_estimator
+
+    est = etmpc.FixedSizeLSSVR()
+    results = check_estimator(est, expected_failed_checks=EXPECTED_FAILED_CHECKS, on_fail=None)
+    failed = {r["check_name"]: str(r["exception"]) for r in results if r["status"] == "failed"}
+    assert failed == {}
+    xfailed = {r["check_name"] for r in results if r["status"] == "xfail"}
+    assert xfailed <= set(EXPECTED_FAILED_CHECKS)
+
+
+def test_fixed_size_clone_and_grid_search(rng):
+    X = rng.uniform(-2, 2, size=(150, 2))
+    y = np.sin(X[:, 0]) * X[:, 1]
+    m = etmpc.FixedSizeLSSVR(prototypes=30, gamma=0.3).fit(X, y)
+    c = clone(m)
+    assert c.get_params() == m.get_params() and c.n_samples_ == 0
+    search = GridSearchCV(etmpc.FixedSizeLSSVR(prototypes=40), {"gamma": [0.01, 0.5], "c": [1.0, 1e3]}, cv=3)
+    search.fit(X, y)
+    assert search.best_params_ == {"gamma": 0.5, "c": 1e3}

@@ -1006,6 +1006,11 @@ class FixedSizeLSSVR(RegressorBase):
             return self.fit(X, y)
         model, single = pair
         X = as_matrix("X", X)
+        if X.shape[1] != model.n_features:
+            raise InvalidArgumentError(
+                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{model.n_features} features as input"
+            )
         Y, single_now = as_targets("y", y, X.shape[0])
         if single_now != single:
             raise InvalidArgumentError(f"y: this model was fitted with {'1-D' if single else '2-D'} targets")
