@@ -1,9 +1,11 @@
 //! Learning throughput of the LSSVR core: fit, predict and sliding-window update at
-//! l ∈ {100, 500, 2000}, d = 5 inputs, m = 3 outputs.
+//! l ∈ {100, 500, 2000}, d = 5 inputs, m = 3 outputs; the fixed-size LSSVR's fit at
+//! l ∈ {10⁴, 10⁵} and its predict_one with M = 500 prototypes (beside the exact LSSVR's at
+//! l = 500 in `predict_one/500`). l = 10⁶ is measured once by a script, not here.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use etmpc::lssvr::Rows;
-use etmpc::{Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+use etmpc::{FixedSizeLssvr, FixedSizeParams, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
@@ -82,10 +84,48 @@ fn update(c: &mut Criterion) {
     g.finish();
 }
 
+fn fixed_params() -> FixedSizeParams {
+    FixedSizeParams { standardize: false, ..Default::default() }
+}
+
+fn fixed_size_fit(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fixed_size_fit_m500");
+    g.sample_size(10);
+    for &n in &[10_000usize, 100_000] {
+        let (x, y) = data(n, 6);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            b.iter(|| {
+                FixedSizeLssvr::fit(fixed_params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap(), None).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn fixed_size_predict(c: &mut Criterion) {
+    let n = 5_000;
+    let (x, y) = data(n, 7);
+    let model = FixedSizeLssvr::fit(fixed_params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap(), None).unwrap();
+    assert_eq!(model.n_prototypes(), 500);
+    let z = [0.1, -0.3, 0.5, 0.7, -1.1];
+    let mut g = c.benchmark_group("fixed_size_predict_one");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function("m500", |b| b.iter(|| model.predict_one(black_box(&z)).unwrap()));
+    g.finish();
+}
+
+criterion_group! {
+    name = fixed_size;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500))
+        .measurement_time(std::time::Duration::from_secs(2));
+    targets = fixed_size_fit, fixed_size_predict
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).warm_up_time(std::time::Duration::from_millis(500))
         .measurement_time(std::time::Duration::from_secs(2));
     targets = fit, predict, update
 }
-criterion_main!(benches);
+criterion_main!(benches, fixed_size);

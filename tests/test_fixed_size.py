@@ -224,12 +224,16 @@ def test_mpc_and_constants_take_it_where_they_take_an_lssvr(rng):
     b = mpc.solve([3.0, 0.0], [0.0, 0.0], compensator=exact)
     assert a.success and b.success
     np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-6)
-    with_fs = etmpc.MPC(system, horizon=10, Q=np.eye(2), R=0.1 * np.eye(1), P=np.eye(2), u_min=[-1], u_max=[1], compensator=fs)
+    with_fs = etmpc.MPC(
+        system, horizon=10, Q=np.eye(2), R=0.1 * np.eye(1), P=np.eye(2), u_min=[-1], u_max=[1], compensator=fs
+    )
     np.testing.assert_allclose(with_fs.solve([3.0, 0.0], [0.0, 0.0]).inputs, a.inputs, atol=1e-12)
     box = dict(Q=np.eye(2), R=0.1 * np.eye(1), P=np.eye(2), x_min=[-4, -2], x_max=[4, 2], u_min=[-1], u_max=[1])
     consts = etmpc.Constants.compute(system, **box, reference=[0, 0], horizon=8, compensator=fs)
     assert consts.lg == pytest.approx(fs.lipschitz_bound())
-    sampled = etmpc.Constants.compute(system, **box, reference=[0, 0], horizon=8, compensator=fs, lg="sampled", lg_samples=Z)
+    sampled = etmpc.Constants.compute(
+        system, **box, reference=[0, 0], horizon=8, compensator=fs, lg="sampled", lg_samples=Z
+    )
     assert 0 < sampled.lg <= fs.lipschitz_bound()
 
 

@@ -151,7 +151,8 @@ class EventTriggeredMPC:
     ------
     InvalidArgumentError
         A trigger without ``reset``/``solved``/``check``, a learner that is not an
-        :class:`~etmpc.OnlineLSSVR` or :class:`~etmpc.FixedSizeLSSVR`, pre-training data of the wrong shape, or a bad option.
+        :class:`~etmpc.OnlineLSSVR` or :class:`~etmpc.FixedSizeLSSVR`, pre-training data of the
+        wrong shape, or a bad option.
 
     Examples
     --------
