@@ -919,7 +919,9 @@ class FixedSizeLSSVR(RegressorBase):
         given = None
         if isinstance(p, bool) or not isinstance(p, (int, np.integer)):
             if np.isscalar(p) or p is None:
-                raise InvalidArgumentError(f"prototypes: must be an integer >= 1 or an array of shape (M, d), got {p!r}")
+                raise InvalidArgumentError(
+                    f"prototypes: must be an integer >= 1 or an array of shape (M, d), got {p!r}"
+                )
             given = as_matrix("prototypes", p)
             count = given.shape[0]
         else:
@@ -1217,7 +1219,9 @@ class FixedSizeLSSVR(RegressorBase):
         except ModelFormatError as exc:
             raise ModelFormatError(f"path: {os.fspath(path)!r}: {exc}") from None
         if single and model.n_outputs != 1:
-            raise ModelFormatError(f"path: {os.fspath(path)!r}: single_output is true but the model has several outputs")
+            raise ModelFormatError(
+                f"path: {os.fspath(path)!r}: single_output is true but the model has several outputs"
+            )
         est = cls(
             prototypes=model.max_prototypes if doc.get("prototypes") is not None else model.prototypes,
             kernel=model.kernel,
