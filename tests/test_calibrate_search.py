@@ -93,3 +93,64 @@ def test_solves_that_only_the_safety_rule_makes_are_named():
     res = s.run("lssvr_etmpc", kappa=kappa)
     assert n > 2 and set(np.array(res.trigger_rules)[res.triggered]) <= {"initial", "bound_exceeded"}
     assert len([w for w in caught if issubclass(w.category, CalibrationWarning)]) == 1
+
+
+def test_the_advice_on_where_to_widen_follows_the_counts_observed():
+    # 4 solves at every κ, the target 15: only a larger κ (stricter rules) can add solves; the
+    # old advice read "widen downwards" off a tie at the small end
+    make = periodic(lambda k: 10)
+    with pytest.warns(CalibrationWarning) as caught:
+        etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=15, iters=5)
+    (message,) = [str(w.message) for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert "widen log10_range upwards" in message and "downwards" not in message, message
+    # counts that rise with κ and stay below the target: upwards too
+    make = periodic(lambda k: 40 if k < 1e-10 else 20)
+    with pytest.warns(CalibrationWarning) as caught:
+        etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=15, iters=5)
+    (message,) = [str(w.message) for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert "come closer to the target as κ grows: widen log10_range upwards" in message, message
+    # the negative control: counts that come closer as κ falls say downwards
+    make = periodic(lambda k: 20 if k < 1e-10 else 40)
+    with pytest.warns(CalibrationWarning) as caught:
+        etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=15, iters=5)
+    (message,) = [str(w.message) for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert "come closer to the target as κ falls: widen log10_range downwards" in message, message
+
+
+def _learned_double_integrator():
+    """A learned controller whose ε (from its pre-training) lies decades below the trigger's γ."""
+    plant = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.006, 0.12])
+    box = dict(x_min=[-2, -2], x_max=[2, 2], u_min=[-1], u_max=[1])
+    consts = etmpc.Constants.compute(SYS, Q=np.eye(2), R=[[0.1]], P=np.eye(2), reference=[0, 0], horizon=10, **box)
+    rng = np.random.default_rng(0)
+    Z = rng.uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+    D = np.array([plant.f(z[:2], z[2:]) - SYS.f(z[:2], z[2:]) for z in Z])
+    mpc = etmpc.MPC(SYS, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    gamma = 1.0  # generous: ‖d‖ ≤ 0.03 here
+
+    def make(kappa):
+        return etmpc.EventTriggeredMPC(mpc, consts.with_kappa(kappa).paper_trigger(0.5, gamma),
+                                       learner=etmpc.OnlineLSSVR(window=60, gamma=1.0, c=1e4),
+                                       pretrain=(Z, D), constants=consts)  # fmt: skip
+
+    return plant, consts, gamma, make
+
+
+def test_the_default_bracket_reaches_the_kappa_where_a_learned_controllers_rules_come_alive():
+    plant, consts, gamma, make = _learned_double_integrator()
+    tried = []
+
+    def recording(kappa):
+        tried.append(kappa)
+        return make(kappa)
+
+    eps = make(1.0).initial_eps()
+    assert eps < 0.1 * gamma
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        etmpc.calibrate_kappa(recording, plant, [1.0, 0.0], 20, [0, 0], target=20, iters=5)
+    # κ₁(b) = σ α D^w/(L_Z_0 b) by hand; the bracket runs from 1e-8 κ₁(γ) to at least 1e2 κ₁(ε)
+    scale = 0.5 * consts.alpha * consts.box_distance**consts.w / consts.lz_unscaled[0]
+    trials = tried[1:]  # the first call reads the trigger
+    assert min(trials) == pytest.approx(1e-8 * scale / gamma, rel=1e-9)
+    assert max(trials) >= 0.999e2 * scale / eps  # the nominal bracket stopped at 1e2 κ₁(γ)

@@ -32,14 +32,25 @@ def calibrate_kappa(
 ):
     """The raw scale κ of the constants L_Z_j whose closed loop triggers a target number of solves.
 
-    A search in log₁₀ κ over ``log10_range``: by default 10⁻⁸ … 10² times κ₁ = σ α D^w/(L_Z_0 ·
-    bound), the κ of ν = 1 (design note 17), read from ``make_controller(1.0)``'s trigger and
-    safety box (−30 … 5 where they do not give it). First :data:`SCAN_POINTS` even points, then
-    bisection on the first pair of neighbours whose counts straddle the target, in either
-    direction (a larger κ makes the rules stricter, but it also widens the quiet region, so a
-    learned controller's count falls with κ until the region turns void); with no straddling
-    pair, refinement around the count closest to the target. The search stops at the first count
-    within ±20 % of the target (:data:`CALIBRATION_TOLERANCE`, at least ±1).
+    A search in log₁₀ κ over ``log10_range``: by default from 10⁻⁸ κ₁(γ) to 10² κ₁(ε), where
+    κ₁(b) = σ α D^w/(L_Z_0 · b) is the κ of ν = 1 for a bound b (design note 17), read from
+    ``make_controller(1.0)``'s trigger and safety box: γ is the bound the trigger is made with,
+    ε the smallest bound a learned controller gives it instead (its :meth:`initial_eps
+    <etmpc.controller.EventTriggeredMPC.initial_eps>` and the median of the running ε of the
+    first trial run), which sits decades below γ once the learner has data, so its rules come
+    alive at a κ decades above the nominal's (−30 … 5 where the trigger does not give κ₁). First
+    :data:`SCAN_POINTS` even points, then bisection on the first pair of neighbours whose counts
+    straddle the target, in either direction; with no straddling pair, refinement around the
+    count closest to the target. The search stops at the first count within ±20 % of the target
+    (:data:`CALIBRATION_TOLERANCE`, at least ±1).
+
+    Which way the count moves with κ depends on where the state settles. A larger κ makes the
+    rules (19)–(21) stricter, so where the state stays away from r* (a plant whose holding input
+    differs from the model's: an offset) the count rises with κ, for the nominal and the learned
+    controller alike. Near r* a larger κ also widens the quiet region (design note 16), so there
+    the count can fall as κ grows, until the region turns void and the rules fire at nearly every
+    step at rest. The search follows the counts it observes, and the warning's advice on where to
+    widen the bracket is read from them too.
 
     The count is a step function of κ and can jump (where the quiet region turns void, the rules
     fire at nearly every step at rest; where the state settles at an offset, only at the lapses or
@@ -47,8 +58,9 @@ def calibrate_kappa(
     (a ``UserWarning``) says why: the counts and κ on both sides of the jump and what changed
     between them, read from the runs' ``trigger_rules`` (which rule fires more, a quiet region
     that turned void); a count that is not monotone in κ; solves that only the safety rule makes
-    (which κ does not scale); or which way to widen the bracket. Check the count you get
-    (``full_output=True``). The trial runs' :class:`~etmpc.errors.AssumptionWarning` are not
+    (which κ does not scale); or which way to widen the bracket (towards the counts that came
+    closer to the target; where they did not move, upwards for more solves). Check the count you
+    get (``full_output=True``). The trial runs' :class:`~etmpc.errors.AssumptionWarning` are not
     repeated (the warning names the assumptions that failed).
 
     Parameters
@@ -69,7 +81,9 @@ def calibrate_kappa(
     iters : int, default 14
         The most trial runs (one :func:`simulate` each), the scan included.
     log10_range : (float, float), optional
-        The bracket of log₁₀ κ; default log₁₀ κ₁ + (−8, 2), or (−30, 5).
+        The bracket (low, high) of the absolute log₁₀ κ, the raw κ that multiplies the L_Z_j
+        (``Constants.with_kappa(kappa)``), not of ν and not relative to κ₁: (−6, 1) tries κ from
+        10⁻⁶ to 10. Default (log₁₀ κ₁(γ) − 8, log₁₀ κ₁(ε) + 2) as above, or (−30, 5).
     full_output : bool, default False
         Also return the trigger count of the returned κ.
     u_ref : array_like of shape (m,) or "equilibrium", optional
@@ -112,8 +126,10 @@ def calibrate_kappa(
         raise InvalidArgumentError(f"iters: must be an integer >= 1, got {iters!r}")
     if not callable(make_controller):
         raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
-    if log10_range is None:
-        log10_range = _default_bracket(make_controller, reference)
+    default = log10_range is None
+    unit = _unit_kappa(make_controller, reference) if default else None
+    if default:
+        log10_range = _bracket(unit, unit.bounds) if unit is not None else FALLBACK_BRACKET
     try:
         lo, hi = (float(v) for v in log10_range)
     except (TypeError, ValueError):
@@ -131,7 +147,10 @@ def calibrate_kappa(
             warnings.simplefilter("ignore", AssumptionWarning)
             res = simulate(plant, ctrl, x0, steps, reference, u_ref=u_ref)
         broken = dict(getattr(ctrl, "assumption_violations", {}) or {})
-        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken)
+        given = np.asarray(res.eps, dtype=float)
+        given = given[np.isfinite(given) & (given > 0)]
+        running = float(np.median(given)) if given.size else math.nan
+        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running)
         trials.append(t)
         return t
 
@@ -142,14 +161,20 @@ def calibrate_kappa(
         return abs(t.count - target) < 0.5
 
     # A coarse scan of the bracket, then one loop: bisect the first pair of neighbours (by κ) whose
-    # counts straddle the target, increasing or decreasing (the learned controller's count falls
-    # with κ until the quiet region turns void); a pair narrower than JUMP_RESOLUTION is a jump and
+    # counts straddle the target, increasing or decreasing (near r* a wider quiet region can lower
+    # the count as κ grows, until it turns void); a pair narrower than JUMP_RESOLUTION is a jump and
     # hands over to the next; with no straddling pair, refine around the count closest to the target
     # (a dip or a peak between two scan points).
-    scan = np.linspace(lo, hi, max(2, min(SCAN_POINTS, int(iters)))) if iters > 1 else np.array([lo])
-    for x in scan:
-        if exact(trial(float(x))):
-            break
+    points = max(2, min(SCAN_POINTS, int(iters))) if iters > 1 else 1
+    first = trial(lo)
+    if default and unit is not None and math.isfinite(first.eps) and first.eps > 0:
+        # a learner's running ε, below its pre-training estimate once it learns online, moves the
+        # κ at which its rules come alive up by as much
+        hi = max(hi, _bracket(unit, (*unit.bounds, first.eps))[1])
+    if not exact(first):
+        for x in np.linspace(lo, hi, points)[1:]:
+            if exact(trial(float(x))):
+                break
     while not exact(trials[-1]) and len(trials) < iters:
         pts = sorted(trials, key=lambda t: t.log10)
         pairs = [(p, q) for p, q in zip(pts, pts[1:]) if (p.count - target) * (q.count - target) < 0]
@@ -186,8 +211,11 @@ CALIBRATION_TOLERANCE = 0.2
 """calibrate_kappa's tolerance: a closest count within ±20 % of the target (at least ±1 solve,
 counts are integers) meets it; a farther one is reported (:class:`~etmpc.errors.CalibrationWarning`)."""
 BRACKET_AROUND_UNIT = (-8.0, 2.0)
-"""calibrate_kappa's default bracket in decades around κ₁ = σ α D^w/(L_Z_0 · bound), the κ of
-ν = 1 (design note 17) read from a controller it makes. Measured on six systems: the counts move
+"""calibrate_kappa's default bracket in decades around κ₁(b) = σ α D^w/(L_Z_0 · b), the κ of
+ν = 1 (design note 17) read from a controller it makes: from the lower offset below κ₁ of the
+largest bound the trigger gets (γ) to the upper offset above κ₁ of the smallest (a learner's ε,
+decades below γ: the quadruple tank's learned rules come alive near κ = 0.2, four decades above
+the nominal's jump). Measured on six systems: the counts move
 between ν = 10⁻⁸ (the safety rule's solves, more where the quiet region is small) and the jump at
 ν ≈ 1 where the quiet region turns void; above, a solve at nearly every step (the unicycle's count
 still rises up to ν = 10²)."""
@@ -221,11 +249,24 @@ class _Trial:
     """Solves by rule, and "quiet": the number of quiet steps."""
     broken: dict
     """The run's failed assumptions (EventTriggeredMPC.assumption_violations)."""
+    eps: float = math.nan
+    """The median bound the run gave its trigger (γ, or the learner's running ε)."""
 
 
-def _default_bracket(make_controller, reference) -> tuple[float, float]:
-    """log10 κ₁ + :data:`BRACKET_AROUND_UNIT`, κ₁ read from ``make_controller(1.0)``'s trigger
-    and safety box; :data:`FALLBACK_BRACKET` where they do not give it."""
+@dataclass(frozen=True)
+class _Unit:
+    """What κ₁(b) = σ α D^w/(L_Z_0 · b), the κ of ν = 1 for a bound b, needs besides b."""
+
+    scale: float
+    """σ α D^w / L_Z_0 at κ = 1."""
+    bounds: tuple
+    """The bounds the trigger is known to get before a run: its own (γ) and, with a learner,
+    the controller's :meth:`~etmpc.controller.EventTriggeredMPC.initial_eps`."""
+
+
+def _unit_kappa(make_controller, reference) -> _Unit | None:
+    """σ α D^w / L_Z_0 and the known bounds, read from ``make_controller(1.0)``'s trigger and
+    safety box (and its learner's ε); None where they do not give them."""
     ctrl = make_controller(1.0)
     trig: Any = getattr(ctrl, "trigger", None)
     try:
@@ -235,13 +276,29 @@ def _default_bracket(make_controller, reference) -> tuple[float, float]:
         lo, hi = ctrl.safety_box
         r = np.asarray(reference, dtype=float).reshape(-1)
         D = float(np.min(np.minimum(r - np.asarray(lo, dtype=float), np.asarray(hi, dtype=float) - r)))
-        unit = sigma * alpha * D**w / (lz0 * bound)
+        scale = sigma * alpha * D**w / lz0
     except (AttributeError, TypeError, ValueError, IndexError, ZeroDivisionError):
-        return FALLBACK_BRACKET
-    if not (math.isfinite(unit) and unit > 0 and D > 0):
-        return FALLBACK_BRACKET
-    centre = math.log10(unit)
-    return (max(centre + BRACKET_AROUND_UNIT[0], -299.0), min(centre + BRACKET_AROUND_UNIT[1], 299.0))
+        return None
+    if not (math.isfinite(scale) and scale > 0 and D > 0 and math.isfinite(bound) and bound > 0):
+        return None
+    bounds = [bound]
+    if getattr(ctrl, "learner", None) is not None:
+        try:
+            eps = float(ctrl.initial_eps())
+        except (AttributeError, TypeError, ValueError, RuntimeError):
+            eps = math.nan
+        if math.isfinite(eps) and eps > 0:
+            bounds.append(eps)
+    return _Unit(scale, tuple(bounds))
+
+
+def _bracket(unit: _Unit, bounds) -> tuple[float, float]:
+    """log10 κ₁ + :data:`BRACKET_AROUND_UNIT`, from the κ₁ of the largest bound (the nominal's γ)
+    to that of the smallest (a learner's ε): the rules of either come alive inside."""
+    ok = [b for b in bounds if math.isfinite(b) and b > 0]
+    low = math.log10(unit.scale / max(ok)) + BRACKET_AROUND_UNIT[0]
+    high = math.log10(unit.scale / min(ok)) + BRACKET_AROUND_UNIT[1]
+    return (max(low, -299.0), min(high, 299.0))
 
 
 def _rule_counts(res) -> dict:
@@ -306,21 +363,47 @@ def _calibration_failure(trials, target, tol, jump) -> str:
         )
     else:
         above = all(t.count > target for t in trials)
-        # where the count comes closest: at the small end, the large end, or inside the bracket
         ends = sorted(trials, key=lambda t: t.kappa)
-        extreme = (min if above else max)(ends, key=lambda t: (t.count, -t.kappa if above else t.kappa))
+        # the closest count, and whether the smallest or the largest κ tried attains it
+        closest = (min if above else max)(t.count for t in trials)
+        extreme = next(t for t in reversed(ends) if t.count == closest)
         word = "fewer" if above else "more"
-        if extreme is ends[0] or extreme.count == ends[0].count:
-            why = f"; even κ = {smallest.kappa:.3g} triggers {smallest.count} times: widen log10_range downwards" + (
-                " (large Lipschitz constants, e.g. of states in very different units, need κ far below 1e-30; "
-                "scaling the states helps)"
-                if above
-                else ""
+        at_low, at_high = ends[0].count == closest, ends[-1].count == closest
+        if at_low and at_high:  # the counts did not move: what the rules say about κ decides
+            quiet = any(t.rules.get("quiet", 0) > 0 for t in trials)
+            up = not above or quiet
+            why = (
+                f"; the count is {closest} at every κ tried ({smallest.kappa:.3g} … {largest.kappa:.3g}): "
+                + (
+                    "widen log10_range upwards (a larger κ makes the rules stricter"
+                    + (", and turns the quiet region void" if quiet else "")
+                    + ")"
+                    if up
+                    else "widen log10_range downwards (a smaller κ relaxes the rules)"
+                )
             )
-        elif extreme is ends[-1]:
-            why = f"; even κ = {largest.kappa:.3g} triggers {largest.count} times: widen log10_range upwards"
-            if above:
+            if above and quiet:
                 why += " (the count falls as κ grows here: the quiet region widens with κ)"
+        elif at_low:
+            why = (
+                f"; even κ = {smallest.kappa:.3g} triggers {smallest.count} times, and the counts come closer to "
+                "the target as κ falls: widen log10_range downwards"
+                + (
+                    " (large Lipschitz constants, e.g. of states in very different units, need κ far below 1e-30; "
+                    "scaling the states helps)"
+                    if above
+                    else ""
+                )
+            )
+        elif at_high:
+            why = (
+                f"; even κ = {largest.kappa:.3g} triggers {largest.count} times, and the counts come closer to the "
+                "target as κ grows: widen log10_range upwards"
+            )
+            if above and largest.rules.get("quiet", 0) > 0:
+                why += " (the count falls as κ grows here: the quiet region widens with κ)"
+            elif not above:
+                why += " (the rules grow stricter with κ: the state stays away from r*, outside any quiet region)"
         else:
             why = (
                 f"; no trial triggers {word} than {extreme.count} times (κ = {extreme.kappa:.3g}, inside the bracket: "
