@@ -372,15 +372,12 @@ def _calibration_failure(trials, target, tol, jump) -> str:
         if at_low and at_high:  # the counts did not move: what the rules say about κ decides
             quiet = any(t.rules.get("quiet", 0) > 0 for t in trials)
             up = not above or quiet
-            why = (
-                f"; the count is {closest} at every κ tried ({smallest.kappa:.3g} … {largest.kappa:.3g}): "
-                + (
-                    "widen log10_range upwards (a larger κ makes the rules stricter"
-                    + (", and turns the quiet region void" if quiet else "")
-                    + ")"
-                    if up
-                    else "widen log10_range downwards (a smaller κ relaxes the rules)"
-                )
+            why = f"; the count is {closest} at every κ tried ({smallest.kappa:.3g} … {largest.kappa:.3g}): " + (
+                "widen log10_range upwards (a larger κ makes the rules stricter"
+                + (", and turns the quiet region void" if quiet else "")
+                + ")"
+                if up
+                else "widen log10_range downwards (a smaller κ relaxes the rules)"
             )
             if above and quiet:
                 why += " (the count falls as κ grows here: the quiet region widens with κ)"
