@@ -879,8 +879,8 @@ class FixedSizeLSSVR(RegressorBase):
     >>> X = rng.uniform(-2, 2, size=(5000, 2))
     >>> y = np.sin(X[:, 0]) * X[:, 1]
     >>> m = etmpc.FixedSizeLSSVR(prototypes=100, gamma=0.5, c=1e4).fit(X, y)
-    >>> m.n_prototypes_, bool(abs(m.predict_one([0.5, 1.0]) - np.sin(0.5)) < 1e-2)
-    (100, True)
+    >>> m.n_prototypes_, bool(abs(m.predict_one([0.5, 1.0]) - np.sin(0.5)) < 1e-2)  # 73 < M: no residual > tol
+    (73, True)
     """
 
     def __init__(
