@@ -2,6 +2,7 @@
 
 import concurrent.futures
 import csv
+import dataclasses
 import json
 import math
 import threading
@@ -589,8 +590,9 @@ def _check_drawn(fig, r):
     for gid, col in (("lhs", 0), ("rhs", 1)):
         x, y = by_gid(ax[rows + 2], gid)
         np.testing.assert_array_equal(x, r.time[:-1])
-        np.testing.assert_array_equal(y, np.where(sides[:, col] > 0, sides[:, col], np.nan))
-    assert np.isfinite(by_gid(ax[rows + 2], "lhs")[1]).sum() == np.sum(sides[:, 0] > 0)
+        np.testing.assert_array_equal(y, sides[:, col])  # every side, ≤ 0 ones too (symlog)
+    assert np.isfinite(by_gid(ax[rows + 2], "lhs")[1]).sum() == np.sum(np.isfinite(sides[:, 0]))
+    assert ax[rows + 2].get_yscale() == "symlog"
     x, y = by_gid(ax[rows + 3], "error")
     np.testing.assert_array_equal(y, np.where(r.prediction_errors > 0, r.prediction_errors, np.nan))
     assert "multi-step" in ax[rows + 3].get_title() and "one-step bound" in ax[rows + 3].get_title()
@@ -609,6 +611,30 @@ def test_the_result_plot_draws_the_rule_sides_of_a_paper_trigger():
     res = paper.run_one("lssvr_etmpc", s, consts)
     assert np.sum(res.trigger_sides[:, 0] > 0) >= 5  # the negative control: there are sides to draw
     _check_drawn(res.plot(), res)
+
+
+def test_the_rule_sides_panel_draws_negative_left_sides_visibly():
+    # (21)'s left side goes negative where L_Z_j·growth_j falls with j (the quadruple tank's, down to
+    # −0.28): drawn below the linear band around 0 with their own marker, not dropped as on a log axis
+    s = paper.Setting(steps=12)
+    res = paper.run_one("lssvr_etmpc", s, paper.constants_for(s, kappa=5.709e-5))
+    sides = res.trigger_sides.copy()
+    have = np.flatnonzero(np.isfinite(sides[:, 0]))
+    assert have.size >= 3  # the negative control: there are sides to draw
+    sides[have[:2], 0] = [-0.28, -0.0059]
+    fig = dataclasses.replace(res, trigger_sides=sides).plot()
+    rows = len(fig.axes) - 5
+    ax = fig.axes[rows + 2]
+    np.testing.assert_array_equal(by_gid(ax, "lhs")[1], sides[:, 0])
+    x, y = by_gid(ax, "lhs:negative")
+    np.testing.assert_array_equal(y, [-0.28, -0.0059])
+    np.testing.assert_array_equal(x, res.time[have[:2]])
+    assert ax.get_yscale() == "symlog" and ax.get_ylim()[0] < -0.28
+    assert any("left side < 0" in t.get_text() for t in ax.get_legend().get_texts())
+    # the transform puts them below 0 and above nothing: their pixels lie under the zero line's
+    to_px = ax.transData.transform
+    assert all(to_px((xi, yi))[1] < to_px((xi, 0.0))[1] for xi, yi in zip(x, y))
+    assert "lhs:negative" not in [ln.get_gid() for ln in res.plot().axes[rows + 2].get_lines()]
 
 
 def test_the_paper_figure_takes_any_subset_of_its_runs(tmp_path):
@@ -831,6 +857,30 @@ def test_equilibrium_input_holds_the_model_and_the_learned_model_at_the_referenc
         etmpc.equilibrium_input(model, [0.5, 0.0], u0=[1.0, 2.0])
 
 
+def test_a_learned_model_holds_a_steady_state_of_the_plant_to_its_own_accuracy():
+    # The plant's steady state is held by f + g only up to g's error (here noise of 1e-4 in the
+    # data): the search's own 1e-6 · (1 + ‖r*‖) refused it; the threshold adds g's LOO error.
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    Z, D = _actuator_mismatch_data(model, plant, n=200)
+    D = D + 1e-4 * np.random.default_rng(1).standard_normal(D.shape)
+    g = etmpc.OnlineLSSVR(window=200, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+    g.extend(Z, D)
+    ref = [0.5, 0.0]
+    u, res, r = etmpc.terminal._equilibrium_search(model, ref, g, [-10], [10], None, 1e-10)
+    loo = float(np.max(np.linalg.norm(g.loo_residuals(), axis=1)))
+    assert 1e-6 * (1 + np.linalg.norm(r)) < np.linalg.norm(res) < loo  # what the old threshold refused
+    threshold = etmpc.terminal.equilibrium_threshold(ref, g)
+    assert threshold == pytest.approx(1e-6 * (1 + 0.5) + loo, rel=1e-12)
+    held = etmpc.equilibrium_input(model, ref, g, u_min=[-10], u_max=[10])
+    assert held == pytest.approx([9.81 * np.sin(0.5) / 0.8], rel=1e-3)
+    # The negative controls: a reference nothing holds (turning at 1 rad/s) is refused with the
+    # learned model too, and the error names the closest input as a fixed u_ref to pass instead.
+    with pytest.raises(etmpc.InvalidArgumentError, match=r"^reference: no input .* pass a fixed u_ref=\[") as err:
+        etmpc.equilibrium_input(model, [0.3, 1.0], g, u_min=[-10], u_max=[10])
+    assert "accepted up to" in str(err.value)
+    assert etmpc.terminal.equilibrium_threshold(ref) == pytest.approx(1.5e-6)  # no compensator: the search's own
+
+
 def test_a_learned_equilibrium_input_tracks_a_held_set_point_without_offset():
     # θ* = 0.5 needs a holding torque, and the plant's actuator is 20 % weaker than the model's.
     # With u_ref = 0 the cost pulls the torque to zero (offset 0.26 rad); centred on the model's
@@ -1025,14 +1075,32 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             etmpc.equilibrium_input(model, **args)
 
-    # A learned model that holds no input exactly (noise in the unreachable row) warns and goes on.
+    # A learned model that holds no input (a drift of θ that no input reaches) warns and goes on
+    # where it learned that online, and is refused at reset where its pre-training knew it; one
+    # that misses only by its own error (noise in that row) is an equilibrium, and says nothing.
     rng = np.random.default_rng(0)
-    plant = lambda x, u: _Pendulum(gain=0.8).f(x, u) + 1e-4 * rng.standard_normal(2)  # noqa: E731
-    learner = etmpc.OnlineLSSVR(window=100, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
-    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner)
-    with pytest.warns(RuntimeWarning, match="holds no input at r\\* exactly"):
-        res = etmpc.simulate(plant, ctrl, [0.0, 0.0], 15, [0.5, 0.0], u_ref="equilibrium")
-    assert len(res.inputs) == 15 and np.all(np.isfinite(res.u_ref))
+    weak = _Pendulum(gain=0.8)
+
+    def drifting(drift):
+        return lambda x, u: weak.f(x, u) + [drift, 0] + 1e-4 * rng.standard_normal(2)
+
+    def learned(plant, pretrain):
+        Z, _ = _actuator_mismatch_data(model, weak, n=100)
+        D = np.array([plant(z[:2], z[2:]) - model.f(z[:2], z[2:]) for z in Z])
+        learner = etmpc.OnlineLSSVR(window=120, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+        return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner,
+                                       pretrain=(Z, D) if pretrain else None)  # fmt: skip
+
+    for drift, pretrain, warns in ((0.01, False, True), (0.0, True, False)):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = etmpc.simulate(drifting(drift), learned(drifting(drift), pretrain), [0.0, 0.0], 15, [0.5, 0.0],
+                                 u_ref="equilibrium")  # fmt: skip
+        said = [str(w.message) for w in caught if "holds no input at r*" in str(w.message)]
+        assert len(said) == (1 if warns else 0), said
+        assert len(res.inputs) == 15 and np.all(np.isfinite(res.u_ref))
+    with pytest.raises(etmpc.InvalidArgumentError, match=r"^reference: no input .*pass a fixed u_ref=\[5\.87"):
+        learned(drifting(0.01), True).reset([0.5, 0.0], u_ref="equilibrium")
 
     # A failed reset leaves no run in force; a failing first step is a SimulationError (an
     # EtmpcError) with no partial result and the cause attached.

@@ -143,15 +143,19 @@ def triggers(ax, result):
 
 
 def rule_sides(ax, result):
-    """The two sides of the rule that decided each step (``result.trigger_sides``), on a log scale:
-    the left side (solid) and the right side (dashed); a step whose left side passes its right
-    side solved. Each left-side marker has its rule's colour (:data:`RULE_COLOURS`).
+    """The two sides of the rule that decided each step (``result.trigger_sides``), on a
+    symmetric log scale: the left side (solid) and the right side (dashed); a step whose left
+    side passes its right side solved. Each left-side marker has its rule's colour
+    (:data:`RULE_COLOURS`).
 
     The sides' units are the rule's: a bound on the cost increase against σ times the guaranteed
     decrease for (19)–(21) and ``measured_error``, the distance from r* against the quiet
     region's radius for ``quiet``, an error against its threshold for ``bound_exceeded``. Forced
-    steps (``initial``, ``horizon_lapse``, ``periodic``) have no sides, and sides ≤ 0 have no
-    place on a log scale: both are left out.
+    steps (``initial``, ``horizon_lapse``, ``periodic``) have no sides and are left out. A side
+    ≤ 0 is drawn as it is, below the axis' linear band around 0 (its width is the smallest
+    non-zero |side|, so every positive side lies on the log part): (21)'s left side is negative
+    where L_Z_j·(L_f̂ʲ − 1)/(L_f̂ − 1) falls with j, and the rule then holds whatever its right
+    side. Negative left sides also get a downward triangle (legend "left side < 0").
 
     Parameters
     ----------
@@ -162,14 +166,21 @@ def rule_sides(ax, result):
     """
     sides = np.asarray(result.trigger_sides, dtype=float)
     t = result.time[: len(sides)]
-    lhs, rhs = (np.where(sides[:, i] > 0, sides[:, i], np.nan) for i in (0, 1))
-    ax.semilogy(t, lhs, color="k", lw=1, label="left side: cost increase bound (or error, distance)", gid="lhs")
-    ax.semilogy(t, rhs, color="k", ls="--", lw=1, label="right side: σ × guaranteed decrease (or threshold)", gid="rhs")
+    lhs, rhs = sides[:, 0], sides[:, 1]
+    ax.plot(t, lhs, color="k", lw=1, label="left side: cost increase bound (or error, distance)", gid="lhs")
+    ax.plot(t, rhs, color="k", ls="--", lw=1, label="right side: σ × guaranteed decrease (or threshold)", gid="rhs")
     rules = np.array(result.trigger_rules, dtype=object)
     for rule in dict.fromkeys(rules):
         sel = (rules == rule) & np.isfinite(lhs)
         if sel.any():
             ax.plot(t[sel], lhs[sel], "o", ms=3.5, color=RULE_COLOURS.get(rule, "C9"), label=rule, gid=f"lhs:{rule}")
+    negative = np.isfinite(lhs) & (lhs < 0)
+    if negative.any():
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.plot(t[negative], lhs[negative], "v", ms=5, mfc="none", color="k",
+                label="left side < 0 (the rule holds)", gid="lhs:negative")  # fmt: skip
+    magnitudes = np.abs(sides[np.isfinite(sides) & (sides != 0)])
+    ax.set_yscale("symlog", linthresh=float(magnitudes.min()) if magnitudes.size else 1.0, linscale=0.3)
     title = f"rule sides, {result.name}: a solve where left > right"
     ax.set(xlabel=_time_label(result), xlim=_span(result), title=title)
     ax.legend(fontsize=7, ncol=2)
