@@ -23,7 +23,13 @@ from .errors import AssumptionWarning, ConcurrentUseError, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
 from .simulation import SimulationResult
-from .terminal import _equilibrium_search, _Lqr, default_terminal_controller, equilibrium_input
+from .terminal import (
+    _equilibrium_search,
+    _Lqr,
+    default_terminal_controller,
+    equilibrium_input,
+    equilibrium_threshold,
+)
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
 
@@ -410,11 +416,13 @@ class EventTriggeredMPC:
         a state the input cannot reach."""
         mpc = self.mpc
         u, res, r = _equilibrium_search(mpc.system, run.reference, learner, mpc.u_min, mpc.u_max, run.u_ref, 1e-10)
-        if np.linalg.norm(res) > 1e-6 * (1.0 + np.linalg.norm(r)) and not run.warned_equilibrium:
+        threshold = equilibrium_threshold(r, learner)
+        if np.linalg.norm(res) > threshold and not run.warned_equilibrium:
             run.warned_equilibrium = True
             warnings.warn(
-                f"u_ref: the learned model f + g holds no input at r* exactly (‖f̂(r*, u) − r*‖ = "
-                f"{np.linalg.norm(res):.3g} at best); using that least-squares input",
+                f"u_ref: the learned model f + g holds no input at r* (‖f̂(r*, u) − r*‖ = "
+                f"{np.linalg.norm(res):.3g} at best, above {threshold:.3g}, its own accuracy: equilibrium_threshold); "
+                "using that least-squares input",
                 RuntimeWarning,
                 stacklevel=3,
             )

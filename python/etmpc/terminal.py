@@ -25,6 +25,8 @@ __all__ = [
     "lqr_terminal_controller",
     "unicycle_terminal_controller",
     "equilibrium_input",
+    "equilibrium_threshold",
+    "EQUILIBRIUM_TOLERANCE",
 ]
 
 
@@ -302,9 +304,20 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     Raises
     ------
     InvalidArgumentError
-        No input in the box holds the model at r* (the residual stays above max(tol, 1e-6) ·
-        (1 + ‖r*‖) from u0, the box's centre and its half-corners; the message gives the best
-        input found and its residual), or a bad argument (named).
+        No input in the box holds the model at r* (the message gives the closest input found,
+        its residual and the threshold, and says to pass that input as a fixed ``u_ref``), or a
+        bad argument (named).
+
+    Notes
+    -----
+    The best input found is accepted when its residual is within what the model can tell apart
+    from zero (:func:`equilibrium_threshold`): max(tol, :data:`EQUILIBRIUM_TOLERANCE`) ·
+    (1 + ‖r*‖), the accuracy of the search on an exact f, plus, with a compensator that has
+    leave-one-out residuals (an :class:`~etmpc.LSSVR` or :class:`~etmpc.OnlineLSSVR`), the
+    largest of their norms: a learned g is only that accurate on its own data, so f + g at a true
+    steady state of the plant misses r* by about that much (on the quadruple tank, 2.8·10⁻⁵ cm
+    at u within 7·10⁻⁵ V of the plant's holding input). The same threshold decides whether
+    :class:`~etmpc.EventTriggeredMPC` warns that a learned model holds no input exactly.
 
     Examples
     --------
@@ -323,13 +336,62 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     True
     """
     u, res, r = _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol)
-    scale = 1.0 + np.linalg.norm(r)
-    if not np.linalg.norm(res) <= max(tol, 1e-6) * scale:
+    threshold = equilibrium_threshold(r, compensator, tol)
+    if not np.linalg.norm(res) <= threshold:
         raise InvalidArgumentError(
             f"reference: no input in the box holds the model at {r.tolist()}; the closest found, u = {u.tolist()}, "
-            f"leaves ‖f̂(r*, u) − r*‖ = {np.linalg.norm(res):.3g}"
+            f"leaves ‖f̂(r*, u) − r*‖ = {np.linalg.norm(res):.3g} (accepted up to {threshold:.3g}, see "
+            f"equilibrium_threshold); pass a fixed u_ref={np.round(u, 6).tolist()} (that input) to track r* with it, "
+            "or choose a reference the model can hold"
         )
     return u
+
+
+EQUILIBRIUM_TOLERANCE = 1e-6
+"""The relative residual ‖f̂(r*, u) − r*‖/(1 + ‖r*‖) below which :func:`equilibrium_input` calls an
+input an equilibrium of an exact model: the Gauss–Newton search reaches ~1e-12 where one exists,
+and an integrator's own error (RK4 over a step) stays well below 1e-6 of the state's scale; a
+compensator adds its own accuracy (:func:`equilibrium_threshold`)."""
+
+
+def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10) -> float:
+    """The residual ‖f̂(r*, u) − r*‖ up to which an input counts as holding f + g at r*.
+
+    max(tol, :data:`EQUILIBRIUM_TOLERANCE`) · (1 + ‖r*‖), plus the largest norm of the
+    compensator's leave-one-out residuals where it has them (``loo_residuals()``, as the LSSVRs
+    do): a residual below the learned model's own error on its data cannot be told from zero.
+
+    Parameters
+    ----------
+    reference : array_like, shape (n,)
+        r*.
+    compensator : LSSVR or OnlineLSSVR, optional
+        g (None, an empty OnlineLSSVR or one without ``loo_residuals`` adds nothing).
+    tol : float, default 1e-10
+        The search's tolerance (:func:`equilibrium_input`).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from etmpc.terminal import equilibrium_threshold
+    >>> equilibrium_threshold([3.0, 4.0])          # 1e-6 · (1 + 5)
+    6e-06
+    """
+    r = np.asarray(reference, dtype=float).reshape(-1)
+    base = max(float(tol), EQUILIBRIUM_TOLERANCE) * (1.0 + float(np.linalg.norm(r)))
+    loo = getattr(compensator, "loo_residuals", None)
+    if compensator is None or not callable(loo) or getattr(compensator, "n_samples_", 2) < 2:
+        return base
+    try:
+        res = np.asarray(loo(), dtype=float)
+    except (AttributeError, RuntimeError, ValueError):  # not fitted: no accuracy to add
+        return base
+    if res.size == 0 or not np.all(np.isfinite(res)):
+        return base
+    return base + float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
 
 
 def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, nu=None):
