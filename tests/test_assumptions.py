@@ -88,3 +88,41 @@ def test_the_cartpole_swing_up_of_the_issue_ends_upright():
     assert np.abs(res.states[-20:, 1]).max() < 0.05
     assert res.triggered.sum() <= 0.6 * s.steps
     assert "box" in ctrl.assumption_violations and any("x[1] = 3.142" in m for m in found)
+
+
+def test_a_stale_plan_whose_cost_decrease_failed_is_named_and_its_error_ratio_reported():
+    # A leaky plant (A = 0.6 against the model's 0.9) settles 0.75 off r* under the plan's holding
+    # input; with the default ν the rules never fire (2 solves: the first and the lapse), yet
+    # (1 − σ) α Σ‖x − r*‖^w passes the plan's cost J*, which Theorem 1 bounds it by while they hold.
+    model, plant = etmpc.LinearSystem([[0.9]], [0.1]), etmpc.LinearSystem([[0.6]], [0.1])
+    box = dict(x_min=[-2.0], x_max=[4.0], u_min=[0.0], u_max=[3.0])
+    kw = dict(Q=np.eye(1), R=[[1.0]], P=5 * np.eye(1), horizon=20)
+    consts = etmpc.Constants.compute(model, reference=[1.0], **kw, **box)
+    mpc = etmpc.MPC(model, **kw, **box)
+
+    def run(c):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ctrl = etmpc.EventTriggeredMPC(mpc, c.paper_trigger(0.5, 0.4), constants=c)
+            res = etmpc.simulate(plant, ctrl, [0.0], 40, [1.0], u_ref=[1.0])
+        return res, ctrl, [str(w.message) for w in caught if issubclass(w.category, AssumptionWarning)]
+
+    res, ctrl, found = run(consts)
+    assert res.triggered.sum() == 2 and res.summary()["final_error"] > 0.7
+    (message,) = found
+    k = ctrl.assumption_violations["decrease"]
+    assert f"assumption failed at step {k}" in message and "exceeds the plan's cost J*" in message
+    # the numbers, by hand: the solve at 0, no quiet step, σ = 0.5, α and w of the constants
+    d = np.abs(res.states[: k + 1, 0] - 1.0)
+    promised = 0.5 * consts.alpha * np.sum(d**consts.w)
+    cost = mpc.solve([0.0], [1.0], u_ref=[1.0]).cost
+    assert promised > cost and 0.5 * consts.alpha * np.sum(d[:-1] ** consts.w) <= cost
+    assert f"{promised:.4g}" in message
+    ratio = res.summary()["max_error_ratio"]
+    assert ratio == pytest.approx(np.max(res.prediction_errors / res.eps)) and ratio > 1
+    # the negative control: κ = 1, whose rules fire, keeps its promise and says nothing
+    res, ctrl, found = run(consts.with_kappa(1.0))
+    assert res.triggered.sum() > 30 and found == [] and "decrease" not in ctrl.assumption_violations
+    # a periodic trigger has no bound: the ratio is NaN
+    periodic = etmpc.simulate(plant, etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger()), [0.0], 5, [1.0])
+    assert np.isnan(periodic.summary()["max_error_ratio"])

@@ -421,7 +421,11 @@ def _calibration_failure(trials, target, tol, jump) -> str:
         why += f"; the count is not monotone in κ ({bad}), so the bisection may have missed a κ that meets the target"
     broken = sorted({a for t in trials for a in t.broken})
     if broken:
-        names = {"box": "the state left the constants' box", "bound": "a one-step error passed the trigger's bound"}
+        names = {
+            "box": "the state left the constants' box",
+            "bound": "a one-step error passed the trigger's bound",
+            "decrease": "a stale plan's cost passed what Theorem 1 allows while the rules hold",
+        }
         why += "; assumptions failed in the trial runs (" + ", ".join(names.get(a, a) for a in broken) + ")"
     return head + why
 

@@ -126,8 +126,11 @@ class EventTriggeredMPC:
         also limits the triggers' quiet region (``quiet_limit``: the distance from r* to its
         boundary).
     safety_threshold : {"auto", "measured", "radii", "linear"}, default "auto"
-        What the safety rule allows the prediction error j steps after a solve. ``"measured"``
-        (and ``"auto"``): the sum of the one-step errors of f̂ measured since the solve. To first
+        What the safety rule allows the prediction error j steps after a solve. ``"auto"`` is
+        etmpc's choice, today ``"measured"`` for every system (the attribute
+        :attr:`safety_threshold` holds the resolved name); give ``"measured"`` to keep it should
+        the default's choice change. ``"measured"``: the sum of the one-step errors of f̂
+        measured since the solve. To first
         order the deviation from the plan evolves as δᵢ₊₁ = Aᵢδᵢ + dᵢ, so dynamics that do not
         amplify it keep ‖δ_j‖ ≤ Σ‖dᵢ‖; a larger error means the plant is running away from the
         plan faster than its model errors explain, which only feedback stops (an unstable plant
@@ -653,6 +656,7 @@ class EventTriggeredMPC:
         plan_u = run.plan.inputs
         u = plan_u[run.since] if run.since < len(plan_u) else self._terminal_input(run, x)
         u = np.clip(u, mpc.u_min, mpc.u_max)
+        self._check_decrease(run, x_err, e, decision)
         run.retry = None
         run.allowed.append(allowed)
         run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
@@ -664,10 +668,12 @@ class EventTriggeredMPC:
     @property
     def assumption_violations(self) -> dict:
         """The assumptions of the analysis that failed in the current run, each with the first
-        step it failed at: ``"box"`` (the state outside the box the constants were computed over)
-        and ``"bound"`` (a one-step error of the prediction model above the trigger's bound, γ or
-        ε). Each also raised an :class:`~etmpc.errors.AssumptionWarning` once, when it first
-        failed. Empty before a run and when none failed."""
+        step it failed at: ``"box"`` (the state outside the box the constants were computed over),
+        ``"bound"`` (a one-step error of the prediction model above the trigger's bound, γ or
+        ε) and ``"decrease"`` (the cost decrease Theorem 1 promises while the rules hold did not
+        happen: (1 − σ) α Σ‖x_i − r*‖^w since the solve passed the plan's cost J*, a stale plan
+        that the constants scaled by κ count as harmless). Each also raised an
+        :class:`~etmpc.errors.AssumptionWarning` once, when it first failed. Empty before a run and when none failed."""
         return {} if self._run is None else dict(self._run.violations)
 
     def _check_box_assumption(self, run, x) -> None:
@@ -691,6 +697,43 @@ class EventTriggeredMPC:
                 if self.safety and _inside(self.safety_box, lo, hi)
                 else "; the safety box is not that box, or the safety rule is off, so nothing forces a solve there"
             ),
+            AssumptionWarning,
+            stacklevel=4,
+        )
+
+    def _check_decrease(self, run, x_err, e, decision) -> None:
+        """Theorem 1 while the rules hold: ΔJ_j ≤ −(1 − σ) α Σᵢ‖x_(s+i) − r*‖^w since the solve at
+        s, and J ≥ 0, so (1 − σ) α Σᵢ‖x_(s+i) − r*‖^w ≤ J*(x_s), the plan's cost. Measured here;
+        warn once per run where it fails: the constants scaled by κ let through errors that cost
+        more than they say (a stale plan the rules cannot see). Quiet steps are left out, as the
+        analysis promises only the neighbourhood there."""
+        trig = self.trigger
+        try:
+            sigma, alpha, w = float(trig.sigma), float(trig.alpha), float(trig.w)
+        except (AttributeError, TypeError, ValueError):  # a rule without Theorem 1's constants
+            return
+        step = alpha * float(np.linalg.norm(x_err)) ** w
+        if decision.solve:
+            run.since_solve_states, run.decrease_sum = 1, step
+            return
+        if decision.rule == "quiet":
+            return
+        run.decrease_sum += step
+        run.since_solve_states += 1
+        promised, budget = (1.0 - sigma) * run.decrease_sum, float(getattr(run.plan, "cost", math.nan))
+        if not promised > budget >= 0 or "decrease" in run.violations:
+            return
+        k = len(run.states) - 1
+        run.violations["decrease"] = k
+        bound = float(getattr(trig, "bound", math.nan))
+        warnings.warn(
+            f"assumption failed at step {k}: the rules held at every step since the solve at step "
+            f"{k - run.since_solve_states + 1}, but (1 − σ)·α·Σ‖x − r*‖^w = {promised:.4g} over those steps "
+            f"exceeds the plan's cost J* = {budget:.4g}, which Theorem 1 (ΔJ_j ≤ −(1 − σ)α Σ‖x‖^w while the rules "
+            f"hold, J ≥ 0) bounds it by: the plan went stale (‖x − r*‖ = {np.linalg.norm(x_err):.4g}, e(k|s) = {e:.4g}"
+            + (f" = {e / bound:.3g} × the bound" if bound > 0 else "")
+            + ") and the constants, scaled by κ, count its errors as harmless; a larger κ (calibrate_kappa, a "
+            "larger kappa_rel) lets the rules see them (the safety rule does not act on this)",
             AssumptionWarning,
             stacklevel=4,
         )
@@ -829,6 +872,10 @@ class _Run:
     allowed: list = field(default_factory=list)
     violations: dict = field(default_factory=dict)
     """Assumption → the first step it failed at (EventTriggeredMPC.assumption_violations)."""
+    decrease_sum: float = 0.0
+    """Σ α‖x − r*‖^w over the non-quiet steps since the solve (the solve's state included)."""
+    since_solve_states: int = 0
+    """The states in ``decrease_sum``."""
 
     def set_u_ref(self, u_ref) -> None:
         """A new input reference; the default LQR terminal controller is re-centred on it."""

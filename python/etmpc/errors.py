@@ -85,8 +85,10 @@ class CalibrationWarning(EtmpcWarning):
 
 class AssumptionWarning(EtmpcWarning):
     """An assumption of the analysis failed at run time in :class:`~etmpc.EventTriggeredMPC`
-    (once per run and assumption): the state left the box the constants were computed over, or
-    the plant's one-step error exceeded the bound the trigger assumes (γ or ε). The message names
+    (once per run and assumption): the state left the box the constants were computed over,
+    the plant's one-step error exceeded the bound the trigger assumes (γ or ε), or the cost
+    decrease Theorem 1 promises while the rules hold did not happen (a stale plan: (1 − σ) α
+    Σ‖x − r*‖^w since the solve passed the plan's cost). The message names
     the assumption, the step and the numbers; the triggers' guarantees do not hold from there on."""
 
 

@@ -112,8 +112,10 @@ class SimulationResult:
     """The sample time (the system's ``dt``); None where the system has none and ``time``
     counts steps."""
     safety_threshold: np.ndarray | None = None
-    """The prediction error the safety rule allowed at each step (steps,): radius j of (12), or
-    j × the bound in force without constants; NaN where the rule was off or had no bound."""
+    """The prediction error the safety rule allowed at each step (steps,), by the controller's
+    ``safety_threshold``: the one-step errors measured since the solve, summed ("measured", what
+    the default "auto" resolves to), radius j of (12) ("radii") or j × the bound ("linear");
+    NaN where the rule was off or had no bound."""
 
     def plot(self, path=None, state_names=None, input_names=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).
@@ -169,8 +171,11 @@ class SimulationResult:
             ``triggers`` (solves), ``closed_loop_cost`` (:meth:`closed_loop_cost`),
             ``safety_solves`` (solves forced by the safety rule), ``tracking_cost``
             = Σ_(k=0…steps) ‖x_k − r*‖², ``final_error`` = ‖x_steps − r*‖, ``input_variation``
-            = Σ_k ‖u_(k+1) − u_k‖₁, ``solve_time_median_ms``, ``solve_iterations_median`` and
-            ``qp_failures``.
+            = Σ_k ‖u_(k+1) − u_k‖₁, ``solve_time_median_ms``, ``solve_iterations_median``,
+            ``qp_failures`` and ``max_error_ratio`` = max_k e(k|s)/bound_k, how far the plan in
+            force went stale in units of the one-step bound (γ or ε; NaN for a trigger without
+            one). Lemma 1 allows it to reach (L_f̂ʲ − 1)/(L_f̂ − 1) j steps after a solve: 8 in
+            the paper's nominal run, 49 in its learned one (whose ε is small).
         """
         err = self.states - self.reference
         st = self.solve_times[np.isfinite(self.solve_times)]
@@ -187,7 +192,15 @@ class SimulationResult:
             if self.triggered.any()
             else 0.0,
             "qp_failures": int(self.qp_failures),
+            "max_error_ratio": _max_ratio(self.prediction_errors, self.eps),
         }
+
+
+def _max_ratio(errors, bounds) -> float:
+    """max e/bound over the steps with a bound > 0 (NaN where none has)."""
+    e, b = np.asarray(errors, dtype=float), np.asarray(bounds, dtype=float)
+    ok = np.isfinite(b) & (b > 0) & np.isfinite(e)
+    return float(np.max(e[ok] / b[ok])) if ok.any() else math.nan
 
 
 def simulate(
