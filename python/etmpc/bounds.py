@@ -747,7 +747,12 @@ class Constants:
           or with ``lg="sampled"`` :func:`sampled_lipschitz` over ``lg_samples`` (z = (x, u)
           rows, e.g. the training data; an estimate, tight).
         * L_V (:func:`quadratic_lipschitz` of P) and L_c (:func:`running_cost_lipschitz`) over
-          the boxes, which must be finite; α, w from Q and R (:func:`cost_alpha_w`).
+          the boxes, which must be finite; α, w from Q and R (:func:`cost_alpha_w`). L_c is of
+          the paper's ‖x − r*‖²_Q + ‖u‖²_R, centred on u = 0 and not on a controller's
+          ``u_ref``; for one centred on u_ref give ``lc=running_cost_lipschitz(Q, R, x_min,
+          x_max, u_min - u_ref, u_max - u_ref, reference)`` (where 0 lies nearer the input
+          box's vertices than u_ref, as for u ∈ [0, 10] and u_ref = 3, the default is the
+          larger, safe value).
 
         Parameters
         ----------
@@ -779,8 +784,14 @@ class Constants:
             A given L_g, or "sampled" for :func:`sampled_lipschitz` over ``lg_samples``.
         lg_samples : array_like of shape (l, n + m), optional
             The samples for ``lg="sampled"``.
-        samples, safety, seed
-            For :func:`sampled_state_lipschitz`.
+        samples : int, default 2000
+            Uniform samples of X × U for a sampled L_f (:func:`sampled_state_lipschitz`: used
+            only where the system has no ``state_lipschitz`` and ``lf`` is not given).
+        safety : float ≥ 1, default 1
+            The factor on the largest sampled ‖∂f/∂x‖₂ (a sampled maximum underestimates the
+            true one; 1.1 adds 10 %). Only for a sampled L_f; not for ``lg="sampled"``.
+        seed : int, default 0
+            The sampling seed of a sampled L_f (the constants are reproducible).
 
         Returns
         -------
