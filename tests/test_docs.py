@@ -223,3 +223,39 @@ def test_the_your_system_script_is_the_pages_blocks():
     script = (ROOT / "docs" / "snippets" / "your_system.py").read_text(encoding="utf-8").split('"""', 2)[2]
     missing = [ln for ln in script.splitlines() if ln.strip() and ln.strip() not in page]
     assert not missing, missing
+
+
+def test_the_documented_defaults_of_safety_threshold_are_the_signatures():
+    # closed-loop.md once called "measured" the default while the signature and concepts.md said "auto"
+    import inspect
+
+    import etmpc
+
+    default = inspect.signature(etmpc.EventTriggeredMPC).parameters["safety_threshold"].default
+    said = []
+    for page in PAGES:
+        text = (ROOT / page).read_text()
+        said += [(page, m) for m in re.findall(r'the default,? `safety_threshold="(\w+)"`', text)]
+        said += [(page, m) for m in re.findall(r'\| `safety`, `safety_threshold` \| on, `"(\w+)"`', text)]
+        said += [(page, m) for m in re.findall(r'`safety_threshold="(\w+)"`, what the default `"(\w+)"`', text)]
+    doc = etmpc.EventTriggeredMPC.__doc__
+    said += [("docstring", m) for m in re.findall(r'safety_threshold : \{[^}]*\}, default "(\w+)"', doc)]
+    defaults = [(p, m if isinstance(m, str) else m[1]) for p, m in said]
+    assert len(defaults) >= 3 and all(value == default for _, value in defaults), defaults
+
+
+def test_every_parameter_of_the_constants_and_the_calibration_has_its_own_entry():
+    # samples, safety and seed were one line without a type ("For sampled_state_lipschitz."), and
+    # log10_range did not say it is the absolute log10 of the raw κ
+    import inspect
+
+    import etmpc
+
+    for func in (etmpc.Constants.compute, etmpc.calibrate_kappa):
+        doc = inspect.getdoc(func)
+        for name in inspect.signature(func).parameters:
+            if name in ("cls", "self"):
+                continue
+            entry = rf"^(?:\w+, )*{name}(?:, \w+)* : "  # "Q, R, P : array_like" is one entry of three
+            assert re.search(entry, doc, re.M), f"{func.__qualname__}: no entry for {name}"
+    assert "absolute log₁₀ κ" in inspect.getdoc(etmpc.calibrate_kappa)
