@@ -109,9 +109,13 @@ fn fixed_size_predict(c: &mut Criterion) {
     let model = FixedSizeLssvr::fit(fixed_params(), Rows::new("X", &x, n, D).unwrap(), Rows::new("Y", &y, n, M).unwrap(), None).unwrap();
     assert_eq!(model.n_prototypes(), 500);
     let z = [0.1, -0.3, 0.5, 0.7, -1.1];
+    // the exact LSSVR with l = M beside it, so that the ratio comes from one run
+    let exact =
+        Lssvr::fit(params(), Rows::new("X", &x[..500 * D], 500, D).unwrap(), Rows::new("Y", &y[..500 * M], 500, M).unwrap()).unwrap();
     let mut g = c.benchmark_group("fixed_size_predict_one");
     g.throughput(Throughput::Elements(1));
     g.bench_function("m500", |b| b.iter(|| model.predict_one(black_box(&z)).unwrap()));
+    g.bench_function("exact_l500", |b| b.iter(|| exact.predict_one(black_box(&z)).unwrap()));
     g.finish();
 }
 

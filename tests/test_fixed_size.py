@@ -167,6 +167,7 @@ def test_bad_inputs_are_named_and_change_nothing(rng):
         (dict(c=0.0), "c"),
         (dict(tol=2.0), "tol"),
         (dict(prototypes=0), "prototypes"),
+        (dict(prototypes=2**70), "prototypes"),
         (dict(prototypes="many"), "prototypes"),
         (dict(candidates=0), "candidates"),
         (dict(input_scale=[1.0, 2.0]), "input_scale"),

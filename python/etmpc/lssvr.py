@@ -925,8 +925,8 @@ class FixedSizeLSSVR(RegressorBase):
             given = as_matrix("prototypes", p)
             count = given.shape[0]
         else:
-            if p < 1:
-                raise InvalidArgumentError(f"prototypes: must be at least 1, got {p}")
+            if not 1 <= p <= 2**31:
+                raise InvalidArgumentError(f"prototypes: must be an integer in 1 … 2³¹, got {p}")
             count = int(p)
         cand = self.candidates
         if cand is None:

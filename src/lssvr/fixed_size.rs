@@ -182,12 +182,12 @@ impl FixedSizeLssvr {
 
     fn empty(params: FixedSizeParams, scaling: InputScaling, d: usize, m: usize) -> Result<Self> {
         let cap = params.prototypes;
-        let n1 = cap + 1;
+        let n1 = cap.checked_add(1).ok_or_else(|| LssvrError::OutOfMemory(format!("prototypes: {cap} is too large")))?;
         let what = format!("prototypes: {cap} prototypes need {n1}×{n1} matrices, which");
         let sq = n1.checked_mul(n1).ok_or_else(|| LssvrError::OutOfMemory(format!("{what} are too large")))?;
         Ok(Self {
             protos: zeros(cap.checked_mul(d).ok_or_else(|| LssvrError::OutOfMemory(what.clone()))?, &what)?,
-            chol: zeros(cap * cap, &what)?,
+            chol: zeros(cap.checked_mul(cap).ok_or_else(|| LssvrError::OutOfMemory(what.clone()))?, &what)?,
             gram: zeros(sq, &what)?,
             factor: zeros(sq, &what)?,
             rhs: zeros(n1.checked_mul(m).ok_or_else(|| LssvrError::OutOfMemory(what.clone()))?, &what)?,
@@ -670,4 +670,84 @@ struct SavedFixedSize {
     rhs: Vec<f64>,
     /// θ, row-major `(len+1) × m`.
     theta: Vec<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(n: usize, d: usize) -> (Vec<f64>, Vec<f64>) {
+        let x: Vec<f64> = (0..n * d).map(|i| ((i * 7919 % 1000) as f64 / 250.0) - 2.0).collect();
+        let y: Vec<f64> = (0..n).map(|i| x[i * d].sin() + 0.5 * x[i * d + d - 1]).collect();
+        (x, y)
+    }
+
+    fn fit(n: usize, m: usize) -> FixedSizeLssvr {
+        let (x, y) = data(n, 2);
+        let p = FixedSizeParams { prototypes: m, ..Default::default() };
+        FixedSizeLssvr::fit(p, Rows::new("X", &x, n, 2).unwrap(), Rows::new("Y", &y, n, 1).unwrap(), None).unwrap()
+    }
+
+    #[test]
+    fn rank_updates_equal_a_refactor() {
+        let (x, y) = data(300, 2);
+        let rows = |a: usize, b: usize| (Rows::new("X", &x[a * 2..b * 2], b - a, 2).unwrap(), Rows::new("Y", &y[a..b], b - a, 1).unwrap());
+        let p = FixedSizeParams { prototypes: 30, input_scale: Some(vec![2.0, 2.0]), ..Default::default() };
+        let (x0, y0) = rows(0, 200);
+        let mut streamed = FixedSizeLssvr::fit(p.clone(), x0, y0, None).unwrap();
+        for a in (200..300).step_by(5) {
+            let (xa, ya) = rows(a, a + 5); // 5 · 4 < 31: rank updates
+            streamed.partial_fit(xa, ya).unwrap();
+        }
+        let protos = streamed.prototypes();
+        let (xa, ya) = rows(0, 300);
+        let given = Rows::new("prototypes", &protos, streamed.n_prototypes(), 2).unwrap();
+        let one = FixedSizeLssvr::fit(FixedSizeParams { prototypes: protos.len() / 2, ..p }, xa, ya, Some(given)).unwrap();
+        let z = [0.3, -0.7];
+        let (a, b) = (streamed.predict_one(&z).unwrap()[0], one.predict_one(&z).unwrap()[0]);
+        assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    }
+
+    #[test]
+    fn bad_input_is_an_error_and_changes_nothing() {
+        let mut m = fit(100, 20);
+        let before = m.predict_one(&[0.1, 0.2]).unwrap();
+        let x = [0.0, f64::NAN];
+        let err = m.partial_fit(Rows::new("X", &x, 1, 2).unwrap(), Rows::new("Y", &[1.0], 1, 1).unwrap()).unwrap_err();
+        assert!(matches!(err, LssvrError::InvalidArgument { arg: "X", .. }));
+        let err = m.partial_fit(Rows::new("X", &[0.0; 3], 1, 3).unwrap(), Rows::new("Y", &[1.0], 1, 1).unwrap()).unwrap_err();
+        assert!(matches!(err, LssvrError::InvalidArgument { arg: "X", .. }));
+        let err = m.partial_fit(Rows::new("X", &[0.0; 2], 1, 2).unwrap(), Rows::new("Y", &[f64::MAX], 1, 1).unwrap());
+        assert!(err.is_ok() || matches!(err, Err(LssvrError::InvalidArgument { arg: "Y", .. })));
+        let mut m = fit(100, 20);
+        let huge = [f64::MAX; 8];
+        assert!(m.partial_fit(Rows::new("X", &[0.0; 16], 8, 2).unwrap(), Rows::new("Y", &huge, 8, 1).unwrap()).is_err());
+        assert_eq!(m.predict_one(&[0.1, 0.2]).unwrap(), before);
+        assert_eq!(m.n_samples(), 100);
+        let dup = [0.5, 0.5, 0.5, 0.5];
+        let (x, y) = data(10, 2);
+        let p = FixedSizeParams { prototypes: 2, ..Default::default() };
+        let err = FixedSizeLssvr::fit(
+            p,
+            Rows::new("X", &x, 10, 2).unwrap(),
+            Rows::new("Y", &y, 10, 1).unwrap(),
+            Some(Rows::new("prototypes", &dup, 2, 2).unwrap()),
+        );
+        assert!(matches!(err, Err(LssvrError::InvalidArgument { arg: "prototypes", .. })));
+        assert!(FixedSizeParams { tol: f64::NAN, ..Default::default() }.validate().is_err());
+        assert!(FixedSizeParams { prototypes: 0, ..Default::default() }.validate().is_err());
+    }
+
+    #[test]
+    fn json_round_trip_and_refusals() {
+        let m = fit(200, 25);
+        let back = FixedSizeLssvr::from_json(&m.to_json()).unwrap();
+        let z = [0.4, 1.1];
+        assert_eq!(back.predict_one(&z).unwrap(), m.predict_one(&z).unwrap());
+        for text in ["", "{}", "[1, 2]", &m.to_json().replace("\"version\":1", "\"version\":9")] {
+            assert!(matches!(FixedSizeLssvr::from_json(text), Err(LssvrError::Format(_))));
+        }
+        let huge = m.to_json().replace("\"prototypes\":25", "\"prototypes\":18446744073709551615");
+        assert!(FixedSizeLssvr::from_json(&huge).is_err());
+    }
 }
