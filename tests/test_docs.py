@@ -26,6 +26,7 @@ import doctest
 import io
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,12 +131,20 @@ FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
 
 def run_page(page: str, namespace: dict) -> None:
+    from etmpc.errors import EtmpcWarning
+
+    text = (ROOT / page).read_text(encoding="utf-8")
     for block, want in _runnable(page):
         # Leading newlines so that a traceback's line numbers are the page's.
         code = compile("\n" * (block.line - 1) + block.code, str(ROOT / page), "exec")
         out = io.StringIO()
-        with contextlib.redirect_stdout(out):
+        with contextlib.redirect_stdout(out), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", EtmpcWarning)
             exec(code, namespace)
+        # A warning goes to stderr, not into the output block: the page must say that it appears
+        # (by its class name), so that a reader is not surprised by it.
+        for name in sorted({w.category.__name__ for w in caught if issubclass(w.category, EtmpcWarning)}):
+            assert name in text, f"{page}:{block.line}: the block warns ({name}) and the page does not say so"
         got = out.getvalue()
         if want is not None and not CHECKER.check_output(want.code, got, FLAGS):
             raise AssertionError(
@@ -259,3 +268,24 @@ def test_every_parameter_of_the_constants_and_the_calibration_has_its_own_entry(
             entry = rf"^(?:\w+, )*{name}(?:, \w+)* : "  # "Q, R, P : array_like" is one entry of three
             assert re.search(entry, doc, re.M), f"{func.__qualname__}: no entry for {name}"
     assert "absolute log₁₀ κ" in inspect.getdoc(etmpc.calibrate_kappa)
+
+
+def test_input_scale_is_documented_as_the_kernel_uses_it():
+    # The pages said "z scaled to about [−1, 1]" (ambiguous for an off-centre box): what the window
+    # does is divide by input_scale without centring, and the kernel sees differences only, so
+    # shifting every input by a constant changes no prediction.
+    import numpy as np
+
+    import etmpc
+
+    rng = np.random.default_rng(0)
+    Z, query = rng.uniform(-1, 1, size=(60, 2)), rng.uniform(-1, 1, size=(5, 2))
+    y = np.sin(3 * Z[:, 0]) + Z[:, 1] ** 2
+    fits = []
+    for offset in (np.zeros(2), np.array([11.0, -4.0])):  # a 2–20 cm box's centre, say
+        w = etmpc.OnlineLSSVR(window=60, gamma=0.5, c=1e4, input_scale=[9.0, 2.0])
+        w.extend(Z * [9.0, 2.0] + offset, y)
+        fits.append(w.predict(query * [9.0, 2.0] + offset))
+    np.testing.assert_allclose(fits[0], fits[1], rtol=1e-6, atol=1e-9)
+    for page in PAGES:
+        assert "scaled to about [−1, 1]" not in (ROOT / page).read_text(encoding="utf-8"), page
