@@ -128,7 +128,7 @@ def calibrate_kappa(
         raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
     default = log10_range is None
     unit = _unit_kappa(make_controller, reference) if default else None
-    if default:
+    if log10_range is None:
         log10_range = _bracket(unit, unit.bounds) if unit is not None else FALLBACK_BRACKET
     try:
         lo, hi = (float(v) for v in log10_range)

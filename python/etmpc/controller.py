@@ -707,7 +707,7 @@ class EventTriggeredMPC:
         warn once per run where it fails: the constants scaled by κ let through errors that cost
         more than they say (a stale plan the rules cannot see). Quiet steps are left out, as the
         analysis promises only the neighbourhood there."""
-        trig = self.trigger
+        trig: Any = self.trigger
         try:
             sigma, alpha, w = float(trig.sigma), float(trig.alpha), float(trig.w)
         except (AttributeError, TypeError, ValueError):  # a rule without Theorem 1's constants
