@@ -121,3 +121,28 @@ fn an_unconstrained_linear_problem_is_the_riccati_lqr() {
     let (_, wrong) = riccati(&a, &b, &q, 2.0 * r, &p, nx, n);
     assert!((wrong[0] - s0[0]).abs() > 1e-3 * s0[0]);
 }
+
+#[test]
+fn qps_solved_by_the_riccati_recursion_give_the_plans_of_clarabel() {
+    // The same solves with every QP left to Clarabel: the plans agree to the solver's tolerance
+    // and the recursion solved some of the QPs (a warm-started solve near its optimum, and the
+    // tail of cold solves), none where it is switched off.
+    let sys = Unicycle::new(0.2, 0.4).unwrap();
+    let model = Compensated::new(&sys, None).unwrap();
+    let mut with = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
+    let mut without = Mpc::new(paper_problem(), MpcSettings { riccati: false, ..Default::default() }).unwrap();
+    let r = reference(with.problem(), &[5.0, 8.0, std::f64::consts::PI]);
+    let mut by_riccati = 0;
+    for x0 in [[0.0, 0.0, 0.0], [4.0, 7.0, 3.0], [1.0, 1.0, 1.0], [2.0, 3.0, 1.5], [4.5, 7.5, 3.0]] {
+        let a = with.solve(&model, &x0, &r, &WarmStart::default(), None).unwrap();
+        let b = without.solve(&model, &x0, &r, &WarmStart::default(), None).unwrap();
+        assert_eq!((&a.status, &b.status), (&Status::Converged, &Status::Converged), "from {x0:?}");
+        let gap = a.inputs.iter().zip(&b.inputs).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(gap <= 1e-6, "from {x0:?}: plans differ by {gap}");
+        assert!((a.cost - b.cost).abs() <= 1e-9 * b.cost, "from {x0:?}: {} vs {}", a.cost, b.cost);
+        assert_eq!(b.riccati_steps, 0);
+        assert!(a.riccati_steps <= a.iterations);
+        by_riccati += a.riccati_steps;
+    }
+    assert!(by_riccati > 0, "the recursion must solve some of these QPs");
+}

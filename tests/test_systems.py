@@ -420,7 +420,9 @@ def test_status_is_a_str_enum_with_the_old_strings_and_details_go_to_message():
     good = mpc.solve([0, 0, 0], [1, 1, 0.5])
     assert good.status is etmpc.Status.CONVERGED and good.constraint_violation == 0
     assert good.multipliers.shape == (3, 3)
-    assert good.iterations >= 1 and good.qp_iterations >= good.iterations and 0 < good.qp_time <= good.solve_time
+    # every QP is Clarabel's or the Riccati recursion's (which takes no interior-point iterations)
+    assert good.iterations >= 1 and 0 <= good.riccati_steps <= good.iterations
+    assert good.qp_iterations >= good.iterations - good.riccati_steps and 0 <= good.qp_time <= good.solve_time
 
 
 # --- robustness found by trying it as a user ------------------------------------------------------

@@ -106,7 +106,11 @@ class Solution:
     iterations: int
     """SQP iterations (QPs solved); 1 for RTI and for affine problems."""
     qp_iterations: int
-    """Clarabel's interior-point iterations, summed over the QPs."""
+    """Clarabel's interior-point iterations, summed over the QPs it solved."""
+    riccati_steps: int
+    """The QPs of ``iterations`` solved by a Riccati recursion instead of Clarabel: where the
+    recursion's step keeps every bound the last QP held and no other one (an exact solution of
+    the same QP; see the design notes)."""
     status: Status
     """How the solve ended (see :class:`Status`)."""
     message: str

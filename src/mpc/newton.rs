@@ -1,11 +1,13 @@
-//! The SQP's stopping certificate: the step the next QP would take, computed by a Riccati
-//! recursion instead of solving that QP. Where every reduced Hessian block is positive definite
-//! and the inputs the last QP held at a bound stay there with the right multiplier sign, the
-//! next QP's solution is the equality-constrained Newton step with those inputs fixed; if that
-//! step is below the tolerance and keeps every other variable inside its bounds, the iterate has
-//! converged without a QP to confirm it (IPOPT and fatrop stop on their optimality conditions
-//! in the same way). Where any of that is not so, the certificate says nothing and the SQP goes
-//! on with a QP.
+//! The next QP's solution by a Riccati recursion, where it can be certified. Where every reduced
+//! Hessian block is positive definite and the inputs the last QP held at a bound stay there with
+//! the right multiplier sign, the QP's solution is the equality-constrained Newton step with
+//! those inputs fixed, provided that step keeps every other variable strictly inside its bounds
+//! (and x_N inside the terminal set): then the QP's KKT conditions hold at it, and a strictly
+//! convex QP has no other solution. The SQP uses it twice: as the QP's solution (no interior
+//! point needed), and as a stopping certificate, where that step is below the tolerance (IPOPT
+//! and fatrop stop on their optimality conditions in the same way). Where any condition fails,
+//! the recursion says nothing and the SQP solves the QP with Clarabel, which decides the active
+//! set.
 
 use super::convexify::{cholesky, cholesky_solve, stage_cost_hessian};
 use super::problem::{MpcProblem, Reference};
@@ -25,11 +27,21 @@ pub(crate) struct NextQp<'a> {
     pub pinned: &'a [bool],
 }
 
-/// ∞-norm of the next QP's step from the iterate, or None where the equality-constrained step
-/// is not that QP's solution (an indefinite reduced Hessian, a bound that would be crossed or
-/// left, x_N not clear inside the terminal set). `state_bounds(k, c)` is the box the QP imposes
-/// on state c at step k (infinite where there is none); `inside_terminal(x_N)` whether x_N lies
-/// inside the terminal set and off its boundary (true without one).
+/// The next QP's solution: its plan z (inputs u₀ … u_{N−1}, then states x₁ … x_N, absolute
+/// values), the dynamics multipliers (Clarabel's convention: the Lagrangian is
+/// J + Σ yₖᵀ(x_{k+1} − f̂ₖ)), the inputs held at a bound, the largest bound multiplier, and the
+/// step's ∞-norm from the iterate.
+pub(crate) struct NewtonStep {
+    pub z: Vec<f64>,
+    pub dyn_duals: Vec<f64>,
+    pub input_active: Vec<Option<f64>>,
+    pub max_bound_dual: f64,
+    pub size: f64,
+}
+
+/// ∞-norm of the next QP's step from the iterate, or None where the recursion cannot certify it
+/// (see [`newton_step`]).
+#[cfg(test)]
 pub(crate) fn next_step_size(
     pb: &MpcProblem,
     qp: &NextQp<'_>,
@@ -37,6 +49,21 @@ pub(crate) fn next_step_size(
     state_bounds: impl Fn(usize, usize) -> (f64, f64),
     inside_terminal: impl Fn(&[f64]) -> bool,
 ) -> Option<f64> {
+    newton_step(pb, qp, reference, state_bounds, inside_terminal).map(|s| s.size)
+}
+
+/// The next QP's solution by the Riccati recursion, or None where the equality-constrained step
+/// is not that QP's solution (an indefinite reduced Hessian, a bound that would be crossed or
+/// left, x_N not clear inside the terminal set). `state_bounds(k, c)` is the box the QP imposes
+/// on state c at step k (infinite where there is none); `inside_terminal(x_N)` whether x_N lies
+/// inside the terminal set and off its boundary (true without one).
+pub(crate) fn newton_step(
+    pb: &MpcProblem,
+    qp: &NextQp<'_>,
+    reference: &Reference,
+    state_bounds: impl Fn(usize, usize) -> (f64, f64),
+    inside_terminal: impl Fn(&[f64]) -> bool,
+) -> Option<NewtonStep> {
     let (x, u, pinned) = (qp.x, qp.u, qp.pinned);
     let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
     let d = nx + nu;
@@ -44,6 +71,8 @@ pub(crate) fn next_step_size(
     let mut v_mat: Vec<f64> = pb.p.iter().map(|p| 2.0 * p).collect();
     let mut v_lin: Vec<f64> =
         (0..nx).map(|r| 2.0 * (0..nx).map(|c| pb.p[r * nx + c] * (x[n * nx + c] - reference.state(n, nx)[c])).sum::<f64>()).collect();
+    // The cost-to-go of every step k = 1 … N, for the multipliers yₖ₋₁ = −(Vₖ dxₖ + vₖ).
+    let mut cost_to_go = vec![(Vec::new(), Vec::new()); n + 1];
     let mut gains = vec![vec![0.0; nu * nx]; n];
     let mut feedforward = vec![vec![0.0; nu]; n];
     // The unpinned G_u· rows and gradient, for the sign test of pinned inputs.
@@ -53,6 +82,7 @@ pub(crate) fn next_step_size(
     let (mut ab, mut vab) = (vec![0.0; nx * d], vec![0.0; nx * d]);
     let (mut grad, mut quu, mut col) = (vec![0.0; d], vec![0.0; nu * nu], vec![0.0; nu]);
     for k in (0..n).rev() {
+        cost_to_go[k + 1] = (v_mat.clone(), v_lin.clone());
         let (xk, uk) = (&x[k * nx..(k + 1) * nx], &u[k * nu..(k + 1) * nu]);
         (0..nx).for_each(|r| c[r] = qp.f[k][r] - x[(k + 1) * nx + r]);
         for r in 0..nx {
@@ -86,8 +116,14 @@ pub(crate) fn next_step_size(
             g_u[k][a * d..(a + 1) * d].copy_from_slice(&g[(nx + a) * d..(nx + a + 1) * d]);
             grad_u[k][a] = grad[nx + a];
         }
-        // Pinned inputs do not move: their rows and columns drop out of the solve.
+        // Pinned inputs move onto their bound (they sit within `AT_BOUND` of it), by a step fixed
+        // in advance: its terms join the gradient, and their rows and columns drop out of the
+        // solve.
         let is_pinned = |a: usize| pinned[k * nu + a];
+        for a in (0..nu).filter(|&a| is_pinned(a)) {
+            let delta = onto_bound(u[k * nu + a], pb.u_min[a], pb.u_max[a]) - u[k * nu + a];
+            (0..d).for_each(|r| grad[r] += g[r * d + nx + a] * delta);
+        }
         let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
         for r in 0..nu {
             for cc in 0..nu {
@@ -126,10 +162,19 @@ pub(crate) fn next_step_size(
     // Forward: the step, and whether it keeps the QP's bounds and active set.
     let (mut dxu, mut next) = (vec![0.0; d], vec![0.0; nx]);
     let mut largest = 0.0f64;
+    let mut z = vec![0.0; n * (nu + nx)];
+    let mut dyn_duals = vec![0.0; n * nx];
+    let mut input_active = vec![None; n * nu];
+    let mut max_bound_dual = 0.0f64;
     for k in 0..n {
         // dxu = (dx_k, du_k); dx_0 = 0.
         for a in 0..nu {
-            dxu[nx + a] = (0..nx).map(|cc| gains[k][a * nx + cc] * dxu[cc]).sum::<f64>() + feedforward[k][a];
+            let v = u[k * nu + a];
+            dxu[nx + a] = if pinned[k * nu + a] {
+                onto_bound(v, pb.u_min[a], pb.u_max[a]) - v
+            } else {
+                (0..nx).map(|cc| gains[k][a * nx + cc] * dxu[cc]).sum::<f64>() + feedforward[k][a]
+            };
         }
         for a in 0..nu {
             let v = u[k * nu + a];
@@ -137,12 +182,18 @@ pub(crate) fn next_step_size(
             if pinned[k * nu + a] {
                 // Held at a bound: its multiplier −∂/∂u (upper) or ∂/∂u (lower) must be ≥ 0.
                 let slope: f64 = grad_u[k][a] + (0..d).map(|t| g_u[k][a * d + t] * dxu[t]).sum::<f64>();
-                let at_upper = (v - hi).abs() <= (v - lo).abs();
+                let bound = onto_bound(v, lo, hi);
+                let at_upper = bound == hi;
                 if (at_upper && slope > 0.0) || (!at_upper && slope < 0.0) {
                     return None;
                 }
+                input_active[k * nu + a] = Some(bound);
+                max_bound_dual = max_bound_dual.max(slope.abs());
+                z[k * nu + a] = bound;
             } else if !within(v + dxu[nx + a], lo, hi) {
                 return None;
+            } else {
+                z[k * nu + a] = v + dxu[nx + a];
             }
             largest = largest.max(dxu[nx + a].abs());
         }
@@ -160,11 +211,25 @@ pub(crate) fn next_step_size(
                 return None;
             }
             largest = largest.max(step.abs());
+            z[n * nu + k * nx + r] = x[(k + 1) * nx + r] + step;
+        }
+        let (vm, vl) = &cost_to_go[k + 1];
+        for r in 0..nx {
+            dyn_duals[k * nx + r] = -((0..nx).map(|t| vm[r * nx + t] * next[t]).sum::<f64>() + vl[r]);
         }
         dxu[..nx].copy_from_slice(&next);
     }
     let x_n: Vec<f64> = x[n * nx..].iter().zip(&next).map(|(a, b)| a + b).collect();
-    (largest.is_finite() && inside_terminal(&x_n)).then_some(largest)
+    (largest.is_finite() && inside_terminal(&x_n)).then_some(NewtonStep { z, dyn_duals, input_active, max_bound_dual, size: largest })
+}
+
+/// The bound nearer to v.
+fn onto_bound(v: f64, lo: f64, hi: f64) -> f64 {
+    if (v - hi).abs() <= (v - lo).abs() {
+        hi
+    } else {
+        lo
+    }
 }
 
 /// v inside [lo, hi] and clear of both (a variable on a bound is the QP's to decide).
@@ -182,6 +247,7 @@ mod tests {
 
     /// A unicycle-shaped iterate (nx = 3, nu = 2, N = 6) with defects: pseudo-random Jacobians,
     /// f̂ values, states, inputs and a (θ, v) curvature small enough for a convex reduced Hessian.
+    #[derive(Clone)]
     struct Case {
         pb: MpcProblem,
         a: Vec<Vec<f64>>,
@@ -216,6 +282,19 @@ mod tests {
     /// indices k·nu + c) held at zero: the step (du, dx₁ … dx_N) and the fixed rows' multipliers
     /// (H d + g + Eᵀλ = 0).
     fn dense_step(k: &Case, fixed: &[usize]) -> (Vec<f64>, Vec<f64>) {
+        let (step, _, fixed_multipliers) = dense_kkt(k, fixed);
+        (step, fixed_multipliers)
+    }
+
+    /// The dense KKT solve of `dense_step`: the step, the dynamics rows' multipliers and the
+    /// fixed rows'.
+    fn dense_kkt(k: &Case, fixed: &[usize]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        dense_kkt_fixed(k, &fixed.iter().map(|&v| (v, 0.0)).collect::<Vec<_>>())
+    }
+
+    /// `dense_kkt` with each fixed variable's step given.
+    fn dense_kkt_fixed(k: &Case, fixed_steps: &[(usize, f64)]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let fixed: Vec<usize> = fixed_steps.iter().map(|&(v, _)| v).collect();
         let (nx, nu, n) = (k.pb.nx, k.pb.nu, k.pb.horizon);
         let (d, nvar, neq) = (nx + nu, n * (nx + nu), n * nx + fixed.len());
         let u_var = |i: usize, c: usize| i * nu + c;
@@ -270,8 +349,77 @@ mod tests {
                 rhs[(nvar + i * nx + r, 0)] = k.f[i][r] - k.x[(i + 1) * nx + r];
             }
         }
+        for (j, &(_, step)) in fixed_steps.iter().enumerate() {
+            rhs[(nvar + n * nx + j, 0)] = step;
+        }
         let sol = kkt.partial_piv_lu().solve(&rhs);
-        ((0..nvar).map(|i| sol[(i, 0)]).collect(), (0..fixed.len()).map(|j| sol[(nvar + n * nx + j, 0)]).collect())
+        let column = |range: std::ops::Range<usize>| range.map(|i| sol[(i, 0)]).collect::<Vec<f64>>();
+        (column(0..nvar), column(nvar..nvar + n * nx), column(nvar + n * nx..nvar + neq))
+    }
+
+    fn newton(k: &Case, pinned: &[bool]) -> Option<NewtonStep> {
+        let qp = NextQp { x: &k.x, u: &k.u, a: &k.a, b: &k.b, f: &k.f, curvature: Some(&k.curv), pinned };
+        let bounds = |_: usize, c: usize| (k.pb.x_min[c], k.pb.x_max[c]);
+        newton_step(&k.pb, &qp, &k.reference, bounds, |_: &[f64]| true)
+    }
+
+    /// Largest difference relative to the larger vector's ∞-norm.
+    fn relative_gap(a: &[f64], b: &[f64]) -> f64 {
+        let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        diff / inf_norm(a).max(inf_norm(b)).max(1e-300)
+    }
+
+    #[test]
+    fn the_recursions_plan_and_multipliers_are_those_of_a_dense_kkt_solve() {
+        let k = case();
+        let (nx, nu, n) = (3, 2, 6);
+        let (step, duals, _) = dense_kkt(&k, &[]);
+        let s = newton(&k, &[false; 12]).expect("a convex problem with inactive bounds");
+        let plan: Vec<f64> = (0..n * nu).map(|i| k.u[i] + step[i]).chain((0..n * nx).map(|i| k.x[nx + i] + step[n * nu + i])).collect();
+        assert!(relative_gap(&s.z, &plan) <= 1e-12, "{}", relative_gap(&s.z, &plan));
+        assert!(relative_gap(&s.dyn_duals, &duals) <= 1e-10, "{}", relative_gap(&s.dyn_duals, &duals));
+        assert!(s.input_active.iter().all(Option::is_none) && s.max_bound_dual == 0.0);
+        // Negative control: multipliers of the other sign are far off.
+        let flipped: Vec<f64> = duals.iter().map(|v| -v).collect();
+        assert!(relative_gap(&s.dyn_duals, &flipped) > 0.5);
+    }
+
+    #[test]
+    fn a_pinned_inputs_plan_sits_on_its_bound_with_its_multiplier() {
+        let v = 2 * 2;
+        let mut k = case();
+        k.pb.r[0] = 50.0;
+        for s in (0..6).filter(|s| 2 * s != v) {
+            k.u[2 * s] = 0.0;
+        }
+        k.u[v] = 1.0;
+        k.pb.u_max[0] = 1.0;
+        let mut u_ref = vec![0.0; 12];
+        u_ref[v] = 20.0;
+        k.reference = Reference::new(&k.pb, &[1.0, 2.0, 0.5], Some(&u_ref)).unwrap();
+        let (step, duals, fixed) = dense_kkt(&k, &[v]);
+        let mut pinned = [false; 12];
+        pinned[v] = true;
+        let s = newton(&k, &pinned).expect("held at its upper bound with a positive multiplier");
+        assert_eq!(s.z[v], 1.0);
+        assert_eq!(s.input_active[v], Some(1.0));
+        // Pinned within AT_BOUND of its bound, the input moves onto it and the states follow:
+        // the dense solve with that input's step fixed at the gap.
+        let mut off = k.clone();
+        off.u[v] = 1.0 - 1e-7;
+        let (step_off, duals_off, _) = dense_kkt_fixed(&off, &[(v, 1e-7)]);
+        let s_off = newton(&off, &pinned).expect("still held at its bound");
+        assert_eq!(s_off.z[v], 1.0);
+        let plan: Vec<f64> = (0..18).map(|i| off.x[3 + i] + step_off[12 + i]).collect();
+        assert!(relative_gap(&s_off.z[12..], &plan) <= 1e-12, "{}", relative_gap(&s_off.z[12..], &plan));
+        assert!(relative_gap(&s_off.dyn_duals, &duals_off) <= 1e-10);
+        // Negative control: the same step with the input left where it was misses the states.
+        let (step_stay, _, _) = dense_kkt(&off, &[v]);
+        let stay: Vec<f64> = (0..18).map(|i| off.x[3 + i] + step_stay[12 + i]).collect();
+        assert!(relative_gap(&s_off.z[12..], &stay) > 1e-9);
+        assert!((s.max_bound_dual - fixed[0].abs()).abs() <= 1e-9 * fixed[0].abs(), "{} vs {}", s.max_bound_dual, fixed[0]);
+        assert!(relative_gap(&s.dyn_duals, &duals) <= 1e-10);
+        assert!(relative_gap(&s.z[12..], &(0..18).map(|i| k.x[3 + i] + step[12 + i]).collect::<Vec<_>>()) <= 1e-12);
     }
 
     fn inf_norm(v: &[f64]) -> f64 {

@@ -216,11 +216,14 @@ pub struct MpcSettings {
     /// Backtracking line search; false gives the plain undamped iteration.
     pub line_search: bool,
     pub qp_max_iter: u32,
+    /// A QP whose solution the Riccati recursion certifies (see `newton`) is solved by it
+    /// instead of Clarabel; false solves every QP with Clarabel.
+    pub riccati: bool,
 }
 
 impl Default for MpcSettings {
     fn default() -> Self {
-        Self { mode: Mode::Sqp, max_iter: 100, tol: 1e-8, line_search: true, qp_max_iter: 200 }
+        Self { mode: Mode::Sqp, max_iter: 100, tol: 1e-8, line_search: true, qp_max_iter: 200, riccati: true }
     }
 }
 

@@ -9,7 +9,7 @@ use clarabel::solver::SolverStatus;
 
 use super::convexify::{clip_stages, convexify, Convexified};
 use super::model::PredictionModel;
-use super::newton::{next_step_size, NextQp};
+use super::newton::{newton_step, NewtonStep, NextQp};
 use super::problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 use super::qp::{Qp, QpData, QpOutcome};
 use super::tuning::*;
@@ -99,6 +99,8 @@ pub struct Solution {
     /// SQP iterations (QPs solved).
     pub iterations: usize,
     pub qp_iterations: u32,
+    /// The QPs of `iterations` solved by the Riccati recursion (see `newton`), not Clarabel.
+    pub riccati_steps: usize,
     pub status: Status,
     /// Wall time of the whole solve and the part spent inside Clarabel (its data updates and
     /// solves; seconds).
@@ -351,6 +353,7 @@ fn dir_accepts(dir: &Direction, filter: &Filter, tr: &Trial, t: f64) -> Option<F
 struct Counters {
     iterations: usize,
     qp_iterations: u32,
+    riccati_steps: usize,
     qp_time: f64,
 }
 
@@ -360,6 +363,21 @@ impl Counters {
     fn add(&mut self, qp: &QpOutcome) {
         self.qp_time += qp.solve_time;
         self.qp_iterations += qp.iterations;
+    }
+}
+
+/// A QP solved by the Riccati recursion, in the terms of one solved by Clarabel (no interior-point
+/// iterations; its time is the SQP's own).
+fn riccati_outcome(step: NewtonStep) -> QpOutcome {
+    QpOutcome {
+        z: step.z,
+        max_bound_dual: step.max_bound_dual,
+        dyn_duals: step.dyn_duals,
+        input_active: step.input_active,
+        cone_dual: 0.0,
+        status: SolverStatus::Solved,
+        iterations: 0,
+        solve_time: 0.0,
     }
 }
 
@@ -512,22 +530,35 @@ impl Mpc {
             let lin = linearise(model, &mut it, n)?;
             let tol = settings.tol * it.scale();
             let may_certify = last_step.is_some_and(|s| s <= CERTIFY_BELOW * tol.sqrt());
-            if may_certify && self.next_step_size(&it, &lin, reference, radii, &adapt).is_some_and(|s| s <= tol) {
+            adapt.iteration = counters.iterations;
+            let mut curvature = self.curvature(&lin, &adapt);
+            // The recursion's step is this QP's solution only where the QP has the exact (or
+            // Gauss–Newton) curvature.
+            let exact = matches!(&curvature, Curvature::GaussNewton) || matches!(&curvature, Curvature::Exact(c) if !c.modified);
+            let newton =
+                if may_certify || (settings.riccati && exact) { self.newton_step(&it, &lin, reference, radii, &adapt) } else { None };
+            if may_certify && newton.as_ref().is_some_and(|s| s.size <= tol) {
                 status = Status::Converged;
                 break;
             }
-            adapt.iteration = counters.iterations;
-            let mut curvature = self.curvature(&lin, &adapt);
             counters.iterations += 1;
-            let mut out = self.solve_qp_or_recover(&it, &lin, &mut curvature, reference, radii, &mut adapt, &mut counters);
-            if !solved(&out) {
-                let mut sol = self.failure(model, x0, it.u, reference, radii, counters, start, format!("{:?}", out.status))?;
-                sol.model_time = timed.seconds.get();
-                return Ok(sol);
-            }
-            if let Curvature::Exact(c) = &curvature {
-                c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
-            }
+            let by_riccati = settings.riccati && exact && newton.is_some();
+            counters.riccati_steps += usize::from(by_riccati);
+            let out = match newton.filter(|_| by_riccati) {
+                Some(step) => riccati_outcome(step),
+                None => {
+                    let mut out = self.solve_qp_or_recover(&it, &lin, &mut curvature, reference, radii, &mut adapt, &mut counters);
+                    if !solved(&out) {
+                        let mut sol = self.failure(model, x0, it.u, reference, radii, counters, start, format!("{:?}", out.status))?;
+                        sol.model_time = timed.seconds.get();
+                        return Ok(sol);
+                    }
+                    if let Curvature::Exact(c) = &curvature {
+                        c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
+                    }
+                    out
+                }
+            };
             multipliers.clone_from(&out.dyn_duals);
             let step = self.step_size(&it, &out);
             let scale = it.scale();
@@ -551,6 +582,8 @@ impl Mpc {
             if length < MIN_STEP_LENGTH && adapt.elastic && adapt.restarts < MAX_ROLLOUT_RESTARTS {
                 restart_from_rollout(model, x0, &mut it, &mut adapt, n)?;
             }
+            // A recursion's step is exact, but the quadratic stop keeps its condition: the accuracy
+            // is at its finest only after steps that contracted.
             let accuracy_used = adapt.qp_accuracy;
             self.update(&mut adapt, &it, &out, step, scale, finest);
             // A full exact Newton step that contracted (or the first from a primal–dual warm
@@ -583,16 +616,16 @@ impl Mpc {
         last_step.is_some_and(|last| step <= QUADRATIC_CONTRACTION * last && step.powi(3) <= self.settings.tol * scale * last * last)
     }
 
-    /// The next QP's step from the iterate where the stopping certificate (see `newton`) can tell
-    /// it without solving that QP: not with softened boxes.
-    fn next_step_size(
+    /// The next QP's solution where the Riccati recursion (see `newton`) certifies it: not with
+    /// softened boxes.
+    fn newton_step(
         &self,
         it: &Iterate,
         lin: &Linearisation,
         reference: &Reference,
         radii: Option<&[f64]>,
         adapt: &Adaptive,
-    ) -> Option<f64> {
+    ) -> Option<NewtonStep> {
         if adapt.elastic {
             return None;
         }
@@ -605,7 +638,7 @@ impl Mpc {
             (pb.x_min[c] + r, pb.x_max[c] - r)
         };
         let inside_terminal = |x_n: &[f64]| self.qp.terminal_inactive(x_n, reference.state(n, nx));
-        next_step_size(pb, &next, reference, state_bounds, inside_terminal)
+        newton_step(pb, &next, reference, state_bounds, inside_terminal)
     }
 
     /// Inputs from the warm start (zeros by default), clipped to the box; states from the warm
@@ -940,6 +973,7 @@ impl Mpc {
             constraint_violation,
             iterations: counters.iterations,
             qp_iterations: counters.qp_iterations,
+            riccati_steps: counters.riccati_steps,
             status,
             solve_time: start.elapsed().as_secs_f64(),
             qp_time: counters.qp_time,

@@ -294,6 +294,7 @@ impl PyMpc {
         d.set_item("constraint_violation", sol.constraint_violation)?;
         d.set_item("iterations", sol.iterations)?;
         d.set_item("qp_iterations", sol.qp_iterations)?;
+        d.set_item("riccati_steps", sol.riccati_steps)?;
         d.set_item("status", sol.status.code())?;
         d.set_item("message", sol.status.message())?;
         d.set_item("success", sol.status.is_success())?;
