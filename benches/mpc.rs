@@ -20,8 +20,12 @@ fn mpc(c: &mut Criterion) {
     let plan = sqp.solve(&model, &x0, &r, &cold, None).unwrap();
     let from_plan = WarmStart { inputs: Some(&plan.inputs), ..Default::default() };
     let mut rti = Mpc::new(paper_problem(), MpcSettings { mode: Mode::Rti, ..Default::default() }).unwrap();
+    // The same real-time iteration with its QP left to Clarabel (the Riccati recursion solves it
+    // where it can certify the step; see `newton`).
+    let mut rti_clarabel = Mpc::new(paper_problem(), MpcSettings { mode: Mode::Rti, riccati: false, ..Default::default() }).unwrap();
     let mut g = c.benchmark_group("mpc_unicycle_n20");
     g.bench_function("one_qp_rti", |b| b.iter(|| rti.solve(&model, black_box(&x0), &r, &from_plan, None).unwrap()));
+    g.bench_function("one_qp_rti_clarabel", |b| b.iter(|| rti_clarabel.solve(&model, black_box(&x0), &r, &from_plan, None).unwrap()));
     g.bench_function("cold_sqp_from_origin", |b| b.iter(|| sqp.solve(&model, black_box(&x0), &r, &cold, None).unwrap()));
     g.bench_function("cold_sqp_from_4_7_3", |b| b.iter(|| sqp.solve(&model, black_box(&[4.0, 7.0, 3.0]), &r, &cold, None).unwrap()));
     g.finish();
