@@ -240,6 +240,8 @@ def test_the_documented_defaults_of_safety_threshold_are_the_signatures():
 
     import etmpc
 
+    if not (ROOT / "docs").is_dir():
+        pytest.skip("no docs/")
     default = inspect.signature(etmpc.EventTriggeredMPC).parameters["safety_threshold"].default
     said = []
     for page in PAGES:

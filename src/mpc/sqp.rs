@@ -343,8 +343,8 @@ fn dir_accepts(dir: &Direction, filter: &Filter, tr: &Trial, t: f64) -> Option<F
     if merit <= merit0 + ARMIJO * t * slope.min(0.0) {
         return Some(FilterStep::Cost);
     }
-    // The filter may not let the violation grow without bound: unbounded, it let the unicycle's
-    // start at the origin detour (40 instead of 9 iterations).
+    // The filter may not raise the merit far: unbounded, it let the unicycle's start at the
+    // origin detour (40 instead of 9 iterations) and boxed starts crawl (see `tuning`).
     filter.accepts(dir.theta0, dir.j0, tr.theta, tr.j, t, dir.cost_slope).filter(|_| merit <= merit0 * (1.0 + dir.merit_slack))
 }
 
@@ -805,7 +805,8 @@ impl Mpc {
     /// merit J + μ·θ (θ: the dynamics defect, state-box and terminal-set violation) decreases
     /// enough, or when the filter accepts it (IPOPT's rule: J or θ decreases enough against the
     /// current point and no filter entry dominates it) and the merit rises by at most
-    /// `FILTER_VIOLATION_GROWTH`; else the step is halved. The merit alone, with μ above the
+    /// `FILTER_MERIT_SLACK` (`FILTER_MERIT_SLACK_AFTER_SHORTENED` right after a line search that
+    /// shortened the step); else the step is halved. The merit alone, with μ above the
     /// large multipliers of these problems, cut most steps to a quarter where the full step
     /// lowered both J and θ a little less than the linear model promised. Returns whether the SQP
     /// sits at the QPs' accuracy floor (no decrease along a step this small; the iterate is then
