@@ -19,9 +19,10 @@ from typing import Any, Callable
 import numpy as np
 
 from ._arrays import real_vector
-from .errors import AssumptionWarning, ConcurrentUseError, InvalidArgumentError
+from .errors import ConcurrentUseError, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
+from .safety import AssumptionChecks, SafetyDecision, SafetyRule
 from .simulation import SimulationResult
 from .terminal import (
     _equilibrium_search,
@@ -32,24 +33,6 @@ from .terminal import (
 )
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
-
-
-@dataclass(frozen=True)
-class SafetyDecision:
-    """A solve forced by the safety rule of :class:`EventTriggeredMPC` (the fields of a
-    :class:`~etmpc.Decision`)."""
-
-    rule: str
-    """"bound_exceeded" (a measured error passed the bound the analysis assumes) or "left_box"
-    (the state left the box the constants hold for)."""
-    lhs: float
-    """The measured error (bound_exceeded) or how far the state is outside the box (left_box)."""
-    rhs: float
-    """The bound it passed (bound_exceeded), 0 for left_box."""
-    j: int
-    """Steps since the last solve."""
-    solve: bool = True
-    """Always True."""
 
 
 class EventTriggeredMPC:
@@ -238,46 +221,15 @@ class EventTriggeredMPC:
         """The constants, as given (or None)."""
         self.name = name or ("lssvr_etmpc" if learner is not None else "standard_etmpc")
         """The name used in results."""
-        self.safety = bool(safety)
-        """Whether the safety rule is on."""
-        if safety_box is None:  # where the constants hold, else the MPC's box
-            box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
-            safety_box = box if None not in box else (mpc.x_min, mpc.x_max)
-        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
-        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
-            raise InvalidArgumentError(
-                f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max"
-            )
-        self.safety_box = (lo, hi)
-        """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
-        if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
-            raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
-        self.first_solve = first_solve
-        """How a run's first plan is found: "cold" or "multistart"."""
         if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
             raise InvalidArgumentError(
                 f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
             )
-        if not isinstance(safety_threshold, str) or safety_threshold not in ("auto", "measured", "radii", "linear"):
-            raise InvalidArgumentError(
-                f"safety_threshold: must be 'auto', 'measured', 'radii' or 'linear', got {safety_threshold!r}"
-            )
-        if safety_threshold == "radii" and constants is None:
-            raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
-        radii = safety_threshold == "radii"
-        self.safety_threshold = "measured" if safety_threshold == "auto" else safety_threshold
-        """What the safety rule checks the prediction error against: "measured", "radii" or "linear"."""
-        if self.safety and radii and constants is not None:  # radii needs constants (checked above)
-            growth = constants.radii(1.0)
-            if growth[-1] > 1e3 * mpc.horizon:
-                j = int(np.argmax(growth > 1e3))
-                warnings.warn(
-                    f"safety_threshold: radius j of (12) is {growth[-1]:.3g}·ε at j = N (L_f̂ = {constants.lfhat:.4g}); "
-                    f"from j = {j} on it allows a prediction error over 1000·ε and the safety rule's error check "
-                    "cannot fire there; safety_threshold='linear' checks it against j·ε",
-                    RuntimeWarning,
-                    stacklevel=2,
-                )
+        self._safety = SafetyRule.from_options(safety, safety_box, safety_threshold, mpc, constants)
+        if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
+            raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
+        self.first_solve = first_solve
+        """How a run's first plan is found: "cold" or "multistart"."""
         if pretrain is not None:
             if learner is None:
                 raise InvalidArgumentError("pretrain: needs a learner")
@@ -291,12 +243,7 @@ class EventTriggeredMPC:
             pretrain = (Z, D)
         self._pretrain = pretrain
         self._recorded_constants = _resolved(constants, trigger)
-        # The box the analysis' constants hold on, for the run-time check of that assumption: a
-        # trigger with a bound makes claims only there (a periodic one makes none).
-        box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
-        self._assumption_box = (
-            tuple(np.asarray(b, dtype=float) for b in box) if None not in box and hasattr(trigger, "bound") else None
-        )
+        self._assumptions = AssumptionChecks(constants, trigger, self._safety)
         self._run: _Run | None = None
         self._in_use = threading.RLock()
 
@@ -398,8 +345,7 @@ class EventTriggeredMPC:
         if equilibrium:  # of the model the first solve predicts with
             ur = self._equilibrium(ref, self._compensator())
         if hasattr(self.trigger, "quiet_limit"):
-            lo, hi = self.safety_box
-            self.trigger.quiet_limit = float(np.min(np.minimum(ref - lo, hi - ref), initial=np.inf))
+            self.trigger.quiet_limit = self._safety.distance_inside(ref)
         self._run = _Run(
             ref,
             self._h(ref, ur),
@@ -495,27 +441,7 @@ class EventTriggeredMPC:
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
-        # (a relative margin: a disturbance exactly at γ is not a failure, its rounding is not either)
-        if model_error > run.assumed_bound * (1 + 1e-9) > 0 and "bound" not in run.violations:
-            k = len(run.states) - 1  # the step whose transition this is
-            run.violations["bound"] = k
-            which = (
-                "ε, the learned model's bound (3) ‖d − g‖ ≤ ε, estimated from the errors measured so far"
-                if learner is not None
-                else "γ, the nominal model's disturbance bound (6) ‖d‖ ≤ γ"
-            )
-            warnings.warn(
-                f"assumption failed at step {k}: the plant's one-step error ‖x⁺ − f̂(x, u)‖ = {model_error:.4g} exceeds "
-                f"{run.assumed_bound:.4g} = {which}; Lemma 1 and the rules (19)–(21) assume it does not, so the "
-                "trigger guarantees nothing while it does"
-                + (
-                    " (the safety rule solves: rule 'bound_exceeded')"
-                    if self.safety
-                    else "; the safety rule is off (safety=False), so nothing forces a solve"
-                ),
-                AssumptionWarning,
-                stacklevel=4,
-            )
+        self._assumptions.check_bound(run, model_error, learned=learner is not None)
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
         if learner is not None:
@@ -532,42 +458,20 @@ class EventTriggeredMPC:
             return self.mpc.compensator
         return self.learner if self.learner.n_samples_ > 0 else None
 
-    def _safety_check(self, run, x, e, quiet: bool):
-        if not self.safety:
-            return None
-        lo, hi = self.safety_box
-        outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
-        if outside > 0:
-            return SafetyDecision("left_box", outside, 0.0, run.since)
-        # In the quiet region the trigger has checked e against the radius Lemma 1 allows, and an
-        # ε below the real error only shrinks that region: the error checks add nothing there.
-        if run.plan is None or quiet:
-            return None
-        if run.model_error > run.assumed_bound > 0:
-            return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
-        allowed, j = self._allowed_error(run), run.since
-        if j > 0 and e > allowed:
-            return SafetyDecision("bound_exceeded", e, allowed, j)
-        return None
+    @property
+    def safety(self) -> bool:
+        """Whether the safety rule is on."""
+        return self._safety.on
 
-    def _allowed_error(self, run) -> float:
-        """The prediction error the safety rule allows j = run.since steps after a solve
-        (``safety_threshold``): the one-step errors measured since the solve, summed; radius j
-        of (12) with the bound in force; or j × the bound. NaN where the rule is off or the
-        trigger has no bound (a periodic one), and for radii and linear where the bound is 0."""
-        bound = getattr(self.trigger, "bound", None)
-        # A trigger without a bound (periodic) makes no claim about the error to check.
-        if not self.safety or bound is None:
-            return math.nan
-        if self.safety_threshold == "measured":
-            # rounding: a model without error predicts the plant to ~1e-15, not exactly
-            return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
-        if not bound > 0:  # nothing to check e against
-            return math.nan
-        j = run.since
-        if self.safety_threshold == "radii" and self.constants is not None:
-            return float(self.constants.radii(float(bound))[min(j, self.mpc.horizon)])
-        return j * float(bound)
+    @property
+    def safety_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x_min, x_max) of the safety rule's ``left_box``, two arrays of shape (n,)."""
+        return self._safety.box
+
+    @property
+    def safety_threshold(self) -> str:
+        """What the safety rule checks the prediction error against: "measured", "radii" or "linear"."""
+        return self._safety.threshold
 
     def step(self, x) -> np.ndarray:
         """Acts on the measured state: learns, decides, solves if needed, returns the input.
@@ -609,17 +513,18 @@ class EventTriggeredMPC:
         x = run.states[-1]
         mpc, trig, learner = self.mpc, self.trigger, self.learner
         x_err = x - run.reference
-        self._check_box_assumption(run, x)
+        self._assumptions.check_box(run, x)
         if learner is not None and hasattr(trig, "bound"):
             trig.bound = run.eps
         e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
-        allowed = self._allowed_error(run) if run.plan is not None else math.nan
+        bound = getattr(trig, "bound", None)
+        allowed = self._safety.allowed_error(run, bound) if run.plan is not None else math.nan
         if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
             decision = run.retry
         else:
             decision = _checked(trig.check(x_err, e), first=run.plan is None)
             if not decision.solve:
-                decision = self._safety_check(run, x, e, decision.rule == "quiet") or decision
+                decision = self._safety.check(run, x, e, decision.rule == "quiet", bound) or decision
             run.retry = decision  # until this step has acted
         solve_t, solve_it, solve_st = math.nan, 0, None
         if decision.solve:
@@ -656,7 +561,7 @@ class EventTriggeredMPC:
         plan_u = run.plan.inputs
         u = plan_u[run.since] if run.since < len(plan_u) else self._terminal_input(run, x)
         u = np.clip(u, mpc.u_min, mpc.u_max)
-        self._check_decrease(run, x_err, e, decision)
+        self._assumptions.check_decrease(run, trig, x_err, e, decision)
         run.retry = None
         run.allowed.append(allowed)
         run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
@@ -675,68 +580,6 @@ class EventTriggeredMPC:
         that the constants scaled by κ count as harmless). Each also raised an
         :class:`~etmpc.errors.AssumptionWarning` once, when it first failed. Empty before a run and when none failed."""
         return {} if self._run is None else dict(self._run.violations)
-
-    def _check_box_assumption(self, run, x) -> None:
-        """Assumptions 1–3 hold on the box the constants were computed over: warn once per run
-        when the state leaves it (the constants, the quiet region and the rules say nothing there)."""
-        if self._assumption_box is None or "box" in run.violations:
-            return
-        lo, hi = self._assumption_box
-        outside = np.concatenate([lo - x, x - hi])
-        if not np.any(outside > 0):
-            return
-        k = len(run.states) - 1
-        run.violations["box"] = k
-        i = int(np.argmax(outside)) % len(x)
-        warnings.warn(
-            f"assumption failed at step {k}: the state is outside the box the constants were computed over (x[{i}] = "
-            f"{x[i]:.4g} outside [{lo[i]:.4g}, {hi[i]:.4g}]); L_f, L_V, L_c and so the rules (19)–(21) and the quiet "
-            "region hold only inside it"
-            + (
-                " (the safety rule solves while the state is outside: rule 'left_box')"
-                if self.safety and _inside(self.safety_box, lo, hi)
-                else "; the safety box is not that box, or the safety rule is off, so nothing forces a solve there"
-            ),
-            AssumptionWarning,
-            stacklevel=4,
-        )
-
-    def _check_decrease(self, run, x_err, e, decision) -> None:
-        """Theorem 1 while the rules hold: ΔJ_j ≤ −(1 − σ) α Σᵢ‖x_(s+i) − r*‖^w since the solve at
-        s, and J ≥ 0, so (1 − σ) α Σᵢ‖x_(s+i) − r*‖^w ≤ J*(x_s), the plan's cost. Measured here;
-        warn once per run where it fails: the constants scaled by κ let through errors that cost
-        more than they say (a stale plan the rules cannot see). Quiet steps are left out, as the
-        analysis promises only the neighbourhood there."""
-        trig: Any = self.trigger
-        try:
-            sigma, alpha, w = float(trig.sigma), float(trig.alpha), float(trig.w)
-        except (AttributeError, TypeError, ValueError):  # a rule without Theorem 1's constants
-            return
-        step = alpha * float(np.linalg.norm(x_err)) ** w
-        if decision.solve:
-            run.since_solve_states, run.decrease_sum = 1, step
-            return
-        if decision.rule == "quiet":
-            return
-        run.decrease_sum += step
-        run.since_solve_states += 1
-        promised, budget = (1.0 - sigma) * run.decrease_sum, float(getattr(run.plan, "cost", math.nan))
-        if not promised > budget >= 0 or "decrease" in run.violations:
-            return
-        k = len(run.states) - 1
-        run.violations["decrease"] = k
-        bound = float(getattr(trig, "bound", math.nan))
-        warnings.warn(
-            f"assumption failed at step {k}: the rules held at every step since the solve at step "
-            f"{k - run.since_solve_states + 1}, but (1 − σ)·α·Σ‖x − r*‖^w = {promised:.4g} over those steps "
-            f"exceeds the plan's cost J* = {budget:.4g}, which Theorem 1 (ΔJ_j ≤ −(1 − σ)α Σ‖x‖^w while the rules "
-            f"hold, J ≥ 0) bounds it by: the plan went stale (‖x − r*‖ = {np.linalg.norm(x_err):.4g}, e(k|s) = {e:.4g}"
-            + (f" = {e / bound:.3g} × the bound" if bound > 0 else "")
-            + ") and the constants, scaled by κ, count its errors as harmless; a larger κ (calibrate_kappa, a "
-            "larger kappa_rel) lets the rules see them (the safety rule does not act on this)",
-            AssumptionWarning,
-            stacklevel=4,
-        )
 
     def _terminal_input(self, run, x) -> np.ndarray:
         """h(x) once the plan has run out, checked (a wrong size or NaN would surface far from
@@ -797,12 +640,6 @@ class EventTriggeredMPC:
             dt=None if dt is None else float(dt),
             safety_threshold=np.array(run.allowed, dtype=float),
         )
-
-
-def _inside(safety_box, lo, hi) -> bool:
-    """Whether the safety box lies within the box (lo, hi): then a state outside the latter is
-    outside the former too, and the safety rule's left_box fires."""
-    return bool(np.all(safety_box[0] >= lo - 1e-12) and np.all(safety_box[1] <= hi + 1e-12))
 
 
 def _resolved(constants, trigger):

@@ -1,0 +1,260 @@
+"""The controller's safety rule and its run-time checks of the analysis' assumptions.
+
+:class:`SafetyRule` forces a solve where the paper's rules cannot see trouble: the state left the
+box the constants hold on, a one-step error of the prediction model passed the bound the rules
+assume, or the prediction error passed what the measured one-step errors since the solve explain.
+:class:`AssumptionChecks` warns once per run (:class:`~etmpc.errors.AssumptionWarning`) where an
+assumption of the analysis fails, whether or not the rule acts on it. Design note 18 gives the
+reasons; :class:`~etmpc.EventTriggeredMPC` owns one of each.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import AssumptionWarning, InvalidArgumentError
+
+__all__ = ["SafetyDecision", "SafetyRule", "AssumptionChecks"]
+
+SAFETY_THRESHOLDS = ("auto", "measured", "radii", "linear")
+"""The ``safety_threshold`` names; "auto" resolves to "measured" for every system today."""
+
+
+@dataclass(frozen=True)
+class SafetyDecision:
+    """A solve forced by the safety rule of :class:`~etmpc.EventTriggeredMPC` (the fields of a
+    :class:`~etmpc.Decision`)."""
+
+    rule: str
+    """"bound_exceeded" (a measured error passed the bound the analysis assumes) or "left_box"
+    (the state left the box the constants hold for)."""
+    lhs: float
+    """The measured error (bound_exceeded) or how far the state is outside the box (left_box)."""
+    rhs: float
+    """The bound it passed (bound_exceeded), 0 for left_box."""
+    j: int
+    """Steps since the last solve."""
+    solve: bool = True
+    """Always True."""
+
+
+@dataclass(frozen=True)
+class SafetyRule:
+    """The safety rule of a controller: on or off, its box, and its error threshold (resolved).
+
+    Build it with :meth:`from_options`, which checks the controller's arguments and names them.
+    """
+
+    on: bool
+    box: tuple[np.ndarray, np.ndarray]
+    threshold: str
+    constants: Any = None
+    horizon: int = 0
+
+    @classmethod
+    def from_options(cls, safety, safety_box, safety_threshold, mpc, constants) -> SafetyRule:
+        """The rule of ``EventTriggeredMPC(safety=, safety_box=, safety_threshold=)``; the box
+        defaults to the one the constants were computed over, else the MPC's state box."""
+        if safety_box is None:
+            box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
+            safety_box = box if None not in box else (mpc.x_min, mpc.x_max)
+        lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
+        if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
+            raise InvalidArgumentError(
+                f"safety_box: must be (x_min, x_max) with {mpc.nx} entries each and x_min <= x_max"
+            )
+        if not isinstance(safety_threshold, str) or safety_threshold not in SAFETY_THRESHOLDS:
+            raise InvalidArgumentError(
+                f"safety_threshold: must be 'auto', 'measured', 'radii' or 'linear', got {safety_threshold!r}"
+            )
+        if safety_threshold == "radii" and constants is None:
+            raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
+        rule = cls(
+            on=bool(safety),
+            box=(lo, hi),
+            threshold="measured" if safety_threshold == "auto" else safety_threshold,
+            constants=constants,
+            horizon=int(mpc.horizon),
+        )
+        rule._warn_if_radii_stop_firing()
+        return rule
+
+    def _warn_if_radii_stop_firing(self) -> None:
+        """Radius j of (12) grows like L_f̂ʲ: where it passes 1000·ε the error check is void."""
+        if not (self.on and self.threshold == "radii"):
+            return
+        growth = self.constants.radii(1.0)
+        if growth[-1] > 1e3 * self.horizon:
+            j = int(np.argmax(growth > 1e3))
+            warnings.warn(
+                f"safety_threshold: radius j of (12) is {growth[-1]:.3g}·ε at j = N "
+                f"(L_f̂ = {self.constants.lfhat:.4g}); "
+                f"from j = {j} on it allows a prediction error over 1000·ε and the safety rule's error check "
+                "cannot fire there; safety_threshold='linear' checks it against j·ε",
+                RuntimeWarning,
+                stacklevel=4,
+            )
+
+    def encloses(self, lo, hi) -> bool:
+        """Whether the rule's box lies within (lo, hi): then a state outside the latter is outside
+        the former too, and ``left_box`` fires."""
+        return bool(np.all(self.box[0] >= lo - 1e-12) and np.all(self.box[1] <= hi + 1e-12))
+
+    def distance_inside(self, reference) -> float:
+        """The distance from ``reference`` to the box's boundary (the triggers' ``quiet_limit``)."""
+        lo, hi = self.box
+        return float(np.min(np.minimum(reference - lo, hi - reference), initial=np.inf))
+
+    def check(self, run, x, e: float, quiet: bool, bound) -> SafetyDecision | None:
+        """A forced solve, or None: the state outside the box, then (with a plan in force and
+        outside the quiet region) the one-step error above the bound assumed, then the prediction
+        error e above :meth:`allowed_error`."""
+        if not self.on:
+            return None
+        lo, hi = self.box
+        outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
+        if outside > 0:
+            return SafetyDecision("left_box", outside, 0.0, run.since)
+        # In the quiet region the trigger has checked e against the radius Lemma 1 allows, and an
+        # ε below the real error only shrinks that region: the error checks add nothing there.
+        if run.plan is None or quiet:
+            return None
+        if run.model_error > run.assumed_bound > 0:
+            return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
+        allowed, j = self.allowed_error(run, bound), run.since
+        if j > 0 and e > allowed:
+            return SafetyDecision("bound_exceeded", e, allowed, j)
+        return None
+
+    def allowed_error(self, run, bound) -> float:
+        """The prediction error the rule allows j = run.since steps after a solve: the one-step
+        errors measured since the solve, summed ("measured"); radius j of (12) with the bound in
+        force ("radii"); or j × the bound ("linear"). NaN where the rule is off or the trigger has
+        no bound (a periodic one makes no claim about the error), and for radii and linear where
+        the bound is 0."""
+        if not self.on or bound is None:
+            return math.nan
+        if self.threshold == "measured":
+            # rounding: a model without error predicts the plant to ~1e-15, not exactly
+            return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
+        if not bound > 0:
+            return math.nan
+        j = run.since
+        if self.threshold == "radii" and self.constants is not None:
+            return float(self.constants.radii(float(bound))[min(j, self.horizon)])
+        return j * float(bound)
+
+
+class AssumptionChecks:
+    """Warns once per run where an assumption of the analysis fails, and records the step in
+    ``run.violations``: the box the constants were computed over (``"box"``), the one-step error
+    bound (``"bound"``) and Theorem 1's cost decrease (``"decrease"``).
+
+    Parameters
+    ----------
+    constants : Constants or None
+        Their box is the one checked (no box check without them).
+    trigger
+        A trigger with a ``bound`` makes claims (a periodic one makes none: no box check).
+    safety : SafetyRule
+        What the warnings say the safety rule does about a failure.
+    """
+
+    def __init__(self, constants, trigger, safety: SafetyRule):
+        box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
+        self.box = (
+            tuple(np.asarray(b, dtype=float) for b in box) if None not in box and hasattr(trigger, "bound") else None
+        )
+        self.safety = safety
+
+    def check_box(self, run, x) -> None:
+        """Assumptions 1–3 hold on the constants' box: warn when the state leaves it (the
+        constants, the quiet region and the rules say nothing there)."""
+        if self.box is None or "box" in run.violations:
+            return
+        lo, hi = self.box
+        outside = np.concatenate([lo - x, x - hi])
+        if not np.any(outside > 0):
+            return
+        k = len(run.states) - 1
+        run.violations["box"] = k
+        i = int(np.argmax(outside)) % len(x)
+        warnings.warn(
+            f"assumption failed at step {k}: the state is outside the box the constants were computed over (x[{i}] = "
+            f"{x[i]:.4g} outside [{lo[i]:.4g}, {hi[i]:.4g}]); L_f, L_V, L_c and so the rules (19)–(21) and the quiet "
+            "region hold only inside it"
+            + (
+                " (the safety rule solves while the state is outside: rule 'left_box')"
+                if self.safety.on and self.safety.encloses(lo, hi)
+                else "; the safety box is not that box, or the safety rule is off, so nothing forces a solve there"
+            ),
+            AssumptionWarning,
+            stacklevel=4,
+        )
+
+    def check_bound(self, run, model_error: float, learned: bool) -> None:
+        """Lemma 1 and the rules assume ‖x⁺ − f̂(x, u)‖ ≤ the bound in force (γ, or ε with a
+        learner): warn when a measured one-step error passes it (by a relative margin: an error
+        exactly at γ is not a failure, and its rounding is not either)."""
+        if not model_error > run.assumed_bound * (1 + 1e-9) > 0 or "bound" in run.violations:
+            return
+        k = len(run.states) - 1  # the step whose transition this is
+        run.violations["bound"] = k
+        which = (
+            "ε, the learned model's bound (3) ‖d − g‖ ≤ ε, estimated from the errors measured so far"
+            if learned
+            else "γ, the nominal model's disturbance bound (6) ‖d‖ ≤ γ"
+        )
+        warnings.warn(
+            f"assumption failed at step {k}: the plant's one-step error ‖x⁺ − f̂(x, u)‖ = {model_error:.4g} exceeds "
+            f"{run.assumed_bound:.4g} = {which}; Lemma 1 and the rules (19)–(21) assume it does not, so the "
+            "trigger guarantees nothing while it does"
+            + (
+                " (the safety rule solves: rule 'bound_exceeded')"
+                if self.safety.on
+                else "; the safety rule is off (safety=False), so nothing forces a solve"
+            ),
+            AssumptionWarning,
+            stacklevel=5,
+        )
+
+    def check_decrease(self, run, trigger, x_err, e: float, decision) -> None:
+        """Theorem 1 while the rules hold: ΔJ_j ≤ −(1 − σ) α Σᵢ‖x_(s+i) − r*‖^w since the solve at
+        s, and J ≥ 0, so (1 − σ) α Σᵢ‖x_(s+i) − r*‖^w ≤ J*(x_s), the plan's cost. Measured here;
+        warn where it fails: the constants scaled by κ let through errors that cost more than they
+        say (a stale plan the rules cannot see). Quiet steps are left out, as the analysis
+        promises only the neighbourhood there."""
+        try:
+            sigma, alpha, w = float(trigger.sigma), float(trigger.alpha), float(trigger.w)
+        except (AttributeError, TypeError, ValueError):  # a rule without Theorem 1's constants
+            return
+        step = alpha * float(np.linalg.norm(x_err)) ** w
+        if decision.solve:
+            run.since_solve_states, run.decrease_sum = 1, step
+            return
+        if decision.rule == "quiet":
+            return
+        run.decrease_sum += step
+        run.since_solve_states += 1
+        promised, budget = (1.0 - sigma) * run.decrease_sum, float(getattr(run.plan, "cost", math.nan))
+        if not promised > budget >= 0 or "decrease" in run.violations:
+            return
+        k = len(run.states) - 1
+        run.violations["decrease"] = k
+        bound = float(getattr(trigger, "bound", math.nan))
+        warnings.warn(
+            f"assumption failed at step {k}: the rules held at every step since the solve at step "
+            f"{k - run.since_solve_states + 1}, but (1 − σ)·α·Σ‖x − r*‖^w = {promised:.4g} over those steps "
+            f"exceeds the plan's cost J* = {budget:.4g}, which Theorem 1 (ΔJ_j ≤ −(1 − σ)α Σ‖x‖^w while the rules "
+            f"hold, J ≥ 0) bounds it by: the plan went stale (‖x − r*‖ = {np.linalg.norm(x_err):.4g}, e(k|s) = {e:.4g}"
+            + (f" = {e / bound:.3g} × the bound" if bound > 0 else "")
+            + ") and the constants, scaled by κ, count its errors as harmless; a larger κ (calibrate_kappa, a "
+            "larger kappa_rel) lets the rules see them (the safety rule does not act on this)",
+            AssumptionWarning,
+            stacklevel=4,
+        )
