@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import InvalidArgumentError, InvalidTypeError
@@ -78,3 +80,35 @@ def as_targets(name: str, value, n_samples: int) -> tuple[np.ndarray, bool]:
     if arr.shape[0] != n_samples:
         raise InvalidArgumentError(f"{name}: has {arr.shape[0]} samples but X has {n_samples}: one target per sample")
     return np.ascontiguousarray(arr), single
+
+
+def float_list(name: str, v) -> list[float]:
+    """v flattened to a list of floats; errors name it."""
+    try:
+        arr = np.asarray(v, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgumentError(f"{name}: cannot be converted to floats ({exc})") from None
+    return arr.tolist()
+
+
+def square_matrix(name: str, M) -> np.ndarray:
+    """A finite square matrix (a scalar is 1 × 1); errors name it."""
+    M = np.atleast_2d(np.asarray(M, dtype=np.float64))
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise InvalidArgumentError(f"{name}: must be a square matrix, got shape {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise InvalidArgumentError(f"{name}: contains NaN or infinite values")
+    return M
+
+
+def check_box(lo_name: str, lo, hi_name: str, hi, finite: bool = False) -> None:
+    """Bounds of equal length, not NaN, lo ≤ hi (and finite where asked); errors name the bound."""
+    if len(lo) != len(hi):
+        raise InvalidArgumentError(f"{hi_name}: has {len(hi)} entries but {lo_name} has {len(lo)}")
+    for i, (a, b) in enumerate(zip(lo, hi)):
+        if math.isnan(a) or math.isnan(b):
+            raise InvalidArgumentError(f"{lo_name if math.isnan(a) else hi_name}: entry {i} is NaN")
+        if a > b:
+            raise InvalidArgumentError(f"{lo_name}: entry {i} is {a}, above {hi_name}[{i}] = {b}")
+        if finite and not (math.isfinite(a) and math.isfinite(b)):
+            raise InvalidArgumentError(f"{lo_name}: entry {i} is infinite; sampling needs a bounded box")

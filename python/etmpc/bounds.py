@@ -57,7 +57,15 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from . import _core
+from ._arrays import float_list
 from .errors import InvalidArgumentError
+from .lipschitz import (
+    cost_alpha_w,
+    quadratic_lipschitz,
+    running_cost_lipschitz,
+    sampled_lipschitz,
+    sampled_state_lipschitz,
+)
 
 DEFAULT_KAPPA_REL = 1e-3
 """The relative κ ν that :meth:`Constants.compute` gives by default (design note 17): κ = ν σ α
@@ -143,236 +151,6 @@ class Trigger(Protocol):
             Anything with ``solve`` (bool), ``rule`` (str, recorded in the results), ``lhs``,
             ``rhs`` (floats, NaN where none) and ``j`` (int).
         """
-
-
-def quadratic_lipschitz(P, x_min, x_max, reference) -> float:
-    """The Lipschitz constant of V(x) = ‖x − r‖²_P over a box: max ‖2P(x − r)‖, at a vertex.
-
-    L_V of Assumption 3 for the terminal cost (``Constants.compute`` calls it with P).
-
-    Parameters
-    ----------
-    P : array_like, shape (n, n)
-        The symmetric weight.
-    x_min, x_max : array_like, shape (n,)
-        The box; finite, n ≤ 24 (its 2ⁿ vertices are enumerated).
-    reference : array_like, shape (n,)
-        r.
-
-    Returns
-    -------
-    float
-        The constant (cost units per state unit).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from etmpc import bounds
-    >>> bounds.quadratic_lipschitz(np.eye(2), [-1, -1], [1, 1], [0, 0])  # 2‖(1, 1)‖
-    2.8284271247461903
-    """
-    P = np.ascontiguousarray(np.atleast_2d(np.asarray(P, dtype=np.float64)))
-    return _core.quadratic_lipschitz(P, _vec("x_min", x_min), _vec("x_max", x_max), _vec("reference", reference))
-
-
-def running_cost_lipschitz(Q, R, x_min, x_max, u_min, u_max, reference) -> float:
-    """L_c of Assumption 2 for the running cost L(x, u) = ‖x − r‖²_Q + ‖u‖²_R over X × U.
-
-    Parameters
-    ----------
-    Q : array_like, shape (n, n)
-        The state weight.
-    R : array_like, shape (m, m)
-        The input weight.
-    x_min, x_max : array_like, shape (n,)
-        The state box (finite).
-    u_min, u_max : array_like, shape (m,)
-        The input box (finite).
-    reference : array_like, shape (n,)
-        r*.
-
-    Returns
-    -------
-    float
-        L_c: max ‖∇L‖ over the box, at a vertex.
-    """
-    Q, R = _square("Q", Q), _square("R", R)
-    H = np.zeros((len(Q) + len(R),) * 2)
-    H[: len(Q), : len(Q)], H[len(Q) :, len(Q) :] = Q, R
-    lo = np.concatenate([_vec("x_min", x_min), _vec("u_min", u_min)])
-    hi = np.concatenate([_vec("x_max", x_max), _vec("u_max", u_max)])
-    r = np.concatenate([_vec("reference", reference), np.zeros(len(R))])
-    return quadratic_lipschitz(H, lo, hi, r)
-
-
-def cost_alpha_w(Q, R) -> tuple[float, float]:
-    """α and w of Assumption 2 for L = ‖x − r‖²_Q + ‖u‖²_R: L ≥ α ‖(x − r, u)‖^w.
-
-    Parameters
-    ----------
-    Q : array_like, shape (n, n)
-        The state weight (symmetric).
-    R : array_like, shape (m, m)
-        The input weight (symmetric).
-
-    Returns
-    -------
-    alpha : float
-        λ_min(diag(Q, R)) > 0.
-    w : float
-        2.
-
-    Raises
-    ------
-    InvalidArgumentError
-        Q or R not symmetric, or diag(Q, R) not positive definite.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from etmpc import bounds
-    >>> bounds.cost_alpha_w(2 * np.eye(3), 0.5 * np.eye(2))
-    (0.5, 2.0)
-    """
-    Q, R = _square("Q", Q), _square("R", R)
-    for name, M in (("Q", Q), ("R", R)):
-        if not np.allclose(M, M.T):
-            raise InvalidArgumentError(f"{name}: must be symmetric")
-    lam = min(np.linalg.eigvalsh(Q).min(), np.linalg.eigvalsh(R).min())
-    if lam <= 0:
-        raise InvalidArgumentError(f"Q: diag(Q, R) must be positive definite for α > 0 (λ_min = {lam:g})")
-    return float(lam), 2.0
-
-
-def sampled_state_lipschitz(
-    system, x_min, x_max, u_min, u_max, samples: int = 2000, safety: float = 1.0, seed: int = 0
-) -> float:
-    """An estimate of L_f: ``safety`` × the largest ‖∂f/∂x‖₂ over uniform samples of X × U.
-
-    Works for any object with ``jacobians(x, u) -> (A, B)``; ``Constants.compute`` uses it for
-    every system but the unicycle (whose L_f is exact).
-
-    Parameters
-    ----------
-    system : object
-        Has ``jacobians(x, u)`` returning A (n, n) first.
-    x_min, x_max : array_like, shape (n,)
-        The state box (finite).
-    u_min, u_max : array_like, shape (m,)
-        The input box (finite).
-    samples : int, default 2000
-        The number of uniform points.
-    safety : float ≥ 1, default 1
-        A factor on the largest norm found: a sample can only under-estimate the supremum.
-    seed : int, default 0
-        The sampling seed.
-
-    Returns
-    -------
-    float
-        The estimate of L_f.
-
-    Raises
-    ------
-    InvalidArgumentError
-        A bad box or option, or a Jacobian with NaN or infinite values at a sample (named).
-
-    Examples
-    --------
-    >>> import numpy as np, etmpc
-    >>> from etmpc import bounds
-    >>> A = np.array([[1.0, 0.1], [0.0, 1.0]])
-    >>> sys = etmpc.LinearSystem(A, [0.0, 0.1])
-    >>> bool(np.isclose(bounds.sampled_state_lipschitz(sys, [-1, -1], [1, 1], [-1], [1], samples=10),
-    ...                 np.linalg.norm(A, 2)))
-    True
-    """
-    if int(samples) < 1:
-        raise InvalidArgumentError(f"samples: must be at least 1, got {samples}")
-    if not (math.isfinite(safety) and safety >= 1.0):
-        raise InvalidArgumentError(f"safety: must be a finite factor >= 1, got {safety}")
-    boxes = []
-    for lo_name, lo, hi_name, hi in (("x_min", x_min, "x_max", x_max), ("u_min", u_min, "u_max", u_max)):
-        lo, hi = _vec(lo_name, lo), _vec(hi_name, hi)
-        _check_box(lo_name, lo, hi_name, hi, finite=True)
-        boxes.append((lo, hi))
-    rng = np.random.default_rng(seed)
-    xs = rng.uniform(*boxes[0], size=(int(samples), len(boxes[0][0])))
-    us = rng.uniform(*boxes[1], size=(int(samples), len(boxes[1][0])))
-    best = 0.0
-    for x, u in zip(xs, us):
-        A = np.asarray(system.jacobians(x, u)[0], dtype=float)
-        if not np.all(np.isfinite(A)):
-            raise InvalidArgumentError(
-                f"system: jacobians(x, u) returned NaN or infinite values at x = {x.tolist()}, u = {u.tolist()} "
-                "(inside the boxes the constant is sampled over)"
-            )
-        best = max(best, float(np.linalg.norm(A, 2)))
-    return float(safety * best)
-
-
-def sampled_lipschitz(
-    compensator, samples, n_states: int | None = None, max_pairs: int = 20000, seed: int = 0
-) -> float:
-    """A sampled Lipschitz constant of the compensator in x, L_g ≈ sup ‖g(x, u) − g(x', u)‖ / ‖x − x'‖.
-
-    The largest of ‖∂g/∂x‖₂ at every sample and of the slopes between the samples' states (each
-    pair with one sample's input; at most ``max_pairs`` pairs, drawn with ``seed``).
-
-    It is an estimate, not a bound: it holds on the samples and between them, and is far tighter
-    than ``compensator.lipschitz_bound()`` (the global bound, which is valid everywhere but often
-    10²–10³× larger and makes L_Z_j astronomical).
-
-    Parameters
-    ----------
-    compensator : LSSVR or OnlineLSSVR
-        A fitted model of z = (x, u) with n outputs.
-    samples : array_like, shape (l, n + m)
-        z = (x, u) rows, l ≥ 2 (e.g. the training data).
-    n_states : int, optional
-        n; defaults to the compensator's number of outputs.
-    max_pairs : int, default 20000
-        The most pairs whose slopes are measured.
-    seed : int, default 0
-        The seed of the pairs.
-
-    Returns
-    -------
-    float
-        The estimate of L_g (state units per state unit).
-
-    Examples
-    --------
-    >>> import numpy as np, etmpc
-    >>> from etmpc import bounds
-    >>> rng = np.random.default_rng(0)
-    >>> Z = rng.uniform(-1, 1, size=(200, 2))          # z = (x, u), n = m = 1
-    >>> g = etmpc.LSSVR(gamma=1.0, c=1e6).fit(Z, 0.3 * np.sin(Z[:, 0]))
-    >>> lg = bounds.sampled_lipschitz(g, Z, n_states=1)
-    >>> bool(0.25 < lg < 0.35), bool(lg < g.lipschitz_bound())
-    (True, True)
-    """
-    Z = np.atleast_2d(np.asarray(samples, dtype=float))
-    if Z.ndim != 2 or Z.shape[0] < 2 or not np.all(np.isfinite(Z)):
-        raise InvalidArgumentError(f"samples: need a finite (l, n + m) array with l >= 2, got shape {Z.shape}")
-    jac0 = np.atleast_2d(compensator.jacobian(Z[0]))
-    n = jac0.shape[0] if n_states is None else int(n_states)
-    if not (1 <= n < Z.shape[1]):
-        raise InvalidArgumentError(f"n_states: must lie in 1 … {Z.shape[1] - 1}, got {n}")
-    lg = max(float(np.linalg.norm(np.atleast_2d(compensator.jacobian(z))[:, :n], 2)) for z in Z)
-    rng = np.random.default_rng(seed)
-    l = Z.shape[0]
-    i = rng.integers(0, l, size=min(max_pairs, l * (l - 1)))
-    j = rng.integers(0, l, size=i.size)
-    keep = np.linalg.norm(Z[i, :n] - Z[j, :n], axis=1) > 0
-    i, j = i[keep], j[keep]
-    if i.size:
-        swapped = np.hstack([Z[j, :n], Z[i, n:]])
-        gi = np.asarray(compensator.predict(Z[i])).reshape(i.size, -1)
-        gj = np.asarray(compensator.predict(swapped)).reshape(i.size, -1)
-        slopes = np.linalg.norm(gi - gj, axis=1) / np.linalg.norm(Z[i, :n] - Z[j, :n], axis=1)
-        lg = max(lg, float(slopes.max()))
-    return lg
 
 
 @dataclass(frozen=True)
@@ -626,7 +404,7 @@ class Constants:
         """
         if not (0 <= j <= self.horizon):
             raise InvalidArgumentError(f"j: must lie in 0 … {self.horizon}, got {j}")
-        return tighten_box(_vec("x_min", x_min), _vec("x_max", x_max), float(self.radii(eps)[j]), int(j))
+        return tighten_box(float_list("x_min", x_min), float_list("x_max", x_max), float(self.radii(eps)[j]), int(j))
 
     def feasibility_eps_bound(self, alpha_phi: float, alpha_v: float) -> float:
         """Lemma 3 (14) with these constants: the largest ε that keeps the problem feasible.
@@ -813,7 +591,7 @@ class Constants:
             kappa_rel = DEFAULT_KAPPA_REL if kappa_rel is None else kappa_rel
         if lf is None:
             if callable(getattr(system, "state_lipschitz", None)):  # the system knows its own L_f
-                lf = float(system.state_lipschitz(_vec("u_min", u_min), _vec("u_max", u_max)))
+                lf = float(system.state_lipschitz(float_list("u_min", u_min), float_list("u_max", u_max)))
                 sources["lf"] = "computed"
             else:
                 lf = sampled_state_lipschitz(system, x_min, x_max, u_min, u_max, samples, safety, seed)
@@ -866,9 +644,9 @@ class Constants:
             kappa=None if kappa is None else _number("kappa", kappa),
             kappa_rel=None if kappa_rel is None else _number("kappa_rel", kappa_rel),
             sources=sources,
-            x_min=tuple(_vec("x_min", x_min)),
-            x_max=tuple(_vec("x_max", x_max)),
-            reference=tuple(_vec("reference", reference)),
+            x_min=tuple(float_list("x_min", x_min)),
+            x_max=tuple(float_list("x_max", x_max)),
+            reference=tuple(float_list("reference", reference)),
         )
 
 
@@ -876,32 +654,3 @@ def _number(name, v) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise InvalidArgumentError(f"{name}: must be a finite number > 0, got {v!r}")
     return float(v)
-
-
-def _vec(name, v) -> list[float]:
-    try:
-        arr = np.asarray(v, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InvalidArgumentError(f"{name}: cannot be converted to floats ({exc})") from None
-    return arr.tolist()
-
-
-def _square(name, M) -> np.ndarray:
-    M = np.atleast_2d(np.asarray(M, dtype=np.float64))
-    if M.ndim != 2 or M.shape[0] != M.shape[1]:
-        raise InvalidArgumentError(f"{name}: must be a square matrix, got shape {M.shape}")
-    if not np.all(np.isfinite(M)):
-        raise InvalidArgumentError(f"{name}: contains NaN or infinite values")
-    return M
-
-
-def _check_box(lo_name, lo, hi_name, hi, finite=False):
-    if len(lo) != len(hi):
-        raise InvalidArgumentError(f"{hi_name}: has {len(hi)} entries but {lo_name} has {len(lo)}")
-    for i, (a, b) in enumerate(zip(lo, hi)):
-        if math.isnan(a) or math.isnan(b):
-            raise InvalidArgumentError(f"{lo_name if math.isnan(a) else hi_name}: entry {i} is NaN")
-        if a > b:
-            raise InvalidArgumentError(f"{lo_name}: entry {i} is {a}, above {hi_name}[{i}] = {b}")
-        if finite and not (math.isfinite(a) and math.isfinite(b)):
-            raise InvalidArgumentError(f"{lo_name}: entry {i} is infinite; sampling needs a bounded box")
