@@ -499,7 +499,94 @@ def bench_paper_loop(steps: int = 60):
     return out
 
 
-SECTIONS = ("lssvr", "mpc_cold_start", "paper_ocp", "paper_loop", "casadi_systems", "closed_loop_60_steps")
+def bench_compensated_solve(repeats: int):
+    """The compensated solve against the nominal one, same problem and starts (issue 23): the
+    paper's unicycle with its pre-trained 400-sample window as g, cold from five starts and
+    warm-started one step on (``Solution.shifted``), and a 4-zone thermal chain (linear: the
+    nominal problem is one QP, with g an SQP). Reports time ratios and the model's share."""
+    s = paper.Setting()
+    mpc = paper.mpc(s)
+    g = paper._learner(s)
+    g.extend(*paper.pretraining_data(s))
+    r = np.array(s.reference)
+
+    def timed(x0, comp, warm=None):
+        sol = mpc.solve(x0, r, compensator=comp, warm_start=warm)
+        t = median_time(lambda: mpc.solve(x0, r, compensator=comp, warm_start=warm), repeats * 3)
+        return t, sol
+
+    rows = []
+    for x0 in ([0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1]):
+        entry = {"x0": x0}
+        for kind in ("cold", "warm"):
+            times, sols = {}, {}
+            for name, comp in (("nominal", None), ("compensated", g)):
+                warm = None
+                x = np.asarray(x0, float)
+                if kind == "warm":
+                    first = mpc.solve(x0, r, compensator=comp)
+                    warm, x = first.shifted(None, 1), first.states[1]
+                times[name], sols[name] = timed(x, comp, warm)
+                time.sleep(PAUSE)
+            entry[kind] = {
+                "compensated_over_nominal": times["compensated"] / times["nominal"],
+                "seconds": times,
+                "iterations": {k: v.iterations for k, v in sols.items()},
+                "model_share_compensated": sols["compensated"].model_time / sols["compensated"].solve_time,
+            }
+        rows.append(entry)
+
+    # A 4-zone thermal chain, dt = 60 s: each zone exchanges heat with its neighbours and the
+    # outside; heaters in zones 0 and 3. g learned from the plant's extra losses.
+    n, a_out, a_nb, dt = 4, 2e-3, 5e-3, 60.0
+    A = np.eye(n) * (1 - dt * (a_out + 2 * a_nb))
+    for i in range(n - 1):
+        A[i, i + 1] = A[i + 1, i] = dt * a_nb
+    A[0, 0] += dt * a_nb
+    A[-1, -1] += dt * a_nb
+    B = np.zeros((n, 2))
+    B[0, 0] = B[-1, 1] = dt * 1e-2
+    thermal = etmpc.LinearSystem(A, B)
+    tm = etmpc.MPC(
+        thermal,
+        horizon=20,
+        Q=np.eye(n),
+        R=0.1 * np.eye(2),
+        P=np.eye(n),
+        u_min=[0, 0],
+        u_max=[10, 10],
+        x_min=[-20] * n,
+        x_max=[20] * n,
+    )
+    rng = np.random.default_rng(3)
+    Zt = np.c_[rng.uniform(-10, 10, size=(300, n)), rng.uniform(0, 10, size=(300, 2))]
+    Dt = -1e-3 * dt * np.tanh(Zt[:, :n] / 5.0)
+    gt = etmpc.OnlineLSSVR(window=300, gamma=0.5, c=1e4, input_scale=[10] * n + [10, 10])
+    gt.extend(Zt, Dt)
+    x0t, rt = np.full(n, -5.0), np.zeros(n)
+    t_nom = median_time(lambda: tm.solve(x0t, rt), repeats * 3)
+    time.sleep(PAUSE)
+    t_cmp = median_time(lambda: tm.solve(x0t, rt, compensator=gt), repeats * 3)
+    sol = tm.solve(x0t, rt, compensator=gt)
+    linear = {
+        "compensated_over_nominal": t_cmp / t_nom,
+        "seconds": {"nominal": t_nom, "compensated": t_cmp},
+        "iterations": {"nominal": tm.solve(x0t, rt).iterations, "compensated": sol.iterations},
+        "model_share_compensated": sol.model_time / sol.solve_time,
+    }
+    ratios = {k: float(np.median([row[k]["compensated_over_nominal"] for row in rows])) for k in ("cold", "warm")}
+    return {"paper": rows, "paper_median_ratio": ratios, "thermal_4_zones": linear}
+
+
+SECTIONS = (
+    "lssvr",
+    "mpc_cold_start",
+    "paper_ocp",
+    "paper_loop",
+    "casadi_systems",
+    "closed_loop_60_steps",
+    "compensated_solve",
+)
 
 
 def main(argv=None):
@@ -540,6 +627,7 @@ def main(argv=None):
         "paper_loop": bench_paper_loop,
         "casadi_systems": lambda: bench_casadi_systems(6 if args.quick else 30, rep),
         "closed_loop_60_steps": bench_loop,
+        "compensated_solve": lambda: bench_compensated_solve(rep),
     }
     for key, run in runs.items():
         if key in sections:

@@ -180,3 +180,23 @@ fn weighted_hessian_matches_finite_differences_of_the_jacobian() {
         assert!(model.expansion().weighted_hessian(&z, &[1.0]).is_err());
     }
 }
+
+#[test]
+fn derivatives_far_from_the_data_are_zero_not_nan() {
+    // Data of spread 0.01 standardised: at 1e308 the scaled point overflows to ∞, every kernel
+    // value underflows to 0, and the terms are 0·∞, which the derivatives must count as 0.
+    let mut rng = StdRng::seed_from_u64(8);
+    let (n, d, m) = (30, 2, 2);
+    let x: Vec<f64> = random(&mut rng, n * d).iter().map(|v| 0.01 * v).collect();
+    let y = random(&mut rng, n * m);
+    let model = Lssvr::fit(LssvrParams::new(Kernel::Rbf { gamma: 0.5 }, 50.0, true).unwrap(), rows(&x, n, d), rows(&y, n, m)).unwrap();
+    let far = [1e308, -1e308];
+    let e = model.expansion();
+    // The case is the one meant: the scaled differences are infinite (a naive sum is NaN).
+    assert!(((far[0] - e.scaling.shift[0]) / e.scaling.scale[0]).is_infinite());
+    let (jac, hess) = e.derivatives(&far, Some(&[1.0, -2.0])).unwrap();
+    assert!(jac.iter().chain(hess.as_ref().unwrap()).all(|v| *v == 0.0), "{jac:?} {hess:?}");
+    // Near the data the derivatives are not all zero (the test can fail).
+    let (near, _) = e.derivatives(&x[..d], None).unwrap();
+    assert!(near.iter().any(|v| *v != 0.0));
+}

@@ -149,31 +149,38 @@ impl<'a> Expansion<'a> {
         Ok(out)
     }
 
-    /// The scaled point s(z), its squared distances to the centers and the kernel row (as
-    /// [`Self::kernel_row`], keeping the distances the derivatives need).
-    fn distances_and_kernel(&self, z: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-        let mut zs = vec![0.0; self.dim()];
+    /// What the derivatives at z need, from one kernel row: the kernel values, their squared
+    /// distances, and the differences s(z) − cᵢ feature-major (`d × l`).
+    fn point_terms(&self, z: &[f64]) -> PointTerms {
+        let (d, l) = (self.dim(), self.n_centers());
+        let mut zs = vec![0.0; d];
         self.scaling.apply(z, &mut zs);
-        let mut sq = vec![0.0; self.n_centers()];
+        let mut sq = vec![0.0; l];
         simd::sq_dists(&zs, self.centers, &mut sq);
         let mut k = sq.clone();
         simd::kernel_in_place(self.kernel, &mut k);
-        (zs, sq, k)
+        let mut diff = vec![0.0; d * l];
+        for (a, row) in diff.chunks_exact_mut(l.max(1)).enumerate().take(d) {
+            for ((t, c), kv) in row.iter_mut().zip(self.centers.feature(a)).zip(&k) {
+                // A center whose kernel value underflowed to 0 adds nothing, even where the point
+                // is so far out that the difference overflows (0·∞ would be NaN).
+                *t = if *kv == 0.0 { 0.0 } else { zs[a] - c };
+            }
+        }
+        PointTerms { sq, k, diff }
     }
 
     /// ∂g/∂z at one point, row-major `m × d` (chain rule through the input scaling).
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
-        let (zs, sq, k) = self.distances_and_kernel(z);
-        Ok(self.jacobian_from(&zs, &sq, &k))
+        Ok(self.jacobian_from(&self.point_terms(z)))
     }
 
     /// Σⱼ yⱼ ∇²gⱼ(z), row-major d × d: the curvature of yᵀg for a second-order model.
     pub fn weighted_hessian(&self, z: &[f64], y: &[f64]) -> Result<Vec<f64>> {
         self.check_point("x", z)?;
         self.check_weights(y)?;
-        let (zs, sq, k) = self.distances_and_kernel(z);
-        Ok(self.weighted_hessian_from(&zs, &sq, &k, y))
+        Ok(self.weighted_hessian_from(&self.point_terms(z), y))
     }
 
     /// The Jacobian and, given weights y, Σⱼ yⱼ ∇²gⱼ at one point from one kernel row (what a
@@ -183,8 +190,8 @@ impl<'a> Expansion<'a> {
         if let Some(y) = y {
             self.check_weights(y)?;
         }
-        let (zs, sq, k) = self.distances_and_kernel(z);
-        Ok((self.jacobian_from(&zs, &sq, &k), y.map(|y| self.weighted_hessian_from(&zs, &sq, &k, y))))
+        let terms = self.point_terms(z);
+        Ok((self.jacobian_from(&terms), y.map(|y| self.weighted_hessian_from(&terms, y))))
     }
 
     fn check_weights(&self, y: &[f64]) -> Result<()> {
@@ -195,23 +202,22 @@ impl<'a> Expansion<'a> {
         Ok(())
     }
 
-    fn jacobian_from(&self, zs: &[f64], sq: &[f64], k: &[f64]) -> Vec<f64> {
+    fn jacobian_from(&self, t: &PointTerms) -> Vec<f64> {
         let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
-        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ)
-        let coef: Vec<f64> = sq.iter().zip(k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
+        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ), so ∂gⱼ/∂aₖ = Σᵢ coefᵢ αᵢⱼ (aₖ − cᵢₖ): one dot product.
+        let coef: Vec<f64> = t.sq.iter().zip(&t.k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
         let mut jac = vec![0.0; m * d];
         let mut w = vec![0.0; l];
         for j in 0..m {
             w.iter_mut().zip(&coef).zip(&self.alpha_t[j * l..(j + 1) * l]).for_each(|((wi, s), a)| *wi = s * a);
             for kf in 0..d {
-                let g: f64 = w.iter().zip(self.centers.feature(kf)).map(|(wi, c)| vanishing(*wi, zs[kf] - c)).sum();
-                jac[j * d + kf] = g / self.scaling.scale[kf];
+                jac[j * d + kf] = simd::dot(&w, t.feature_diff(kf, l)) / self.scaling.scale[kf];
             }
         }
         jac
     }
 
-    fn weighted_hessian_from(&self, zs: &[f64], sq: &[f64], k: &[f64], y: &[f64]) -> Vec<f64> {
+    fn weighted_hessian_from(&self, t: &PointTerms, y: &[f64]) -> Vec<f64> {
         let (d, l) = (self.dim(), self.n_centers());
         // wᵢ = Σⱼ yⱼ αᵢⱼ; in scaled coordinates ∇² = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), vᵢ = z − cᵢ:
         // entry (a, b) is a dot product over the centers of (w∘o∘v_a) and v_b.
@@ -222,17 +228,16 @@ impl<'a> Expansion<'a> {
         let mut diag = 0.0;
         let mut wo = vec![0.0; l];
         for i in 0..l {
-            let (o, s) = self.kernel.hess_coefs(sq[i], k[i]);
+            let (o, s) = self.kernel.hess_coefs(t.sq[i], t.k[i]);
             diag += w[i] * s;
             wo[i] = w[i] * o;
         }
-        let v: Vec<Vec<f64>> = (0..d).map(|a| self.centers.feature(a).iter().map(|c| zs[a] - c).collect()).collect();
         let mut h = vec![0.0; d * d];
         let mut weighted = vec![0.0; l];
         for a in 0..d {
-            weighted.iter_mut().zip(&wo).zip(&v[a]).for_each(|((t, c), va)| *t = vanishing(*c, *va));
+            weighted.iter_mut().zip(&wo).zip(t.feature_diff(a, l)).for_each(|((x, c), va)| *x = c * va);
             for b in 0..=a {
-                h[a * d + b] = weighted.iter().zip(&v[b]).map(|(t, vb)| vanishing(*t, *vb)).sum();
+                h[a * d + b] = simd::dot(&weighted, t.feature_diff(b, l));
             }
         }
         for a in 0..d {
@@ -255,13 +260,16 @@ impl<'a> Expansion<'a> {
     }
 }
 
-/// w·v, with 0 where the weight is 0: a center whose kernel value underflowed to 0 adds nothing,
-/// even when the point is so far out that its scaled distance is infinite (0·∞ would be NaN).
-#[inline]
-fn vanishing(w: f64, v: f64) -> f64 {
-    if w == 0.0 {
-        0.0
-    } else {
-        w * v
+/// The terms of one point's derivatives (see [`Expansion::point_terms`]).
+struct PointTerms {
+    sq: Vec<f64>,
+    k: Vec<f64>,
+    /// s(z)ₐ − cᵢₐ at `a * l + i`, 0 where kᵢ = 0.
+    diff: Vec<f64>,
+}
+
+impl PointTerms {
+    fn feature_diff(&self, a: usize, l: usize) -> &[f64] {
+        &self.diff[a * l..(a + 1) * l]
     }
 }
