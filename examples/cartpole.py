@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -31,11 +32,9 @@ def cartpole(pole_mass: float, length: float, cart_mass: float = 1.0):
     return etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(x[2], x[3], acc, alpha), dt=DT, method="rk4")
 
 
-def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=60)
-    ap.add_argument("--out", default="results/cartpole")
-    args = ap.parse_args(argv)
+def setup() -> SimpleNamespace:
+    """The model, plant, MPC, constants, learner and controllers of this example (main runs them;
+    benches/triggers.py reuses them with the default κ)."""
     model, plant = cartpole(0.2, 0.5), cartpole(0.3, 0.6)
     Q, R, P = np.diag([1.0, 20.0, 0.1, 0.5]), np.array([[0.01]]), np.diag([10.0, 200.0, 1.0, 5.0])
     mpc = etmpc.MPC(
@@ -80,8 +79,9 @@ def main(argv=None) -> dict:
     )
     gamma = float(np.max(np.linalg.norm(D, axis=1)))
 
-    def controller(kind, kappa, safety=True):
-        c = consts.with_kappa(kappa)
+    def controller(kind, kappa=None, safety=True):
+        # kappa None: the constants' own κ, the default relative one (DEFAULT_KAPPA_REL)
+        c = consts if kappa is None else consts.with_kappa(kappa)
         if kind == "periodic_mpc":
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)
@@ -96,6 +96,20 @@ def main(argv=None) -> dict:
             name=kind,
             safety_box=X_BOX,
         )
+
+    return SimpleNamespace(
+        model=model, plant=plant, mpc=mpc, constants=consts, gamma=gamma, x0=x0, reference=ref,
+        Z=Z, D=D, learner=learner, box=X_BOX, controller=controller,
+    )  # fmt: skip
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=60)
+    ap.add_argument("--out", default="results/cartpole")
+    args = ap.parse_args(argv)
+    s = setup()
+    plant, x0, ref, consts, gamma, controller = s.plant, s.x0, s.reference, s.constants, s.gamma, s.controller
 
     kappa = etmpc.calibrate_kappa(
         lambda k: controller("standard_etmpc", k, safety=False), plant, x0, args.steps, ref, target=0.25, iters=10

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -32,11 +33,9 @@ def pendulum(mass: float, friction: float):
     return etmpc.CasadiSystem.from_ode(x, u, xdot, dt=DT, method="rk4")
 
 
-def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=80)
-    ap.add_argument("--out", default="results/pendulum")
-    args = ap.parse_args(argv)
+def setup() -> SimpleNamespace:
+    """The model, plant, MPC, constants, learner and controllers of this example (main runs them;
+    benches/triggers.py reuses them with the default κ)."""
     model, plant = pendulum(1.0, 0.0), pendulum(1.3, 0.2)
     Q, R, P = np.diag([10.0, 1.0]), np.array([[0.1]]), np.diag([50.0, 5.0])
     mpc = etmpc.MPC(
@@ -81,8 +80,9 @@ def main(argv=None) -> dict:
     )
     gamma = float(np.max(np.linalg.norm(D, axis=1)))  # the nominal controller's disturbance bound
 
-    def controller(kind, kappa, safety=True):
-        c = consts.with_kappa(kappa)
+    def controller(kind, kappa=None, safety=True):
+        # kappa None: the constants' own κ, the default relative one (DEFAULT_KAPPA_REL)
+        c = consts if kappa is None else consts.with_kappa(kappa)
         if kind == "periodic_mpc":
             return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), name=kind, safety_box=X_BOX)
         trig = c.paper_trigger(sigma=0.5, bound=gamma)
@@ -97,6 +97,20 @@ def main(argv=None) -> dict:
             name=kind,
             safety_box=X_BOX,
         )
+
+    return SimpleNamespace(
+        model=model, plant=plant, mpc=mpc, constants=consts, gamma=gamma, x0=x0, reference=ref,
+        Z=Z, D=D, learner=learner, box=X_BOX, controller=controller,
+    )  # fmt: skip
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=80)
+    ap.add_argument("--out", default="results/pendulum")
+    args = ap.parse_args(argv)
+    s = setup()
+    plant, x0, ref, consts, gamma, controller = s.plant, s.x0, s.reference, s.constants, s.gamma, s.controller
 
     # κ such that the paper's rule alone (no safety rule) solves at about a quarter of the steps
     kappa = etmpc.calibrate_kappa(
