@@ -347,8 +347,9 @@ def test_the_safety_rule_forces_solves_on_a_plant_that_runs_away():
     exceeded = np.array([r == "bound_exceeded" for r in safe.trigger_rules])
     assert exceeded.any() and np.all(sides["rhs"][exceeded] == 0.01) and np.all(sides["lhs"][exceeded] > 0.01)
     assert np.all(np.isnan(unsafe.safety_threshold))
-    # The default threshold ("measured"), recomputed from the recorded one-step errors: their sum
-    # since the last solve (plus the 1e-9 rounding floor).
+    # The default threshold ("margin") is here the "measured" one, recomputed from the recorded
+    # one-step errors: their sum since the last solve (plus the 1e-9 rounding floor); the state
+    # stays outside the ball where margin leaves it out, and the box margin is the larger.
     m = np.linalg.norm(safe.disturbance - safe.disturbance_predicted, axis=1)
     expected, total = np.full(len(safe.triggered), np.nan), 0.0
     for k in range(1, len(safe.triggered)):
@@ -994,7 +995,8 @@ def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_abo
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a modest L_f̂ (1.005), or another rule: no warning
         etmpc.EventTriggeredMPC(mpc, trig, constants=consts(1.0), safety_threshold="radii")
-        assert etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0)).safety_threshold == "measured"
+        assert etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0)).safety_threshold == "margin"
+        assert etmpc.EventTriggeredMPC(mpc, trig).safety_threshold == "measured"  # margin needs L_f̂
         linear = etmpc.EventTriggeredMPC(mpc, trig, constants=consts(5.0), safety_threshold="linear")
     drift = etmpc.LinearSystem(np.array([[1.0, 0.1], [0.1, 1.02]]), B)
     res = etmpc.simulate(drift, linear, [1.0, 0.0], 10, [0.0, 0.0])
@@ -1007,6 +1009,7 @@ def test_the_safety_threshold_follows_its_option_and_a_vacuous_one_is_warned_abo
     for kw, match in [
         ({"safety_threshold": "cubic"}, "safety_threshold: must be"),
         ({"safety_threshold": "radii"}, "needs constants"),
+        ({"safety_threshold": "margin"}, "'margin' needs constants"),
     ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             etmpc.EventTriggeredMPC(mpc, trig, **kw)

@@ -111,9 +111,10 @@ def test_the_plot_shades_exactly_the_quiet_steps(setting):
 
 @pytest.mark.parametrize("kappa", [1e-9, 1e-8])
 def test_under_default_safety_settings_the_nominal_controller_keeps_the_pendulum_up(setting, kappa):
-    """With a tiny κ the paper's rules let a stale plan run; the default safety threshold (the
-    measured one-step errors since the solve, summed) fires at the onset of the divergence. The
-    negative control: the linear threshold j·γ lets the pendulum fall (to 3.6 rad)."""
+    """With a tiny κ the paper's rules let a stale plan run; the default safety threshold
+    ("margin": away from r* the measured one-step errors since the solve, summed, and the
+    box's one-step margin) fires at the onset of the divergence. The negative control: the
+    linear threshold j·γ lets the pendulum fall (to 3.6 rad)."""
     safe, _ = setting(kappa, learn=False, safety_threshold="auto")
     fallen, _ = setting(kappa, learn=False, safety_threshold="linear")
     assert np.abs(fallen.states[:, 0]).max() > 3

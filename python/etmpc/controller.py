@@ -108,12 +108,17 @@ class EventTriggeredMPC:
         (:attr:`Constants.x_min <etmpc.bounds.Constants.x_min>`), else the MPC's state box. It
         also limits the triggers' quiet region (``quiet_limit``: the distance from r* to its
         boundary).
-    safety_threshold : {"auto", "measured", "radii", "linear"}, default "auto"
+    safety_threshold : {"auto", "margin", "measured", "radii", "linear"}, default "auto"
         What the safety rule allows the prediction error j steps after a solve. ``"auto"`` is
-        etmpc's choice, today ``"measured"`` for every system (the attribute
-        :attr:`safety_threshold` holds the resolved name); give ``"measured"`` to keep it should
-        the default's choice change. ``"measured"``: the sum of the one-step errors of f̂
-        measured since the solve. To first
+        etmpc's choice: ``"margin"`` where the controller has ``constants``, else ``"measured"``
+        (the attribute :attr:`safety_threshold` holds the resolved name); name one to keep it
+        should the default's choice change. ``"margin"``: the error that cannot carry the next
+        state out of the safety box, (m − b)/L_f̂ with m the distance from the plan's next state
+        to the box's boundary and b the bound in force (Lemma 1 for one step: ‖x⁺ − x̂⁺‖ ≤ L_f̂ e
+        + b), and, outside a small ball around r* (ν^(1/w)·D, the nominal bound's quiet region),
+        no more than ``"measured"`` allows; at rest, where a plan on an unstable plant amplifies
+        tiny errors, only the margin applies, so the rule stops solving there.
+        ``"measured"``: the sum of the one-step errors of f̂ measured since the solve. To first
         order the deviation from the plan evolves as δᵢ₊₁ = Aᵢδᵢ + dᵢ, so dynamics that do not
         amplify it keep ‖δ_j‖ ≤ Σ‖dᵢ‖; a larger error means the plant is running away from the
         plan faster than its model errors explain, which only feedback stops (an unstable plant
@@ -470,7 +475,7 @@ class EventTriggeredMPC:
 
     @property
     def safety_threshold(self) -> str:
-        """What the safety rule checks the prediction error against: "measured", "radii" or "linear"."""
+        """What the safety rule checks the prediction error against: "margin", "measured", "radii" or "linear"."""
         return self._safety.threshold
 
     def step(self, x) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 :class:`SafetyRule` forces a solve where the paper's rules cannot see trouble: the state left the
 box the constants hold on, a one-step error of the prediction model passed the bound the rules
-assume, or the prediction error passed what the measured one-step errors since the solve explain.
+assume, or the prediction error passed its threshold (by default the error that could carry the
+next state out of the box, and away from r* what the measured one-step errors since the solve
+explain).
 :class:`AssumptionChecks` warns once per run (:class:`~etmpc.errors.AssumptionWarning`) where an
 assumption of the analysis fails, whether or not the rule acts on it. Design note 18 gives the
 reasons; :class:`~etmpc.EventTriggeredMPC` owns one of each.
@@ -21,8 +23,9 @@ from .errors import AssumptionWarning, InvalidArgumentError
 
 __all__ = ["SafetyDecision", "SafetyRule", "AssumptionChecks"]
 
-SAFETY_THRESHOLDS = ("auto", "measured", "radii", "linear")
-"""The ``safety_threshold`` names; "auto" resolves to "measured" for every system today."""
+SAFETY_THRESHOLDS = ("auto", "margin", "measured", "radii", "linear")
+"""The ``safety_threshold`` names; "auto" resolves to "margin" where the controller has constants
+(it needs their L_f̂), else to "measured"."""
 
 
 @dataclass(frozen=True)
@@ -70,14 +73,16 @@ class SafetyRule:
             )
         if not isinstance(safety_threshold, str) or safety_threshold not in SAFETY_THRESHOLDS:
             raise InvalidArgumentError(
-                f"safety_threshold: must be 'auto', 'measured', 'radii' or 'linear', got {safety_threshold!r}"
+                f"safety_threshold: must be 'auto', 'margin', 'measured', 'radii' or 'linear', got {safety_threshold!r}"
             )
-        if safety_threshold == "radii" and constants is None:
-            raise InvalidArgumentError("safety_threshold: 'radii' needs constants")
+        if safety_threshold in ("radii", "margin") and constants is None:
+            raise InvalidArgumentError(f"safety_threshold: {safety_threshold!r} needs constants")
+        if safety_threshold == "auto":
+            safety_threshold = "measured" if constants is None else "margin"
         rule = cls(
             on=bool(safety),
             box=(lo, hi),
-            threshold="measured" if safety_threshold == "auto" else safety_threshold,
+            threshold=safety_threshold,
             constants=constants,
             horizon=int(mpc.horizon),
         )
@@ -132,22 +137,58 @@ class SafetyRule:
         return None
 
     def allowed_error(self, run, bound) -> float:
-        """The prediction error the rule allows j = run.since steps after a solve: the one-step
-        errors measured since the solve, summed ("measured"); radius j of (12) with the bound in
-        force ("radii"); or j × the bound ("linear"). NaN where the rule is off or the trigger has
-        no bound (a periodic one makes no claim about the error), and for radii and linear where
-        the bound is 0."""
+        """The prediction error the rule allows j = run.since steps after a solve: by "margin",
+        the smaller of the error that could carry the next state out of the box and, outside a
+        ball around r*, the "measured" one (below); by "measured", the one-step errors measured
+        since the solve, summed; by "radii", radius j of (12) with the bound in force; by
+        "linear", j × the bound. NaN where the rule is off or the trigger has no bound (a
+        periodic one makes no claim about the error), and for radii and linear where the bound
+        is 0.
+
+        "margin" (the default with constants) is Lemma 1 for one step: with x̂⁺ the plan's next
+        state, ‖x⁺ − x̂⁺‖ ≤ L_f̂ e + b (b the one-step bound in force, ε or γ), so x⁺ stays in the
+        box while L_f̂ e + b is at most x̂⁺'s distance m to the box's boundary; the rule allows
+        e ≤ (m − b)/L_f̂ (0 where m < b). Where ‖x − r*‖ > :meth:`amplification_radius`, it also
+        allows no more than "measured" does: a plan that an unstable plant amplifies away from is
+        renewed early on the way to r*, where that costs. Inside that ball (at rest) the
+        amplified errors are small against the box and only the one-step margin applies."""
         if not self.on or bound is None:
             return math.nan
+        if self.threshold == "margin":
+            states = run.plan.states
+            nxt = states[min(run.since + 1, len(states) - 1)]
+            lo, hi = self.box
+            margin = float(np.min(np.minimum(nxt - lo, hi - nxt)))
+            allowed = max(0.0, (margin - float(bound)) / max(float(self.constants.lfhat), 1e-12))
+            if float(np.linalg.norm(run.states[-1] - run.reference)) > self.amplification_radius(run.reference):
+                allowed = min(allowed, self._measured(run))
+            return allowed
         if self.threshold == "measured":
-            # rounding: a model without error predicts the plant to ~1e-15, not exactly
-            return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
+            return self._measured(run)
         if not bound > 0:
             return math.nan
         j = run.since
         if self.threshold == "radii" and self.constants is not None:
             return float(self.constants.radii(float(bound))[min(j, self.horizon)])
         return j * float(bound)
+
+    @staticmethod
+    def _measured(run) -> float:
+        # rounding: a model without error predicts the plant to ~1e-15, not exactly
+        return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
+
+    def amplification_radius(self, reference) -> float:
+        """The ball around r* inside which "margin" leaves out the "measured" check:
+        ν^(1/w)·D, the quiet region of the nominal bound γ (design note 17), with D the distance
+        from r* to the box and ν the constants' ``kappa_rel`` (DEFAULT_KAPPA_REL for a raw κ).
+        A state inside it is at rest by the nominal rules' own scale, where the quiet region of ε
+        (smaller) does not reach and re-planning on errors of ε's size amplified along the plan
+        buys nothing; the box margin still applies there."""
+        from .bounds import DEFAULT_KAPPA_REL
+
+        nu = getattr(self.constants, "kappa_rel", None) or DEFAULT_KAPPA_REL
+        w = float(getattr(self.constants, "w", 2.0))
+        return float(nu ** (1.0 / w) * self.distance_inside(np.asarray(reference, dtype=float)))
 
 
 class AssumptionChecks:

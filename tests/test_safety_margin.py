@@ -1,0 +1,99 @@
+"""The safety rule's default error threshold "margin" (etmpc.safety.SafetyRule.allowed_error):
+Lemma 1 for one step against the box, plus the "measured" amplification check outside a ball
+around r*. Checked against a hand computation, recomputed from a closed loop's records, and
+against "measured" at rest (the negative control: it fires there on amplified errors)."""
+
+import warnings
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import etmpc
+from etmpc.safety import SafetyRule
+
+pytest.importorskip("casadi")
+import kappa_systems  # noqa: E402
+
+
+def _rule(lfhat=2.0, kappa_rel=1e-2):
+    consts = SimpleNamespace(x_min=np.array([-1.0, -2.0]), x_max=np.array([1.0, 2.0]), lfhat=lfhat, w=2.0,
+                             kappa_rel=kappa_rel)  # fmt: skip
+    return SafetyRule(on=True, box=(consts.x_min, consts.x_max), threshold="margin", constants=consts, horizon=5)
+
+
+def _run(x, plan_states, since, error_sum):
+    return SimpleNamespace(plan=SimpleNamespace(states=np.asarray(plan_states, float)), since=since,
+                           states=[np.asarray(x, float)], reference=np.zeros(2), error_sum=error_sum)  # fmt: skip
+
+
+def test_margin_allows_the_error_that_keeps_the_next_planned_state_in_the_box_by_hand():
+    rule = _rule()
+    plan = [[0.0, 0.0], [0.5, 0.0], [0.7, 1.0], [0.9, 0.0], [0.0, 0.0], [0.0, 0.0]]
+    # inside the ball ν^(1/w)·D = 0.1 · 1 (D = 1: r* to the box's nearest face): the margin only.
+    # The next planned state (since = 1 → plan[2] = (0.7, 1.0)) is 0.3 from the face x0 = 1.
+    x = [0.05, 0.0]
+    assert rule.amplification_radius(np.zeros(2)) == pytest.approx(0.1)
+    assert rule.allowed_error(_run(x, plan, 1, 1e-6), 0.1) == pytest.approx((0.3 - 0.1) / 2.0)
+    # a next state closer to the face than the bound: nothing allowed (a solve at once)
+    assert rule.allowed_error(_run(x, plan, 2, 1e-6), 0.15) == 0.0
+    # outside the ball the measured sum applies too, where it is the smaller
+    far = [0.5, 0.0]
+    assert rule.allowed_error(_run(far, plan, 1, 0.01), 0.1) == pytest.approx(0.01 + 1e-9 * (1 + 0.5))
+    assert rule.allowed_error(_run(far, plan, 1, 5.0), 0.1) == pytest.approx(0.1)
+    # the plan spent: its last state stands for the next one
+    assert rule.allowed_error(_run(x, plan, 5, 0.0), 0.1) == pytest.approx((1.0 - 0.1) / 2.0)
+
+
+def test_the_auto_threshold_is_margin_with_constants_and_measured_without():
+    s = kappa_systems.pendulum(steps=10)
+    assert s.controller("lssvr_etmpc").safety_threshold == "margin"
+    trig = s.constants().paper_trigger(0.5, s.gamma)
+    assert etmpc.EventTriggeredMPC(s.mpc, trig).safety_threshold == "measured"
+    with pytest.raises(etmpc.InvalidArgumentError, match="safety_threshold: 'margin' needs constants"):
+        etmpc.EventTriggeredMPC(s.mpc, trig, safety_threshold="margin")
+
+
+@pytest.fixture(scope="module")
+def at_rest():
+    s = kappa_systems.pendulum(steps=80)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the runs' AssumptionWarnings are tested elsewhere
+        return s, s.run("lssvr_etmpc"), s.run("lssvr_etmpc", safety_threshold="measured")
+
+
+def test_the_recorded_margin_threshold_is_recomputed_from_the_run(at_rest):
+    s, res, _ = at_rest
+    c = s.constants()
+    lo, hi, L = np.asarray(c.x_min), np.asarray(c.x_max), c.lfhat
+    radius = c.kappa_rel ** (1 / c.w) * c.box_distance
+    m = np.linalg.norm(res.disturbance - res.disturbance_predicted, axis=1)
+    checked, total = 0, 0.0
+    for k in range(1, len(res.triggered)):
+        total = (0.0 if res.triggered[k - 1] else total) + m[k - 1]
+        if res.triggered[k]:
+            continue  # the next planned state is the old plan's: not in the records once it is replaced
+        nxt = res.predicted_states[k + 1]  # the plan in force at k, one step on
+        expected = max(0.0, (np.min(np.minimum(nxt - lo, hi - nxt)) - res.eps[k]) / L)
+        if np.linalg.norm(res.states[k] - res.reference) > radius:
+            expected = min(expected, total + 1e-9 * (1 + np.linalg.norm(res.states[k])))
+        assert res.safety_threshold[k] == pytest.approx(expected, rel=1e-9, abs=1e-15), k
+        assert res.prediction_errors[k] <= res.safety_threshold[k] or res.trigger_rules[k] == "quiet"
+        checked += 1
+    assert checked > 40
+
+
+def test_at_rest_margin_stops_the_safety_solves_that_measured_makes(at_rest):
+    s, margin, measured = at_rest
+    safety = ("bound_exceeded", "left_box")
+
+    def tail_safety(res):
+        return sum(r in safety for r, t in zip(res.trigger_rules[-30:], res.triggered[-30:]) if t)
+
+    # the negative control: the amplification check fires at rest on the pendulum's tiny errors
+    assert tail_safety(measured) >= 3
+    assert tail_safety(margin) == 0 and margin.triggered[-30:].sum() <= 2  # a horizon lapse or so
+    assert margin.triggered.sum() < measured.triggered.sum()
+    # at the same closed-loop cost, inside the constants' box
+    assert margin.summary()["closed_loop_cost"] <= 1.02 * measured.summary()["closed_loop_cost"]
+    assert np.all(np.abs(margin.states[:, 0]) <= 0.4)
