@@ -20,6 +20,7 @@
 use faer::{Mat, Side};
 
 use super::problem::MpcProblem;
+use super::riccati::{cholesky, cholesky_solve, stage_cost_hessian, symmetrize, StageHessian};
 use super::tuning::{CLIP_FLOOR, PIN_WEIGHT, REDUCED_HESSIAN_FLOOR};
 
 pub(crate) struct Convexified {
@@ -30,58 +31,6 @@ pub(crate) struct Convexified {
     pub cost_to_go: Vec<Vec<f64>>,
     /// Some R̃_k was not positive definite and was mirrored (the QP is a regularised step).
     pub modified: bool,
-}
-
-/// Entry (r, c) of a stage's cost Hessian blockdiag(2Q, 2R) over (x_k, u_k), k < N.
-pub(crate) fn stage_cost_hessian(pb: &MpcProblem, r: usize, c: usize) -> f64 {
-    let (nx, nu) = (pb.nx, pb.nu);
-    match (r < nx, c < nx) {
-        (true, true) => 2.0 * pb.q[r * nx + c],
-        (false, false) => 2.0 * pb.r[(r - nx) * nu + c - nx],
-        _ => 0.0,
-    }
-}
-
-/// In-place Cholesky factor (lower, row-major, n × n) of a symmetric matrix; false when a pivot
-/// is not above `floor` (the matrix is not safely positive definite).
-pub(crate) fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
-    for j in 0..n {
-        let mut djj = m[j * n + j];
-        for k in 0..j {
-            djj -= m[j * n + k] * m[j * n + k];
-        }
-        if djj.is_nan() || djj <= floor {
-            return false;
-        }
-        let ljj = djj.sqrt();
-        m[j * n + j] = ljj;
-        for i in j + 1..n {
-            let mut v = m[i * n + j];
-            for k in 0..j {
-                v -= m[i * n + k] * m[j * n + k];
-            }
-            m[i * n + j] = v / ljj;
-        }
-    }
-    true
-}
-
-/// Solves L Lᵀ x = rhs in place for a factor from [`cholesky`].
-pub(crate) fn cholesky_solve(l: &[f64], n: usize, rhs: &mut [f64]) {
-    for i in 0..n {
-        let mut v = rhs[i];
-        for k in 0..i {
-            v -= l[i * n + k] * rhs[k];
-        }
-        rhs[i] = v / l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut v = rhs[i];
-        for k in i + 1..n {
-            v -= l[k * n + i] * rhs[k];
-        }
-        rhs[i] = v / l[i * n + i];
-    }
 }
 
 /// `a[k]`, `b[k]`: the Jacobians of stage k (row-major); `curv[k]`: the Lagrangian curvature of
@@ -114,29 +63,15 @@ pub(crate) fn convexify(
         }
     }
     cost_to_go[n - 1] = p_next.clone();
-    let (mut ab, mut pab, mut g) = (vec![0.0; nx * d], vec![0.0; nx * d], vec![0.0; d * d]);
+    let mut stage = StageHessian::new(nx, nu);
     let (mut l, mut rs) = (vec![0.0; nu * nu], vec![0.0; nu * nx]);
     let mut modified = false;
     for k in (0..n).rev() {
         // G = H_k + [A B]ᵀ P_{k+1} [A B] over (x_k, u_k), H_k the cost plus the curvature.
-        for r in 0..nx {
-            ab[r * d..r * d + nx].copy_from_slice(&a[k][r * nx..(r + 1) * nx]);
-            ab[r * d + nx..(r + 1) * d].copy_from_slice(&b[k][r * nu..(r + 1) * nu]);
-        }
-        for r in 0..nx {
-            for c in 0..d {
-                pab[r * d + c] = (0..nx).map(|t| p_next[r * nx + t] * ab[t * d + c]).sum();
-            }
-        }
-        for r in 0..d {
-            for c in 0..d {
-                let cost = stage_cost_hessian(pb, r, c);
-                let shift: f64 = (0..nx).map(|t| ab[t * d + r] * pab[t * d + c]).sum();
-                g[r * d + c] = cost + 0.5 * (curv[k][r * d + c] + curv[k][c * d + r]) + shift;
-            }
-        }
+        stage.assemble(pb, &a[k], &b[k], Some(curv[k].as_slice()), &p_next);
+        let scale = stage.uu_scale();
+        let g = &mut stage.g;
         // R̃ = G_uu must be positive definite; Ĥ_k's u–u block is R̃ itself.
-        let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
         for t in 0..nu {
             if pinned[k * nu + t] {
                 g[(nx + t) * d + nx + t] += PIN_WEIGHT * scale;
@@ -189,14 +124,7 @@ pub(crate) fn convexify(
                 extra[k][(nx + c) * d + r] = s_rc;
             }
         }
-        // Keep P_k exactly symmetric.
-        for r in 0..nx {
-            for c in 0..r {
-                let m = 0.5 * (p_k[r * nx + c] + p_k[c * nx + r]);
-                p_k[r * nx + c] = m;
-                p_k[c * nx + r] = m;
-            }
-        }
+        symmetrize(&mut p_k, nx);
         cost_to_go[k - 1] = p_k.clone();
         p_next = p_k;
     }

@@ -9,6 +9,7 @@ mod model;
 mod newton;
 mod problem;
 mod qp;
+mod riccati;
 mod sqp;
 #[cfg(test)]
 mod test_cases;

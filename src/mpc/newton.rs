@@ -9,8 +9,8 @@
 //! the recursion says nothing and the SQP solves the QP with Clarabel, which decides the active
 //! set.
 
-use super::convexify::{cholesky, cholesky_solve, stage_cost_hessian};
 use super::problem::{MpcProblem, Reference};
+use super::riccati::{cholesky, cholesky_solve, symmetrize, StageHessian};
 use super::tuning::{AT_BOUND, LOOSE_BOUND, REDUCED_HESSIAN_FLOOR};
 
 /// What the next QP would be built from: the iterate (x₀ … x_N, u), per stage the Jacobians
@@ -78,8 +78,8 @@ pub(crate) fn newton_step(
     // The unpinned G_u· rows and gradient, for the sign test of pinned inputs.
     let mut g_u = vec![vec![0.0; nu * d]; n];
     let mut grad_u = vec![vec![0.0; nu]; n];
-    let (mut g, mut w, mut c) = (vec![0.0; d * d], vec![0.0; nx], vec![0.0; nx]);
-    let (mut ab, mut vab) = (vec![0.0; nx * d], vec![0.0; nx * d]);
+    let mut stage = StageHessian::new(nx, nu);
+    let (mut w, mut c) = (vec![0.0; nx], vec![0.0; nx]);
     let (mut grad, mut quu, mut col) = (vec![0.0; d], vec![0.0; nu * nu], vec![0.0; nu]);
     for k in (0..n).rev() {
         cost_to_go[k + 1] = (v_mat.clone(), v_lin.clone());
@@ -87,21 +87,9 @@ pub(crate) fn newton_step(
         (0..nx).for_each(|r| c[r] = qp.f[k][r] - x[(k + 1) * nx + r]);
         for r in 0..nx {
             w[r] = (0..nx).map(|t| v_mat[r * nx + t] * c[t]).sum::<f64>() + v_lin[r];
-            ab[r * d..r * d + nx].copy_from_slice(&qp.a[k][r * nx..(r + 1) * nx]);
-            ab[r * d + nx..(r + 1) * d].copy_from_slice(&qp.b[k][r * nu..(r + 1) * nu]);
         }
-        for s in 0..nx {
-            for cc in 0..d {
-                vab[s * d + cc] = (0..nx).map(|t| v_mat[s * nx + t] * ab[t * d + cc]).sum();
-            }
-        }
-        for r in 0..d {
-            for cc in 0..d {
-                let curv = qp.curvature.map_or(0.0, |h| 0.5 * (h[k][r * d + cc] + h[k][cc * d + r]));
-                let shift: f64 = (0..nx).map(|s| ab[s * d + r] * vab[s * d + cc]).sum();
-                g[r * d + cc] = stage_cost_hessian(pb, r, cc) + curv + shift;
-            }
-        }
+        stage.assemble(pb, &qp.a[k], &qp.b[k], qp.curvature.map(|h| h[k].as_slice()), &v_mat);
+        let (ab, g) = (&stage.ab, &stage.g);
         for r in 0..d {
             let aw: f64 = (0..nx).map(|s| ab[s * d + r] * w[s]).sum();
             grad[r] = aw
@@ -124,10 +112,10 @@ pub(crate) fn newton_step(
             let delta = onto_bound(u[k * nu + a], pb.u_min[a], pb.u_max[a]) - u[k * nu + a];
             (0..d).for_each(|r| grad[r] += g[r * d + nx + a] * delta);
         }
-        let scale = (0..nu).map(|t| g[(nx + t) * d + nx + t].abs()).fold(1.0f64, f64::max);
+        let scale = stage.uu_scale();
         for r in 0..nu {
             for cc in 0..nu {
-                quu[r * nu + cc] = if is_pinned(r) || is_pinned(cc) { f64::from(u8::from(r == cc)) } else { g[(nx + r) * d + nx + cc] };
+                quu[r * nu + cc] = if is_pinned(r) || is_pinned(cc) { f64::from(u8::from(r == cc)) } else { stage.uu(r, cc) };
             }
         }
         if !cholesky(&mut quu, nu, REDUCED_HESSIAN_FLOOR * scale) {
@@ -151,13 +139,7 @@ pub(crate) fn newton_step(
             }
             v_lin[r] = grad[r] + (0..nu).map(|a| g[r * d + nx + a] * feedforward[k][a]).sum::<f64>();
         }
-        for r in 0..nx {
-            for cc in 0..r {
-                let m = 0.5 * (v_mat[r * nx + cc] + v_mat[cc * nx + r]);
-                v_mat[r * nx + cc] = m;
-                v_mat[cc * nx + r] = m;
-            }
-        }
+        symmetrize(&mut v_mat, nx);
     }
     // Forward: the step, and whether it keeps the QP's bounds and active set.
     let (mut dxu, mut next) = (vec![0.0; d], vec![0.0; nx]);
