@@ -185,10 +185,11 @@ pub(crate) fn clip_stages(pb: &MpcProblem, curv: &[Vec<f64>]) -> Vec<Vec<f64>> {
                 base(r, c) + 0.5 * (m[r * d + c] + m[c * d + r])
             });
             let mut out = vec![0.0; d * d];
-            // Most blocks are positive definite already: a Cholesky says so without an eigensolve.
-            let mut l: Vec<f64> = (0..k * k).map(|i| block[(i / k, i % k)]).collect();
+            // Most blocks are positive definite already: a Cholesky says so without an eigensolve
+            // (every pivot, the square of L's diagonal, above the floor).
             let diag = (0..k).map(|t| block[(t, t)].abs()).fold(1.0f64, f64::max);
-            if cholesky(&mut l, k, CLIP_FLOOR * diag) {
+            let definite = block.llt(Side::Lower).is_ok_and(|f| (0..k).all(|t| f.L()[(t, t)].powi(2) > CLIP_FLOOR * diag));
+            if definite {
                 for r in 0..k {
                     for c in 0..k {
                         out[(r + first) * d + c + first] = block[(r, c)] - base(r + first, c + first);

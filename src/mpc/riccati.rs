@@ -85,6 +85,7 @@ pub(crate) fn symmetrize(m: &mut [f64], n: usize) {
 
 /// In-place Cholesky factor (lower, row-major, n × n) of a symmetric matrix; false when a pivot
 /// is not above `floor` (the matrix is not safely positive definite).
+/// Not faer's LLT: its kernel (FMAs, reciprocal scaling) changes the last bits of most of these factors, and so the plans.
 pub(crate) fn cholesky(m: &mut [f64], n: usize, floor: f64) -> bool {
     for j in 0..n {
         let mut djj = m[j * n + j];
