@@ -11,7 +11,10 @@ mod constants;
 mod trigger;
 
 pub use constants::*;
-pub use trigger::{Decision, MeasuredErrorTrigger, PaperTrigger, PeriodicTrigger, Rule, TriggerParams};
+pub use trigger::{
+    BoundRule, BoundTrigger, Decision, MeasuredErrorRule, MeasuredErrorTrigger, PaperRule, PaperTrigger, PeriodicTrigger, Rule, SinceSolve,
+    TriggerParams,
+};
 
 use crate::error::BoundsError;
 

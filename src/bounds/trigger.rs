@@ -11,6 +11,8 @@
 //! quiet (rule "quiet", the horizon lapse included: control law (13) goes on with h) while the
 //! measured error stays within what Lemma 1 lets ε explain, (L_f̂^{j+1} − 1)/(L_f̂ − 1) ε.
 
+use std::marker::PhantomData;
+
 use super::constants::{check_alpha_w, growth};
 use super::{check_lipschitz, check_nonnegative, Result};
 use crate::error::BoundsError;
@@ -159,9 +161,9 @@ fn norm(arg: &'static str, x_err: &[f64]) -> Result<f64> {
     Ok(x_err.iter().map(|v| v * v).sum::<f64>().sqrt())
 }
 
-/// State since the last solve.
+/// The state norms since the last solve, which the rules compare against.
 #[derive(Clone, Debug, Default)]
-struct SinceSolve {
+pub struct SinceSolve {
     solved: bool,
     /// ‖x_s − r*‖ at the solve.
     at_solve: f64,
@@ -180,146 +182,125 @@ impl SinceSolve {
         self.weighted_sum += p.weighted(n);
         self.norms.len() - 1
     }
+    /// ‖x_s − r*‖ at the last solve.
+    pub fn at_solve(&self) -> f64 {
+        self.at_solve
+    }
+    /// ‖x_t − r*‖ for t = s+1, s+2, … up to this step.
+    pub fn norms(&self) -> &[f64] {
+        &self.norms
+    }
+    /// Σ α‖x_t − r*‖^w over [`SinceSolve::norms`].
+    pub fn weighted_sum(&self) -> f64 {
+        self.weighted_sum
+    }
 }
 
-/// The bookkeeping both bound-based rules share: validated constants and the state norms
-/// since the last solve.
-#[derive(Clone, Debug)]
-struct Tracker {
-    params: TriggerParams,
-    since: SinceSolve,
-    /// The bound given at construction (restored by `reset`).
-    initial_bound: f64,
-}
-
-impl Tracker {
-    fn new(params: TriggerParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Self { initial_bound: params.bound, params, since: SinceSolve::default() })
-    }
-
-    /// Back to the state after construction: no solve yet, the initial bound.
-    fn reset(&mut self) {
-        self.since = SinceSolve::default();
-        self.params.bound = self.initial_bound;
-    }
-
-    fn solved(&mut self, x_err: &[f64]) -> Result<()> {
-        let n = norm("x_err", x_err)?;
-        self.since.solved(n);
-        Ok(())
-    }
-
-    /// Records this step's state; Err(decision) when the step is forced (no solve yet, or the
-    /// horizon has lapsed), else Ok(j).
-    fn advance(&mut self, x_err: &[f64], e: f64) -> Result<std::result::Result<usize, Decision>> {
-        let n = norm("x_err", x_err)?;
-        check_nonnegative("e", e)?;
-        if !self.since.solved {
-            return Ok(Err(Decision::forced(Rule::Initial, 0)));
-        }
-        let j = self.since.push(&self.params, n);
-        let (p, radius) = (&self.params, self.params.quiet_radius());
-        if n <= radius && e <= growth(p.lfhat, j + 1) * p.bound {
-            return Ok(Err(Decision { solve: false, rule: Rule::Quiet, j, lhs: n, rhs: radius }));
-        }
-        if j >= self.params.horizon() {
-            return Ok(Err(Decision::forced(Rule::HorizonLapse, j)));
-        }
-        Ok(Ok(j))
-    }
+/// The inequality of a bound-based trigger, checked at index j < N where no solve is forced
+/// and the state is outside the quiet region ([`BoundTrigger::check`] decides those).
+pub trait BoundRule {
+    /// The decision at index j, given the constants, the state norms since the last solve (this
+    /// step's included) and this step's measured error e = ‖x_t − x̂(t|s)‖.
+    fn decide(params: &TriggerParams, since: &SinceSolve, j: usize, e: f64) -> Decision;
 }
 
 /// The rule exactly as the paper states it: (19) at j = 0 on the measured one-step error,
-/// (20)–(21) with the bound and the measured state norms at 1 ≤ j ≤ N − 1, a forced solve at
-/// j = N.
-#[derive(Clone, Debug)]
-pub struct PaperTrigger {
-    t: Tracker,
-}
+/// (20)–(21) with the bound and the measured state norms at 1 ≤ j ≤ N − 1.
+#[derive(Clone, Copy, Debug)]
+pub struct PaperRule;
 
-impl PaperTrigger {
-    pub fn new(params: TriggerParams) -> Result<Self> {
-        Ok(Self { t: Tracker::new(params)? })
-    }
-    pub fn params(&self) -> &TriggerParams {
-        &self.t.params
-    }
-    pub fn set_bound(&mut self, bound: f64) -> Result<()> {
-        self.t.params.set_bound(bound)
-    }
-    pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
-        self.t.params.set_quiet_limit(limit)
-    }
-    /// Forgets every solve and restores the initial bound (a new run).
-    pub fn reset(&mut self) {
-        self.t.reset();
-    }
-
-    /// Records a solve at the current step, with x_err = x_s − r*.
-    pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
-        self.t.solved(x_err)
-    }
-
-    /// Decides at the next step, given x_err = x_t − r* and the measured error
-    /// e = ‖x_t − x̂(t|s)‖ (used by (19) only).
-    pub fn check(&mut self, x_err: &[f64], e: f64) -> Result<Decision> {
-        let j = match self.t.advance(x_err, e)? {
-            Ok(j) => j,
-            Err(forced) => return Ok(forced),
-        };
-        let (p, since) = (&self.t.params, &self.t.since);
+impl BoundRule for PaperRule {
+    fn decide(p: &TriggerParams, since: &SinceSolve, j: usize, e: f64) -> Decision {
         let s = p.sigma;
         if j == 0 {
-            return Ok(Decision::compare(Rule::Eq19, 0, p.lz[0] * e, s * p.weighted(since.at_solve)));
+            return Decision::compare(Rule::Eq19, 0, p.lz[0] * e, s * p.weighted(since.at_solve));
         }
         let term = |j: usize| p.lz[j] * growth(p.lfhat, j) * p.bound;
         let d20 = Decision::compare(Rule::Eq20, j, term(j), s * since.weighted_sum);
         let d21 = Decision::compare(Rule::Eq21, j, term(j) - term(j - 1), s * p.weighted(since.norms[0]));
-        Ok(match (d20.solve, d21.solve) {
+        match (d20.solve, d21.solve) {
             (true, _) => d20,
             (false, true) => d21,
             // Neither fired: report the tighter one.
             _ if d20.rhs - d20.lhs <= d21.rhs - d21.lhs => d20,
             _ => d21,
-        })
+        }
     }
 }
 
 /// The measured-error variant (Eqtami et al.): L_Zⱼ ‖x_t − x̂(t|s)‖ ≤ σ α Σ_{i=s+1}^{t} ‖x_i − r*‖^w.
 /// It uses no disturbance bound; `bound` is kept for reporting only.
-#[derive(Clone, Debug)]
-pub struct MeasuredErrorTrigger {
-    t: Tracker,
+#[derive(Clone, Copy, Debug)]
+pub struct MeasuredErrorRule;
+
+impl BoundRule for MeasuredErrorRule {
+    fn decide(p: &TriggerParams, since: &SinceSolve, j: usize, e: f64) -> Decision {
+        Decision::compare(Rule::MeasuredError, j, p.lz[j] * e, p.sigma * since.weighted_sum)
+    }
 }
 
-impl MeasuredErrorTrigger {
+/// A bound-based trigger: validated constants, the state norms since the last solve, the quiet
+/// region and the forced solves (the first step, the horizon lapse at j = N), with the rule `R`
+/// deciding every other step.
+#[derive(Clone, Debug)]
+pub struct BoundTrigger<R> {
+    params: TriggerParams,
+    since: SinceSolve,
+    /// The bound given at construction (restored by `reset`).
+    initial_bound: f64,
+    rule: PhantomData<R>,
+}
+
+/// The paper's rule, (19)–(21) (see [`PaperRule`]).
+pub type PaperTrigger = BoundTrigger<PaperRule>;
+
+/// The measured-error rule (see [`MeasuredErrorRule`]).
+pub type MeasuredErrorTrigger = BoundTrigger<MeasuredErrorRule>;
+
+impl<R: BoundRule> BoundTrigger<R> {
     pub fn new(params: TriggerParams) -> Result<Self> {
-        Ok(Self { t: Tracker::new(params)? })
+        params.validate()?;
+        Ok(Self { initial_bound: params.bound, params, since: SinceSolve::default(), rule: PhantomData })
     }
     pub fn params(&self) -> &TriggerParams {
-        &self.t.params
+        &self.params
     }
     pub fn set_bound(&mut self, bound: f64) -> Result<()> {
-        self.t.params.set_bound(bound)
+        self.params.set_bound(bound)
     }
     pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
-        self.t.params.set_quiet_limit(limit)
+        self.params.set_quiet_limit(limit)
     }
     /// Forgets every solve and restores the initial bound (a new run).
     pub fn reset(&mut self) {
-        self.t.reset();
+        self.since = SinceSolve::default();
+        self.params.bound = self.initial_bound;
     }
+
+    /// Records a solve at the current step, with x_err = x_s − r*.
     pub fn solved(&mut self, x_err: &[f64]) -> Result<()> {
-        self.t.solved(x_err)
+        let n = norm("x_err", x_err)?;
+        self.since.solved(n);
+        Ok(())
     }
+
+    /// Decides at the next step, given x_err = x_t − r* and the measured error
+    /// e = ‖x_t − x̂(t|s)‖.
     pub fn check(&mut self, x_err: &[f64], e: f64) -> Result<Decision> {
-        let j = match self.t.advance(x_err, e)? {
-            Ok(j) => j,
-            Err(forced) => return Ok(forced),
-        };
-        let p = &self.t.params;
-        Ok(Decision::compare(Rule::MeasuredError, j, p.lz[j] * e, p.sigma * self.t.since.weighted_sum))
+        let n = norm("x_err", x_err)?;
+        check_nonnegative("e", e)?;
+        if !self.since.solved {
+            return Ok(Decision::forced(Rule::Initial, 0));
+        }
+        let j = self.since.push(&self.params, n);
+        let (p, radius) = (&self.params, self.params.quiet_radius());
+        if n <= radius && e <= growth(p.lfhat, j + 1) * p.bound {
+            return Ok(Decision { solve: false, rule: Rule::Quiet, j, lhs: n, rhs: radius });
+        }
+        if j >= p.horizon() {
+            return Ok(Decision::forced(Rule::HorizonLapse, j));
+        }
+        Ok(R::decide(p, &self.since, j, e))
     }
 }
 
