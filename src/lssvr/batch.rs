@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::data::{check_finite, check_positive, Rows};
+use super::data::{check_finite, check_positive, check_saved_header, Rows};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
 use super::kernel::Kernel;
@@ -183,21 +183,14 @@ impl Lssvr {
     /// Reads a document written by [`Lssvr::to_json`], restoring α and b exactly.
     pub fn from_json(text: &str) -> Result<Self> {
         let s: SavedLssvr = serde_json::from_str(text).map_err(|e| LssvrError::Format(format!("unreadable ({e})")))?;
-        if s.format != FORMAT {
-            return Err(LssvrError::Format(format!("format is {:?}, expected {FORMAT:?}", s.format)));
-        }
-        if s.version != VERSION {
-            return Err(LssvrError::Format(format!("version {} is not supported (expected {VERSION})", s.version)));
-        }
-        s.params.validate().map_err(|e| LssvrError::Format(format!("bad parameters ({e})")))?;
+        check_saved_header(&s.format, s.version, (FORMAT, VERSION), s.params.validate())?;
         let d = s.scaling.scale.len();
         let m = s.n_outputs;
         let n = s.targets.len() / m.max(1);
         let consistent = d > 0
             && m > 0
             && n > 0
-            && s.scaling.shift.len() == d
-            && s.scaling.scale.iter().all(|v| v.is_finite() && *v > 0.0)
+            && s.scaling.is_consistent()
             && s.targets.len() == n * m
             && s.centers.len() == n * d
             && s.alpha.len() == n * m

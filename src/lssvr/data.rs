@@ -44,6 +44,31 @@ pub(crate) fn check_finite(arg: &'static str, data: &[f64], ncols: usize) -> Res
     }
 }
 
+/// A fixed per-feature input divisor: non-empty, every entry finite and > 0.
+pub(crate) fn check_input_scale(input_scale: Option<&[f64]>) -> Result<()> {
+    let Some(s) = input_scale else { return Ok(()) };
+    if s.is_empty() {
+        return Err(LssvrError::invalid("input_scale", "is empty"));
+    }
+    if let Some(v) = s.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        return Err(LssvrError::invalid("input_scale", format!("entries must be finite and > 0, got {v}")));
+    }
+    Ok(())
+}
+
+/// The checks a saved model's document gets before its arrays: the format name and version it
+/// was written with (against the reader's `expected` pair), then its parameters' validation.
+pub(crate) fn check_saved_header(format: &str, version: u32, expected: (&str, u32), params: Result<()>) -> Result<()> {
+    let (expected_format, expected_version) = expected;
+    if format != expected_format {
+        return Err(LssvrError::Format(format!("format is {format:?}, expected {expected_format:?}")));
+    }
+    if version != expected_version {
+        return Err(LssvrError::Format(format!("version {version} is not supported (expected {expected_version})")));
+    }
+    params.map_err(|e| LssvrError::Format(format!("bad parameters ({e})")))
+}
+
 pub(crate) fn check_positive(arg: &'static str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())

@@ -20,6 +20,11 @@ impl InputScaling {
         Self { shift: vec![0.0; dim], scale: vec![1.0; dim] }
     }
 
+    /// One shift per scale, every scale finite and > 0 (what a loaded document must hold).
+    pub(crate) fn is_consistent(&self) -> bool {
+        self.shift.len() == self.scale.len() && self.scale.iter().all(|v| v.is_finite() && *v > 0.0)
+    }
+
     /// Column means and standard deviations of `x`; a constant column keeps scale 1.
     pub fn standardizing(x: Rows<'_>) -> Self {
         let (n, d) = (x.nrows(), x.ncols());

@@ -33,7 +33,7 @@ use faer::{Accum, Mat, MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
 
 use super::batch::check_training_data;
-use super::data::{check_finite, check_positive, zeros, Rows};
+use super::data::{check_finite, check_input_scale, check_positive, check_saved_header, zeros, Rows};
 use super::dual::{self, with_threads};
 use super::expansion::{Expansion, InputScaling};
 use super::kernel::Kernel;
@@ -96,15 +96,7 @@ impl FixedSizeParams {
         if !(self.tol > 0.0 && self.tol < 1.0) {
             return Err(LssvrError::invalid("tol", format!("must be a number in (0, 1), got {}", self.tol)));
         }
-        if let Some(s) = &self.input_scale {
-            if s.is_empty() {
-                return Err(LssvrError::invalid("input_scale", "is empty"));
-            }
-            if let Some(v) = s.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(LssvrError::invalid("input_scale", format!("entries must be finite and > 0, got {v}")));
-            }
-        }
-        Ok(())
+        check_input_scale(self.input_scale.as_deref())
     }
 
     fn pool_size(&self) -> usize {
@@ -582,13 +574,7 @@ impl FixedSizeLssvr {
     pub fn from_json(text: &str) -> Result<Self> {
         let bad = |why: &str| LssvrError::Format(why.to_string());
         let s: SavedFixedSize = serde_json::from_str(text).map_err(|e| LssvrError::Format(format!("unreadable ({e})")))?;
-        if s.format != FORMAT {
-            return Err(LssvrError::Format(format!("format is {:?}, expected {FORMAT:?}", s.format)));
-        }
-        if s.version != VERSION {
-            return Err(LssvrError::Format(format!("version {} is not supported (expected {VERSION})", s.version)));
-        }
-        s.params.validate().map_err(|e| LssvrError::Format(format!("bad parameters ({e})")))?;
+        check_saved_header(&s.format, s.version, (FORMAT, VERSION), s.params.validate())?;
         let (d, m) = (s.scaling.scale.len(), s.n_outputs);
         let len = s.prototypes.len() / d.max(1);
         let tri = |n: usize| n * (n + 1) / 2;
@@ -596,8 +582,7 @@ impl FixedSizeLssvr {
             && m > 0
             && len <= s.params.prototypes
             && s.n_samples > 0
-            && s.scaling.shift.len() == d
-            && s.scaling.scale.iter().all(|v| v.is_finite() && *v > 0.0)
+            && s.scaling.is_consistent()
             && s.prototypes.len() == len * d
             && s.chol.len() == tri(len)
             && s.gram.len() == tri(len + 1)

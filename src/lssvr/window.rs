@@ -18,7 +18,7 @@
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, MatMut, Par};
 
-use super::data::{check_finite, check_positive, zeros};
+use super::data::{check_finite, check_input_scale, check_positive, zeros};
 use super::dual::{self, Dual};
 use super::expansion::{Expansion, InputScaling};
 use super::kernel::Kernel;
@@ -56,15 +56,7 @@ impl OnlineParams {
         if self.window < 2 {
             return Err(LssvrError::invalid("window", format!("must be at least 2, got {}", self.window)));
         }
-        if let Some(s) = &self.input_scale {
-            if s.is_empty() {
-                return Err(LssvrError::invalid("input_scale", "is empty"));
-            }
-            if let Some(v) = s.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(LssvrError::invalid("input_scale", format!("entries must be finite and > 0, got {v}")));
-            }
-        }
-        Ok(())
+        check_input_scale(self.input_scale.as_deref())
     }
 }
 
