@@ -1,5 +1,6 @@
 //! Bindings of the LSSVR models.
 
+use std::borrow::Cow;
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -8,6 +9,30 @@ use pyo3::prelude::*;
 use super::{interruptible, matrix, shape2, to_py, values1, values2, INTERRUPTIBLE_ENTRIES};
 use crate::lssvr::Rows;
 use crate::{FixedSizeLssvr, FixedSizeParams, Kernel, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
+
+/// A 2-D numpy array as the core reads it: its shape and row-major values (borrowed where the
+/// array is C-contiguous), turned into [`Rows`] where the work runs so that a shape error is the
+/// core's own.
+struct Samples<'a> {
+    nrows: usize,
+    ncols: usize,
+    values: Cow<'a, [f64]>,
+}
+
+impl<'a> Samples<'a> {
+    fn new(a: &'a PyReadonlyArray2<'_, f64>) -> Self {
+        let (nrows, ncols) = shape2(a);
+        Self { nrows, ncols, values: values2(a) }
+    }
+    /// A copy that outlives the array, for work on a thread of its own.
+    fn into_owned(self) -> Samples<'static> {
+        Samples { nrows: self.nrows, ncols: self.ncols, values: Cow::Owned(self.values.into_owned()) }
+    }
+    /// `arg` names the array in errors.
+    fn rows(&self, arg: &'static str) -> crate::error::Result<Rows<'_>> {
+        Rows::new(arg, &self.values, self.nrows, self.ncols)
+    }
+}
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLssvr>()?;
@@ -35,23 +60,22 @@ impl PyLssvr {
         standardize: bool,
     ) -> PyResult<Self> {
         let params = LssvrParams::new(Kernel::new(kernel, gamma).map_err(to_py)?, c, standardize).map_err(to_py)?;
-        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
-        let (xv, yv) = (values2(&x), values2(&y));
-        let inner = if n.saturating_mul(n) >= INTERRUPTIBLE_ENTRIES {
-            let (xv, yv) = (xv.into_owned(), yv.into_owned());
-            interruptible(py, move || Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))?
+        let (x, y) = (Samples::new(&x), Samples::new(&y));
+        let fit = move |x: &Samples<'_>, y: &Samples<'_>| Lssvr::fit(params, x.rows("X")?, y.rows("Y")?);
+        let inner = if x.nrows.saturating_mul(x.nrows) >= INTERRUPTIBLE_ENTRIES {
+            let (x, y) = (x.into_owned(), y.into_owned());
+            interruptible(py, move || fit(&x, &y))?
         } else {
-            py.detach(|| Lssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?))
+            py.detach(|| fit(&x, &y))
         }
         .map_err(to_py)?;
         Ok(Self { inner })
     }
 
     fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, d) = shape2(&x);
-        let xv = values2(&x);
-        let out = py.detach(|| self.inner.predict(Rows::new("X", &xv, n, d)?)).map_err(to_py)?;
-        Ok(matrix(py, out, n, self.inner.n_outputs()))
+        let x = Samples::new(&x);
+        let out = py.detach(|| self.inner.predict(x.rows("X")?)).map_err(to_py)?;
+        Ok(matrix(py, out, x.nrows, self.inner.n_outputs()))
     }
 
     fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -173,16 +197,15 @@ impl PyOnline {
     }
 
     fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, d) = shape2(&x);
-        let xv = values2(&x);
+        let x = Samples::new(&x);
         let (out, m) = py
             .detach(|| {
                 let model = self.read();
                 let e = model.expansion()?;
-                Ok((e.predict(Rows::new("X", &xv, n, d)?)?, model.n_outputs()))
+                Ok((e.predict(x.rows("X")?)?, model.n_outputs()))
             })
             .map_err(to_py)?;
-        Ok(matrix(py, out, n, m))
+        Ok(matrix(py, out, x.nrows, m))
     }
 
     fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
@@ -289,15 +312,12 @@ impl PyFixedSize {
     ) -> PyResult<Self> {
         let kernel = Kernel::new(kernel, gamma).map_err(to_py)?;
         let params = FixedSizeParams { kernel, c, prototypes, candidates, tol, standardize, input_scale };
-        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
-        let (xv, yv) = (values2(&x).into_owned(), values2(&y).into_owned());
-        let gv = given.as_ref().map(|g| (shape2(g), values2(g).into_owned()));
+        let (n, _) = shape2(&x);
+        let (x, y) = (Samples::new(&x).into_owned(), Samples::new(&y).into_owned());
+        let given = given.as_ref().map(|g| Samples::new(g).into_owned());
         let work = move || {
-            let g = match &gv {
-                Some(((gn, gd), v)) => Some(Rows::new("prototypes", v, *gn, *gd)?),
-                None => None,
-            };
-            FixedSizeLssvr::fit(params, Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?, g)
+            let g = given.as_ref().map(|g| g.rows("prototypes")).transpose()?;
+            FixedSizeLssvr::fit(params, x.rows("X")?, y.rows("Y")?, g)
         };
         let inner = if n.saturating_mul(prototypes) >= INTERRUPTIBLE_ENTRIES { interruptible(py, work)? } else { py.detach(work) }
             .map_err(to_py)?;
@@ -306,21 +326,19 @@ impl PyFixedSize {
 
     /// All rows or none: on an error the model is as before.
     fn partial_fit(&self, py: Python<'_>, x: PyReadonlyArray2<'_, f64>, y: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
-        let ((n, d), (ny, m)) = (shape2(&x), shape2(&y));
-        let (xv, yv) = (values2(&x), values2(&y));
-        py.detach(|| self.write().partial_fit(Rows::new("X", &xv, n, d)?, Rows::new("Y", &yv, ny, m)?)).map_err(to_py)
+        let (x, y) = (Samples::new(&x), Samples::new(&y));
+        py.detach(|| self.write().partial_fit(x.rows("X")?, y.rows("Y")?)).map_err(to_py)
     }
 
     fn predict<'py>(&self, py: Python<'py>, x: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let (n, d) = shape2(&x);
-        let xv = values2(&x);
+        let x = Samples::new(&x);
         let (out, m) = py
             .detach(|| {
                 let model = self.read();
-                Ok((model.predict(Rows::new("X", &xv, n, d)?)?, model.n_outputs()))
+                Ok((model.predict(x.rows("X")?)?, model.n_outputs()))
             })
             .map_err(to_py)?;
-        Ok(matrix(py, out, n, m))
+        Ok(matrix(py, out, x.nrows, m))
     }
 
     fn predict_one<'py>(&self, py: Python<'py>, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyArray1<f64>>> {
