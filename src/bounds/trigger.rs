@@ -445,6 +445,91 @@ mod tests {
         assert!((d.lhs - tighter.0).abs() < 1e-15 && (d.rhs - tighter.1).abs() < 1e-15);
     }
 
+    /// A trigger on `params(bound, false)` that has solved at ‖x_s‖ = `at_solve` and then seen
+    /// the states of norms `before` (each with no error): the next check is at j = before.len().
+    fn after_solve<R: BoundRule>(bound: f64, at_solve: f64, before: &[f64]) -> BoundTrigger<R> {
+        let mut t = BoundTrigger::<R>::new(params(bound, false)).unwrap();
+        assert_eq!(t.check(&[0.0], 0.0).unwrap().rule, Rule::Initial);
+        t.solved(&[at_solve]).unwrap();
+        for &n in before {
+            t.check(&[n], 0.0).unwrap();
+        }
+        t
+    }
+
+    fn assert_sides(d: &Decision, rule: Rule, j: usize, lhs: f64, rhs: f64, solve: bool) {
+        assert_eq!((d.rule, d.j, d.solve), (rule, j, solve), "{d:?}");
+        assert!((d.lhs - lhs).abs() <= 1e-14 * lhs.abs().max(1.0) && (d.rhs - rhs).abs() <= 1e-14 * rhs.abs().max(1.0), "{d:?}");
+    }
+
+    // By hand with L_Z = (4, 3, 2), L_f̂ = 1.5, α = 2, w = 2, σ = 0.5: σα‖x‖^w = ‖x‖², and the
+    // growth factors (L^j − 1)/(L − 1) are 0, 1, 2.5 at j = 0, 1, 2.
+
+    #[test]
+    fn rule_19_compares_the_one_step_error_with_the_norm_at_the_solve() {
+        // L_Z₀ e vs σ α ‖x_s‖^w = 1 at ‖x_s‖ = 1: e = 0.24 gives 0.96 (quiet), e = 0.26 gives 1.04.
+        let d = after_solve::<PaperRule>(0.1, 1.0, &[]).check(&[5.0], 0.24).unwrap();
+        assert_sides(&d, Rule::Eq19, 0, 0.96, 1.0, false);
+        let d = after_solve::<PaperRule>(0.1, 1.0, &[]).check(&[5.0], 0.26).unwrap();
+        assert_sides(&d, Rule::Eq19, 0, 1.04, 1.0, true);
+    }
+
+    #[test]
+    fn rule_20_fires_on_the_bound_against_the_sum_of_the_norms() {
+        // j = 2, norms 1, 0.4, 0.2: (20) 2 · 2.5 ε vs 1 + 0.16 + 0.04 = 1.2, (21) (5 − 3) ε vs 1.
+        // ε = 0.3: (20) 1.5 > 1.2 fires, (21) 0.6 ≤ 1 does not.
+        let d = after_solve::<PaperRule>(0.3, 1.0, &[1.0, 0.4]).check(&[0.2], 0.0).unwrap();
+        assert_sides(&d, Rule::Eq20, 2, 1.5, 1.2, true);
+        // ε = 0.2: (20) 1.0 ≤ 1.2 and (21) 0.4 ≤ 1; the tighter, (20) (margin 0.2 < 0.6), is reported.
+        let d = after_solve::<PaperRule>(0.2, 1.0, &[1.0, 0.4]).check(&[0.2], 0.0).unwrap();
+        assert_sides(&d, Rule::Eq20, 2, 1.0, 1.2, false);
+    }
+
+    #[test]
+    fn rule_21_fires_on_the_increment_of_the_bound_against_the_first_norm() {
+        // j = 2, norms 0.1, 1, 1: (21) 2ε vs 0.01, (20) 5ε vs 2.01.
+        // ε = 0.01: (21) 0.02 > 0.01 fires while (20) 0.05 ≤ 2.01 does not.
+        let d = after_solve::<PaperRule>(0.01, 1.0, &[0.1, 1.0]).check(&[1.0], 0.0).unwrap();
+        assert_sides(&d, Rule::Eq21, 2, 0.02, 0.01, true);
+        // ε = 0.004: (21) 0.008 ≤ 0.01 (margin 0.002, the tighter) and (20) 0.02 ≤ 2.01.
+        let d = after_solve::<PaperRule>(0.004, 1.0, &[0.1, 1.0]).check(&[1.0], 0.0).unwrap();
+        assert_sides(&d, Rule::Eq21, 2, 0.008, 0.01, false);
+    }
+
+    #[test]
+    fn the_horizon_lapses_at_j_equal_n_whatever_the_rules_say() {
+        let mut t = after_solve::<PaperRule>(0.0, 1.0, &[1.0, 1.0, 1.0]);
+        let d = t.check(&[1.0], 0.0).unwrap();
+        assert_eq!((d.rule, d.j, d.solve), (Rule::HorizonLapse, 3, true));
+        // With ε = 0 neither (20) nor (21) fires before the lapse.
+        let mut t = after_solve::<PaperRule>(0.0, 1.0, &[1.0, 1.0]);
+        assert!(!t.check(&[1.0], 0.0).unwrap().solve);
+    }
+
+    #[test]
+    fn the_measured_error_rule_compares_l_z_j_e_with_the_sum_of_the_norms() {
+        // j = 0, norm 1: 4e vs 1.
+        let d = after_solve::<MeasuredErrorRule>(0.1, 1.0, &[]).check(&[1.0], 0.24).unwrap();
+        assert_sides(&d, Rule::MeasuredError, 0, 0.96, 1.0, false);
+        let d = after_solve::<MeasuredErrorRule>(0.1, 1.0, &[]).check(&[1.0], 0.26).unwrap();
+        assert_sides(&d, Rule::MeasuredError, 0, 1.04, 1.0, true);
+        // j = 1, norms 1, 1: 3e vs 2.
+        let d = after_solve::<MeasuredErrorRule>(0.1, 1.0, &[1.0]).check(&[1.0], 0.6).unwrap();
+        assert_sides(&d, Rule::MeasuredError, 1, 1.8, 2.0, false);
+        let d = after_solve::<MeasuredErrorRule>(0.1, 1.0, &[1.0]).check(&[1.0], 0.7).unwrap();
+        assert_sides(&d, Rule::MeasuredError, 1, 2.1, 2.0, true);
+    }
+
+    #[test]
+    fn reset_forgets_the_solve_and_restores_the_bound() {
+        let mut t = after_solve::<PaperRule>(0.1, 1.0, &[1.0]);
+        t.set_bound(0.5).unwrap();
+        t.reset();
+        assert_eq!(t.params().bound, 0.1);
+        assert_eq!(t.check(&[1.0], 0.0).unwrap().rule, Rule::Initial);
+        assert!(t.set_bound(-1.0).is_err() && t.check(&[f64::NAN], 0.0).is_err() && t.check(&[1.0], -1.0).is_err());
+    }
+
     #[test]
     fn periodic_solves_every_k_steps() {
         let mut t = PeriodicTrigger::new(3).unwrap();

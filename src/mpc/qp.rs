@@ -662,4 +662,102 @@ mod tests {
         // the negative control: without the box the optimum leaves it
         assert!(peak > cap * 1.5);
     }
+
+    /// One state, one input, N = 1: min u² + (x₁ − 2)² s.t. x₁ = u + c (x₀'s part is in c).
+    fn scalar_problem() -> MpcProblem {
+        MpcProblem {
+            nx: 1,
+            nu: 1,
+            horizon: 1,
+            q: vec![1.0],
+            r: vec![1.0],
+            p: vec![1.0],
+            u_min: vec![f64::NEG_INFINITY],
+            u_max: vec![f64::INFINITY],
+            x_min: vec![f64::NEG_INFINITY],
+            x_max: vec![f64::INFINITY],
+            terminal_alpha: None,
+        }
+    }
+
+    /// The scalar QP's (u, x₁) and outcome, with offset c, curvature D on u about z̄ and the
+    /// linear term l x₁.
+    fn solve_scalar(pb: &MpcProblem, elastic: bool, c: f64, curvature: Option<f64>, x_linear: Option<f64>) -> QpOutcome {
+        let reference = Reference::new(pb, &[2.0], None).unwrap();
+        let (a, b, offsets) = (vec![vec![1.0]], vec![vec![1.0]], vec![vec![c]]);
+        let extra = curvature.map(|d| vec![vec![0.0, 0.0, 0.0, d]]);
+        let lin = x_linear.map(|l| vec![l]);
+        let zbar = [0.4, 0.9];
+        let mut qp_data = data(&a, &b, &offsets, &reference, &zbar);
+        qp_data.curvature = extra.as_deref();
+        qp_data.x_linear = lin.as_deref();
+        Qp::new(pb, 200, elastic).solve(&qp_data)
+    }
+
+    fn assert_plan(out: &QpOutcome, u: f64, x: f64) {
+        assert!(matches!(out.status, SolverStatus::Solved), "{:?}", out.status);
+        assert!(
+            (out.z[0] - u).abs() <= 1e-7 && (out.z[1] - x).abs() <= 1e-7,
+            "(u, x₁) = ({}, {}), expected ({u}, {x})",
+            out.z[0],
+            out.z[1]
+        );
+    }
+
+    #[test]
+    fn a_scalar_qp_has_its_hand_computed_solution() {
+        let pb = scalar_problem();
+        // u² + (u − 2)²: u = 1; its dynamics multiplier y = −2(x₁ − 2) = 2 (Hz + q + Aᵀy = 0).
+        let out = solve_scalar(&pb, false, 0.0, None, None);
+        assert_plan(&out, 1.0, 1.0);
+        assert!((out.dyn_duals[0] - 2.0).abs() <= 1e-7, "{}", out.dyn_duals[0]);
+        // + (u − 0.4)² (D = 2 about ū = 0.4): 6u = 4.8, u = 0.8.
+        assert_plan(&solve_scalar(&pb, false, 0.0, Some(2.0), None), 0.8, 0.8);
+        // + 0.6 (x₁ − x̄₁): 6u = 4.2, u = 0.7.
+        assert_plan(&solve_scalar(&pb, false, 0.0, Some(2.0), Some(0.6)), 0.7, 0.7);
+        // An offset c = 1: u² + (u − 1)², u = 0.5, x₁ = 1.5.
+        assert_plan(&solve_scalar(&pb, false, 1.0, None, None), 0.5, 1.5);
+        // Negative control: the curvature's centre matters (about 0 instead of 0.4 it is 4/6).
+        let out = solve_scalar(&pb, false, 0.0, Some(2.0), None);
+        assert!((out.z[0] - 4.0 / 6.0).abs() > 0.1);
+    }
+
+    #[test]
+    fn a_scalar_qp_meets_its_input_box_and_terminal_set() {
+        // u ≤ 0.5 cuts u = 1: the cost's slope there is 2u + 2(u − 2) = −2, the bound's multiplier 2.
+        let mut pb = scalar_problem();
+        pb.u_max = vec![0.5];
+        let out = solve_scalar(&pb, false, 0.0, None, None);
+        assert_plan(&out, 0.5, 0.5);
+        assert_eq!(out.input_active, vec![Some(0.5)]);
+        assert!((out.max_bound_dual - 2.0).abs() <= 1e-6, "{}", out.max_bound_dual);
+        // (x₁ − 2)² ≤ 0.25, i.e. x₁ ≥ 1.5: u = x₁ = 1.5 (an elastic slack would let x₁ below),
+        // the cone active.
+        let mut pb = scalar_problem();
+        pb.terminal_alpha = Some(0.25);
+        let out = solve_scalar(&pb, false, 0.0, None, None);
+        assert_plan(&out, 1.5, 1.5);
+        assert!(out.cone_dual > 1e-3, "cone multiplier {}", out.cone_dual);
+        // Negative control: a set that holds the unconstrained x₁ = 1 leaves it alone.
+        pb.terminal_alpha = Some(1.5);
+        let out = solve_scalar(&pb, false, 0.0, None, None);
+        assert_plan(&out, 1.0, 1.0);
+        assert!(out.cone_dual.abs() <= 1e-6);
+    }
+
+    #[test]
+    fn an_infeasible_qp_is_reported_and_its_elastic_form_solves() {
+        // x₁ = u + 5 with |u| ≤ 0.5 cannot meet x₁ ≤ 0.
+        let mut pb = scalar_problem();
+        (pb.u_min, pb.u_max, pb.x_max) = (vec![-0.5], vec![0.5], vec![0.0]);
+        let out = solve_scalar(&pb, false, 5.0, None, None);
+        assert!(matches!(out.status, SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible), "{:?}", out.status);
+        // The elastic QP prices the violation x₁ − 0 at 10³ per unit: the least one, u = −0.5.
+        let out = solve_scalar(&pb, true, 5.0, None, None);
+        assert_plan(&out, -0.5, 4.5);
+        // Negative control: with room (x₁ ≤ 10) the hard QP solves (u² + (u + 3)² wants u = −1.5,
+        // the box holds it at −0.5).
+        pb.x_max = vec![10.0];
+        assert_plan(&solve_scalar(&pb, false, 5.0, None, None), -0.5, 4.5);
+    }
 }

@@ -1201,4 +1201,42 @@ mod tests {
         assert_eq!(f.accepts(theta0, j0, 0.0, j0 - 1e-3, 1.0, slope), Some(FilterStep::Cost));
         assert_eq!(f.accepts(theta0, j0, 0.0, j0 - 1e-6 * ARMIJO, 1.0, slope), None);
     }
+
+    #[test]
+    fn away_from_feasibility_a_descent_step_is_judged_on_the_violation() {
+        // θ₀ = 1e-3 is above θ_min = 1e-4: the switching condition holds (descent, t·1 > θ₀^1.1)
+        // but the step is a violation step, not an Armijo step on J.
+        let f = Filter::new(1.0);
+        assert_eq!(f.accepts(1e-3, 5.0, 0.0, 5.0 - 1e-3, 1.0, -1.0), Some(FilterStep::Violation));
+        // At θ₀ = 1e-6 the same trial is a cost step (the control).
+        assert_eq!(f.accepts(1e-6, 5.0, 0.0, 5.0 - 1e-3, 1.0, -1.0), Some(FilterStep::Cost));
+    }
+
+    fn direction(theta0: f64, j0: f64, cost_slope: f64, mu: f64) -> Direction {
+        let none = Vec::new;
+        Direction { x: none(), u: none(), dx: none(), du: none(), step: 1.0, theta0, j0, cost_slope, mu, merit_slack: FILTER_MERIT_SLACK }
+    }
+
+    fn trial(theta: f64, j: f64) -> Trial {
+        Trial { x: Vec::new(), u: Vec::new(), f: Vec::new(), theta, j }
+    }
+
+    #[test]
+    fn a_trial_point_needs_an_armijo_merit_decrease_or_the_filter_within_the_merit_slack() {
+        // θ₀ = 1, J₀ = 5, μ = 10: merit₀ = 15, the merit's slope −1 − 10 = −11, so at t = 1 the
+        // Armijo bound is 15 − 1.1e-3 and the filter's merit cap 15 · 1.1 = 16.5.
+        let (dir, filter) = (direction(1.0, 5.0, -1.0, 10.0), Filter::new(1.0));
+        // merit 10.5: an Armijo decrease
+        assert_eq!(dir_accepts(&dir, &filter, &trial(0.5, 5.5), 1.0), Some(FilterStep::Cost));
+        // merit 15.4: no Armijo decrease, but θ falls enough for the filter and 15.4 ≤ 16.5
+        assert_eq!(dir_accepts(&dir, &filter, &trial(0.9, 6.4), 1.0), Some(FilterStep::Violation));
+        // merit 17 > 16.5: rejected although the filter alone takes it
+        assert_eq!(filter.accepts(1.0, 5.0, 0.9, 8.0, 1.0, -1.0), Some(FilterStep::Violation));
+        assert_eq!(dir_accepts(&dir, &filter, &trial(0.9, 8.0), 1.0), None);
+        // merit 15 − 1e-3 passes the Armijo bound at t = 0.5 (15 − 5.5e-4) but not at t = 1,
+        // where the filter takes it for its cost decrease
+        let (theta, j) = (1.0, 5.0 - 1e-3);
+        assert_eq!(dir_accepts(&dir, &filter, &trial(theta, j), 0.5), Some(FilterStep::Cost));
+        assert_eq!(dir_accepts(&dir, &filter, &trial(theta, j), 1.0), Some(FilterStep::Violation));
+    }
 }
