@@ -233,7 +233,9 @@ def quiet_reference(lz, lf, alpha, w, sigma, bound, norm, e, j):
 def reference_paper_rule(lz, lf, alpha, w, sigma, bound, x_solve, norms, e, quiet=True):
     """(17)–(21) evaluated directly with numpy: the decisions at j = 0, 1, …"""
     N = len(lz)
-    G = lambda j: (lf**j - 1) / (lf - 1) if lf != 1 else j  # noqa: E731
+    # (L^j − 1)/(L − 1) without its cancellation near L = 1 (L = 0.99999 cost (21)'s difference
+    # of two growths 2e-10 of relative accuracy written naively, more than the test allows)
+    G = lambda j: math.expm1(j * math.log1p(lf - 1)) / (lf - 1) if lf != 1 else j  # noqa: E731
     out = []
     for j in range(len(norms)):
         q = quiet_reference(lz, lf, alpha, w, sigma, bound, norms[j], e[j], j) if quiet else None
