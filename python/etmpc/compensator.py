@@ -1,29 +1,38 @@
 """Any regressor with a Jacobian as the compensator g(x, u): the protocol and a system wrapper.
 
-The MPC's ``compensator=`` takes the LSSVR family (:class:`~etmpc.LSSVR`,
+The MPC's ``compensator=`` (of :class:`~etmpc.MPC`, :meth:`~etmpc.MPC.solve`,
+:meth:`~etmpc.MPC.predict`, and through the MPC the fixed compensator of
+:class:`~etmpc.EventTriggeredMPC`) takes the LSSVR family (:class:`~etmpc.LSSVR`,
 :class:`~etmpc.OnlineLSSVR`, :class:`~etmpc.FixedSizeLSSVR`), whose kernel expansion the Rust
-core evaluates itself. Any other regressor, a Gaussian process, a network, a physics-informed fit,
-follows :class:`Compensator` and enters through :func:`compensated`: the prediction model
-f̂ = f + g as a Python system, which the MPC solves like any Python system (one call per stage and
-SQP iteration; ``predict_batch`` takes a whole horizon in one call). The SQP then uses the
-system's curvature only (g's Hessian is not asked for yet): with a curved g it converges slowly
-or not at all (a FixedSizeLSSVR fit wrapped this way ran 100 SQP iterations without converging
-where the native path took 6–11), so prefer the native path for the LSSVR family.
+core evaluates itself, or any other regressor that follows :class:`Compensator`: a Gaussian
+process, a network, a physics-informed fit. The core calls such an object's methods with float64
+arrays (under the GIL) and checks every output's shape and finiteness; with ``hessian`` the QPs
+carry g's curvature and the SQP converges as fast as on the native path (the same plan and
+iteration count for a wrapper that delegates to an LSSVR); without it they carry f's only and
+the SQP converges linearly (more iterations, the same plan).
+
+:func:`compensated` is the older route, f̂ = f + g as a Python system; it never asks for g's
+Hessian (a FixedSizeLSSVR fit wrapped this way ran 100 SQP iterations without converging where the
+native path took 6–11). Prefer ``compensator=obj``.
 
 Examples
 --------
-A user model with an analytic Jacobian:
+A user model with an analytic Jacobian and Hessian (a drag on the velocity):
 
 >>> import numpy as np, etmpc
->>> from etmpc.compensator import compensated
 >>> class Drag:
 ...     def predict(self, Z):
-...         return -0.01 * np.asarray(Z)[:, 1:2] * np.array([[0.0, 1.0]])
+...         v = np.asarray(Z)[:, 1]
+...         return np.column_stack([np.zeros_like(v), -0.01 * v * np.abs(v)])
 ...     def jacobian(self, z):
-...         return np.array([[0.0, 0.0, 0.0], [0.0, -0.01, 0.0]])
+...         return np.array([[0.0, 0.0, 0.0], [0.0, -0.02 * abs(z[1]), 0.0]])
+...     def hessian(self, z, y):
+...         H = np.zeros((3, 3))
+...         H[1, 1] = -0.02 * np.sign(z[1]) * y[1]
+...         return H
 >>> base = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [[0.005], [0.1]])
->>> mpc = etmpc.MPC(compensated(base, Drag()), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2),
-...                 u_min=[-1], u_max=[1])
+>>> mpc = etmpc.MPC(base, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1],
+...                 compensator=Drag())
 >>> mpc.solve([1.0, 0.0], reference=[0.0, 0.0]).success
 True
 """
@@ -36,16 +45,44 @@ import numpy as np
 
 from .errors import InvalidArgumentError
 
-__all__ = ["Compensator", "CompensatedSystem", "compensated"]
+__all__ = ["Compensator", "CompensatedSystem", "compensated", "check_protocol", "predict_one"]
+
+
+REQUIRED = ("predict", "jacobian")
+"""The methods every compensator has."""
+OPTIONAL = ("predict_batch", "jacobian_batch", "hessian", "hessian_batch")
+"""The methods the MPC uses where a compensator has them."""
 
 
 @runtime_checkable
 class Compensator(Protocol):
     """What a compensator g over z = (x, u) ∈ R^(n+m) with n outputs provides.
 
-    Required: ``predict(Z)``, Z of shape (k, n + m) → (k, n), and ``jacobian(z)``, z of shape
-    (n + m,) → (n, n + m). Optional: ``predict_batch`` ((N, n + m) → (N, n)) for a whole horizon in one
-    call, and ``lipschitz_bound()`` for :class:`~etmpc.Constants`.
+    The MPC calls the methods positionally with float64 numpy arrays and converts what they
+    return with ``numpy.asarray``; a wrong shape raises :class:`~etmpc.InvalidArgumentError`
+    naming the method and the shape expected, NaN or infinite values a
+    :class:`~etmpc.NumericalError` (or, at a trial point of the line search, a shorter step), and
+    an exception raised by the method propagates as it was (with a note naming the method).
+
+    Required:
+
+    * ``predict(Z)``: Z of shape (k, n + m) → (k, n), g at each row. The MPC gives it all N stages
+      at once (k = N) and, for a rollout, one row at a time.
+    * ``jacobian(z)``: z of shape (n + m,) → (n, n + m), ∂g/∂z (∂g/∂x in the first n columns).
+
+    Optional (looked up by name):
+
+    * ``predict_batch(Z)``: (N, n + m) → (N, n), used instead of ``predict`` for a whole horizon.
+    * ``jacobian_batch(Z)``: (N, n + m) → (N, n, n + m), all stages' Jacobians in one call.
+    * ``hessian(z, y)``: z (n + m,), weights y (n,) → (n + m, n + m), Σᵣ yᵣ ∇²gᵣ(z); and
+      ``hessian_batch(Z, Y)``: (N, n + m), (N, n) → (N, n + m, n + m). With either, the QPs carry
+      g's curvature (exact Newton steps); without, f's only (linear convergence).
+    * ``lipschitz_bound()`` for :class:`~etmpc.Constants`, ``eps`` (an error bound) for your
+      trigger's ``bound``: read by your own code, not by the MPC.
+
+    For one output (n = 1) the 1-D forms (k,) and (n + m,) are accepted too. The
+    LSSVR family follows the protocol (``LSSVR`` with ``hessian`` as well) but goes to the native
+    path instead.
     """
 
     def predict(self, Z) -> np.ndarray:
@@ -57,8 +94,36 @@ class Compensator(Protocol):
         ...
 
 
+def missing_methods(obj) -> list[str]:
+    """The required methods of :class:`Compensator` that ``obj`` lacks (or has but cannot call)."""
+    return [name for name in REQUIRED if not callable(getattr(obj, name, None))]
+
+
+def check_protocol(obj) -> None:
+    """Raises :class:`~etmpc.InvalidArgumentError` naming what ``obj`` lacks of :class:`Compensator`."""
+    missing = missing_methods(obj)
+    if missing:
+        raise InvalidArgumentError(
+            f"compensator: must be an etmpc.LSSVR, OnlineLSSVR, FixedSizeLSSVR or an object with predict(Z) and "
+            f"jacobian(z) (etmpc.compensator.Compensator); {type(obj).__name__} has no {' or '.join(missing)}"
+        )
+
+
+def predict_one(g, z) -> np.ndarray:
+    """g at one point z, shape (n,): ``g.predict_one`` where it has one (the LSSVR family's
+    low-latency path), else ``g.predict`` on one row."""
+    one = getattr(g, "predict_one", None)
+    if callable(one):
+        return np.asarray(one(z), dtype=float).reshape(-1)
+    return np.asarray(g.predict(np.asarray(z, dtype=float)[None, :]), dtype=float).reshape(-1)
+
+
 class CompensatedSystem:
     """The prediction model f̂(x, u) = f(x, u) + g(x, u) as a Python system.
+
+    ``MPC(system, compensator=g)`` is the faster route (g's Hessian is used where it has one);
+    this one stays for code that needs f + g as one system (e.g. a plant model for
+    :func:`~etmpc.simulate`).
 
     Parameters
     ----------
@@ -77,12 +142,7 @@ class CompensatedSystem:
     """Never affine (g is not assumed to be)."""
 
     def __init__(self, system, compensator):
-        missing = [name for name in ("predict", "jacobian") if not callable(getattr(compensator, name, None))]
-        if missing:
-            raise InvalidArgumentError(
-                f"compensator: must provide predict(Z) and jacobian(z) (etmpc.compensator.Compensator); "
-                f"missing {', '.join(missing)}"
-            )
+        check_protocol(compensator)
         try:
             self.nx, self.nu = int(system.nx), int(system.nu)
         except (AttributeError, TypeError, ValueError):

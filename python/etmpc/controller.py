@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ._arrays import real_vector
+from .compensator import predict_one
 from .errors import AssumptionWarning, ConcurrentUseError, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
@@ -485,7 +486,7 @@ class EventTriggeredMPC:
         z = np.concatenate([x_prev, u_prev])
         learner = self.learner
         g = self._compensator()
-        g_k = np.zeros(self.mpc.nx) if g is None else np.asarray(g.predict_one(z), dtype=float).reshape(-1)
+        g_k = np.zeros(self.mpc.nx) if g is None else predict_one(g, z)
         d_k = x - f_nom
         # the one-step error of the prediction model, and the bound the last step assumed it under
         model_error = float(np.linalg.norm(d_k - g_k))

@@ -370,6 +370,33 @@ class LSSVR(RegressorBase):
         """
         return self._fitted().jacobian(as_point("x", x))
 
+    def hessian(self, x, y) -> np.ndarray:
+        """The curvature Σⱼ yⱼ ∇²gⱼ(x) at one point: what the MPC's Newton QPs take of g (the
+        ``hessian`` of :class:`~etmpc.compensator.Compensator`).
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point (for a compensator, z = (x, u)).
+        y : array_like, shape (n_outputs,)
+            The weights, one per output (for the MPC, the dynamics multipliers).
+
+        Returns
+        -------
+        numpy.ndarray, shape (d, d)
+            Symmetric, in the original (unstandardised) units.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc
+        >>> g = etmpc.LSSVR(gamma=0.5).fit(np.linspace(-2, 2, 30)[:, None], np.sin(np.linspace(-2, 2, 30)))
+        >>> g.hessian([0.3], [1.0]).shape
+        (1, 1)
+        """
+        model = self._fitted()
+        w = to_float("y", y).reshape(-1)
+        return model.weighted_hessian(as_point("x", x), np.ascontiguousarray(w))
+
     def loo_residuals(self) -> np.ndarray:
         """The leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ), in closed form from the fit's factor.
 

@@ -15,6 +15,7 @@ import numpy as np
 from . import _core
 from ._arrays import to_float
 from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
+from .compensator import check_protocol, predict_one
 from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
 
 # The solver's defaults are the core's (one owner); MPC's signature reads them.
@@ -225,6 +226,8 @@ def _dimensions(system, Q, R):
 
 
 def _compensator_core(comp):
+    """What the core takes as the compensator: the LSSVR family's core model (evaluated natively),
+    or an object following :class:`~etmpc.compensator.Compensator` as it is."""
     if comp is None:
         return None
     if isinstance(comp, LSSVR):
@@ -233,9 +236,14 @@ def _compensator_core(comp):
         return comp._core
     if isinstance(comp, FixedSizeLSSVR):
         return comp._fitted()
-    raise InvalidArgumentError(
-        f"compensator: must be an etmpc.LSSVR, etmpc.OnlineLSSVR or etmpc.FixedSizeLSSVR, got {type(comp).__name__}"
-    )
+    check_protocol(comp)
+    return comp
+
+
+def _is_default(compensator) -> bool:
+    """Whether a ``compensator=`` argument is the "default" marker (any other object, whatever its
+    ``__eq__``, is a compensator)."""
+    return isinstance(compensator, str) and compensator == "default"
 
 
 def _check_compensator(comp, n, m):
@@ -291,9 +299,11 @@ class MPC:
         The state box, ±inf where unbounded (default unbounded). Bounds beyond ±1e6 are left out
         of the QPs. The state box is soft in the QPs when a linearisation makes it infeasible
         (an exact ℓ₁ penalty); see :class:`Status`.
-    compensator : LSSVR or OnlineLSSVR, optional
+    compensator : LSSVR, OnlineLSSVR, FixedSizeLSSVR or Compensator, optional
         g over z = (x, u) with n outputs, or None for the nominal model. An OnlineLSSVR is read
-        at each solve, so updates made between solves are used.
+        at each solve, so updates made between solves are used. Any other regressor follows
+        :class:`~etmpc.compensator.Compensator` (``predict`` and ``jacobian``, optionally
+        ``hessian`` and batch forms); the LSSVR family is evaluated natively.
     terminal_alpha : float, optional
         The level of the terminal set X_f; None for no terminal constraint.
     mode : {"sqp", "rti"}, default "sqp"
@@ -457,8 +467,10 @@ class MPC:
             Raise :class:`SolveError` instead of returning a plan with ``success=False``.
         mode : {"sqp", "rti"}, optional
             Overrides the MPC's mode for this solve.
-        compensator : LSSVR, OnlineLSSVR or None, optional
-            Overrides the MPC's compensator for this solve (None: the nominal model).
+        compensator : LSSVR, OnlineLSSVR, FixedSizeLSSVR, Compensator or None, optional
+            Overrides the MPC's compensator for this solve (None: the nominal model); any object
+            following :class:`~etmpc.compensator.Compensator` (its methods are called during the
+            solve).
         u_ref : array_like of shape (m,) or (N, m), optional
             The input reference of ‖u − u_ref‖²_R (zeros by default).
 
@@ -497,7 +509,7 @@ class MPC:
         warm_inputs, warm_states, warm_multipliers = self._warm_parts(warm_start)
         if tightening is not None:
             tightening = to_float("tightening", tightening).reshape(-1).tolist()
-        comp = self.compensator if compensator == "default" else compensator
+        comp = self.compensator if _is_default(compensator) else compensator
         out = self._core.solve(
             x0, reference, u_ref, warm_inputs, warm_states, warm_multipliers, tightening, _compensator_core(comp), mode
         )
@@ -617,7 +629,7 @@ class MPC:
             The initial state.
         inputs : array_like, shape (K, m)
             The inputs, any number K of steps (shape (K,) for a single input).
-        compensator : LSSVR, OnlineLSSVR or None, optional
+        compensator : LSSVR, OnlineLSSVR, FixedSizeLSSVR, Compensator or None, optional
             Overrides the MPC's compensator.
 
         Returns
@@ -625,7 +637,8 @@ class MPC:
         numpy.ndarray, shape (K+1, n)
             x0, x̂_1, … x̂_K.
         """
-        comp = self.compensator if compensator == "default" else compensator
+        comp = self.compensator if _is_default(compensator) else compensator
+        _compensator_core(comp)
         x = to_float("x0", x0).reshape(-1)
         if x.shape != (self.nx,) or not np.all(np.isfinite(x)):
             raise InvalidArgumentError(f"x0: needs {self.nx} finite entries, got shape {np.shape(x0)}")
@@ -638,7 +651,12 @@ class MPC:
         for u in U:
             nxt = np.asarray(self.system.f(x, u), dtype=np.float64).reshape(-1)
             if comp is not None:
-                nxt = nxt + np.asarray(comp.predict_one(np.concatenate([x, u])), dtype=np.float64).reshape(-1)
+                g = predict_one(comp, np.concatenate([x, u]))
+                if g.shape != nxt.shape:
+                    raise InvalidArgumentError(
+                        f"compensator: predict returned {g.size} values for one point, expected shape (1, {self.nx})"
+                    )
+                nxt = nxt + g
             states.append(nxt)
             x = nxt
         return np.array(states)

@@ -18,6 +18,7 @@ import numpy as np
 
 from ._arrays import real_vector
 from ._core import Unicycle
+from .compensator import check_protocol, predict_one
 from .errors import InvalidArgumentError
 
 __all__ = [
@@ -288,7 +289,7 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
         built-ins, :class:`~etmpc.CasadiSystem`, your own).
     reference : array_like, shape (n,)
         r*.
-    compensator : LSSVR or OnlineLSSVR, optional
+    compensator : LSSVR, OnlineLSSVR, FixedSizeLSSVR or Compensator, optional
         g over z = (x, u) with n outputs (an empty OnlineLSSVR counts as g = 0).
     u_min, u_max : array_like of shape (m,), optional
         The input box (default unbounded).
@@ -419,15 +420,15 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
     if start.shape != (m,) or not np.all(np.isfinite(start)):
         raise InvalidArgumentError(f"u0: needs {m} finite entries")
     g = compensator if compensator is not None and getattr(compensator, "n_samples_", 1) > 0 else None
-    if g is not None and not (callable(getattr(g, "predict_one", None)) and callable(getattr(g, "jacobian", None))):
-        raise InvalidArgumentError("compensator: must be an etmpc.LSSVR or etmpc.OnlineLSSVR (predict_one, jacobian)")
+    if g is not None:
+        check_protocol(g)
 
     def residual(v):
         out = np.asarray(_call_system(system, "f", "equilibrium_input", r, v), dtype=float).reshape(-1)
         if out.shape != (n,):
             raise InvalidArgumentError(f"system: f(x, u) returned {out.size} values for a reference of {n} states")
         if g is not None:
-            gv = np.asarray(g.predict_one(np.concatenate([r, v])), dtype=float).reshape(-1)
+            gv = predict_one(g, np.concatenate([r, v]))
             if gv.shape != (n,):
                 raise InvalidArgumentError(f"compensator: predicts {gv.size} outputs, the system has {n} states")
             out = out + gv

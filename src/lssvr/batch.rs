@@ -154,6 +154,10 @@ impl Lssvr {
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
         self.expansion().jacobian(z)
     }
+    /// Σⱼ yⱼ ∇²gⱼ(z), row-major d × d.
+    pub fn weighted_hessian(&self, z: &[f64], y: &[f64]) -> Result<Vec<f64>> {
+        self.expansion().weighted_hessian(z, y)
+    }
     pub fn lipschitz_bound(&self) -> f64 {
         self.expansion().lipschitz_bound()
     }

@@ -14,6 +14,6 @@ mod sqp;
 mod test_cases;
 mod tuning;
 
-pub use model::{Compensated, PredictionModel};
+pub use model::{Compensated, Compensator, PredictionModel};
 pub use problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 pub use sqp::{Mpc, Solution, Status};

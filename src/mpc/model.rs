@@ -30,16 +30,66 @@ pub trait PredictionModel {
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
 }
 
-/// f + g, with g an LSSVR expansion over z = (x, u) with nx outputs.
+/// What the SQP needs of a compensator g: z = (x, u) ∈ R^dim → R^n_outputs, at the points `zs`
+/// (row-major N × dim, one per stage). Errors are messages (from user code, or the model's
+/// own checks) for the caller to report; implementations write every entry of their outputs.
+pub trait Compensator: Send + Sync {
+    fn dim(&self) -> usize;
+    fn n_outputs(&self) -> usize;
+    /// g at every row of `zs` into `out` (N × n_outputs).
+    fn eval_stages(&self, zs: &[f64], out: &mut [f64]) -> ModelResult;
+    /// ∂g/∂z at every row into `jac` (N × n_outputs × dim) and, with weights `ys`
+    /// (N × n_outputs), Σᵣ yᵣ ∇²gᵣ into `h` (N × dim²); the weights come only where
+    /// [`Compensator::has_second_derivatives`].
+    fn derivatives_stages(&self, zs: &[f64], jac: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult;
+    /// Whether [`Compensator::derivatives_stages`] can give the weighted Hessian.
+    fn has_second_derivatives(&self) -> bool;
+}
+
+/// The LSSVR family's kernel expansion, evaluated natively (one kernel row per stage for the
+/// Jacobian and the curvature together).
+impl Compensator for Expansion<'_> {
+    fn dim(&self) -> usize {
+        Expansion::dim(self)
+    }
+    fn n_outputs(&self) -> usize {
+        Expansion::n_outputs(self)
+    }
+    fn eval_stages(&self, zs: &[f64], out: &mut [f64]) -> ModelResult {
+        let (d, m) = (Expansion::dim(self), Expansion::n_outputs(self));
+        for (z, o) in zs.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
+            o.copy_from_slice(&self.predict_one(z).map_err(|e| format!("compensator: {e}"))?);
+        }
+        Ok(())
+    }
+    fn derivatives_stages(&self, zs: &[f64], jac: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
+        let (d, m) = (Expansion::dim(self), Expansion::n_outputs(self));
+        let mut hessian = hessian;
+        for (i, (z, j)) in zs.chunks_exact(d).zip(jac.chunks_exact_mut(m * d)).enumerate() {
+            let y = hessian.as_ref().map(|(ys, _)| &ys[i * m..(i + 1) * m]);
+            let (gj, gh) = self.derivatives(z, y).map_err(|e| format!("compensator: {e}"))?;
+            j.copy_from_slice(&gj);
+            if let (Some(gh), Some((_, h))) = (gh, hessian.as_mut()) {
+                h[i * d * d..(i + 1) * d * d].copy_from_slice(&gh);
+            }
+        }
+        Ok(())
+    }
+    fn has_second_derivatives(&self) -> bool {
+        true
+    }
+}
+
+/// f + g, with g any [`Compensator`] over z = (x, u) with nx outputs.
 pub struct Compensated<'a> {
     pub system: &'a dyn Dynamics,
-    pub compensator: Option<Expansion<'a>>,
+    pub compensator: Option<&'a dyn Compensator>,
 }
 
 impl<'a> Compensated<'a> {
     /// Checks that g maps (x, u) ∈ R^{nx+nu} to R^{nx}.
-    pub fn new(system: &'a dyn Dynamics, compensator: Option<Expansion<'a>>) -> Result<Self, String> {
-        if let Some(g) = &compensator {
+    pub fn new(system: &'a dyn Dynamics, compensator: Option<&'a dyn Compensator>) -> Result<Self, String> {
+        if let Some(g) = compensator {
             let (nx, nu) = (system.nx(), system.nu());
             if g.dim() != nx + nu || g.n_outputs() != nx {
                 return Err(format!(
@@ -54,9 +104,16 @@ impl<'a> Compensated<'a> {
         Ok(Self { system, compensator })
     }
 
-    fn add_compensation(&self, g: &Expansion<'_>, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
-        let z: Vec<f64> = x.iter().chain(u).copied().collect();
-        let gz = g.predict_one(&z).map_err(|e| format!("compensator: {e}"))?;
+    /// The stages' points z = (x, u), row-major N × (nx + nu).
+    fn points(&self, xs: &[f64], us: &[f64]) -> Vec<f64> {
+        let (nx, nu) = (self.nx(), self.nu());
+        xs.chunks_exact(nx).zip(us.chunks_exact(nu)).flat_map(|(x, u)| x.iter().chain(u).copied()).collect()
+    }
+
+    /// `out` += g at the stages' points (`out` N × nx).
+    fn add_compensation(&self, g: &dyn Compensator, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        let mut gz = vec![0.0; out.len()];
+        g.eval_stages(&self.points(xs, us), &mut gz)?;
         out.iter_mut().zip(gz).for_each(|(o, v)| *o += v);
         Ok(())
     }
@@ -72,11 +129,8 @@ impl PredictionModel for Compensated<'_> {
     fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         self.system.step_stages(xs, us, out)?;
         check(out, "f(x, u)")?;
-        if let Some(g) = &self.compensator {
-            let (nx, nu) = (self.nx(), self.nu());
-            for ((x, u), o) in xs.chunks_exact(nx).zip(us.chunks_exact(nu)).zip(out.chunks_exact_mut(nx)) {
-                self.add_compensation(g, x, u, o)?;
-            }
+        if let Some(g) = self.compensator {
+            self.add_compensation(g, xs, us, out)?;
             check(out, "f(x, u) + g(x, u)")?;
         }
         Ok(())
@@ -97,25 +151,33 @@ impl PredictionModel for Compensated<'_> {
             Some((ys, h)) => self.system.derivatives_stages(xs, us, a, b, Some((ys, &mut **h)))?,
             None => self.system.derivatives_stages(xs, us, a, b, None)?,
         }
-        if let Some(g) = &self.compensator {
-            // One kernel row per stage for g's Jacobian and, with multipliers, its curvature.
-            let dd = (nx + nu) * (nx + nu);
-            for i in 0..xs.len() / nx {
-                let z: Vec<f64> = xs[i * nx..(i + 1) * nx].iter().chain(&us[i * nu..(i + 1) * nu]).copied().collect();
-                let y = hessian.as_ref().map(|(ys, _)| &ys[i * nx..(i + 1) * nx]);
-                let (jac, gh) = g.derivatives(&z, y).map_err(|e| format!("compensator: {e}"))?;
+        if let Some(g) = self.compensator {
+            let (n, d) = (xs.len() / nx, nx + nu);
+            let mut jac = vec![0.0; n * nx * d];
+            let mut gh = vec![0.0; if hessian.is_some() { n * d * d } else { 0 }];
+            let points = self.points(xs, us);
+            match hessian.as_ref().map(|(ys, _)| *ys) {
+                Some(ys) if g.has_second_derivatives() => g.derivatives_stages(&points, &mut jac, Some((ys, gh.as_mut_slice())))?,
+                Some(ys) => {
+                    g.derivatives_stages(&points, &mut jac, None)?;
+                    differenced_hessian(g, &points, ys, &mut gh)?;
+                }
+                None => g.derivatives_stages(&points, &mut jac, None)?,
+            }
+            for i in 0..n {
                 let (ai, bi) = (&mut a[i * nx * nx..(i + 1) * nx * nx], &mut b[i * nx * nu..(i + 1) * nx * nu]);
+                let ji = &jac[i * nx * d..(i + 1) * nx * d];
                 for r in 0..nx {
                     for k in 0..nx {
-                        ai[r * nx + k] += jac[r * (nx + nu) + k];
+                        ai[r * nx + k] += ji[r * d + k];
                     }
                     for k in 0..nu {
-                        bi[r * nu + k] += jac[r * (nx + nu) + nx + k];
+                        bi[r * nu + k] += ji[r * d + nx + k];
                     }
                 }
-                if let (Some(gh), Some((_, h))) = (gh, hessian.as_mut()) {
-                    h[i * dd..(i + 1) * dd].iter_mut().zip(gh).for_each(|(o, v)| *o += v);
-                }
+            }
+            if let Some((_, h)) = hessian.as_mut() {
+                h.iter_mut().zip(&gh).for_each(|(o, v)| *o += v);
             }
         }
         if let Some((_, h)) = &hessian {
@@ -131,7 +193,7 @@ impl PredictionModel for Compensated<'_> {
         self.system.is_affine() && self.compensator.is_none()
     }
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
-        let Some(g) = &self.compensator else {
+        let Some(g) = self.compensator else {
             self.system.rollout(x0, us, out)?;
             return check(out, "f(x, u)");
         };
@@ -145,6 +207,56 @@ impl PredictionModel for Compensated<'_> {
         }
         check(out, "f(x, u) + g(x, u)")
     }
+}
+
+/// The relative step of [`differenced_hessian`], ∛ε: it balances the central difference's
+/// truncation error O(h²) against rounding O(ε/h).
+const DIFFERENCE_STEP: f64 = 6.0554544523933395e-6;
+
+/// Σᵣ yᵣ ∇²gᵣ at every row of `zs` into `h` (N × dim²), by central differences of g's Jacobians
+/// (all N · 2 dim points in one call) and symmetrised: the curvature of a compensator that gives
+/// none. Without g's curvature the SQP on the paper's problem with an LSSVR behind a Python
+/// wrapper stopped at max_iter from every start tried, with f's curvature alone as with
+/// Gauss–Newton; with it, it converges as on the native path.
+fn differenced_hessian(g: &dyn Compensator, zs: &[f64], ys: &[f64], h: &mut [f64]) -> ModelResult {
+    let (d, m) = (g.dim(), g.n_outputs());
+    let n = zs.len() / d;
+    // Rows (i, k, ±): stage i's point moved along coordinate k; `widths` the exact z⁺ − z⁻.
+    let mut points = Vec::with_capacity(n * 2 * d * d);
+    let mut widths = Vec::with_capacity(n * d);
+    for z in zs.chunks_exact(d) {
+        for k in 0..d {
+            let step = DIFFERENCE_STEP * z[k].abs().max(1.0);
+            let (plus, minus) = (z[k] + step, z[k] - step);
+            for v in [plus, minus] {
+                points.extend(z.iter().enumerate().map(|(c, &zc)| if c == k { v } else { zc }));
+            }
+            widths.push(plus - minus);
+        }
+    }
+    let mut jac = vec![0.0; n * 2 * d * m * d];
+    g.derivatives_stages(&points, &mut jac, None)?;
+    let block = m * d;
+    for i in 0..n {
+        let (y, hi) = (&ys[i * m..(i + 1) * m], &mut h[i * d * d..(i + 1) * d * d]);
+        for k in 0..d {
+            let row = (i * d + k) * 2;
+            let (plus, minus) = (&jac[row * block..(row + 1) * block], &jac[(row + 1) * block..(row + 2) * block]);
+            for a in 0..d {
+                // ∂/∂z_k of (Jᵀy)_a = Σᵣ yᵣ ∂gᵣ/∂z_a
+                let change: f64 = (0..m).map(|r| y[r] * (plus[r * d + a] - minus[r * d + a])).sum();
+                hi[a * d + k] = change / widths[i * d + k];
+            }
+        }
+        for a in 0..d {
+            for b in 0..a {
+                let mean = 0.5 * (hi[a * d + b] + hi[b * d + a]);
+                hi[a * d + b] = mean;
+                hi[b * d + a] = mean;
+            }
+        }
+    }
+    Ok(())
 }
 
 fn check(v: &[f64], what: &str) -> ModelResult {

@@ -63,6 +63,17 @@ impl PyLssvr {
         Ok(matrix(py, jac, self.inner.n_outputs(), self.inner.n_features()))
     }
 
+    fn weighted_hessian<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let h = self.inner.weighted_hessian(&values1(&x), &values1(&y)).map_err(to_py)?;
+        let d = self.inner.n_features();
+        Ok(matrix(py, h, d, d))
+    }
+
     fn loo_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let r = py.detach(|| self.inner.loo_residuals()).map_err(to_py)?;
         Ok(matrix(py, r, self.inner.n_samples(), self.inner.n_outputs()))

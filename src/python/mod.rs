@@ -1,6 +1,7 @@
 //! pyo3 bindings: convert arrays, release the GIL, map errors. No numerical logic here.
 
 mod bounds;
+mod compensator;
 mod lssvr;
 mod mpc;
 mod systems;

@@ -1,5 +1,6 @@
 //! Bindings of the MPC: problem set-up, solves with the built-in or a Python system, and the
-//! compensator taken from an LSSVR / OnlineLSSVR core object.
+//! compensator taken from an LSSVR / OnlineLSSVR / FixedSizeLSSVR core object or a Python object
+//! following the compensator protocol.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, TryLockError};
@@ -8,12 +9,13 @@ use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use super::compensator::PyCompensator;
 use super::lssvr::{PyFixedSize, PyLssvr, PyOnline};
 use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
 use super::{shape2, values2, InvalidArgumentError, NumericalError, ReentrantSolveError};
 use crate::error::MpcError;
 use crate::lssvr::Expansion;
-use crate::mpc::{Compensated, Mode, Mpc, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
+use crate::mpc::{Compensated, Compensator, Mode, Mpc, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 use crate::systems::{Dynamics, LinearSystem, Unicycle};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -227,26 +229,31 @@ impl PyMpc {
         let lssvr_ref;
         let online_ref;
         let fixed_ref;
-        let expansion: Option<Expansion<'_>> = match compensator {
-            None => None,
+        let expansion: Option<Expansion<'_>>;
+        let python: Option<PyCompensator>;
+        (expansion, python) = match compensator {
+            None => (None, None),
             Some(c) => {
                 if let Ok(m) = c.cast::<PyLssvr>() {
                     lssvr_ref = m.get();
-                    Some(lssvr_ref.inner.expansion())
+                    (Some(lssvr_ref.inner.expansion()), None)
                 } else if let Ok(m) = c.cast::<PyOnline>() {
                     online_ref = m.get().read();
-                    Some(online_ref.expansion().map_err(super::to_py)?)
+                    (Some(online_ref.expansion().map_err(super::to_py)?), None)
                 } else if let Ok(m) = c.cast::<PyFixedSize>() {
                     fixed_ref = m.get().read();
-                    Some(fixed_ref.expansion())
+                    (Some(fixed_ref.expansion()), None)
                 } else {
-                    return Err(InvalidArgumentError::new_err(
-                        "compensator: must be an etmpc.LSSVR, etmpc.OnlineLSSVR or etmpc.FixedSizeLSSVR",
-                    ));
+                    (None, Some(PyCompensator::new(c, self.problem.nx, self.problem.nu)?))
                 }
             }
         };
-        let model = Compensated::new(self.system.dynamics(), expansion).map_err(InvalidArgumentError::new_err)?;
+        let g: Option<&dyn Compensator> = match (&expansion, &python) {
+            (Some(e), _) => Some(e),
+            (None, Some(p)) => Some(p),
+            (None, None) => None,
+        };
+        let model = Compensated::new(self.system.dynamics(), g).map_err(InvalidArgumentError::new_err)?;
         let tightening = tightening.as_deref();
         let mut inner = self.inner.lock(py)?;
         if let System::Python(s) = &self.system {
@@ -254,14 +261,16 @@ impl PyMpc {
         }
         // Ctrl-C: Python only notes the signal; the solve asks between SQP iterations.
         let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
-        let result = match self.system {
-            // A Python system needs the GIL for every call; the built-ins run without it.
-            System::Python(_) => {
+        let needs_gil = matches!(self.system, System::Python(_)) || python.is_some();
+        let result = match needs_gil {
+            // A Python system or compensator needs the GIL for every call; the built-ins run
+            // without it.
+            true => {
                 let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
                 let options = SolveOptions { mode, cancel: Some(&cancel) };
                 inner.solve_with(&options, &model, &x0, &reference, &warm, tightening)
             }
-            _ => {
+            false => {
                 let solver = &mut *inner;
                 let (model, reference, warm, interrupt) = (&model, &reference, &warm, &interrupt);
                 py.detach(|| {
@@ -275,11 +284,13 @@ impl PyMpc {
         if let Some(e) = interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
             return Err(e);
         }
-        // An exception from the user's system is raised as it was (with a note saying where).
+        // An exception from the user's system or compensator is raised as it was (with a note
+        // saying where).
         let raised = match &self.system {
             System::Python(s) => s.take_error(),
             _ => None,
-        };
+        }
+        .or_else(|| python.as_ref().and_then(PyCompensator::take_error));
         let sol = match (result, raised) {
             (Err(MpcError::Model(_)), Some(e)) => return Err(e),
             (result, _) => result.map_err(mpc_err)?,

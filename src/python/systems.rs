@@ -16,7 +16,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// A shape as numpy prints it: (2,), (2, 1).
-fn shape_text(shape: &[usize]) -> String {
+pub(super) fn shape_text(shape: &[usize]) -> String {
     match shape {
         [n] => format!("({n},)"),
         _ => format!("({})", shape.iter().map(|n| n.to_string()).collect::<Vec<_>>().join(", ")),
@@ -358,61 +358,14 @@ impl PySystem {
         })
     }
 
-    /// Calls `name(*args)`, and returns its outputs (one, or the `parts` entries of a tuple)
-    /// checked against `shapes` (alternatives per output, in row-major order).
+    /// Calls `name(*args)`, and returns its outputs checked against `shapes` (see [`call_method`]).
     fn call(
         &self,
         name: &str,
         args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>,
         shapes: &[&[Vec<usize>]],
     ) -> Result<Vec<Vec<f64>>, ModelError> {
-        Python::attach(|py| {
-            let args = pyo3::types::PyTuple::new(py, args(py)).map_err(|e| ModelError::Failed(e.to_string()))?;
-            let out = self.obj.bind(py).call_method1(name, args).map_err(|e| {
-                let message = format!("system.{name} raised {e}");
-                if let Ok(value) = e.value(py).getattr("add_note") {
-                    let _ = value.call1((format!("(raised in system.{name}, called by etmpc.MPC.solve)"),));
-                }
-                *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                ModelError::Raised(message)
-            })?;
-            let parts: Vec<Bound<'_, PyAny>> = if shapes.len() == 1 {
-                vec![out]
-            } else {
-                // An array is iterable too (by rows): only a tuple or list holds the outputs.
-                let tuple_like = out.is_instance_of::<pyo3::types::PyTuple>() || out.is_instance_of::<pyo3::types::PyList>();
-                let items: Vec<Bound<'_, PyAny>> =
-                    out.try_iter().and_then(|i| i.collect::<PyResult<_>>()).ok().filter(|_| tuple_like).ok_or_else(|| {
-                        ModelError::Invalid(format!(
-                            "system.{name} must return a tuple of {} arrays, got {}",
-                            shapes.len(),
-                            super::describe(&out)
-                        ))
-                    })?;
-                if items.len() != shapes.len() {
-                    return Err(ModelError::Invalid(format!("system.{name} must return {} arrays, got {}", shapes.len(), items.len())));
-                }
-                items
-            };
-            parts
-                .iter()
-                .zip(shapes)
-                .enumerate()
-                .map(|(k, (p, expected))| {
-                    let what = if shapes.len() == 1 { format!("system.{name}") } else { format!("output {k} of system.{name}") };
-                    let (shape, values) = float_values(p, &what).map_err(ModelError::Invalid)?;
-                    if !expected.contains(&shape) {
-                        let expected: Vec<String> = expected.iter().map(|s| shape_text(s)).collect();
-                        return Err(ModelError::Invalid(format!(
-                            "{what} returned shape {}, expected {}",
-                            shape_text(&shape),
-                            expected.join(" or ")
-                        )));
-                    }
-                    Ok(values)
-                })
-                .collect()
-        })
+        call_method(&self.obj, "system", &self.error, name, args, shapes)
     }
 
     /// The exception a method raised during the last solve, if any (taken, so reported once).
@@ -545,4 +498,65 @@ impl Dynamics for PySystem {
         out.copy_from_slice(&v[0]);
         Ok(())
     }
+}
+
+/// Calls `obj.name(*args)` under the GIL, and returns its outputs (one, or the `parts` entries of
+/// a tuple) checked against `shapes` (alternatives per output, in row-major order). What the
+/// method raised is kept in `error` for the caller (`ModelError::Raised`); errors and notes name
+/// the method as `label.name`.
+pub(super) fn call_method(
+    obj: &Py<PyAny>,
+    label: &str,
+    error: &std::sync::Mutex<Option<PyErr>>,
+    name: &str,
+    args: impl FnOnce(Python<'_>) -> Vec<Bound<'_, PyAny>>,
+    shapes: &[&[Vec<usize>]],
+) -> Result<Vec<Vec<f64>>, ModelError> {
+    Python::attach(|py| {
+        let args = pyo3::types::PyTuple::new(py, args(py)).map_err(|e| ModelError::Failed(e.to_string()))?;
+        let out = obj.bind(py).call_method1(name, args).map_err(|e| {
+            let message = format!("{label}.{name} raised {e}");
+            if let Ok(value) = e.value(py).getattr("add_note") {
+                let _ = value.call1((format!("(raised in {label}.{name}, called by etmpc.MPC.solve)"),));
+            }
+            *error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+            ModelError::Raised(message)
+        })?;
+        let parts: Vec<Bound<'_, PyAny>> = if shapes.len() == 1 {
+            vec![out]
+        } else {
+            // An array is iterable too (by rows): only a tuple or list holds the outputs.
+            let tuple_like = out.is_instance_of::<pyo3::types::PyTuple>() || out.is_instance_of::<pyo3::types::PyList>();
+            let items: Vec<Bound<'_, PyAny>> =
+                out.try_iter().and_then(|i| i.collect::<PyResult<_>>()).ok().filter(|_| tuple_like).ok_or_else(|| {
+                    ModelError::Invalid(format!(
+                        "{label}.{name} must return a tuple of {} arrays, got {}",
+                        shapes.len(),
+                        super::describe(&out)
+                    ))
+                })?;
+            if items.len() != shapes.len() {
+                return Err(ModelError::Invalid(format!("{label}.{name} must return {} arrays, got {}", shapes.len(), items.len())));
+            }
+            items
+        };
+        parts
+            .iter()
+            .zip(shapes)
+            .enumerate()
+            .map(|(k, (p, expected))| {
+                let what = if shapes.len() == 1 { format!("{label}.{name}") } else { format!("output {k} of {label}.{name}") };
+                let (shape, values) = float_values(p, &what).map_err(ModelError::Invalid)?;
+                if !expected.contains(&shape) {
+                    let expected: Vec<String> = expected.iter().map(|s| shape_text(s)).collect();
+                    return Err(ModelError::Invalid(format!(
+                        "{what} returned shape {}, expected {}",
+                        shape_text(&shape),
+                        expected.join(" or ")
+                    )));
+                }
+                Ok(values)
+            })
+            .collect()
+    })
 }
