@@ -266,3 +266,78 @@ fn check(v: &[f64], what: &str) -> ModelResult {
         Err(format!("{what} returned NaN or infinite values").into())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lssvr::{Kernel, Lssvr, LssvrParams, Rows};
+    use crate::mpc::test_cases::Lcg;
+    use crate::systems::Unicycle;
+
+    /// An LSSVR of z ∈ R⁵ with 3 outputs, fit to smooth targets.
+    fn fitted() -> Lssvr {
+        let mut rng = Lcg::new(7);
+        let z: Vec<f64> = (0..60 * 5).map(|_| 2.0 * rng.next()).collect();
+        let y: Vec<f64> = z.chunks_exact(5).flat_map(|p| [p[3] * p[2].cos(), p[0] * p[4], (p[1] - p[3]).sin()]).collect();
+        let params = LssvrParams::new(Kernel::new("rbf", 0.3).unwrap(), 1e3, true).unwrap();
+        Lssvr::fit(params, Rows::new("X", &z, 60, 5).unwrap(), Rows::new("Y", &y, 60, 3).unwrap()).unwrap()
+    }
+
+    /// The expansion with its second derivatives hidden.
+    struct FirstOrder<'a>(Expansion<'a>);
+
+    impl Compensator for FirstOrder<'_> {
+        fn dim(&self) -> usize {
+            Compensator::dim(&self.0)
+        }
+        fn n_outputs(&self) -> usize {
+            Compensator::n_outputs(&self.0)
+        }
+        fn eval_stages(&self, zs: &[f64], out: &mut [f64]) -> ModelResult {
+            self.0.eval_stages(zs, out)
+        }
+        fn derivatives_stages(&self, zs: &[f64], jac: &mut [f64], _: Option<(&[f64], &mut [f64])>) -> ModelResult {
+            self.0.derivatives_stages(zs, jac, None)
+        }
+        fn has_second_derivatives(&self) -> bool {
+            false
+        }
+    }
+
+    #[test]
+    fn differenced_jacobians_give_the_expansions_weighted_hessian() {
+        let model = fitted();
+        let (exact, first) = (model.expansion(), FirstOrder(model.expansion()));
+        let sys = Unicycle::new(0.2, 0.0).unwrap();
+        let (n, mut rng) = (4, Lcg::new(3));
+        let xs: Vec<f64> = (0..n * 3).map(|_| rng.next()).collect();
+        let us: Vec<f64> = (0..n * 2).map(|_| rng.next()).collect();
+        let ys: Vec<f64> = (0..n * 3).map(|_| 3.0 * rng.next()).collect();
+        let run = |g: &dyn Compensator| {
+            let model = Compensated::new(&sys, Some(g)).unwrap();
+            let (mut a, mut b, mut h) = (vec![0.0; n * 9], vec![0.0; n * 6], vec![0.0; n * 25]);
+            model.derivatives_stages(&xs, &us, &mut a, &mut b, Some((&ys, &mut h))).unwrap();
+            (a, b, h)
+        };
+        let ((a1, b1, h1), (a2, b2, h2)) = (run(&exact), run(&first));
+        assert_eq!((a1, b1), (a2, b2));
+        let scale = h1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = h1.iter().zip(&h2).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(scale > 0.1 && worst < 1e-7 * scale, "differenced Hessian off by {worst:e} (scale {scale:e})");
+        // Negative control: the system's curvature alone (g's left out) is far from it.
+        let mut f_only = vec![0.0; n * 25];
+        let (mut a, mut b) = (vec![0.0; n * 9], vec![0.0; n * 6]);
+        sys.derivatives_stages(&xs, &us, &mut a, &mut b, Some((&ys, &mut f_only))).unwrap();
+        let gap = h1.iter().zip(&f_only).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(gap > 1e-2 * scale);
+    }
+
+    #[test]
+    fn a_compensator_of_the_wrong_shape_is_refused() {
+        let model = fitted();
+        let e = model.expansion();
+        let planar = crate::systems::LinearSystem::new(vec![1.0, 0.0, 0.0, 1.0], 2, vec![1.0, 1.0], 1).unwrap();
+        let err = Compensated::new(&planar, Some(&e)).err().unwrap();
+        assert!(err.starts_with("compensator: maps 5 inputs to 3 outputs"), "{err}");
+    }
+}
