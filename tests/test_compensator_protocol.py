@@ -344,15 +344,18 @@ class NoJacobian:
         return np.zeros((len(Z), 3))
 
 
+BadShape = etmpc.InvalidArgumentError
+
+
 @pytest.mark.parametrize(
     "bad, error, message",
     [
-        (WrongPredict, etmpc.InvalidArgumentError, r"compensator\.predict returned shape \(20, 2\), expected \(20, 3\)"),
-        (WrongJacobian, etmpc.InvalidArgumentError, r"compensator\.jacobian returned shape \(3, 3\), expected \(3, 5\)"),
-        (WrongHessian, etmpc.InvalidArgumentError, r"compensator\.hessian returned shape \(5, 4\), expected \(5, 5\)"),
+        (WrongPredict, BadShape, r"compensator\.predict returned shape \(20, 2\), expected \(20, 3\)"),
+        (WrongJacobian, BadShape, r"compensator\.jacobian returned shape \(3, 3\), expected \(3, 5\)"),
+        (WrongHessian, BadShape, r"compensator\.hessian returned shape \(5, 4\), expected \(5, 5\)"),
         (
             WrongJacobianBatch,
-            etmpc.InvalidArgumentError,
+            BadShape,
             r"compensator\.jacobian_batch returned shape \(20, 5, 3\), expected \(20, 3, 5\)",
         ),
         (NaNPredict, etmpc.NumericalError, r"compensator\.predict returned NaN or infinite values"),

@@ -14,8 +14,8 @@ import numpy as np
 
 from . import _core
 from ._arrays import to_float
-from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .compensator import check_protocol, predict_one
+from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
 
 # The solver's defaults are the core's (one owner); MPC's signature reads them.
