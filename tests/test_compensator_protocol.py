@@ -389,3 +389,28 @@ def test_an_object_without_the_protocol_is_refused_where_it_is_given(lssvr):
     with pytest.raises(etmpc.InvalidArgumentError, match=r"^compensator: .*has no jacobian"):
         mpc._core.solve([0.0] * 3, REF, compensator=NoJacobian())
     same_solve(mpc.solve(STARTS[0], REF, compensator=lssvr), paper.mpc().solve(STARTS[0], REF, compensator=lssvr), 0)
+
+
+def test_lssvr_hessian_is_the_finite_differences_of_its_jacobian(lssvr):
+    rng, h = np.random.default_rng(2), 1e-5
+    for z in paper.pretraining_data(SETTING)[0][:4]:
+        y = rng.normal(size=3)
+        fd = np.column_stack(
+            [(lssvr.jacobian(z + e).T @ y - lssvr.jacobian(z - e).T @ y) / (2 * h) for e in np.eye(5) * h]
+        )
+        H = lssvr.hessian(z, y)
+        np.testing.assert_allclose(H, fd, atol=1e-6 * max(1.0, np.abs(H).max()))
+        np.testing.assert_array_equal(H, H.T)
+    with pytest.raises(etmpc.InvalidArgumentError, match="^y: expected 3 weights"):
+        lssvr.hessian(z, [1.0, 2.0])
+
+
+def test_the_equilibrium_input_takes_a_protocol_object(lssvr):
+    system = etmpc.Unicycle(dt=T)
+    native = etmpc.equilibrium_input(system, REF, lssvr, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
+    wrapped = etmpc.equilibrium_input(system, REF, Delegate(lssvr), u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
+    np.testing.assert_allclose(wrapped, native, rtol=0, atol=1e-12)
+    assert (
+        np.abs(native - etmpc.equilibrium_input(system, REF, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])).max()
+        > 0
+    )
