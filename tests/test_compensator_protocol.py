@@ -410,7 +410,5 @@ def test_the_equilibrium_input_takes_a_protocol_object(lssvr):
     native = etmpc.equilibrium_input(system, REF, lssvr, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
     wrapped = etmpc.equilibrium_input(system, REF, Delegate(lssvr), u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
     np.testing.assert_allclose(wrapped, native, rtol=0, atol=1e-12)
-    assert (
-        np.abs(native - etmpc.equilibrium_input(system, REF, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])).max()
-        > 0
-    )
+    nominal = etmpc.equilibrium_input(system, REF, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
+    assert np.abs(native - nominal).max() > 1e-3  # g moves it
