@@ -261,24 +261,20 @@ impl PyMpc {
         }
         // Ctrl-C: Python only notes the signal; the solve asks between SQP iterations.
         let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
+        // A Python system or compensator needs the GIL for every call; the built-ins run without it.
         let needs_gil = matches!(self.system, System::Python(_)) || python.is_some();
-        let result = match needs_gil {
-            // A Python system or compensator needs the GIL for every call; the built-ins run
-            // without it.
-            true => {
-                let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
+        let result = if needs_gil {
+            let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
+            let options = SolveOptions { mode, cancel: Some(&cancel) };
+            inner.solve_with(&options, &model, &x0, &reference, &warm, tightening)
+        } else {
+            let solver = &mut *inner;
+            let (model, reference, warm, interrupt) = (&model, &reference, &warm, &interrupt);
+            py.detach(|| {
+                let cancel = || Python::attach(|py| pending_signal(py, interrupt));
                 let options = SolveOptions { mode, cancel: Some(&cancel) };
-                inner.solve_with(&options, &model, &x0, &reference, &warm, tightening)
-            }
-            false => {
-                let solver = &mut *inner;
-                let (model, reference, warm, interrupt) = (&model, &reference, &warm, &interrupt);
-                py.detach(|| {
-                    let cancel = || Python::attach(|py| pending_signal(py, interrupt));
-                    let options = SolveOptions { mode, cancel: Some(&cancel) };
-                    solver.solve_with(&options, model, &x0, reference, warm, tightening)
-                })
-            }
+                solver.solve_with(&options, model, &x0, reference, warm, tightening)
+            })
         };
         drop(inner);
         if let Some(e) = interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
