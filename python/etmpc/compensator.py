@@ -111,10 +111,13 @@ def check_protocol(obj) -> None:
 
 def predict_one(g, z) -> np.ndarray:
     """g at one point z, shape (n,): ``g.predict_one`` where it has one (the LSSVR family's
-    low-latency path), else ``g.predict`` on one row."""
+    low-latency path), else ``g.predict`` on one row; neither raises
+    :class:`~etmpc.InvalidArgumentError`."""
     one = getattr(g, "predict_one", None)
     if callable(one):
         return np.asarray(one(z), dtype=float).reshape(-1)
+    if not callable(getattr(g, "predict", None)):
+        check_protocol(g)
     return np.asarray(g.predict(np.asarray(z, dtype=float)[None, :]), dtype=float).reshape(-1)
 
 

@@ -638,7 +638,6 @@ class MPC:
             x0, x̂_1, … x̂_K.
         """
         comp = self.compensator if _is_default(compensator) else compensator
-        _compensator_core(comp)
         x = to_float("x0", x0).reshape(-1)
         if x.shape != (self.nx,) or not np.all(np.isfinite(x)):
             raise InvalidArgumentError(f"x0: needs {self.nx} finite entries, got shape {np.shape(x0)}")

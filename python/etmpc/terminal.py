@@ -420,8 +420,11 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
     if start.shape != (m,) or not np.all(np.isfinite(start)):
         raise InvalidArgumentError(f"u0: needs {m} finite entries")
     g = compensator if compensator is not None and getattr(compensator, "n_samples_", 1) > 0 else None
-    if g is not None:
+    # predict_one or the protocol's predict (see compensator.predict_one), and a Jacobian
+    if g is not None and not callable(getattr(g, "predict_one", None)):
         check_protocol(g)
+    if g is not None and not callable(getattr(g, "jacobian", None)):
+        raise InvalidArgumentError(f"compensator: needs jacobian(z); {type(g).__name__} has none")
 
     def residual(v):
         out = np.asarray(_call_system(system, "f", "equilibrium_input", r, v), dtype=float).reshape(-1)
