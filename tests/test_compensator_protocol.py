@@ -412,3 +412,18 @@ def test_the_equilibrium_input_takes_a_protocol_object(lssvr):
     np.testing.assert_allclose(wrapped, native, rtol=0, atol=1e-12)
     nominal = etmpc.equilibrium_input(system, REF, u_min=UNICYCLE["u_min"], u_max=UNICYCLE["u_max"])
     assert np.abs(native - nominal).max() > 1e-3  # g moves it
+
+
+def test_a_single_output_regressors_1d_outputs_are_taken():
+    # LSSVR fit on 1-D y predicts (k,): the 1-D forms are accepted for one output
+    rng = np.random.default_rng(4)
+    Z = rng.uniform([-2, -1], [2, 1], size=(80, 2))
+    g = etmpc.LSSVR(gamma=0.5, c=1e4).fit(Z, 0.2 * np.sin(Z[:, 0]) * Z[:, 1])
+    assert g.predict(Z[:3]).shape == (3,)
+    mpc = etmpc.MPC(
+        etmpc.LinearSystem([[1.0]], [[0.2]]), horizon=10, Q=[[1.0]], R=[[0.1]], P=[[1.0]], u_min=[-1], u_max=[1]
+    )
+    native = mpc.solve([1.5], [0.0], compensator=g)
+    wrapped = mpc.solve([1.5], [0.0], compensator=DelegateWithHessian(g))
+    same_solve(native, wrapped)
+    assert wrapped.iterations == native.iterations > 1  # curved: an SQP, not one QP
