@@ -427,3 +427,62 @@ def test_a_single_output_regressors_1d_outputs_are_taken():
     wrapped = mpc.solve([1.5], [0.0], compensator=DelegateWithHessian(g))
     same_solve(native, wrapped)
     assert wrapped.iterations == native.iterations > 1  # curved: an SQP, not one QP
+
+
+# --- a learner of your own in the loop ----------------------------------------------------------
+
+
+class LearningDelegate(Delegate):
+    """A learner that is not an etmpc model: an OnlineLSSVR behind the protocol (no hessian:
+    the core differences its Jacobians), learning through update/extend/clear."""
+
+    def __init__(self, model, learn=True):
+        super().__init__(model)
+        self.learn = learn
+
+    @property
+    def n_samples_(self):
+        return self.model.n_samples_
+
+    def update(self, z, d):
+        self._count("update")
+        if self.learn:
+            self.model.update(z, d)
+
+    def extend(self, Z, D):
+        self.model.extend(Z, D)
+
+    def clear(self):
+        self.model.clear()
+
+
+def _learned_run(learner, steps=10):
+    Z, D = paper.pretraining_data(SETTING)
+    plant = etmpc.Unicycle(dt=T, delta=SETTING.delta)
+    ctrl = etmpc.EventTriggeredMPC(paper.mpc(), etmpc.PeriodicTrigger(), learner=learner, pretrain=(Z[:60], D[:60]))
+    return etmpc.simulate(plant, ctrl, [0, 0, 0], steps, REF)
+
+
+def test_a_learner_behind_the_protocol_learns_in_the_loop_like_the_native_one():
+    native = _learned_run(etmpc.OnlineLSSVR(window=80, gamma=0.2, c=1e4))
+    wrapper = LearningDelegate(etmpc.OnlineLSSVR(window=80, gamma=0.2, c=1e4))
+    wrapped = _learned_run(wrapper)
+    assert wrapper.calls["update"] == 10 and wrapper.model.n_samples_ == 70  # 60 pre-trained + 10 steps
+    # the same plans (to the differenced Hessian's accuracy: 2e-14 measured), so the same one-step errors
+    np.testing.assert_allclose(wrapped.inputs, native.inputs, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(wrapped.disturbance_predicted, native.disturbance_predicted, rtol=0, atol=1e-8)
+    # Negative control: a learner that drops its updates predicts the plant worse than one that learns.
+    frozen = _learned_run(LearningDelegate(etmpc.OnlineLSSVR(window=80, gamma=0.2, c=1e4), learn=False))
+    err = lambda r: np.linalg.norm(r.disturbance - r.disturbance_predicted, axis=1)[3:].mean()  # noqa: E731
+    assert err(frozen) > 5 * err(wrapped)  # 17x measured
+
+
+def test_a_learner_without_the_learning_methods_is_named():
+    class PredictOnly(Delegate):
+        n_samples_ = 0
+
+    mpc = paper.mpc()
+    with pytest.raises(etmpc.InvalidArgumentError, match="^learner: .*PredictOnly has no update, extend, clear"):
+        etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=PredictOnly(None))
+    with pytest.raises(etmpc.InvalidArgumentError, match="^learner: .* has no predict, jacobian, update"):
+        etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=object())

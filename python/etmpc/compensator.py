@@ -45,13 +45,18 @@ import numpy as np
 
 from .errors import InvalidArgumentError
 
-__all__ = ["Compensator", "CompensatedSystem", "compensated", "check_protocol", "predict_one"]
+__all__ = ["Compensator", "CompensatedSystem", "compensated", "check_protocol", "check_learner", "predict_one"]
 
 
 REQUIRED = ("predict", "jacobian")
 """The methods every compensator has."""
 OPTIONAL = ("predict_batch", "jacobian_batch", "hessian", "hessian_batch")
 """The methods the MPC uses where a compensator has them."""
+LEARNER = ("update", "extend", "clear")
+"""What a compensator learned in the loop (``EventTriggeredMPC(learner=...)``) has besides
+:data:`REQUIRED`: ``update(z, d)`` one transition, ``extend(Z, D)`` several (the pre-training),
+``clear()`` back to no data, and the attribute ``n_samples_`` (0 while it has no data, when the
+controller predicts with the nominal model)."""
 
 
 @runtime_checkable
@@ -106,6 +111,19 @@ def check_protocol(obj) -> None:
         raise InvalidArgumentError(
             f"compensator: must be an etmpc.LSSVR, OnlineLSSVR, FixedSizeLSSVR or an object with predict(Z) and "
             f"jacobian(z) (etmpc.compensator.Compensator); {type(obj).__name__} has no {' or '.join(missing)}"
+        )
+
+
+def check_learner(obj) -> None:
+    """Raises :class:`~etmpc.InvalidArgumentError` naming what ``obj`` lacks of a learner: the
+    :class:`Compensator` methods, :data:`LEARNER` and ``n_samples_``."""
+    missing = missing_methods(obj) + [name for name in LEARNER if not callable(getattr(obj, name, None))]
+    if not hasattr(obj, "n_samples_"):
+        missing.append("n_samples_")
+    if missing:
+        raise InvalidArgumentError(
+            f"learner: must be an etmpc.OnlineLSSVR, FixedSizeLSSVR or an object with predict(Z), jacobian(z), "
+            f"update(z, d), extend(Z, D), clear() and n_samples_; {type(obj).__name__} has no {', '.join(missing)}"
         )
 
 

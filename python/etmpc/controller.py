@@ -19,7 +19,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ._arrays import real_vector
-from .compensator import predict_one
+from .compensator import check_learner, predict_one
 from .errors import ConcurrentUseError, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
@@ -63,10 +63,13 @@ class EventTriggeredMPC:
     trigger : PaperTrigger | MeasuredErrorTrigger | PeriodicTrigger
         The event rule (anything with ``reset()``, ``solved(x_err)`` and ``check(x_err, e)``).
         Its ``bound`` is refreshed with the ε estimate at every step when a learner is used.
-    learner : OnlineLSSVR or FixedSizeLSSVR, optional
+    learner : OnlineLSSVR, FixedSizeLSSVR or a learning Compensator, optional
         The compensator g, learned online from (x_k, u_k) → x_(k+1) − f(x_k, u_k) (a
         :class:`~etmpc.FixedSizeLSSVR` learns by ``partial_fit`` and keeps what it learned early;
-        a window forgets what left it); None gives the
+        a window forgets what left it). Any other regressor follows
+        :class:`~etmpc.compensator.Compensator` and has ``update(z, d)``, ``extend(Z, D)``,
+        ``clear()`` and ``n_samples_`` (:data:`etmpc.compensator.LEARNER`); the MPC then calls its
+        methods at every solve. None gives the
         standard event-triggered MPC on the MPC's own model (f, or f + the fixed ``compensator``
         the MPC was made with). :meth:`reset` empties it and gives it
         ``pretrain`` again, so that a reused controller repeats its run.
@@ -149,7 +152,8 @@ class EventTriggeredMPC:
     ------
     InvalidArgumentError
         A trigger without ``reset``/``solved``/``check``, a learner that is not an
-        :class:`~etmpc.OnlineLSSVR` or :class:`~etmpc.FixedSizeLSSVR`, pre-training data of the
+        :class:`~etmpc.OnlineLSSVR`, a :class:`~etmpc.FixedSizeLSSVR` or a learner with the
+        methods named above (the error names those it lacks), pre-training data of the
         wrong shape, or a bad option.
 
     Examples
@@ -178,7 +182,7 @@ class EventTriggeredMPC:
         self,
         mpc,
         trigger,
-        learner: OnlineLSSVR | FixedSizeLSSVR | None = None,
+        learner: Any = None,
         terminal_controller=None,
         eps_safety: float = 1.5,
         eps_window: int = 20,
@@ -209,9 +213,7 @@ class EventTriggeredMPC:
         if isinstance(eps_window, bool) or not isinstance(eps_window, (int, np.integer)) or not 0 < eps_window <= 1e9:
             raise InvalidArgumentError(f"eps_window: must be an integer in 1 … 10⁹, got {eps_window!r}")
         if learner is not None and not isinstance(learner, (OnlineLSSVR, FixedSizeLSSVR)):
-            raise InvalidArgumentError(
-                f"learner: must be an etmpc.OnlineLSSVR, an etmpc.FixedSizeLSSVR or None, got {type(learner).__name__}"
-            )
+            check_learner(learner)
         from .bounds import Trigger
 
         if not isinstance(trigger, Trigger):
