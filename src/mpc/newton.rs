@@ -15,8 +15,8 @@ use super::tuning::{AT_BOUND, LOOSE_BOUND, REDUCED_HESSIAN_FLOOR};
 
 /// What the next QP would be built from: the iterate (x₀ … x_N, u), per stage the Jacobians
 /// (row-major), f̂ at the iterate and the Lagrangian's curvature over (x_k, u_k) (None:
-/// Gauss–Newton), and the pinned inputs (`pinned[k·nu + c]`: input c of stage k sits at a bound
-/// the last QP held active).
+/// Gauss–Newton), and the pinned inputs (`pinned[k·nu + c]`: the last QP held input c of stage k
+/// at a bound, the nearer of its two).
 pub(crate) struct NextQp<'a> {
     pub x: &'a [f64],
     pub u: &'a [f64],
@@ -104,7 +104,7 @@ pub(crate) fn newton_step(
             g_u[k][a * d..(a + 1) * d].copy_from_slice(&g[(nx + a) * d..(nx + a + 1) * d]);
             grad_u[k][a] = grad[nx + a];
         }
-        // Pinned inputs move onto their bound (they sit within `AT_BOUND` of it), by a step fixed
+        // Pinned inputs move onto their bound (the nearer one: the QP's), by a step fixed
         // in advance: its terms join the gradient, and their rows and columns drop out of the
         // solve.
         let is_pinned = |a: usize| pinned[k * nu + a];
@@ -395,6 +395,16 @@ mod tests {
         let plan: Vec<f64> = (0..18).map(|i| off.x[3 + i] + step_off[12 + i]).collect();
         assert!(relative_gap(&s_off.z[12..], &plan) <= 1e-12, "{}", relative_gap(&s_off.z[12..], &plan));
         assert!(relative_gap(&s_off.dyn_duals, &duals_off) <= 1e-10);
+        // Held far off its bound (where a shortened line search left it), it moves onto it just
+        // the same: the dense solve with the gap 0.3 fixed.
+        let mut far = k.clone();
+        far.u[v] = 0.7;
+        let (step_far, duals_far, _) = dense_kkt_fixed(&far, &[(v, 0.3)]);
+        let s_far = newton(&far, &pinned).expect("held at its bound from 0.3 below it");
+        assert_eq!(s_far.z[v], 1.0);
+        let plan_far: Vec<f64> = (0..18).map(|i| far.x[3 + i] + step_far[12 + i]).collect();
+        assert!(relative_gap(&s_far.z[12..], &plan_far) <= 1e-12, "{}", relative_gap(&s_far.z[12..], &plan_far));
+        assert!(relative_gap(&s_far.dyn_duals, &duals_far) <= 1e-10);
         // Negative control: the same step with the input left where it was misses the states.
         let (step_stay, _, _) = dense_kkt(&off, &[v]);
         let stay: Vec<f64> = (0..18).map(|i| off.x[3 + i] + step_stay[12 + i]).collect();

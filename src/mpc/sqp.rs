@@ -232,6 +232,11 @@ struct Adaptive {
     relax_boxes: bool,
     /// Inputs held at a bound by the last QP, and still there.
     pinned: Vec<bool>,
+    /// Inputs held at a bound by the last QP and nearer it than the other bound, wherever the
+    /// line search left them: the Riccati recursion fixes them on it (an exact step of a fixed
+    /// variable), so the next QP's solution is certified with that active set even when a
+    /// shortened step or the QP's accuracy left them off it.
+    held: Vec<bool>,
     /// The line search's filter (made at the first line search, from its violation).
     filter: Option<Filter>,
     /// The last line search shortened the step (the next one relaxes the filter's merit bound).
@@ -517,6 +522,7 @@ impl Mpc {
             // before it.
             relax_boxes: self.qp.has_state_bounds() && within_boxes(&self.problem, &it.x[nx..], radii, RELAX_MARGIN),
             pinned: vec![false; n * nu],
+            held: vec![false; n * nu],
             filter: None,
             shortened: false,
             equilibrate: false,
@@ -631,8 +637,7 @@ impl Mpc {
         }
         let pb = &self.problem;
         let (nx, n) = (pb.nx, pb.horizon);
-        let next =
-            NextQp { x: &it.x, u: &it.u, a: &lin.a, b: &lin.b, f: &lin.f, curvature: lin.curvature.as_deref(), pinned: &adapt.pinned };
+        let next = NextQp { x: &it.x, u: &it.u, a: &lin.a, b: &lin.b, f: &lin.f, curvature: lin.curvature.as_deref(), pinned: &adapt.held };
         let state_bounds = |k: usize, c: usize| {
             let r = radii.map_or(0.0, |r| r[k]);
             (pb.x_min[c] + r, pb.x_max[c] - r)
@@ -921,8 +926,11 @@ impl Mpc {
 
     /// Pinned inputs, the terminal price and the next QP's accuracy after an iteration.
     fn update(&self, adapt: &mut Adaptive, it: &Iterate, out: &QpOutcome, step: f64, scale: f64, finest: f64) {
+        let nu = self.problem.nu;
         for (i, active) in out.input_active.iter().enumerate() {
             adapt.pinned[i] = active.is_some_and(|b| (it.u[i] - b).abs() <= AT_BOUND * (1.0 + b.abs()));
+            let (lo, hi) = (self.problem.u_min[i % nu], self.problem.u_max[i % nu]);
+            adapt.held[i] = active.is_some_and(|b| (it.u[i] - b).abs() <= (it.u[i] - if b == hi { lo } else { hi }).abs());
         }
         let largest = out.dyn_duals.iter().fold(out.max_bound_dual.max(out.cone_dual.abs()), |m, v| m.max(v.abs()));
         adapt.violation_price = (VIOLATION_PRICE_FACTOR * (1.0 + largest)).clamp(VIOLATION_PRICE_RANGE.0, adapt.price_cap);
