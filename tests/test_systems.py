@@ -163,8 +163,13 @@ def test_a_per_stage_python_system_gives_the_batched_result_and_evaluates_no_poi
     sol = etmpc.MPC(per_stage, **setup).solve([0.6, 0.5, 0, 0], np.zeros(4))
     assert sol.iterations == batched.iterations
     np.testing.assert_allclose(sol.inputs, batched.inputs, atol=1e-10)
-    # the final rollout revisits plan points; the SQP itself evaluated none twice
-    assert_no_point_in_two_calls(per_stage.points[: -setup["horizon"]])
+    # The final rollout revisits plan points; the SQP itself evaluated none twice, apart from the
+    # first stages while bounds hold their inputs (x0 is fixed and a bound-held input sits exactly
+    # on its bound at every iterate, so those stages' points repeat).
+    bounds = {float(setup["u_min"][0]), float(setup["u_max"][0])}
+    held = {p for call in per_stage.points for p in call if p[4] in bounds}
+    assert held, "the first stages' inputs are held at a bound here (else this exclusion is void)"
+    assert_no_point_in_two_calls([call - held for call in per_stage.points[: -setup["horizon"]]])
 
 
 def test_a_python_system_with_hessian_takes_the_built_in_systems_exact_newton_steps():
