@@ -394,6 +394,15 @@ def test_the_lqr_default_stabilises_the_linearisation_and_matches_scipy():
     np.testing.assert_allclose(h([1.0, -1.0]), -K @ [1.0, -1.0])
     clipped = etmpc.lqr_terminal_controller(etmpc.LinearSystem(A, B), Q, R, [0.0, 0.0], u_min=[-0.5], u_max=[0.5])
     assert clipped([10.0, 0.0])[0] == -0.5
+    # its terminal radius is the ball where it does not saturate: on its boundary, along K, h
+    # reaches the bound; an unbounded input never saturates; a u_ref on its bound leaves none
+    r = clipped.terminal_radius
+    assert r == pytest.approx(0.5 / np.linalg.norm(K))
+    along = K[0] / np.linalg.norm(K[0])
+    assert abs(clipped(r * along)[0]) == pytest.approx(0.5) and abs(clipped(1.01 * r * along)[0]) == 0.5
+    assert h.terminal_radius == np.inf
+    on_bound = etmpc.lqr_terminal_controller(etmpc.LinearSystem(A, B), Q, R, [0.0, 0.0], [0.5], [-0.5], [0.5])
+    assert on_bound.terminal_radius == 0.0
     # an uncontrollable unstable mode is reported
     with pytest.raises(etmpc.InvalidArgumentError, match="^system:"):
         etmpc.lqr_terminal_controller(

@@ -369,6 +369,9 @@ def test_objects_of_the_wrong_kind_are_refused_when_the_controller_is_made():
         ({"mpc": None}, "^mpc: must be an etmpc.MPC"),
         ({"constants": {}}, "^constants: must be an etmpc.Constants"),
         ({"terminal_controller": 5}, "^terminal_controller: must be a function"),
+        ({"terminal_radius": -1.0}, "^terminal_radius: must be a radius >= 0 or 'auto'"),
+        ({"terminal_radius": float("nan")}, "^terminal_radius: must be a radius"),
+        ({"terminal_radius": "big"}, "^terminal_radius: must be a radius"),
         ({"eps_window": 2**64}, "^eps_window: must be an integer in"),
         ({"eps_safety": "x"}, "^eps_safety:"),
     ]:

@@ -62,20 +62,77 @@ def test_at_rest_the_learned_controller_stops_solving_and_the_rules_as_written_d
     assert np.all(np.abs(quiet.states[:, 0]) <= X_BOX[1][0])
 
 
+def steps_since_solve(res) -> np.ndarray:
+    """j of each step's decision: the steps since the last solve, minus one (-1 at a solve's own
+    step is never checked: the first step solves)."""
+    j, last = np.zeros(len(res.triggered), dtype=int), 0
+    for k, solved in enumerate(res.triggered):
+        j[k] = k - last - 1
+        if solved:
+            last = k
+    return j
+
+
+def lqr_unsaturated_radius(model, Q, R, u_bound):
+    """The default h's terminal radius by scipy's DARE: the ball where |K x| ≤ u_bound."""
+    from scipy.linalg import solve_discrete_are
+
+    A, B = (np.atleast_2d(np.asarray(M, float)) for M in model.jacobians(np.zeros(2), np.zeros(1)))
+    B = B.reshape(2, 1)
+    P = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return u_bound / np.linalg.norm(K[0])
+
+
 def test_every_quiet_step_lies_in_the_ball_the_analysis_gives(setting):
     """ρ recomputed from the constants and the bound in force at each step (independently of the
-    trigger): each quiet step has ‖x − r*‖ ≤ ρ; each step inside ρ with the error small was quiet."""
+    trigger): each quiet step has ‖x − r*‖ ≤ ρ, or at a lapse (j ≥ N) ≤ min(ρ growth(N)^(1/w),
+    D, r_h) with r_h the LQR's unsaturated ball (design note 21); no step outside is quiet."""
     res, c = setting(1e-9)
     rules = np.array(res.trigger_rules)
     assert (rules == "quiet").sum() >= 30
     rho = (c.lz[0] * res.eps / (0.5 * c.alpha)) ** (1 / c.w)
+    growth = (c.lfhat**N - 1) / (c.lfhat - 1)
+    r_h = lqr_unsaturated_radius(pendulum(1.0, 0.0), np.diag([10.0, 1.0]), np.array([[0.1]]), 3.0)
+    lapse = np.maximum(rho, np.minimum(np.minimum(rho * growth ** (1 / c.w), 0.4), r_h))
+    radius = np.where(steps_since_solve(res) >= N, lapse, rho)
     norms = np.linalg.norm(res.states[:-1], axis=1)
     quiet = rules == "quiet"
     np.testing.assert_allclose(res.trigger_sides[quiet, 0], norms[quiet], rtol=1e-12)
-    np.testing.assert_allclose(res.trigger_sides[quiet, 1], rho[quiet], rtol=1e-9)
-    assert np.all(norms[quiet] <= rho[quiet])
+    np.testing.assert_allclose(res.trigger_sides[quiet, 1], radius[quiet], rtol=1e-9)
+    assert np.all(norms[quiet] <= radius[quiet])
     # outside it, no step is quiet
-    assert not np.any(quiet & (norms > rho))
+    assert not np.any(quiet & (norms > radius))
+
+
+def test_at_rest_a_spent_plan_goes_on_with_h_and_without_a_terminal_radius_it_lapses():
+    """The example's pendulum under default settings (relative κ, safety on): once settled, no
+    solve in its last 30 steps, the lapses quiet within the lapse radius; the negative control,
+    terminal_radius=0, re-solves at the lapses (design note 21)."""
+    import kappa_systems
+
+    s = kappa_systems.pendulum(steps=80)
+    with_h = s.run("lssvr_etmpc")
+    without = s.run("lssvr_etmpc", terminal_radius=0.0)
+    j = steps_since_solve(with_h)
+    assert with_h.triggered[-30:].sum() == 0
+    lapsed = j >= N
+    assert np.any(lapsed[-30:]), "the last 30 steps include a spent plan"
+    assert all(r == "quiet" for r in np.array(with_h.trigger_rules)[lapsed])
+    assert "horizon_lapse" in without.trigger_rules[-30:]
+    # the same control quality (h near r* is what the re-solve would apply)
+    assert with_h.closed_loop_cost() == pytest.approx(without.closed_loop_cost(), rel=0.01)
+    # each quiet lapse's radius, recomputed: min(ρ growth(N)^(1/w), D = 0.4, r_h), at least ρ
+    k = with_h.constants
+    rho = (k["lz"][0] * with_h.eps / (kappa_systems.SIGMA * k["alpha"])) ** (1 / k["w"])
+    growth = (k["lfhat"] ** np.arange(N + 2) - 1) / (k["lfhat"] - 1)
+    r_h = lqr_unsaturated_radius(s.model, np.diag([10.0, 1.0]), np.array([[0.1]]), 3.0)
+    radius = np.maximum(rho, np.minimum(np.minimum(rho * growth[N] ** (1 / k["w"]), 0.4), r_h))
+    quiet_lapse = lapsed & (np.linalg.norm(with_h.states[:-1], axis=1) > rho)
+    assert quiet_lapse.sum() >= 2, "lapses quiet outside ρ, where the rule as before forced them"
+    np.testing.assert_allclose(with_h.trigger_sides[quiet_lapse, 1], radius[quiet_lapse], rtol=1e-9)
+    # after the lapse the error is measured against f̂ run on with h: within Lemma 1's growth
+    assert np.all(with_h.prediction_errors[lapsed] <= growth[np.minimum(j, N) + 1][lapsed] * with_h.eps[lapsed])
 
 
 def test_a_quiet_region_wider_than_the_constants_box_is_void_and_the_nominal_controller_holds(setting):

@@ -22,9 +22,11 @@ def _rule(lfhat=2.0, kappa_rel=1e-2):
     return SafetyRule(on=True, box=(consts.x_min, consts.x_max), threshold="margin", constants=consts, horizon=5)
 
 
-def _run(x, plan_states, since, error_sum):
-    return SimpleNamespace(plan=SimpleNamespace(states=np.asarray(plan_states, float)), since=since,
-                           states=[np.asarray(x, float)], reference=np.zeros(2), error_sum=error_sum)  # fmt: skip
+def _run(x, plan_states, since, error_sum, beyond=()):
+    """A run's state as the rule reads it: the plan's states, then those f̂ and h predict beyond."""
+    xs = [np.asarray(p, float) for p in [*plan_states, *beyond]]
+    return SimpleNamespace(prediction=lambda k: xs[k], since=since, states=[np.asarray(x, float)],
+                           reference=np.zeros(2), error_sum=error_sum)  # fmt: skip
 
 
 def test_margin_allows_the_error_that_keeps_the_next_planned_state_in_the_box_by_hand():
@@ -41,8 +43,8 @@ def test_margin_allows_the_error_that_keeps_the_next_planned_state_in_the_box_by
     far = [0.5, 0.0]
     assert rule.allowed_error(_run(far, plan, 1, 0.01), 0.1) == pytest.approx(0.01 + 1e-9 * (1 + 0.5))
     assert rule.allowed_error(_run(far, plan, 1, 5.0), 0.1) == pytest.approx(0.1)
-    # the plan spent: its last state stands for the next one
-    assert rule.allowed_error(_run(x, plan, 5, 0.0), 0.1) == pytest.approx((1.0 - 0.1) / 2.0)
+    # the plan spent: the state f̂ and h predict next, 0.4 from the face x0 = 1
+    assert rule.allowed_error(_run(x, plan, 5, 0.0, beyond=[[0.6, 0.0]]), 0.1) == pytest.approx((0.4 - 0.1) / 2.0)
 
 
 def test_the_auto_threshold_is_margin_with_constants_and_measured_without():

@@ -81,6 +81,13 @@ class EventTriggeredMPC:
         linearisation at rest is not stabilisable), else
         :func:`~etmpc.terminal.lqr_terminal_controller` of the MPC's Q and R at (r*, u_ref)
         (u_ref, with a warning, where the linearisation at the reference is not stabilisable).
+    terminal_radius : float or "auto", default "auto"
+        The radius around r* within which h holds the state. A bound-based trigger's horizon
+        lapse is quiet within it, capped by ρ(ε)·growth(N)^(1/w) and ``quiet_limit`` (the
+        trigger's ``lapse_radius``; design note 21): once the plan is spent at rest, h goes on
+        instead of a re-solve that the error bound says cannot improve on it. ``"auto"``: h's
+        attribute ``terminal_radius`` where it has one (the default LQR's is the ball where it
+        does not saturate), else 0, which forces every lapse outside the quiet region ρ(ε).
     eps_safety : float, default 1.5
         ε is ``eps_safety`` (≥ 1) × the largest measured one-step error ‖x_(k+1) − f̂(x_k, u_k)‖
         over the last ``eps_window`` steps (before those, from the learner's leave-one-out
@@ -184,6 +191,7 @@ class EventTriggeredMPC:
         trigger,
         learner: Any = None,
         terminal_controller=None,
+        terminal_radius: float | str = "auto",
         eps_safety: float = 1.5,
         eps_window: int = 20,
         tighten: bool = False,
@@ -206,6 +214,12 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(
                 f"terminal_controller: must be a function h(x) -> u or None, got {type(terminal_controller).__name__}"
             )
+        if terminal_radius != "auto" and (
+            isinstance(terminal_radius, bool)
+            or not isinstance(terminal_radius, (int, float, np.integer, np.floating))
+            or not terminal_radius >= 0
+        ):
+            raise InvalidArgumentError(f"terminal_radius: must be a radius >= 0 or 'auto', got {terminal_radius!r}")
         if isinstance(eps_safety, bool) or not isinstance(eps_safety, (int, float, np.integer, np.floating)):
             raise InvalidArgumentError(f"eps_safety: must be a finite factor >= 1, got {eps_safety!r}")
         if not (math.isfinite(eps_safety) and eps_safety >= 1.0):
@@ -224,6 +238,8 @@ class EventTriggeredMPC:
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
         """h(x) as given (None: the default, chosen at each :meth:`reset`)."""
+        self.terminal_radius = terminal_radius if terminal_radius == "auto" else float(terminal_radius)
+        """The radius within which h holds the state, as given ("auto": h's own, else 0)."""
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
         self.constants = constants
         """The constants, as given (or None)."""
@@ -362,6 +378,13 @@ class EventTriggeredMPC:
             u_ref=ur,
             u_ref_equilibrium=equilibrium,
         )
+        self._set_terminal_radius(self._run)
+
+    def _set_terminal_radius(self, run) -> None:
+        """Gives the trigger the radius within which the run's h holds the state."""
+        if hasattr(self.trigger, "terminal_radius"):
+            given = self.terminal_radius
+            self.trigger.terminal_radius = float(getattr(run.h, "terminal_radius", 0.0)) if given == "auto" else given
 
     def _equilibrium(self, reference, learner):
         mpc = self.mpc
@@ -524,7 +547,9 @@ class EventTriggeredMPC:
         self._assumptions.check_box(run, x)
         if learner is not None and hasattr(trig, "bound"):
             trig.bound = run.eps
-        e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.predicted()))
+        if run.plan is not None:
+            self._extend_prediction(run, run.since + 1)
+        e = 0.0 if run.plan is None else float(np.linalg.norm(x - run.prediction(run.since)))
         bound = getattr(trig, "bound", None)
         allowed = self._safety.allowed_error(run, bound) if run.plan is not None else math.nan
         if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
@@ -547,6 +572,7 @@ class EventTriggeredMPC:
             comp = self._compensator()
             if run.u_ref_equilibrium and comp is not None:
                 run.set_u_ref(self._learned_equilibrium(run, comp))
+                self._set_terminal_radius(run)
             options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
             if run.plan is None:
                 # A real-time iteration improves the plan in force; with none yet (the first step of
@@ -562,7 +588,7 @@ class EventTriggeredMPC:
             # A plan that misses its constraints (state box, terminal set) still starts from the
             # measured state and beats the stale one; a failed QP's plan is only the old guess.
             if sol.status != Status.QP_FAILED or run.plan is None:
-                run.plan, run.since, run.error_sum = sol, 0, 0.0
+                run.plan, run.since, run.error_sum, run.beyond = sol, 0, 0.0, []
             trig.solved(x_err)
         # control law (13): the rest of the plan, then the terminal controller
         assert run.plan is not None  # the first step always solves
@@ -573,6 +599,7 @@ class EventTriggeredMPC:
         run.retry = None
         run.allowed.append(allowed)
         run.record(decision, e, float(getattr(trig, "bound", math.nan)), solve_t, solve_it, solve_st, u)
+        run.preds.append(run.prediction(run.since + 1))
         run.u_refs.append(run.u_ref.copy())
         run.since += 1
         run.pending = True
@@ -588,6 +615,16 @@ class EventTriggeredMPC:
         that the constants scaled by κ count as harmless). Each also raised an
         :class:`~etmpc.errors.AssumptionWarning` once, when it first failed. Empty before a run and when none failed."""
         return {} if self._run is None else dict(self._run.violations)
+
+    def _extend_prediction(self, run, k: int) -> None:
+        """Makes x̂(s + k|s) available: once the plan is spent, the prediction model f̂ runs on
+        with control law (13)'s h, so that the errors after a quiet horizon lapse are measured
+        against what f̂ and h predict (not against the plan's last state)."""
+        xs = run.plan.states
+        while len(xs) + len(run.beyond) <= k:
+            last = run.beyond[-1] if run.beyond else xs[-1]
+            u = np.clip(self._terminal_input(run, last), self.mpc.u_min, self.mpc.u_max)
+            run.beyond.append(self.mpc.predict(last, u[None, :], compensator=self._compensator())[-1])
 
     def _terminal_input(self, run, x) -> np.ndarray:
         """h(x) once the plan has run out, checked (a wrong size or NaN would surface far from
@@ -697,6 +734,8 @@ class _Run:
     """The decision of a step that raised before acting: the next step acts on it."""
     model_error: float = 0.0
     assumed_bound: float = math.inf
+    beyond: list = field(default_factory=list)
+    """x̂ after the plan in force is spent (f̂ run on with h), as far as the run has needed them."""
     states: list = field(default_factory=list)
     inputs: list = field(default_factory=list)
     triggered: list = field(default_factory=list)
@@ -728,11 +767,12 @@ class _Run:
         if isinstance(self.h, _Lqr):
             self.h = replace(self.h, u_ref=u_ref)
 
-    def predicted(self) -> np.ndarray:
-        """x̂(k|s) from the plan in force (its last state once the plan is spent)."""
+    def prediction(self, k: int) -> np.ndarray:
+        """x̂(s + k|s) of the plan in force, k steps after its solve at s (beyond its horizon as
+        far as the controller has extended it with h)."""
         assert self.plan is not None  # predictions start with the first plan
         xs = self.plan.states
-        return xs[self.since] if self.since < len(xs) else xs[-1]
+        return xs[k] if k < len(xs) else self.beyond[k - len(xs)]
 
     def record(self, decision, e, bound, solve_t, solve_it, solve_st, u):
         if not self.preds:
@@ -747,5 +787,3 @@ class _Run:
         self.iters.append(solve_it)
         self.statuses.append(solve_st)
         self.inputs.append(u)
-        xs = self.plan.states
-        self.preds.append(xs[self.since + 1] if self.since + 1 < len(xs) else xs[-1])

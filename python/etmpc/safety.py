@@ -155,8 +155,7 @@ class SafetyRule:
         if not self.on or bound is None:
             return math.nan
         if self.threshold == "margin":
-            states = run.plan.states
-            nxt = states[min(run.since + 1, len(states) - 1)]
+            nxt = run.prediction(run.since + 1)
             lo, hi = self.box
             margin = float(np.min(np.minimum(nxt - lo, hi - nxt)))
             allowed = max(0.0, (margin - float(bound)) / max(float(self.constants.lfhat), 1e-12))

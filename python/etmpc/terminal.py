@@ -177,6 +177,18 @@ class _Lqr:
     def __call__(self, x):
         return np.clip(self.u_ref - self.K @ (np.asarray(x, dtype=float) - self.reference), self.lo, self.hi)
 
+    @property
+    def terminal_radius(self) -> float:
+        """The radius of the ball around the reference where h does not saturate, min over the
+        inputs i of (distance of u_ref_i to its nearer bound) / ‖K_i‖: there h is the LQR of
+        the linearisation, which holds the state (0 where u_ref is on a bound, inf for K = 0).
+        A horizon lapse of the triggers is quiet within it (``PaperTrigger.lapse_radius``)."""
+        margin = np.minimum(self.u_ref - self.lo, self.hi - self.u_ref) * np.ones(len(self.u_ref))
+        gain = np.linalg.norm(np.atleast_2d(self.K), axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            radii = np.where(gain > 0, np.maximum(margin, 0.0) / gain, np.inf)
+        return float(np.min(radii, initial=np.inf))
+
 
 def default_terminal_controller(system, Q, R, reference, u_ref, u_min, u_max):
     """The terminal controller h(x) an :class:`~etmpc.controller.EventTriggeredMPC` uses when it

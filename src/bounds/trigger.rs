@@ -10,6 +10,14 @@
 //! errors a re-solve cannot remove (the model's own). There the bound-based triggers stay
 //! quiet (rule "quiet", the horizon lapse included: control law (13) goes on with h) while the
 //! measured error stays within what Lemma 1 lets ε explain, (L_f̂^{j+1} − 1)/(L_f̂ − 1) ε.
+//!
+//! The quiet lapse. A horizon lapse forces a solve because the plan is spent, not because an
+//! error was seen; control law (13) goes on with h. Over the N steps of a plan the prediction
+//! error Lemma 1 allows grows to growth(N) ε, so the radius within which (19) could not certify a
+//! decrease for that error is ρ_N = ρ(ε) growth(N)^{1/w}. At the lapse the trigger stays quiet
+//! within min(ρ_N, quiet_limit, terminal_radius) of r*, where terminal_radius is the ball in which
+//! h holds the state (for the default LQR h: where it does not saturate; 0 where unknown, and
+//! then the lapse is forced outside ρ(ε) as before). Design note 21 has the argument.
 
 use std::marker::PhantomData;
 
@@ -93,6 +101,10 @@ pub struct TriggerParams {
     /// of the box the constants hold on (∞: unknown). A larger ρ means the neighbourhood of
     /// Theorem 1 does not fit in that box, the guarantee is void, and the rules decide.
     pub quiet_limit: f64,
+    /// The radius around r* within which the terminal controller h holds the state: a horizon
+    /// lapse is quiet inside it (capped by ρ_N and `quiet_limit`, see the module notes); 0 for
+    /// none known.
+    pub terminal_radius: f64,
 }
 
 impl TriggerParams {
@@ -109,10 +121,8 @@ impl TriggerParams {
             return Err(BoundsError::invalid("sigma", format!("must lie in (0, 1), got {}", self.sigma)));
         }
         check_nonnegative("bound", self.bound)?;
-        if self.quiet_limit.is_nan() || self.quiet_limit < 0.0 {
-            return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {}", self.quiet_limit)));
-        }
-        Ok(())
+        check_radius("quiet_limit", self.quiet_limit)?;
+        check_radius("terminal_radius", self.terminal_radius)
     }
 
     pub fn horizon(&self) -> usize {
@@ -144,14 +154,37 @@ impl TriggerParams {
         }
     }
 
+    /// The radius within which a horizon lapse is quiet: min(ρ(ε) growth(N)^{1/w}, quiet_limit,
+    /// terminal_radius), and never less than ρ(ε) (0 where the quiet region is off or void).
+    pub fn lapse_radius(&self) -> f64 {
+        let rho = self.quiet_radius();
+        if rho == 0.0 {
+            return 0.0;
+        }
+        let rho_n = rho * growth(self.lfhat, self.horizon()).powf(1.0 / self.w);
+        rho_n.min(self.quiet_limit).min(self.terminal_radius).max(rho)
+    }
+
     /// Sets the quiet region's limit (≥ 0; ∞ for none).
     pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
-        if limit.is_nan() || limit < 0.0 {
-            return Err(BoundsError::invalid("quiet_limit", format!("must be >= 0 (inf for none), got {limit}")));
-        }
+        check_radius("quiet_limit", limit)?;
         self.quiet_limit = limit;
         Ok(())
     }
+
+    /// Sets the terminal controller's radius (≥ 0; 0 for none known).
+    pub fn set_terminal_radius(&mut self, radius: f64) -> Result<()> {
+        check_radius("terminal_radius", radius)?;
+        self.terminal_radius = radius;
+        Ok(())
+    }
+}
+
+fn check_radius(arg: &'static str, r: f64) -> Result<()> {
+    if r.is_nan() || r < 0.0 {
+        return Err(BoundsError::invalid(arg, format!("must be >= 0 (inf for none), got {r}")));
+    }
+    Ok(())
 }
 
 fn norm(arg: &'static str, x_err: &[f64]) -> Result<f64> {
@@ -271,6 +304,9 @@ impl<R: BoundRule> BoundTrigger<R> {
     pub fn set_quiet_limit(&mut self, limit: f64) -> Result<()> {
         self.params.set_quiet_limit(limit)
     }
+    pub fn set_terminal_radius(&mut self, radius: f64) -> Result<()> {
+        self.params.set_terminal_radius(radius)
+    }
     /// Forgets every solve and restores the initial bound (a new run).
     pub fn reset(&mut self) {
         self.since = SinceSolve::default();
@@ -293,11 +329,13 @@ impl<R: BoundRule> BoundTrigger<R> {
             return Ok(Decision::forced(Rule::Initial, 0));
         }
         let j = self.since.push(&self.params, n);
-        let (p, radius) = (&self.params, self.params.quiet_radius());
+        let p = &self.params;
+        let lapsed = j >= p.horizon();
+        let radius = if lapsed { p.lapse_radius() } else { p.quiet_radius() };
         if n <= radius && e <= growth(p.lfhat, j + 1) * p.bound {
             return Ok(Decision { solve: false, rule: Rule::Quiet, j, lhs: n, rhs: radius });
         }
-        if j >= p.horizon() {
+        if lapsed {
             return Ok(Decision::forced(Rule::HorizonLapse, j));
         }
         Ok(R::decide(p, &self.since, j, e))
@@ -345,7 +383,17 @@ mod tests {
     use super::*;
 
     fn params(bound: f64, quiet: bool) -> TriggerParams {
-        TriggerParams { lz: vec![4.0, 3.0, 2.0], lfhat: 1.5, alpha: 2.0, w: 2.0, sigma: 0.5, bound, quiet, quiet_limit: f64::INFINITY }
+        TriggerParams {
+            lz: vec![4.0, 3.0, 2.0],
+            lfhat: 1.5,
+            alpha: 2.0,
+            w: 2.0,
+            sigma: 0.5,
+            bound,
+            quiet,
+            quiet_limit: f64::INFINITY,
+            terminal_radius: 0.0,
+        }
     }
 
     #[test]
@@ -415,6 +463,60 @@ mod tests {
         t.solved(&[0.05]).unwrap();
         assert_eq!(t.check(&[0.05], 0.01).unwrap().rule, Rule::Quiet);
         assert!(t.set_quiet_limit(f64::NAN).is_err() && t.set_quiet_limit(-1.0).is_err());
+    }
+
+    /// A trigger with a solve at ‖x − r*‖ = n, checked at j = 0 … N − 1 at n with no error, so
+    /// that its next check is at the lapse.
+    fn at_the_lapse(p: TriggerParams, n: f64) -> PaperTrigger {
+        let mut t = PaperTrigger::new(p).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[n]).unwrap();
+        for _ in 0..t.params().horizon() {
+            t.check(&[n], 0.0).unwrap();
+        }
+        t
+    }
+
+    #[test]
+    fn a_lapse_is_quiet_within_rho_n_capped_by_the_terminal_radius_and_the_box() {
+        // ρ = 0.2, N = 3, L = 1.5: growth(3) = 4.75, ρ_N = 0.2 · 4.75^(1/2)
+        let rho_n = 0.2 * 4.75f64.sqrt();
+        let mut p = params(0.01, true);
+        assert_eq!(p.lapse_radius(), 0.2, "no terminal radius known: the lapse keeps ρ(ε)");
+        p.terminal_radius = f64::INFINITY;
+        assert!((p.lapse_radius() - rho_n).abs() < 1e-15);
+        p.terminal_radius = 0.3;
+        assert_eq!(p.lapse_radius(), 0.3);
+        p.quiet_limit = 0.25;
+        assert_eq!(p.lapse_radius(), 0.25);
+        p.terminal_radius = 0.1; // below ρ: ρ still holds
+        assert_eq!(p.lapse_radius(), 0.2);
+        // Before the lapse only ρ counts: at 0.24 (inside 0.25, outside ρ) the rules decide.
+        let mut p = params(0.01, true);
+        p.terminal_radius = 0.3;
+        let mut t = PaperTrigger::new(p.clone()).unwrap();
+        t.check(&[0.0], 0.0).unwrap();
+        t.solved(&[0.24]).unwrap();
+        assert_ne!(t.check(&[0.24], 0.0).unwrap().rule, Rule::Quiet);
+        // At the lapse: quiet inside the cap, with the cap as the right side; forced outside it.
+        let d = at_the_lapse(p.clone(), 0.24).check(&[0.24], 0.0).unwrap();
+        assert_eq!((d.rule, d.solve, d.j, d.rhs), (Rule::Quiet, false, 3, 0.3));
+        let d = at_the_lapse(p.clone(), 0.31).check(&[0.31], 0.0).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::HorizonLapse, true));
+        // An error beyond Lemma 1's growth(N + 1) ε forces it too.
+        let over = growth(1.5, 4) * 0.01 * 1.01;
+        let d = at_the_lapse(p.clone(), 0.24).check(&[0.24], over).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::HorizonLapse, true));
+        // The negative control: with no terminal radius the same state lapses.
+        let d = at_the_lapse(params(0.01, true), 0.24).check(&[0.24], 0.0).unwrap();
+        assert_eq!((d.rule, d.solve), (Rule::HorizonLapse, true));
+        // With the quiet region off there is no quiet lapse either.
+        let mut off = params(0.01, false);
+        off.terminal_radius = 0.3;
+        assert_eq!(off.lapse_radius(), 0.0);
+        let mut t = PaperTrigger::new(p).unwrap();
+        assert!(t.set_terminal_radius(f64::NAN).is_err() && t.set_terminal_radius(-0.1).is_err());
+        assert_eq!(t.params().terminal_radius, 0.3, "a refused radius leaves the old one");
     }
 
     #[test]

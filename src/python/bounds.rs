@@ -334,7 +334,7 @@ impl PyDecision {
 }
 
 fn params(lz: Vec<f64>, lfhat: f64, alpha: f64, w: f64, sigma: f64, bound: f64, quiet: bool) -> TriggerParams {
-    TriggerParams { lz, lfhat, alpha, w, sigma, bound, quiet, quiet_limit: f64::INFINITY }
+    TriggerParams { lz, lfhat, alpha, w, sigma, bound, quiet, quiet_limit: f64::INFINITY, terminal_radius: 0.0 }
 }
 
 macro_rules! bound_trigger {
@@ -382,7 +382,8 @@ macro_rules! bound_trigger {
             fn check(&mut self, x_err: Vec<f64>, e: f64) -> PyResult<PyDecision> {
                 Ok(PyDecision { inner: self.inner.check(&x_err, e).map_err(bounds_err)? })
             }
-            /// The horizon N (the length of `lz`): at j = N the plan has lapsed and a solve is forced.
+            /// The horizon N (the length of `lz`): at j = N the plan has lapsed and a solve is forced
+            /// outside ``lapse_radius``.
             #[getter]
             fn horizon(&self) -> usize {
                 self.inner.params().horizon()
@@ -444,6 +445,25 @@ macro_rules! bound_trigger {
             fn set_quiet_limit(&mut self, limit: f64) -> PyResult<()> {
                 self.inner.set_quiet_limit(limit).map_err(bounds_err)
             }
+            /// The radius around r* within which the terminal controller h holds the state (0: none
+            /// known; ``EventTriggeredMPC.reset`` sets it from its ``terminal_radius``). A horizon
+            /// lapse is quiet within ``lapse_radius``, which it caps.
+            #[getter]
+            fn terminal_radius(&self) -> f64 {
+                self.inner.params().terminal_radius
+            }
+            #[setter]
+            fn set_terminal_radius(&mut self, radius: f64) -> PyResult<()> {
+                self.inner.set_terminal_radius(radius).map_err(bounds_err)
+            }
+            /// The radius within which a horizon lapse is quiet: min(ρ · growth(N)^(1/w),
+            /// ``quiet_limit``, ``terminal_radius``), at least ρ (0 where the quiet region is off
+            /// or void). growth(N) = (L_f̂ᴺ − 1)/(L_f̂ − 1) is the prediction error Lemma 1 allows
+            /// over a plan, in units of the bound.
+            #[getter]
+            fn lapse_radius(&self) -> f64 {
+                self.inner.params().lapse_radius()
+            }
         }
     };
 }
@@ -459,7 +479,8 @@ bound_trigger!(
     /// * 1 ≤ j ≤ N − 1, rule "eq20": L_Z_j (L_f̂ʲ − 1)/(L_f̂ − 1) `bound` ≤ σ α Σ ‖x_t‖^w over the
     ///   steps since the solve, and rule "eq21": the increase of that left side from j − 1 to j
     ///   against σ α ‖x_(s+1)‖^w;
-    /// * j = N, rule "horizon_lapse": a solve is forced;
+    /// * j ≥ N, rule "horizon_lapse": a solve is forced, unless ‖x − r*‖ ≤ ``lapse_radius``
+    ///   (then rule "quiet": h goes on);
     /// * at any j, rule "quiet" (no solve): ‖x − r*‖ ≤ ρ = (L_Z_0 `bound` / (σ α))^(1/w), where
     ///   (19) fails for every error of size `bound` and (15) promises no decrease of the cost,
     ///   solve or not, while e ≤ (L_f̂^(j+1) − 1)/(L_f̂ − 1) `bound` (Lemma 1): the trigger does not
