@@ -1,6 +1,6 @@
 """The goals of issue 20 ("event triggers that save work safely"), measured with default settings.
 
-    python benches/triggers.py [--quick] [--json out.json] [--safety-threshold NAME] [--emulate-lapse-quiet]
+    python benches/triggers.py [--quick] [--json out.json] [--safety-threshold NAME]
 
 For every system, from the same start and on the same plant: the periodic MPC, the nominal
 event-triggered MPC and the learned one (online LSSVR pre-trained on the box, as the examples),
@@ -24,8 +24,7 @@ run). The goals (GOALS below):
 Progress goes to stderr, the tables to stdout; --json writes every number and, for the learned
 runs, the decisions of the last LAST steps (rule, sides, ε, ‖x − r*‖, the quiet radius). Solve
 counts do not depend on timing. For comparisons: --safety-threshold makes "auto" mean another
-threshold (the previous default was "measured"); --emulate-lapse-quiet runs the change to the
-Rust trigger that docs/performance.md proposes (a horizon lapse quiet near r*) in Python.
+threshold (the previous default was "measured").
 """
 
 from __future__ import annotations
@@ -297,51 +296,6 @@ def _resolve_auto_to(name: str) -> None:
     SafetyRule.from_options = classmethod(from_options)  # type: ignore[method-assign,assignment]
 
 
-class _LapseQuiet:
-    """A PaperTrigger whose horizon lapse is quiet within ρ(ε)·growth(N)^(1/w) of r* (at most its
-    quiet_limit): a Python stand-in for the change to src/bounds/trigger.rs that docs/performance.md
-    proposes, for ``--emulate-lapse-quiet`` only. growth(N) = (L_f̂ᴺ − 1)/(L_f̂ − 1) is Lemma 1's
-    worst-case prediction error at the lapse in units of ε; with the plan spent, h(x) is feedback."""
-
-    def __init__(self, inner, lfhat: float, horizon: int):
-        from etmpc.bounds import growth
-
-        object.__setattr__(self, "inner", inner)
-        object.__setattr__(self, "factor", float(growth(lfhat, horizon)))
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    def __setattr__(self, name, value):  # bound, quiet_limit: the controller sets them
-        setattr(self.inner, name, value)
-
-    def reset(self):
-        self.inner.reset()
-
-    def solved(self, x_err):
-        self.inner.solved(x_err)
-
-    def check(self, x_err, e):
-        from types import SimpleNamespace
-
-        d = self.inner.check(x_err, e)
-        if d.rule != "horizon_lapse":
-            return d
-        radius = min(float(self.inner.quiet_radius) * self.factor ** (1 / float(self.inner.w)), self.inner.quiet_limit)
-        r = float(np.linalg.norm(x_err))
-        return SimpleNamespace(solve=False, rule="quiet", j=d.j, lhs=r, rhs=radius) if r <= radius else d
-
-
-def _emulate_lapse_quiet() -> None:
-    paper_trigger = etmpc.Constants.paper_trigger
-
-    def patched(self, sigma, bound, quiet=True):
-        trig = paper_trigger(self, sigma, bound, quiet)
-        return _LapseQuiet(trig, self.lfhat, self.horizon) if quiet else trig
-
-    etmpc.Constants.paper_trigger = patched  # type: ignore[method-assign]
-
-
 def ok(flag: bool) -> str:
     return "yes" if flag else "NO"
 
@@ -426,21 +380,16 @@ def main(argv=None) -> dict:
     ap.add_argument("--json", help="write every number (and the learned runs' last decisions) here")
     ap.add_argument("--safety-threshold", choices=SAFETY_THRESHOLDS[1:],
                     help="what 'auto' resolves to, instead of the library's choice (for comparisons)")  # fmt: skip
-    ap.add_argument("--emulate-lapse-quiet", action="store_true",
-                    help="a horizon lapse quiet near r*, as proposed for the Rust trigger")  # fmt: skip
     args = ap.parse_args(argv)
     if args.safety_threshold:
         _resolve_auto_to(args.safety_threshold)
-    if args.emulate_lapse_quiet:
-        _emulate_lapse_quiet()
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
     report: dict[str, Any] = {"quick": args.quick, "goals_set": GOALS, "last": LAST, "settled": SETTLED,
-                              "safety_threshold": args.safety_threshold or "auto",
-                              "emulate_lapse_quiet": args.emulate_lapse_quiet}  # fmt: skip
+                              "safety_threshold": args.safety_threshold or "auto"}  # fmt: skip
     log("systems:")
     report["systems"] = [system_row(c, args.quick, log) for c in cases(args.quick)]
     log("swing-ups:")

@@ -253,7 +253,9 @@ def test_a_terminal_controller_returning_anything_is_named_with_its_step(kind, o
         assert isinstance(exc.__cause__, etmpc.InvalidArgumentError)
         assert len(exc.result.inputs) == 6
     else:
-        assert len(calls) == 4
+        # at the states of steps 6 … 9, and at the predictions f̂ run on with h extends the
+        # spent plan by (x̂ 7 … 10, from x̂ 6 … 9)
+        assert len(calls) == 8
         assert np.all(np.isfinite(res.inputs)) and np.all(np.abs(res.inputs) <= 1.0)
     assert calls, "h was never called"
     # the controller is as good as new afterwards

@@ -70,8 +70,9 @@ SLOW_SOLVES = textwrap.dedent(
     import sys, time, numpy as np, etmpc
     kind = sys.argv[1]
     if kind == "builtin":
-        # a long horizon from far away: one solve takes seconds
-        system, N = etmpc.Unicycle(dt=0.05), 1500
+        # a long horizon from far away: one solve takes about a second (0.3 s at N = 1500 was
+        # too short for the negative control below on an idle machine)
+        system, N = etmpc.Unicycle(dt=0.05), 5000
     else:
         class Slow:
             nx, nu, dt = 3, 2, 0.2
