@@ -2,9 +2,12 @@
 //! l ∈ {100, 500, 2000}, d = 5 inputs, m = 3 outputs; the fixed-size LSSVR's fit at
 //! l ∈ {10⁴, 10⁵} and its predict_one with M = 500 prototypes (beside the exact LSSVR's at
 //! l = 500 in `predict_one/500`). l = 10⁶ is measured once by a script, not here.
+//! `compensator_stages`: what a compensated SQP iteration asks of an l = 400 expansion over a
+//! horizon of 20 stages (values; Jacobians with the multiplier-weighted Hessians).
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use etmpc::lssvr::Rows;
+use etmpc::mpc::Compensator;
 use etmpc::{FixedSizeLssvr, FixedSizeParams, Lssvr, LssvrParams, OnlineLssvr, OnlineParams};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -119,6 +122,22 @@ fn fixed_size_predict(c: &mut Criterion) {
     g.finish();
 }
 
+fn compensator_stages(c: &mut Criterion) {
+    let (l, stages) = (400, 20);
+    let (x, y) = data(l, 8);
+    let model = Lssvr::fit(params(), Rows::new("X", &x, l, D).unwrap(), Rows::new("Y", &y, l, M).unwrap()).unwrap();
+    let g = model.expansion();
+    let (zs, ys) = data(stages, 9);
+    let (mut out, mut jac, mut h) = (vec![0.0; stages * M], vec![0.0; stages * M * D], vec![0.0; stages * D * D]);
+    let mut group = c.benchmark_group("compensator_stages_l400_n20");
+    group.throughput(Throughput::Elements(stages as u64));
+    group.bench_function("values", |b| b.iter(|| g.eval_stages(black_box(&zs), &mut out).unwrap()));
+    group.bench_function("jacobians_and_hessians", |b| {
+        b.iter(|| g.derivatives_stages(black_box(&zs), &mut jac, Some((&ys, &mut h))).unwrap())
+    });
+    group.finish();
+}
+
 criterion_group! {
     name = fixed_size;
     config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500))
@@ -130,6 +149,6 @@ criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).warm_up_time(std::time::Duration::from_millis(500))
         .measurement_time(std::time::Duration::from_secs(2));
-    targets = fit, predict, update
+    targets = fit, predict, update, compensator_stages
 }
 criterion_main!(benches, fixed_size);

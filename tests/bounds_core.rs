@@ -46,6 +46,7 @@ fn paper_trigger_uses_19_then_20_21_then_lapses() {
         bound: 0.0,
         quiet: true,
         quiet_limit: f64::INFINITY,
+        terminal_radius: 0.0,
     };
     let mut t = PaperTrigger::new(p).unwrap();
     assert_eq!(t.check(&[1.0], 0.0).unwrap().rule, Rule::Initial);
@@ -61,7 +62,16 @@ fn paper_trigger_uses_19_then_20_21_then_lapses() {
 
 #[test]
 fn invalid_sigma_is_an_error() {
-    let p =
-        TriggerParams { lz: vec![1.0], lfhat: 1.0, alpha: 1.0, w: 2.0, sigma: 1.5, bound: 0.0, quiet: true, quiet_limit: f64::INFINITY };
+    let p = TriggerParams {
+        lz: vec![1.0],
+        lfhat: 1.0,
+        alpha: 1.0,
+        w: 2.0,
+        sigma: 1.5,
+        bound: 0.0,
+        quiet: true,
+        quiet_limit: f64::INFINITY,
+        terminal_radius: 0.0,
+    };
     assert!(matches!(PaperTrigger::new(p), Err(BoundsError::InvalidArgument { arg: "sigma", .. })));
 }

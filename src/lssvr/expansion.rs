@@ -130,12 +130,18 @@ impl<'a> Expansion<'a> {
 
     /// g at one point (length m).
     pub fn predict_one(&self, z: &[f64]) -> Result<Vec<f64>> {
+        let mut out = vec![0.0; self.n_outputs()];
+        self.predict_into(z, &mut out)?;
+        Ok(out)
+    }
+
+    /// g at one point into `out` (length m).
+    pub fn predict_into(&self, z: &[f64], out: &mut [f64]) -> Result<()> {
         self.check_point("x", z)?;
         let mut zs = vec![0.0; self.dim()];
         let mut k = vec![0.0; self.n_centers()];
-        let mut out = vec![0.0; self.n_outputs()];
-        self.eval_unchecked(z, &mut zs, &mut k, &mut out);
-        Ok(out)
+        self.eval_unchecked(z, &mut zs, &mut k, out);
+        Ok(())
     }
 
     /// g at every row of `x`, row-major `n × m`.
