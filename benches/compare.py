@@ -369,6 +369,15 @@ def _unicycle_problem():
     return f, s.mpc_options(), np.array(s.reference)
 
 
+def paper_ocp_starts(n_random: int = 60) -> list:
+    """The paper OCP's cold starts: 8 fixed and `n_random` random ones (x, y ∈ [−9, 9],
+    θ ∈ [−π, π], seed 7)."""
+    rng = np.random.default_rng(7)
+    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
+    starts += [[rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-np.pi, np.pi)] for _ in range(n_random)]
+    return starts
+
+
 def bench_paper_ocp(repeats: int, n_random: int):
     """The paper's OCP from 8 fixed and `n_random` random cold starts (zero inputs, states at
     x0; x, y ∈ [−9, 9], θ ∈ [−π, π], seed 7): etmpc against fatrop and IPOPT on the same NLP, and
@@ -379,9 +388,7 @@ def bench_paper_ocp(repeats: int, n_random: int):
     mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **setup)
     args = _peer_args(f, setup, 3, 2)
     peers = {"ipopt": fixtures.Peer("ipopt", *args), "fatrop": fixtures.Peer("fatrop", *args)}
-    rng = np.random.default_rng(7)
-    starts = [[0, 0, 0], [4, 7, 3], [9, -9, 1.5], [1, 1, 1], [-5, 2, -1], [6, 2, -1], [2, 6, 1], [-8, 8, -2]]
-    starts += [[rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-np.pi, np.pi)] for _ in range(n_random)]
+    starts = paper_ocp_starts(n_random)
     rows = []
     for x0 in starts:
         x0 = np.array(x0, float)

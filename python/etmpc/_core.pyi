@@ -366,6 +366,18 @@ class MpcCore:
         compensator: LssvrModel | OnlineLssvrModel | FixedSizeLssvrModel | _Compensator | None = None,
         mode: str | None = None,
     ) -> dict[str, Any]: ...
+    def solve_multistart(
+        self,
+        x0: _Floats,
+        reference: _Floats,
+        starts: Sequence[tuple[_Floats | None, _Floats | None, _Floats | None]],
+        u_ref: _Floats | None = None,
+        tightening: _Floats | None = None,
+        compensator: LssvrModel | OnlineLssvrModel | FixedSizeLssvrModel | _Compensator | None = None,
+        mode: str | None = None,
+        early_drop: bool | tuple[int, float, float, float, float] | None = None,
+        parallel: bool = True,
+    ) -> dict[str, Any]: ...
     @property
     def horizon(self) -> int: ...
     @property

@@ -170,16 +170,6 @@ class Solution:
         return WarmStart(inputs=inputs, states=states, multipliers=multipliers)
 
 
-def _better(a: Solution, b: Solution) -> bool:
-    """Whether plan a beats plan b: success first, then the lower cost (among successes) or the
-    smaller constraint violation (among failures)."""
-    if a.success != b.success:
-        return a.success
-    if a.success:
-        return a.cost < b.cost
-    return (a.constraint_violation, a.cost) < (b.constraint_violation, b.cost)
-
-
 def _matrix(name, M, n, what):
     M = to_float(name, M)
     if M.ndim == 0 and n == 1:
@@ -527,7 +517,13 @@ class MPC:
         backwards). For a cold start that matters, such as the first plan of a closed loop,
         whose later warm starts stay in its basin, this solves from each starting point and
         keeps the lowest-cost successful plan (without any, the one that violates its
-        constraints least).
+        constraints least; the earliest start among equals).
+
+        The core solves the starts in parallel, one solver per thread, without the GIL; where
+        the system or the compensator is a Python object (its methods need the GIL) it solves
+        them one after the other. Either way a start is dropped once its SQP iterate cannot beat
+        the best plan finished so far (design note 22): the plan returned is the one solving
+        every start to its end would return, in less time.
 
         Parameters
         ----------
@@ -582,15 +578,46 @@ class MPC:
             ) from None
         if not starts:
             raise InvalidArgumentError("warm_starts: give at least one starting point (None for the cold start)")
-        best = None
-        for start in starts:
-            sol = self.solve(x0, reference, warm_start=start, **solve_options)
-            if best is None or _better(sol, best):
-                best = sol
-        assert best is not None
-        if raise_on_failure and not best.success:
-            raise SolveError(f"MPC solve failed: {best.status.value}: {best.message}")
-        return best
+        sol = self._multistart(x0, reference, starts, solve_options)
+        if raise_on_failure and not sol.success:
+            raise SolveError(f"MPC solve failed: {sol.status.value}: {sol.message}")
+        return sol
+
+    def _multistart(self, x0, reference, starts, options, early_drop=None, parallel=True) -> Solution:
+        """The core's multistart (see :meth:`solve_multistart`; ``early_drop``: None for the
+        core's rule, False for none, or its five constants (after, slope_factor, margin,
+        settled_contraction, settled_margin; see the core's ``EarlyDrop``); ``parallel=False`` solves
+        the starts one after the other); the returned Solution's extra keys are dropped."""
+        unknown = set(options) - {"tightening", "compensator", "u_ref", "mode"}
+        if unknown:
+            raise TypeError(f"solve() got an unexpected keyword argument {sorted(unknown)[0]!r}")
+        N = self.horizon
+        x0 = _per_stage("x0", x0, self.nx, 1, "one state")
+        reference = _per_stage("reference", reference, self.nx, N + 1, "one state, or one per step 0 … N")
+        u_ref = options.get("u_ref")
+        if u_ref is not None:
+            u_ref = _per_stage("u_ref", u_ref, self.nu, N, "one input, or one per step 0 … N−1")
+        parts = [self._warm_parts(start) for start in starts]
+        tightening = options.get("tightening")
+        if tightening is not None:
+            tightening = to_float("tightening", tightening).reshape(-1).tolist()
+        compensator = options.get("compensator", "default")
+        comp = self.compensator if _is_default(compensator) else compensator
+        out = self._core.solve_multistart(
+            x0,
+            reference,
+            parts,
+            u_ref,
+            tightening,
+            _compensator_core(comp),
+            options.get("mode"),
+            early_drop,
+            parallel,
+        )
+        for key in ("start", "dropped", "total_iterations"):
+            out.pop(key)
+        out["status"] = Status(out["status"])
+        return Solution(**out)
 
     def input_corner_guesses(self, fraction: float = 0.5) -> list:
         """The default starting points of :meth:`solve_multistart`: None (the cold start) and,

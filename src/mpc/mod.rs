@@ -6,6 +6,7 @@
 
 mod convexify;
 mod model;
+mod multistart;
 mod newton;
 mod problem;
 mod qp;
@@ -16,5 +17,6 @@ mod test_cases;
 mod tuning;
 
 pub use model::{Compensated, Compensator, PredictionModel};
+pub use multistart::{better, EarlyDrop, Multistart, MultistartOptions};
 pub use problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
-pub use sqp::{Mpc, Solution, Status};
+pub use sqp::{Mpc, Progress, Solution, Status};

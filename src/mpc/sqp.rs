@@ -110,6 +110,33 @@ pub struct Solution {
     pub model_time: f64,
 }
 
+/// How [`Mpc::run`] ended: a solve to its end, or one stopped by its `drop` check (the plan is
+/// then the rollout of the last iterate's inputs, status `MaxIterations`).
+pub(crate) enum Ended {
+    Solved(Solution),
+    Dropped(Solution),
+}
+
+/// Where an SQP iteration stands after its QP, before its line search, in the units of the
+/// problem as given: what a start's early drop is decided on (see `multistart`).
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// QPs solved so far, this one included (1 at the first).
+    pub iteration: usize,
+    /// J at the iterate (its states are variables: they may not be a rollout yet).
+    pub cost: f64,
+    /// θ at the iterate: the dynamics' defects, the state boxes' and the terminal set's violation.
+    pub violation: f64,
+    /// The ℓ₁ merit's penalty μ on θ (above twice the QP's largest multiplier).
+    pub penalty: f64,
+    /// J's slope along the QP's full step, ∇J·(Δx, Δu) (J is convex: a full step lowers J by at
+    /// most −slope).
+    pub cost_slope: f64,
+    /// This QP's step over the last one's (∞-norms; +∞ at the first QP): below
+    /// `QUADRATIC_CONTRACTION` the SQP is in its Newton phase, near its local minimum.
+    pub contraction: f64,
+}
+
 /// A prediction model whose evaluations are timed.
 struct Timed<'a> {
     model: &'a dyn PredictionModel,
@@ -173,6 +200,9 @@ pub struct Mpc {
     /// clear of them: a convex QP whose relaxed solution satisfies the dropped bounds is solved
     /// by it, and a QP without those rows takes fewer and cheaper interior-point iterations.
     relaxed: Option<Qp>,
+    /// Solvers of the same problem for the other threads of a parallel multistart (made at
+    /// first use, kept between calls).
+    helpers: Vec<Mpc>,
 }
 
 /// The SQP's iterate: states x₀ … x_N and inputs (multiple shooting: both are variables), f̂ at
@@ -401,7 +431,7 @@ impl Mpc {
         let terminal_alpha = given.terminal_alpha.map(|a| a / cost_scale);
         let problem = MpcProblem { q: unit(&given.q), r: unit(&given.r), p: unit(&given.p), terminal_alpha, ..given.clone() };
         let qp = Qp::new(&problem, settings.qp_max_iter, false);
-        Ok(Self { given, problem, cost_scale, settings, qp, elastic: None, relaxed: None })
+        Ok(Self { given, problem, cost_scale, settings, qp, elastic: None, relaxed: None, helpers: Vec::new() })
     }
 
     /// The problem as given (the SQP works on a copy with its weights normalised).
@@ -420,10 +450,28 @@ impl Mpc {
             self.relaxed = None;
         }
         self.settings = settings;
+        self.helpers.clear();
         Ok(())
     }
 
-    fn check_inputs(
+    /// `k` solvers of this problem and settings for a multistart's other threads (see
+    /// `multistart`); given back by [`Mpc::return_helpers`].
+    pub(crate) fn take_helpers(&mut self, k: usize) -> Result<Vec<Mpc>> {
+        let mut helpers = std::mem::take(&mut self.helpers);
+        helpers.truncate(k);
+        while helpers.len() < k {
+            helpers.push(Mpc::new(self.given.clone(), self.settings)?);
+        }
+        Ok(helpers)
+    }
+
+    pub(crate) fn return_helpers(&mut self, helpers: Vec<Mpc>) {
+        if self.helpers.len() < helpers.len() {
+            self.helpers = helpers;
+        }
+    }
+
+    pub(crate) fn check_inputs(
         &self,
         model: &dyn PredictionModel,
         x0: &[f64],
@@ -494,6 +542,25 @@ impl Mpc {
         warm: &WarmStart<'_>,
         radii: Option<&[f64]>,
     ) -> Result<Solution> {
+        match self.run(options, None, model, x0, reference, warm, radii)? {
+            Ended::Solved(sol) | Ended::Dropped(sol) => Ok(sol),
+        }
+    }
+
+    /// The SQP of [`Mpc::solve_with`], asking `drop` after every QP of an SQP iteration with a
+    /// line search (not in RTI mode, nor for affine dynamics or with `line_search` off) whether
+    /// to stop there: see `multistart`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn run(
+        &mut self,
+        options: &SolveOptions<'_>,
+        drop: Option<&dyn Fn(&Progress) -> bool>,
+        model: &dyn PredictionModel,
+        x0: &[f64],
+        reference: &Reference,
+        warm: &WarmStart<'_>,
+        radii: Option<&[f64]>,
+    ) -> Result<Ended> {
         let settings = MpcSettings { mode: options.mode.unwrap_or(self.settings.mode), ..self.settings };
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
@@ -557,7 +624,7 @@ impl Mpc {
                     if !solved(&out) {
                         let mut sol = self.failure(model, x0, it.u, reference, radii, counters, start, format!("{:?}", out.status))?;
                         sol.model_time = timed.seconds.get();
-                        return Ok(sol);
+                        return Ok(Ended::Solved(sol));
                     }
                     if let Curvature::Exact(c) = &curvature {
                         c.unshift_duals(&mut out.dyn_duals, &lin.f, &out.z[n * nu..], nx);
@@ -568,6 +635,15 @@ impl Mpc {
             multipliers.clone_from(&out.dyn_duals);
             let step = self.step_size(&it, &out);
             let scale = it.scale();
+            let searched = !affine && settings.mode == Mode::Sqp && settings.line_search;
+            if let Some(drop) = drop.filter(|_| searched) {
+                let contraction = last_step.map_or(f64::INFINITY, |last| step / last);
+                if drop(&self.progress(&it, &lin, &out, reference, radii, &adapt, counters.iterations, contraction)) {
+                    let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start, adapt.elastic)?;
+                    sol.model_time = timed.seconds.get();
+                    return Ok(Ended::Dropped(sol));
+                }
+            }
             if affine || settings.mode == Mode::Rti || !settings.line_search {
                 self.take_full_step(&mut it, &out);
                 if settings.mode == Mode::Rti {
@@ -612,7 +688,39 @@ impl Mpc {
         }
         let mut sol = self.finish(model, x0, it.u, multipliers, reference, radii, status, counters, start, adapt.elastic)?;
         sol.model_time = timed.seconds.get();
-        Ok(sol)
+        Ok(Ended::Solved(sol))
+    }
+
+    /// Where an SQP iteration stands once its QP is solved, in the given problem's units.
+    #[allow(clippy::too_many_arguments)]
+    fn progress(
+        &self,
+        it: &Iterate,
+        lin: &Linearisation,
+        out: &QpOutcome,
+        reference: &Reference,
+        radii: Option<&[f64]>,
+        adapt: &Adaptive,
+        iteration: usize,
+        contraction: f64,
+    ) -> Progress {
+        let pb = &self.problem;
+        let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
+        let (u_qp, x_qp) = out.z.split_at(n * nu);
+        let du: Vec<f64> = u_qp.iter().zip(&it.u).map(|(a, b)| a - b).collect();
+        let dx: Vec<f64> = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| a - b).collect();
+        // The merit's penalty as the line search is about to raise it (see `line_search`).
+        let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
+        let mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
+        let s = self.cost_scale;
+        Progress {
+            iteration,
+            cost: cost(pb, &it.x, &it.u, reference) * s,
+            violation: self.violation(&lin.f.concat(), &it.x, reference, radii),
+            penalty: mu * s,
+            cost_slope: cost_slope(pb, &it.x, &it.u, &dx, &du, reference) * s,
+            contraction,
+        }
     }
 
     /// Whether a full exact Newton step of this size ends within `tol`: where the steps contract

@@ -111,3 +111,11 @@ pub(crate) const FILTER_MERIT_SLACK_AFTER_SHORTENED: f64 = 1.0;
 /// of 1e-12 otherwise gave zero inputs. Normalising every problem to 1 instead cost the cart-pole
 /// (largest weight 200) 11 % and the bicycle 17 % more SQP iterations.
 pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
+
+/// The early drop of a multistart's start (design note 22; `multistart::EarlyDrop`). Measured
+/// with benches/multistart_drop.py (see the note).
+pub(crate) const DROP_AFTER: usize = 1;
+pub(crate) const DROP_SLOPE_FACTOR: f64 = 3.0;
+pub(crate) const DROP_MARGIN: f64 = 0.2;
+pub(crate) const DROP_SETTLED_CONTRACTION: f64 = 0.1;
+pub(crate) const DROP_SETTLED_MARGIN: f64 = 1e-3;

@@ -15,7 +15,10 @@ use super::systems::{PyLinearSystem, PySystem, PyUnicycle};
 use super::{shape2, values2, InvalidArgumentError, NumericalError, ReentrantSolveError};
 use crate::error::MpcError;
 use crate::lssvr::Expansion;
-use crate::mpc::{Compensated, Compensator, Mode, Mpc, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
+use crate::mpc::{
+    Compensated, Compensator, EarlyDrop, Mode, Mpc, MpcProblem, MpcSettings, MultistartOptions, Reference, Solution, SolveOptions,
+    WarmStart,
+};
 use crate::systems::{Dynamics, LinearSystem, Unicycle};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -156,6 +159,129 @@ fn square(arg: &'static str, m: &PyReadonlyArray2<'_, f64>) -> PyResult<(Vec<f64
     Ok((values2(m).into_owned(), r))
 }
 
+/// `early_drop=`: None (the core's rule), False (none), or (after, slope_factor, margin,
+/// settled_contraction, settled_margin).
+fn parse_early_drop(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<EarlyDrop>> {
+    let Some(obj) = obj.filter(|o| !o.is_none()) else { return Ok(Some(EarlyDrop::default())) };
+    if let Ok(on) = obj.cast::<pyo3::types::PyBool>() {
+        return Ok(on.is_true().then(EarlyDrop::default));
+    }
+    let (after, slope_factor, margin, settled_contraction, settled_margin): (usize, f64, f64, f64, f64) = obj.extract().map_err(|_| {
+        super::InvalidTypeError::new_err(format!(
+            "early_drop: must be True, False or (after, slope_factor, margin, settled_contraction, settled_margin), got {}",
+            super::describe(obj)
+        ))
+    })?;
+    Ok(Some(EarlyDrop { after, slope_factor, margin, settled_contraction, settled_margin }))
+}
+
+impl PyMpc {
+    /// Runs `f` with the prediction model f + g, g from `compensator` (an LSSVR family core
+    /// object, evaluated natively, or a Python object), and whether the model needs the GIL;
+    /// then raises what the user's system or compensator raised during the solve, unchanged.
+    fn with_model<'py, T>(
+        &self,
+        compensator: Option<&Bound<'py, PyAny>>,
+        f: impl FnOnce(&Compensated<'_>, bool) -> PyResult<Result<T, MpcError>>,
+    ) -> PyResult<T> {
+        let lssvr_ref;
+        let online_ref;
+        let fixed_ref;
+        let expansion: Option<Expansion<'_>>;
+        let python: Option<PyCompensator>;
+        (expansion, python) = match compensator {
+            None => (None, None),
+            Some(c) => {
+                if let Ok(m) = c.cast::<PyLssvr>() {
+                    lssvr_ref = m.get();
+                    (Some(lssvr_ref.inner.expansion()), None)
+                } else if let Ok(m) = c.cast::<PyOnline>() {
+                    online_ref = m.get().read();
+                    (Some(online_ref.expansion().map_err(super::to_py)?), None)
+                } else if let Ok(m) = c.cast::<PyFixedSize>() {
+                    fixed_ref = m.get().read();
+                    (Some(fixed_ref.expansion()), None)
+                } else {
+                    (None, Some(PyCompensator::new(c, self.problem.nx, self.problem.nu)?))
+                }
+            }
+        };
+        let g: Option<&dyn Compensator> = match (&expansion, &python) {
+            (Some(e), _) => Some(e),
+            (None, Some(p)) => Some(p),
+            (None, None) => None,
+        };
+        let model = Compensated::new(self.system.dynamics(), g).map_err(InvalidArgumentError::new_err)?;
+        if let System::Python(s) = &self.system {
+            s.take_error();
+        }
+        // A Python system or compensator needs the GIL for every call; the built-ins run without it.
+        let needs_gil = matches!(self.system, System::Python(_)) || python.is_some();
+        let result = f(&model, needs_gil)?;
+        // An exception from the user's system or compensator is raised as it was (with a note
+        // saying where).
+        let raised = match &self.system {
+            System::Python(s) => s.take_error(),
+            _ => None,
+        }
+        .or_else(|| python.as_ref().and_then(PyCompensator::take_error));
+        match (result, raised) {
+            (Err(MpcError::Model(_)), Some(e)) => Err(e),
+            (result, _) => result.map_err(mpc_err),
+        }
+    }
+
+    /// `solve` on the locked solver: under the GIL where the model needs it, else without it;
+    /// Ctrl-C (Python only notes the signal; the solve asks between SQP iterations) is raised as
+    /// the signal handler raised it.
+    fn run<T: Send>(
+        &self,
+        py: Python<'_>,
+        needs_gil: bool,
+        mode: Option<Mode>,
+        solve: impl FnOnce(&mut Mpc, &SolveOptions<'_>) -> Result<T, MpcError> + Send,
+        inner: &mut Held<'_>,
+    ) -> PyResult<Result<T, MpcError>> {
+        let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
+        let solver = &mut **inner;
+        let result = if needs_gil {
+            let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
+            solve(solver, &SolveOptions { mode, cancel: Some(&cancel) })
+        } else {
+            let interrupt = &interrupt;
+            py.detach(|| {
+                let cancel = || Python::attach(|py| pending_signal(py, interrupt));
+                solve(solver, &SolveOptions { mode, cancel: Some(&cancel) })
+            })
+        };
+        match interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            Some(e) => Err(e),
+            None => Ok(result),
+        }
+    }
+
+    fn solution_dict<'py>(&self, py: Python<'py>, sol: Solution) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let pb = &self.problem;
+        d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;
+        d.set_item("states", super::matrix(py, sol.states, pb.horizon + 1, pb.nx))?;
+        let rows = if sol.multipliers.is_empty() { 0 } else { pb.horizon };
+        d.set_item("multipliers", super::matrix(py, sol.multipliers, rows, pb.nx))?;
+        d.set_item("cost", sol.cost)?;
+        d.set_item("constraint_violation", sol.constraint_violation)?;
+        d.set_item("iterations", sol.iterations)?;
+        d.set_item("qp_iterations", sol.qp_iterations)?;
+        d.set_item("riccati_steps", sol.riccati_steps)?;
+        d.set_item("status", sol.status.code())?;
+        d.set_item("message", sol.status.message())?;
+        d.set_item("success", sol.status.is_success())?;
+        d.set_item("solve_time", sol.solve_time)?;
+        d.set_item("qp_time", sol.qp_time)?;
+        d.set_item("model_time", sol.model_time)?;
+        Ok(d)
+    }
+}
+
 #[pymethods]
 impl PyMpc {
     #[new]
@@ -226,91 +352,63 @@ impl PyMpc {
         let mode = mode.map(parse_mode).transpose()?;
         let reference = Reference::new(&self.problem, &reference, u_ref.as_deref()).map_err(mpc_err)?;
         let warm = WarmStart { inputs: warm_inputs.as_deref(), states: warm_states.as_deref(), multipliers: warm_multipliers.as_deref() };
-        let lssvr_ref;
-        let online_ref;
-        let fixed_ref;
-        let expansion: Option<Expansion<'_>>;
-        let python: Option<PyCompensator>;
-        (expansion, python) = match compensator {
-            None => (None, None),
-            Some(c) => {
-                if let Ok(m) = c.cast::<PyLssvr>() {
-                    lssvr_ref = m.get();
-                    (Some(lssvr_ref.inner.expansion()), None)
-                } else if let Ok(m) = c.cast::<PyOnline>() {
-                    online_ref = m.get().read();
-                    (Some(online_ref.expansion().map_err(super::to_py)?), None)
-                } else if let Ok(m) = c.cast::<PyFixedSize>() {
-                    fixed_ref = m.get().read();
-                    (Some(fixed_ref.expansion()), None)
-                } else {
-                    (None, Some(PyCompensator::new(c, self.problem.nx, self.problem.nu)?))
-                }
-            }
-        };
-        let g: Option<&dyn Compensator> = match (&expansion, &python) {
-            (Some(e), _) => Some(e),
-            (None, Some(p)) => Some(p),
-            (None, None) => None,
-        };
-        let model = Compensated::new(self.system.dynamics(), g).map_err(InvalidArgumentError::new_err)?;
         let tightening = tightening.as_deref();
-        let mut inner = self.inner.lock(py)?;
-        if let System::Python(s) = &self.system {
-            s.take_error();
-        }
-        // Ctrl-C: Python only notes the signal; the solve asks between SQP iterations.
-        let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
-        // A Python system or compensator needs the GIL for every call; the built-ins run without it.
-        let needs_gil = matches!(self.system, System::Python(_)) || python.is_some();
-        let result = if needs_gil {
-            let cancel = || Python::attach(|py| pending_signal(py, &interrupt));
-            let options = SolveOptions { mode, cancel: Some(&cancel) };
-            inner.solve_with(&options, &model, &x0, &reference, &warm, tightening)
-        } else {
-            let solver = &mut *inner;
-            let (model, reference, warm, interrupt) = (&model, &reference, &warm, &interrupt);
-            py.detach(|| {
-                let cancel = || Python::attach(|py| pending_signal(py, interrupt));
-                let options = SolveOptions { mode, cancel: Some(&cancel) };
-                solver.solve_with(&options, model, &x0, reference, warm, tightening)
-            })
-        };
-        drop(inner);
-        if let Some(e) = interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
-            return Err(e);
-        }
-        // An exception from the user's system or compensator is raised as it was (with a note
-        // saying where).
-        let raised = match &self.system {
-            System::Python(s) => s.take_error(),
-            _ => None,
-        }
-        .or_else(|| python.as_ref().and_then(PyCompensator::take_error));
-        let sol = match (result, raised) {
-            (Err(MpcError::Model(_)), Some(e)) => return Err(e),
-            (result, _) => result.map_err(mpc_err)?,
-        };
-        let d = PyDict::new(py);
-        let pb = &self.problem;
-        d.set_item("inputs", super::matrix(py, sol.inputs, pb.horizon, pb.nu))?;
-        d.set_item("states", super::matrix(py, sol.states, pb.horizon + 1, pb.nx))?;
-        let rows = if sol.multipliers.is_empty() { 0 } else { pb.horizon };
-        d.set_item("multipliers", super::matrix(py, sol.multipliers, rows, pb.nx))?;
-        d.set_item("cost", sol.cost)?;
-        d.set_item("constraint_violation", sol.constraint_violation)?;
-        d.set_item("iterations", sol.iterations)?;
-        d.set_item("qp_iterations", sol.qp_iterations)?;
-        d.set_item("riccati_steps", sol.riccati_steps)?;
-        d.set_item("status", sol.status.code())?;
-        d.set_item("message", sol.status.message())?;
-        d.set_item("success", sol.status.is_success())?;
-        d.set_item("solve_time", sol.solve_time)?;
-        d.set_item("qp_time", sol.qp_time)?;
-        d.set_item("model_time", sol.model_time)?;
-        Ok(d)
+        let sol = self.with_model(compensator, |model, needs_gil| {
+            let mut inner = self.inner.lock(py)?;
+            self.run(
+                py,
+                needs_gil,
+                mode,
+                |solver, options| solver.solve_with(options, model, &x0, &reference, &warm, tightening),
+                &mut inner,
+            )
+        })?;
+        self.solution_dict(py, sol)
     }
 
+    /// The best plan from each of `starts` ((inputs, states, multipliers), flat or None each):
+    /// the core's multistart, in parallel where the model needs no GIL, else one start after the
+    /// other; `early_drop` None: the core's default rule, False: none, or the rule's five
+    /// constants (see `EarlyDrop`). Returns the plan's dict with `start` (its index), `dropped` and
+    /// `total_iterations`.
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    #[pyo3(signature = (x0, reference, starts, u_ref=None, tightening=None, compensator=None, mode=None, early_drop=None, parallel=true))]
+    fn solve_multistart<'py>(
+        &self,
+        py: Python<'py>,
+        x0: Vec<f64>,
+        reference: Vec<f64>,
+        starts: Vec<(Option<Vec<f64>>, Option<Vec<f64>>, Option<Vec<f64>>)>,
+        u_ref: Option<Vec<f64>>,
+        tightening: Option<Vec<f64>>,
+        compensator: Option<&Bound<'py, PyAny>>,
+        mode: Option<&Bound<'py, PyAny>>,
+        early_drop: Option<&Bound<'py, PyAny>>,
+        parallel: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let mode = mode.map(parse_mode).transpose()?;
+        let early_drop = parse_early_drop(early_drop)?;
+        let reference = Reference::new(&self.problem, &reference, u_ref.as_deref()).map_err(mpc_err)?;
+        let warm: Vec<WarmStart<'_>> =
+            starts.iter().map(|(u, x, y)| WarmStart { inputs: u.as_deref(), states: x.as_deref(), multipliers: y.as_deref() }).collect();
+        let tightening = tightening.as_deref();
+        let found = self.with_model(compensator, |model, needs_gil| {
+            let multistart = MultistartOptions { parallel: parallel && !needs_gil, early_drop };
+            let mut inner = self.inner.lock(py)?;
+            self.run(
+                py,
+                needs_gil,
+                mode,
+                |solver, options| solver.solve_multistart(options, &multistart, model, &x0, &reference, &warm, tightening),
+                &mut inner,
+            )
+        })?;
+        let d = self.solution_dict(py, found.solution)?;
+        d.set_item("start", found.start)?;
+        d.set_item("dropped", found.dropped)?;
+        d.set_item("total_iterations", found.iterations)?;
+        Ok(d)
+    }
     #[getter]
     fn horizon(&self) -> usize {
         self.problem.horizon
