@@ -32,14 +32,15 @@ from compare import median_time, paper_ocp_starts  # noqa: E402
 
 OFF = 10**6  # `after` beyond max_iter: the "far above" rule off
 RULES = [
-    # far above only: (after, slope_factor, margin), the settled rule off
-    *[(1, f, m, 0.0, 0.0) for f in (1.0, 3.0, 10.0) for m in (0.0, 0.05, 0.1, 0.2)],
+    # far above only: (after, slope_factor, margin), the other rules off
+    *[(1, f, m, 0.0, 0.0, 0.0) for f in (1.0, 3.0, 10.0) for m in (0.0, 0.05, 0.1, 0.2)],
     # settled elsewhere only: (settled_contraction, settled_margin)
-    *[(OFF, 0.0, 0.0, c, m) for c in (0.1, 0.3) for m in (1e-6, 1e-3)],
-    # both
-    *[(1, f, m, 0.1, 1e-3) for f, m in ((3.0, 0.2), (10.0, 0.1), (3.0, 0.1))],
+    *[(OFF, 0.0, 0.0, c, m, 0.0) for c in (0.1, 0.3) for m in (1e-6, 1e-3)],
+    # settled on the best only: (settled_contraction, same_plan); the settled margin out of reach
+    *[(OFF, 0.0, 0.0, c, 1e300, d) for c in (0.1, 0.3) for d in (1e-3, 1e-2)],
+    # all three (the core's default: (1, 10.0, 0.1, 0.1, 1e-3, 1e-3))
+    *[(1, f, m, 0.1, 1e-3, d) for f, m in ((3.0, 0.2), (10.0, 0.1)) for d in (0.0, 1e-3, 1e-2)],
 ]
-DEFAULT = (1, 3.0, 0.2, 0.1, 1e-3)
 
 
 def run(extra: int, compensated: int, rules=RULES):

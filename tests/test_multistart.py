@@ -137,7 +137,7 @@ def test_the_early_drop_never_loses_the_full_searchs_plan_and_a_too_aggressive_o
             assert out["cost"] <= full.cost * (1 + 1e-12), (x0, parallel, out["cost"], full.cost)
         same(mpc._multistart(x0, REF, starts, {}), full)
         # the negative control: drop any start above half the best finished cost after one QP
-        rash = mpc._multistart(x0, REF, starts, {}, early_drop=(1, 0.0, -0.5, 0.0, 0.0), parallel=False)
+        rash = mpc._multistart(x0, REF, starts, {}, early_drop=(1, 0.0, -0.5, 0.0, 0.0, 0.0), parallel=False)
         lost_aggressive += rash.cost > full.cost * (1 + 1e-9)
     assert dropped_any, "the default drop never fired: nothing was tested"
     assert lost_aggressive > 0, "the too aggressive drop lost nothing: the test has no teeth"
