@@ -1,17 +1,18 @@
 """The multistart's early drop measured on the paper's OCP: which rules change the minimum found.
 
-    python benches/multistart_drop.py [--extra N] [--out FILE]
+    python benches/multistart_drop.py [--extra N] [--compensated K] [--out FILE]
 
 For each of compare.py's 68 paper-OCP cold starts (and `--extra` more random ones, seed 8),
 `MPC.solve_multistart`'s default starting points (the cold start and the 4 input corners) are
 solved to their ends one after the other (no drop): the reference; the first `--compensated`
-of them again with the paper's pretrained LSSVR compensator (a second problem). Each rule (after,
-slope_factor, margin) of the core's early drop (design note 22) is then run one start after
-the other (deterministic: the best finished plan is known when each later start runs) and,
-where that loses nothing, in parallel; a rule *loses* a start where its plan's cost is above the reference's by more than
-1e-9 relative. Reported per rule: starts lost, SQP iterations summed over all starts (against
-the reference's) and starts dropped; for the default rule and the reference also the median
-wall time of the whole multistart.
+of them again with the paper's pretrained LSSVR compensator (a second problem). Each rule
+(after, slope_factor, margin, settled_contraction, settled_margin) of the core's early drop
+(design note 22) is then run one start after the other (deterministic: the best finished plan
+is known when each later start runs) and, where that loses nothing, in parallel. A rule
+*loses* a problem where its plan's cost is above the reference's by more than 1e-9 relative.
+Reported per rule: problems lost, SQP iterations summed over all starts (against the
+reference's) and starts dropped; for the default rule and for no drop also the median wall
+time of the whole multistart over the 68.
 """
 
 from __future__ import annotations
@@ -32,14 +33,12 @@ from compare import median_time, paper_ocp_starts  # noqa: E402
 
 OFF = 10**6  # `after` beyond max_iter: the "far above" rule off
 RULES = [
-    # far above only: (after, slope_factor, margin), the other rules off
-    *[(1, f, m, 0.0, 0.0, 0.0) for f in (1.0, 3.0, 10.0) for m in (0.0, 0.05, 0.1, 0.2)],
+    # far above only: (after, slope_factor, margin), the settled rule off
+    *[(1, f, m, 0.0, 0.0) for f in (1.0, 3.0, 10.0) for m in (0.0, 0.05, 0.1, 0.2)],
     # settled elsewhere only: (settled_contraction, settled_margin)
-    *[(OFF, 0.0, 0.0, c, m, 0.0) for c in (0.1, 0.3) for m in (1e-6, 1e-3)],
-    # settled on the best only: (settled_contraction, same_plan); the settled margin out of reach
-    *[(OFF, 0.0, 0.0, c, 1e300, d) for c in (0.1, 0.3) for d in (1e-3, 1e-2)],
-    # all three (the core's default: (1, 10.0, 0.1, 0.1, 1e-3, 1e-3))
-    *[(1, f, m, 0.1, 1e-3, d) for f, m in ((3.0, 0.2), (10.0, 0.1)) for d in (0.0, 1e-3, 1e-2)],
+    *[(OFF, 0.0, 0.0, c, m) for c in (0.1, 0.3) for m in (1e-6, 1e-3)],
+    # both (the core's default: (1, 10.0, 0.1, 0.1, 1e-3))
+    *[(1, f, m, 0.1, 1e-3) for f, m in ((3.0, 0.2), (10.0, 0.1))],
 ]
 
 
@@ -110,7 +109,9 @@ def run(extra: int, compensated: int, rules=RULES):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--extra", type=int, default=100, help="random starts beyond compare.py's 68 (seed 8)")
-    ap.add_argument("--compensated", type=int, default=30, help="of those starts, solved again with the paper's compensator")
+    ap.add_argument(
+        "--compensated", type=int, default=30, help="of those starts, solved again with the paper's compensator"
+    )
     ap.add_argument("--out", help="also write the JSON to this file")
     args = ap.parse_args(argv)
     text = json.dumps(run(args.extra, args.compensated), indent=1)

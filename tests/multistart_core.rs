@@ -85,7 +85,7 @@ fn the_early_drop_keeps_the_best_plan_and_a_too_aggressive_drop_loses_it() {
     let mut mpc = Mpc::new(paper_problem(), MpcSettings::default()).unwrap();
     let (mut dropped, mut saved, mut lost_by_aggressive) = (0, 0i64, 0);
     // Drops whatever is above the best finished cost after one QP, however infeasible.
-    let aggressive = EarlyDrop { after: 1, slope_factor: 0.0, margin: -0.5, settled_contraction: 0.0, settled_margin: 0.0, same_plan: 0.0 };
+    let aggressive = EarlyDrop { after: 1, slope_factor: 0.0, margin: -0.5, settled_contraction: 0.0, settled_margin: 0.0 };
     for x0 in random_x0s(24, 3) {
         let full = multistart(&mut mpc, &x0, false, None);
         for parallel in [false, true] {

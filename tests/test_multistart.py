@@ -95,13 +95,22 @@ def test_other_problems_give_the_best_of_the_single_solves(lssvr):
     py = etmpc.MPC(PythonUnicycle(), **UNICYCLE)
     same(py.solve_multistart([-5, 2, -1], REF), best_of_single_solves(py, [-5, 2, -1], REF))
     # a linear system: one QP per start
-    lin = etmpc.MPC(etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]]), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2),
-                    u_min=[-1], u_max=[1])
+    lin = etmpc.MPC(
+        etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]]),
+        horizon=10,
+        Q=np.eye(2),
+        R=[[0.1]],
+        P=np.eye(2),
+        u_min=[-1],
+        u_max=[1],
+    )
     same(lin.solve_multistart([1.0, -0.5], [0.0, 0.0]), best_of_single_solves(lin, [1.0, -0.5], [0.0, 0.0]))
     # given starting points: a Solution, a WarmStart and an array
     first = mpc.solve([-5, 2, -1], REF)
     starts = [None, first, first.shifted(), np.ones((SETTING.horizon, 2))]
-    same(mpc.solve_multistart([-5, 2, -1], REF, warm_starts=starts), best_of_single_solves(mpc, [-5, 2, -1], REF, starts))
+    same(
+        mpc.solve_multistart([-5, 2, -1], REF, warm_starts=starts), best_of_single_solves(mpc, [-5, 2, -1], REF, starts)
+    )
 
 
 def test_the_bicycle_from_casadi_gives_the_best_of_the_single_solves():
@@ -132,12 +141,14 @@ def test_the_early_drop_never_loses_the_full_searchs_plan_and_a_too_aggressive_o
     for x0 in random_x0s(30, 5):
         full = mpc._multistart(x0, REF, starts, {}, early_drop=False, parallel=False)
         for parallel in (False, True):
-            out = mpc._core.solve_multistart(x0.tolist(), REF.tolist(), [mpc._warm_parts(s) for s in starts], parallel=parallel)
+            out = mpc._core.solve_multistart(
+                x0.tolist(), REF.tolist(), [mpc._warm_parts(s) for s in starts], parallel=parallel
+            )
             dropped_any |= out["dropped"] > 0
             assert out["cost"] <= full.cost * (1 + 1e-12), (x0, parallel, out["cost"], full.cost)
         same(mpc._multistart(x0, REF, starts, {}), full)
         # the negative control: drop any start above half the best finished cost after one QP
-        rash = mpc._multistart(x0, REF, starts, {}, early_drop=(1, 0.0, -0.5, 0.0, 0.0, 0.0), parallel=False)
+        rash = mpc._multistart(x0, REF, starts, {}, early_drop=(1, 0.0, -0.5, 0.0, 0.0), parallel=False)
         lost_aggressive += rash.cost > full.cost * (1 + 1e-9)
     assert dropped_any, "the default drop never fired: nothing was tested"
     assert lost_aggressive > 0, "the too aggressive drop lost nothing: the test has no teeth"
@@ -168,7 +179,10 @@ def test_bad_input_still_raises_the_named_errors():
     with pytest.raises(TypeError, match="unexpected keyword"):
         mpc.solve_multistart([0, 0, 0], REF, horizon=3)
     with pytest.raises(etmpc.SolveError):
-        etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, "horizon": 3}).solve_multistart([15, 0, 0], REF, raise_on_failure=True)
+        etmpc.MPC(etmpc.Unicycle(dt=0.2), **{**UNICYCLE, "horizon": 3}).solve_multistart(
+            [15, 0, 0], REF, raise_on_failure=True
+        )
+
     # a Python system's exception comes through as it was raised
     class Broken(PythonUnicycle):
         def f(self, x, u):

@@ -375,7 +375,7 @@ class MpcCore:
         tightening: _Floats | None = None,
         compensator: LssvrModel | OnlineLssvrModel | FixedSizeLssvrModel | _Compensator | None = None,
         mode: str | None = None,
-        early_drop: bool | tuple[int, float, float, float, float, float] | None = None,
+        early_drop: bool | tuple[int, float, float, float, float] | None = None,
         parallel: bool = True,
     ) -> dict[str, Any]: ...
     @property

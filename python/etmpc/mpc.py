@@ -585,8 +585,8 @@ class MPC:
 
     def _multistart(self, x0, reference, starts, options, early_drop=None, parallel=True) -> Solution:
         """The core's multistart (see :meth:`solve_multistart`; ``early_drop``: None for the
-        core's rule, False for none, or its six constants (after, slope_factor, margin,
-        settled_contraction, settled_margin, same_plan; see the core's ``EarlyDrop``); ``parallel=False`` solves
+        core's rule, False for none, or its five constants (after, slope_factor, margin,
+        settled_contraction, settled_margin; see the core's ``EarlyDrop``); ``parallel=False`` solves
         the starts one after the other); the returned Solution's extra keys are dropped."""
         unknown = set(options) - {"tightening", "compensator", "u_ref", "mode"}
         if unknown:

@@ -8,7 +8,7 @@ use std::sync::Mutex;
 use super::model::PredictionModel;
 use super::problem::{Reference, SolveOptions, WarmStart};
 use super::sqp::{Ended, Mpc, Progress, Solution};
-use super::tuning::{DROP_AFTER, DROP_MARGIN, DROP_SAME_PLAN, DROP_SETTLED_CONTRACTION, DROP_SETTLED_MARGIN, DROP_SLOPE_FACTOR};
+use super::tuning::{DROP_AFTER, DROP_MARGIN, DROP_SETTLED_CONTRACTION, DROP_SETTLED_MARGIN, DROP_SLOPE_FACTOR};
 use crate::error::MpcError;
 
 type Result<T> = std::result::Result<T, MpcError>;
@@ -23,10 +23,7 @@ type Result<T> = std::result::Result<T, MpcError>;
 /// * *settled elsewhere*: the SQP is in its Newton phase (this QP's step at most
 ///   `settled_contraction` of the last one's, so the remaining steps are far smaller than
 ///   this one) and the estimate with F = 1 lies above the best by more than `settled_margin`
-///   of it (the local minimum it converges to is about J + ∇J·Δ, and no lower than that);
-/// * *settled on the best*: in the Newton phase as above, its inputs within `same_plan`
-///   (relative to 1 + their largest) of the best finished plan's: it converges to that plan
-///   and can at best tie with it.
+///   of it (the local minimum it converges to is about J + ∇J·Δ, and no lower than that).
 ///
 /// The constants' reasons are in `tuning`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -37,8 +34,6 @@ pub struct EarlyDrop {
     /// ≤ 0 switches the second rule off.
     pub settled_contraction: f64,
     pub settled_margin: f64,
-    /// ≤ 0 switches the third rule off.
-    pub same_plan: f64,
 }
 
 impl Default for EarlyDrop {
@@ -49,26 +44,21 @@ impl Default for EarlyDrop {
             margin: DROP_MARGIN,
             settled_contraction: DROP_SETTLED_CONTRACTION,
             settled_margin: DROP_SETTLED_MARGIN,
-            same_plan: DROP_SAME_PLAN,
         }
     }
 }
 
 impl EarlyDrop {
-    /// Whether a start at `p` cannot beat `best` (the best successful cost finished so far,
-    /// +∞ before any, and that plan's inputs).
-    pub fn drops(&self, p: &Progress<'_>, best: f64, best_inputs: &[f64]) -> bool {
+    /// Whether a start at `p` cannot beat `best` (the best successful cost finished so far;
+    /// +∞ before any).
+    pub fn drops(&self, p: &Progress, best: f64) -> bool {
         if !best.is_finite() {
             return false;
         }
         let reachable = |factor: f64| p.cost - p.penalty * p.violation + factor * p.cost_slope.min(0.0);
         let far = p.iteration >= self.after && reachable(self.slope_factor) > best + self.margin * best.abs();
         let settled = p.contraction <= self.settled_contraction && reachable(1.0) > best + self.settled_margin * best.abs();
-        let newton = p.contraction <= self.settled_contraction;
-        let size = 1.0 + best_inputs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let near =
-            best_inputs.len() == p.inputs.len() && p.inputs.iter().zip(best_inputs).all(|(a, b)| (a - b).abs() <= self.same_plan * size);
-        far || settled || (newton && self.same_plan > 0.0 && near)
+        far || settled
     }
 }
 
@@ -108,24 +98,23 @@ pub fn better(a: &Solution, b: &Solution) -> bool {
     (a.constraint_violation, a.cost) < (b.constraint_violation, b.cost)
 }
 
-/// What the workers share: the next start to take, the best successful plan finished so far
-/// (its cost and inputs), and a stop flag (set when the caller's cancel check fires).
+/// What the workers share: the next start to take, the best successful cost finished so far,
+/// and a stop flag (set when the caller's cancel check fires).
 struct Shared {
     next: AtomicUsize,
-    best: Mutex<(f64, Vec<f64>)>,
+    best: Mutex<f64>,
     stop: AtomicBool,
 }
 
 impl Shared {
-    fn drops(&self, rule: &EarlyDrop, p: &Progress<'_>) -> bool {
-        let best = self.best.lock().unwrap_or_else(|p| p.into_inner());
-        rule.drops(p, best.0, &best.1)
+    fn best(&self) -> f64 {
+        *self.best.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn offer(&self, sol: &Solution) {
+    fn offer(&self, cost: f64) {
         let mut best = self.best.lock().unwrap_or_else(|p| p.into_inner());
-        if sol.cost < best.0 {
-            *best = (sol.cost, sol.inputs.clone());
+        if cost < *best {
+            *best = cost;
         }
     }
 }
@@ -159,18 +148,18 @@ impl Search<'_> {
             fired
         };
         let options = SolveOptions { mode: self.options.mode, cancel: Some(&cancel) };
-        let drop_check = self.drop.map(|rule| move |p: &Progress<'_>| shared.drops(&rule, p));
+        let drop_check = self.drop.map(|rule| move |p: &Progress| rule.drops(p, shared.best()));
         let mut out = Vec::new();
         loop {
             let i = shared.next.fetch_add(1, Ordering::Relaxed);
             if i >= self.starts.len() || shared.stop.load(Ordering::Relaxed) {
                 return out;
             }
-            let check = drop_check.as_ref().map(|c| c as &dyn Fn(&Progress<'_>) -> bool);
+            let check = drop_check.as_ref().map(|c| c as &dyn Fn(&Progress) -> bool);
             let ended = mpc.run(&options, check, self.model, self.x0, self.reference, &self.starts[i], self.radii);
             if let Ok(Ended::Solved(sol)) = &ended {
                 if sol.status.is_success() {
-                    shared.offer(sol);
+                    shared.offer(sol.cost);
                 }
             }
             out.push((i, ended));
@@ -203,7 +192,7 @@ impl Mpc {
         }
         let threads = if multistart.parallel { rayon::current_num_threads().min(starts.len()) } else { 1 };
         let search = Search { model, x0, reference, starts, radii, drop: multistart.early_drop, options };
-        let shared = Shared { next: AtomicUsize::new(0), best: Mutex::new((f64::INFINITY, Vec::new())), stop: AtomicBool::new(false) };
+        let shared = Shared { next: AtomicUsize::new(0), best: Mutex::new(f64::INFINITY), stop: AtomicBool::new(false) };
         let mut helpers = self.take_helpers(threads - 1)?;
         let mut outcomes = Vec::with_capacity(starts.len());
         if helpers.is_empty() {

@@ -120,7 +120,7 @@ pub(crate) enum Ended {
 /// Where an SQP iteration stands after its QP, before its line search, in the units of the
 /// problem as given: what a start's early drop is decided on (see `multistart`).
 #[derive(Clone, Copy, Debug)]
-pub struct Progress<'a> {
+pub struct Progress {
     /// QPs solved so far, this one included (1 at the first).
     pub iteration: usize,
     /// J at the iterate (its states are variables: they may not be a rollout yet).
@@ -135,8 +135,6 @@ pub struct Progress<'a> {
     /// This QP's step over the last one's (∞-norms; +∞ at the first QP): below
     /// `QUADRATIC_CONTRACTION` the SQP is in its Newton phase, near its local minimum.
     pub contraction: f64,
-    /// The iterate's inputs (row-major N × nu).
-    pub inputs: &'a [f64],
 }
 
 /// A prediction model whose evaluations are timed.
@@ -556,7 +554,7 @@ impl Mpc {
     pub(crate) fn run(
         &mut self,
         options: &SolveOptions<'_>,
-        drop: Option<&dyn Fn(&Progress<'_>) -> bool>,
+        drop: Option<&dyn Fn(&Progress) -> bool>,
         model: &dyn PredictionModel,
         x0: &[f64],
         reference: &Reference,
@@ -695,9 +693,9 @@ impl Mpc {
 
     /// Where an SQP iteration stands once its QP is solved, in the given problem's units.
     #[allow(clippy::too_many_arguments)]
-    fn progress<'a>(
+    fn progress(
         &self,
-        it: &'a Iterate,
+        it: &Iterate,
         lin: &Linearisation,
         out: &QpOutcome,
         reference: &Reference,
@@ -705,7 +703,7 @@ impl Mpc {
         adapt: &Adaptive,
         iteration: usize,
         contraction: f64,
-    ) -> Progress<'a> {
+    ) -> Progress {
         let pb = &self.problem;
         let (nx, nu, n) = (pb.nx, pb.nu, pb.horizon);
         let (u_qp, x_qp) = out.z.split_at(n * nu);
@@ -722,7 +720,6 @@ impl Mpc {
             penalty: mu * s,
             cost_slope: cost_slope(pb, &it.x, &it.u, &dx, &du, reference) * s,
             contraction,
-            inputs: &it.u,
         }
     }
 

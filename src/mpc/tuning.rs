@@ -117,7 +117,7 @@ pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
 /// ones, 30 of them with the paper's compensator; 5 starts each) as the starts whose plan ends
 /// above the full search's, against the SQP iterations saved. *Far above*, checked from the
 /// first QP (the estimate J − μθ already discounts an infeasible iterate): slope factor 10,
-/// margin 0.1 lost none and saved 16 % alone; its neighbours each lost one compensated start
+/// margin 0.1 lost none and saved 16 % alone (19 % with the settled rule); its neighbours each lost one compensated start
 /// (10 and 0.05: 2.5e-4 above; 3 and 0.1: 6.2e-4 above), 1 and 0 lost two of the 68 (up to
 /// 4.4e-3 above); 3 and 0.2 lost none but saved 12 %.
 pub(crate) const DROP_AFTER: usize = 1;
@@ -128,7 +128,3 @@ pub(crate) const DROP_MARGIN: f64 = 0.1;
 /// (1e-6 lost one start in parallel, none one after the other) saves 10 % alone.
 pub(crate) const DROP_SETTLED_CONTRACTION: f64 = 0.1;
 pub(crate) const DROP_SETTLED_MARGIN: f64 = 1e-3;
-/// *Settled on the best*: inputs within this (relative to 1 + their largest) of the best
-/// finished plan's in the Newton phase: a duplicate of the best, dropped in its last one or two
-/// iterations (about a third of all starts; 0.7 % of the iterations; 1e-2 saved 1.2 %).
-pub(crate) const DROP_SAME_PLAN: f64 = 1e-3;

@@ -160,20 +160,19 @@ fn square(arg: &'static str, m: &PyReadonlyArray2<'_, f64>) -> PyResult<(Vec<f64
 }
 
 /// `early_drop=`: None (the core's rule), False (none), or (after, slope_factor, margin,
-/// settled_contraction, settled_margin, same_plan).
+/// settled_contraction, settled_margin).
 fn parse_early_drop(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<EarlyDrop>> {
     let Some(obj) = obj.filter(|o| !o.is_none()) else { return Ok(Some(EarlyDrop::default())) };
     if let Ok(on) = obj.cast::<pyo3::types::PyBool>() {
         return Ok(on.is_true().then(EarlyDrop::default));
     }
-    type Constants = (usize, f64, f64, f64, f64, f64);
-    let (after, slope_factor, margin, settled_contraction, settled_margin, same_plan): Constants = obj.extract().map_err(|_| {
+    let (after, slope_factor, margin, settled_contraction, settled_margin): (usize, f64, f64, f64, f64) = obj.extract().map_err(|_| {
         super::InvalidTypeError::new_err(format!(
-            "early_drop: must be True, False or (after, slope_factor, margin, settled_contraction, settled_margin, same_plan), got {}",
+            "early_drop: must be True, False or (after, slope_factor, margin, settled_contraction, settled_margin), got {}",
             super::describe(obj)
         ))
     })?;
-    Ok(Some(EarlyDrop { after, slope_factor, margin, settled_contraction, settled_margin, same_plan }))
+    Ok(Some(EarlyDrop { after, slope_factor, margin, settled_contraction, settled_margin }))
 }
 
 impl PyMpc {
@@ -369,7 +368,7 @@ impl PyMpc {
 
     /// The best plan from each of `starts` ((inputs, states, multipliers), flat or None each):
     /// the core's multistart, in parallel where the model needs no GIL, else one start after the
-    /// other; `early_drop` None: the core's default rule, False: none, or the rule's six
+    /// other; `early_drop` None: the core's default rule, False: none, or the rule's five
     /// constants (see `EarlyDrop`). Returns the plan's dict with `start` (its index), `dropped` and
     /// `total_iterations`.
     #[allow(clippy::too_many_arguments, clippy::type_complexity)]
