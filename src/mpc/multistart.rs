@@ -237,3 +237,44 @@ impl Mpc {
         Ok(Multistart { solution, start, dropped, iterations })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(cost: f64, violation: f64, cost_slope: f64, contraction: f64) -> Progress {
+        Progress { iteration: 1, cost, violation, penalty: 1e3, cost_slope, contraction }
+    }
+
+    #[test]
+    fn far_above_the_best_by_the_margin_after_the_steps_the_slope_allows() {
+        let rule = EarlyDrop::default(); // F = 10, margin 0.1: against B = 100 the threshold is 110
+        assert_eq!((rule.slope_factor, rule.margin), (10.0, 0.1));
+        // J = 120, ten steps of slope −1 reach 110: not above 110
+        assert!(!rule.drops(&at(120.0, 0.0, -1.0, 1.0), 100.0));
+        // a shallower slope cannot reach it: dropped
+        assert!(rule.drops(&at(120.0, 0.0, -0.9, 1.0), 100.0));
+        // the same iterate with θ = 0.01 at μ = 1e3 could still save 10: kept
+        assert!(!rule.drops(&at(120.0, 0.01, -0.9, 1.0), 100.0));
+        // a positive slope counts as none
+        assert!(rule.drops(&at(111.0, 0.0, 5.0, 1.0), 100.0));
+        // no finished plan yet, or before the `after`-th QP: never
+        assert!(!rule.drops(&at(1e9, 0.0, 0.0, 0.0), f64::INFINITY));
+        let later = EarlyDrop { after: 3, ..rule };
+        assert!(!later.drops(&at(1e9, 0.0, 0.0, 1.0), 100.0));
+    }
+
+    #[test]
+    fn settled_elsewhere_only_in_the_newton_phase_and_above_the_settled_margin() {
+        let rule = EarlyDrop::default(); // contraction 0.1, margin 1e-3: threshold 100.1
+                                         // J + slope = 100.15 > 100.1 while the steps contract: dropped
+        assert!(rule.drops(&at(100.2, 0.0, -0.05, 0.05), 100.0));
+        // the same iterate while the steps do not contract: kept (far above needs 110)
+        assert!(!rule.drops(&at(100.2, 0.0, -0.05, 0.5), 100.0));
+        // converging to the best itself (J + slope = 100.05): kept
+        assert!(!rule.drops(&at(100.1, 0.0, -0.05, 0.05), 100.0));
+        // switched off
+        let off = EarlyDrop { settled_contraction: 0.0, ..rule };
+        assert!(!off.drops(&at(100.2, 0.0, -0.05, 0.05), 100.0));
+    }
+}
