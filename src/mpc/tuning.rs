@@ -105,13 +105,6 @@ pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;
 pub(crate) const FILTER_MERIT_SLACK: f64 = 0.1;
 pub(crate) const FILTER_MERIT_SLACK_AFTER_SHORTENED: f64 = 1.0;
 
-/// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
-/// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
-/// absolute gap, the price range, the merit's +1) were tuned on weights of order 1–10²; weights
-/// of 1e-12 otherwise gave zero inputs. Normalising every problem to 1 instead cost the cart-pole
-/// (largest weight 200) 11 % and the bicycle 17 % more SQP iterations.
-pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
-
 /// The early drop of a multistart's start (design note 22; `multistart::EarlyDrop`), measured by
 /// benches/multistart_drop.py on 990 SQP starts (the paper OCP's 68 cold starts, 100 more random
 /// ones, 30 of them with the paper's compensator; 5 starts each) as the starts whose plan ends
@@ -128,3 +121,10 @@ pub(crate) const DROP_MARGIN: f64 = 0.1;
 /// (1e-6 lost one start in parallel, none one after the other) saves 10 % alone.
 pub(crate) const DROP_SETTLED_CONTRACTION: f64 = 0.1;
 pub(crate) const DROP_SETTLED_MARGIN: f64 = 1e-3;
+
+/// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
+/// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
+/// absolute gap, the price range, the merit's +1) were tuned on weights of order 1–10²; weights
+/// of 1e-12 otherwise gave zero inputs. Normalising every problem to 1 instead cost the cart-pole
+/// (largest weight 200) 11 % and the bicycle 17 % more SQP iterations.
+pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
