@@ -110,9 +110,9 @@ pub(crate) const FILTER_MERIT_SLACK_AFTER_SHORTENED: f64 = 1.0;
 /// ones, 30 of them with the paper's compensator; 5 starts each) as the starts whose plan ends
 /// above the full search's, against the SQP iterations saved. *Far above*, checked from the
 /// first QP (the estimate J − μθ already discounts an infeasible iterate): slope factor 10,
-/// margin 0.1 lost none and saved 16 % alone (19 % with the settled rule); its neighbours each lost one compensated start
-/// (10 and 0.05: 2.5e-4 above; 3 and 0.1: 6.2e-4 above), 1 and 0 lost two of the 68 (up to
-/// 4.4e-3 above); 3 and 0.2 lost none but saved 12 %.
+/// margin 0.1 lost none and saved 16 % alone (19 % with the settled rule); its neighbours each
+/// lost one compensated start (10 and 0.05: 2.5e-4 above; 3 and 0.1: 6.2e-4 above), 1 and 0
+/// lost two of the 68 (up to 4.4e-3 above); 3 and 0.2 lost none but saved 12 %.
 pub(crate) const DROP_AFTER: usize = 1;
 pub(crate) const DROP_SLOPE_FACTOR: f64 = 10.0;
 pub(crate) const DROP_MARGIN: f64 = 0.1;
