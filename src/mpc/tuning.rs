@@ -105,6 +105,23 @@ pub(crate) const FILTER_THETA_MIN: f64 = 1e-4;
 pub(crate) const FILTER_MERIT_SLACK: f64 = 0.1;
 pub(crate) const FILTER_MERIT_SLACK_AFTER_SHORTENED: f64 = 1.0;
 
+/// The early drop of a multistart's start (design note 22; `multistart::EarlyDrop`), measured by
+/// benches/multistart_drop.py on 990 SQP starts (the paper OCP's 68 cold starts, 100 more random
+/// ones, 30 of them with the paper's compensator; 5 starts each) as the starts whose plan ends
+/// above the full search's, against the SQP iterations saved. *Far above*, checked from the
+/// first QP (the estimate J − μθ already discounts an infeasible iterate): slope factor 10,
+/// margin 0.1 lost none and saved 16 % alone (19 % with the settled rule); its neighbours each
+/// lost one compensated start (10 and 0.05: 2.5e-4 above; 3 and 0.1: 6.2e-4 above), 1 and 0
+/// lost two of the 68 (up to 4.4e-3 above); 3 and 0.2 lost none but saved 12 %.
+pub(crate) const DROP_AFTER: usize = 1;
+pub(crate) const DROP_SLOPE_FACTOR: f64 = 10.0;
+pub(crate) const DROP_MARGIN: f64 = 0.1;
+/// *Settled elsewhere*: this QP's step at most 0.1 of the last (the contraction the quadratic
+/// stop trusts, `QUADRATIC_CONTRACTION`); at 0.3 it lost one compensated start. The margin 1e-3
+/// (1e-6 lost one start in parallel, none one after the other) saves 10 % alone.
+pub(crate) const DROP_SETTLED_CONTRACTION: f64 = 0.1;
+pub(crate) const DROP_SETTLED_MARGIN: f64 = 1e-3;
+
 /// Weights whose largest entry lies in this range are used as given; outside it Q, R and P are
 /// divided by that entry (and α likewise). The absolute parts of the tolerances (Clarabel's
 /// absolute gap, the price range, the merit's +1) were tuned on weights of order 1–10²; weights
