@@ -11,6 +11,7 @@ pub mod bounds;
 pub mod error;
 pub mod lssvr;
 pub mod mpc;
+mod parallel;
 pub mod systems;
 
 #[cfg(feature = "python")]

@@ -426,3 +426,27 @@ def test_save_names_paths_it_cannot_write_and_takes_long_names(tmp_path):
     long = tmp_path / ("m" * 250)
     m.save(long)
     np.testing.assert_array_equal(etmpc.LSSVR.load(long).predict([[0.5, 0.5]]), m.predict([[0.5, 0.5]]))
+
+
+# --- parallel work in a forked child ---------------------------------------------------------------
+
+
+def _parallel_solves():
+    """A compensated solve whose stages run on threads (20 stages × 400 centres) and a parallel
+    multistart: the two places the core starts threads during a solve."""
+    rng = np.random.default_rng(0)
+    Z = rng.uniform(-1, 1, size=(400, 5))
+    g = etmpc.LSSVR(gamma=0.5, c=1e3).fit(Z, 0.01 * np.sin(Z[:, :3]))
+    mpc = etmpc.MPC(etmpc.Unicycle(dt=0.2), **UNICYCLE)
+    return mpc.solve(X0, R, compensator=g).cost, mpc.solve_multistart(X0, R).cost
+
+
+def test_a_forked_child_solves_in_parallel_after_its_parent_did():
+    """A child made by fork inherits no threads; work sent to the global pool it inherits would
+    never run (a sweep's workers hung). The core's own pool is built anew in the child."""
+    import multiprocessing
+
+    parent = _parallel_solves()
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        child = pool.apply_async(_parallel_solves).get(timeout=120)
+    assert child == parent

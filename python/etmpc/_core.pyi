@@ -37,6 +37,7 @@ __all__ = [
     "PaperTrigger",
     "MeasuredErrorTrigger",
     "PeriodicTrigger",
+    "SafetyRule",
     "Unicycle",
     "LinearSystem",
     "MpcCore",
@@ -208,6 +209,32 @@ class Decision:
     def lhs(self) -> float: ...
     @property
     def rhs(self) -> float: ...
+
+@final
+class SafetyRule:
+    def __new__(
+        cls, x_min: _Floats, x_max: _Floats, threshold: str, lfhat: float, horizon: int, amplification_fraction: float
+    ) -> Self: ...
+    def check(
+        self,
+        x: _Floats,
+        reference: _Floats,
+        e: float,
+        since: int,
+        next_predicted: _Floats | None,
+        model_error: float,
+        assumed_bound: float,
+        error_sum: float,
+        bound: float,
+        quiet: bool,
+    ) -> Decision | None: ...
+    def allowed_error(
+        self, x: _Floats, reference: _Floats, since: int, next_predicted: _Floats | None, error_sum: float, bound: float
+    ) -> float: ...
+    def distance_inside(self, reference: _Floats) -> float: ...
+    def amplification_radius(self, reference: _Floats) -> float: ...
+    @property
+    def threshold(self) -> str: ...
 
 @final
 class PaperTrigger:

@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from . import _core
 from .errors import AssumptionWarning, InvalidArgumentError
 
 __all__ = ["SafetyDecision", "SafetyRule", "AssumptionChecks"]
@@ -30,8 +31,9 @@ SAFETY_THRESHOLDS = ("auto", "margin", "measured", "radii", "linear")
 
 @dataclass(frozen=True)
 class SafetyDecision:
-    """A solve forced by the safety rule of :class:`~etmpc.EventTriggeredMPC` (the fields of a
-    :class:`~etmpc.Decision`)."""
+    """A decision record with the fields of a :class:`~etmpc.bounds.Decision`, for triggers
+    written in Python. The safety rule itself (``src/bounds/safety.rs``) returns a
+    :class:`~etmpc.bounds.Decision` with rule "left_box" or "bound_exceeded"."""
 
     rule: str
     """"bound_exceeded" (a measured error passed the bound the analysis assumes) or "left_box"
@@ -58,6 +60,20 @@ class SafetyRule:
     threshold: str
     constants: Any = None
     horizon: int = 0
+    core: Any = field(default=None, compare=False)
+    """The rule itself (:class:`etmpc._core.SafetyRule`, in the Rust core), built from the
+    fields above; this class checks the controller's options and reads the run's state for it."""
+
+    def __post_init__(self):
+        from .bounds import DEFAULT_KAPPA_REL
+
+        # the amplification ball's ν^(1/w) of the constants (DEFAULT_KAPPA_REL for a raw κ)
+        nu = getattr(self.constants, "kappa_rel", None) or DEFAULT_KAPPA_REL
+        w = float(getattr(self.constants, "w", 2.0))
+        lfhat = float(self.constants.lfhat) if self.constants is not None else 1.0
+        lo, hi = self.box
+        core = _core.SafetyRule(lo, hi, self.threshold, lfhat, int(self.horizon), nu ** (1.0 / w))
+        object.__setattr__(self, "core", core)
 
     @classmethod
     def from_options(cls, safety, safety_box, safety_threshold, mpc, constants) -> SafetyRule:
@@ -112,29 +128,20 @@ class SafetyRule:
 
     def distance_inside(self, reference) -> float:
         """The distance from ``reference`` to the box's boundary (the triggers' ``quiet_limit``)."""
-        lo, hi = self.box
-        return float(np.min(np.minimum(reference - lo, hi - reference), initial=np.inf))
+        return self.core.distance_inside(np.asarray(reference, dtype=float))
 
-    def check(self, run, x, e: float, quiet: bool, bound) -> SafetyDecision | None:
-        """A forced solve, or None: the state outside the box, then (with a plan in force and
-        outside the quiet region) the one-step error above the bound assumed, then the prediction
-        error e above :meth:`allowed_error`."""
+    def check(self, run, x, e: float, quiet: bool, bound):
+        """A forced solve (a :class:`~etmpc.bounds.Decision` with rule "left_box" or "bound_exceeded"),
+        or None: the state outside the box, then (with a plan in force and outside the quiet
+        region) the one-step error above the bound assumed, then the prediction error e above
+        :meth:`allowed_error` (``src/bounds/safety.rs`` decides)."""
         if not self.on:
             return None
-        lo, hi = self.box
-        outside = float(np.max(np.concatenate([lo - x, x - hi, [0.0]])))
-        if outside > 0:
-            return SafetyDecision("left_box", outside, 0.0, run.since)
-        # In the quiet region the trigger has checked e against the radius Lemma 1 allows, and an
-        # ε below the real error only shrinks that region: the error checks add nothing there.
-        if run.plan is None or quiet:
-            return None
-        if run.model_error > run.assumed_bound > 0:
-            return SafetyDecision("bound_exceeded", run.model_error, run.assumed_bound, run.since)
-        allowed, j = self.allowed_error(run, bound), run.since
-        if j > 0 and e > allowed:
-            return SafetyDecision("bound_exceeded", e, allowed, j)
-        return None
+        planned = run.prediction(run.since + 1) if run.plan is not None else None
+        return self.core.check(
+            x, run.reference, e, run.since, planned, run.model_error, run.assumed_bound, run.error_sum,
+            math.nan if bound is None else float(bound), quiet,
+        )  # fmt: skip
 
     def allowed_error(self, run, bound) -> float:
         """The prediction error the rule allows j = run.since steps after a solve: by "margin",
@@ -154,27 +161,8 @@ class SafetyRule:
         amplified errors are small against the box and only the one-step margin applies."""
         if not self.on or bound is None:
             return math.nan
-        if self.threshold == "margin":
-            nxt = run.prediction(run.since + 1)
-            lo, hi = self.box
-            margin = float(np.min(np.minimum(nxt - lo, hi - nxt)))
-            allowed = max(0.0, (margin - float(bound)) / max(float(self.constants.lfhat), 1e-12))
-            if float(np.linalg.norm(run.states[-1] - run.reference)) > self.amplification_radius(run.reference):
-                allowed = min(allowed, self._measured(run))
-            return allowed
-        if self.threshold == "measured":
-            return self._measured(run)
-        if not bound > 0:
-            return math.nan
-        j = run.since
-        if self.threshold == "radii" and self.constants is not None:
-            return float(self.constants.radii(float(bound))[min(j, self.horizon)])
-        return j * float(bound)
-
-    @staticmethod
-    def _measured(run) -> float:
-        # rounding: a model without error predicts the plant to ~1e-15, not exactly
-        return run.error_sum + 1e-9 * (1.0 + float(np.linalg.norm(run.states[-1])))
+        x, planned = run.states[-1], run.prediction(run.since + 1)
+        return self.core.allowed_error(x, run.reference, run.since, planned, run.error_sum, float(bound))
 
     def amplification_radius(self, reference) -> float:
         """The ball around r* inside which "margin" leaves out the "measured" check:
@@ -183,11 +171,7 @@ class SafetyRule:
         A state inside it is at rest by the nominal rules' own scale, where the quiet region of ε
         (smaller) does not reach and re-planning on errors of ε's size amplified along the plan
         buys nothing; the box margin still applies there."""
-        from .bounds import DEFAULT_KAPPA_REL
-
-        nu = getattr(self.constants, "kappa_rel", None) or DEFAULT_KAPPA_REL
-        w = float(getattr(self.constants, "w", 2.0))
-        return float(nu ** (1.0 / w) * self.distance_inside(np.asarray(reference, dtype=float)))
+        return self.core.amplification_radius(np.asarray(reference, dtype=float))
 
 
 class AssumptionChecks:

@@ -1,6 +1,6 @@
 //! The analysis of Sections III–IV: Lipschitz constants, the horizon constants L_Z_j of (17),
 //! the tightening radii of (12), the feasibility bound (14), the cost-decrease bounds (15)–(16)
-//! and the event-trigger rules (19)–(21).
+//! and the event-trigger rules (19)–(21), with the safety rule beside them.
 //!
 //! Where the paper writes L_f in (9), (12), (20) and (21) the prediction error propagates
 //! through the prediction model f̂ = f + g (Lemma 1's recursion), so these functions take the
@@ -8,9 +8,11 @@
 //! x − r*, since the experiment tracks r* rather than regulating to 0.
 
 mod constants;
+mod safety;
 mod trigger;
 
 pub use constants::*;
+pub use safety::{SafetyRule, SafetyStep, Threshold};
 pub use trigger::{
     BoundRule, BoundTrigger, Decision, MeasuredErrorRule, MeasuredErrorTrigger, PaperRule, PaperTrigger, PeriodicTrigger, Rule, SinceSolve,
     TriggerParams,

@@ -44,6 +44,10 @@ pub enum Rule {
     Periodic,
     /// Within the quiet region ‖x − r*‖ ≤ ρ(ε) with an error ε explains: no solve.
     Quiet,
+    /// The safety rule: the state left the box the constants hold on.
+    LeftBox,
+    /// The safety rule: a measured error passed the bound or threshold the analysis assumes.
+    BoundExceeded,
 }
 
 impl Rule {
@@ -57,6 +61,8 @@ impl Rule {
             Rule::HorizonLapse => "horizon_lapse",
             Rule::Periodic => "periodic",
             Rule::Quiet => "quiet",
+            Rule::LeftBox => "left_box",
+            Rule::BoundExceeded => "bound_exceeded",
         }
     }
 }

@@ -4,10 +4,10 @@
 //! Matrices are column-major slices with an explicit column stride so that the online model
 //! can keep its factor inside a larger buffer.
 
+use crate::parallel::process_pool;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
-use std::sync::Mutex;
 
 use faer::{Mat, MatMut, MatRef, Par};
 
@@ -19,29 +19,12 @@ use crate::error::{LssvrError, Result};
 const PAR_MIN_DIM: usize = 384;
 
 /// Runs `f` with threads for an O(n³) step of size n (everything else is O(n²) or less and runs
-/// faster on one thread than it gains from two). The threads are a rayon pool of this process's
-/// own: a child made by `fork` has none of its parent's threads, and the global pool it inherits
-/// would wait for them forever, so a child builds a new pool (the parent's is left alone).
+/// faster on one thread than it gains from two), on the process's own pool (see
+/// [`crate::parallel`]).
 pub(crate) fn with_threads<R: Send>(n: usize, f: impl FnOnce(Par) -> R + Send) -> R {
     match (n >= PAR_MIN_DIM).then(process_pool).flatten() {
         Some(pool) => pool.install(|| f(Par::rayon(0))),
         None => f(Par::Seq),
-    }
-}
-
-/// The pool of the current process, built on first use (None if threads cannot be started).
-fn process_pool() -> Option<&'static rayon::ThreadPool> {
-    static POOL: Mutex<Option<(u32, &'static rayon::ThreadPool)>> = Mutex::new(None);
-    let mut slot = POOL.lock().unwrap_or_else(|e| e.into_inner());
-    let pid = std::process::id();
-    match *slot {
-        Some((owner, pool)) if owner == pid => Some(pool),
-        _ => {
-            // Leaked on purpose: in a forked child the parent's pool has no threads to join.
-            let pool: &'static rayon::ThreadPool = Box::leak(Box::new(rayon::ThreadPoolBuilder::new().build().ok()?));
-            *slot = Some((pid, pool));
-            Some(pool)
-        }
     }
 }
 

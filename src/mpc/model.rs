@@ -5,6 +5,7 @@ use rayon::prelude::*;
 
 use super::tuning::{DIFFERENCE_STEP, PARALLEL_STAGE_WORK};
 use crate::lssvr::Expansion;
+use crate::parallel::on_pool;
 use crate::systems::{Dynamics, ModelResult};
 
 /// What the MPC needs of a prediction model. Stage arrays are row-major: `xs` N × nx, `us` N × nu.
@@ -51,7 +52,7 @@ pub trait Compensator: Send + Sync {
 
 /// The LSSVR family's kernel expansion, evaluated natively (one kernel row per stage for the
 /// Jacobian and the curvature together). The stages are independent, so a long horizon over many
-/// centres is split across rayon's threads (bit-identical to one thread: each stage is computed
+/// centres is split across the process's threads (`crate::parallel`; bit-identical to one thread: each stage is computed
 /// alone either way).
 impl Compensator for Expansion<'_> {
     fn dim(&self) -> usize {
@@ -65,7 +66,7 @@ impl Compensator for Expansion<'_> {
         let stage =
             |(z, o): (&[f64], &mut [f64])| -> ModelResult { self.predict_into(z, o).map_err(|e| format!("compensator: {e}").into()) };
         if parallel_stages(self, zs.len() / d.max(1)) {
-            zs.par_chunks_exact(d).zip(out.par_chunks_exact_mut(m)).try_for_each(stage)
+            on_pool(|_| zs.par_chunks_exact(d).zip(out.par_chunks_exact_mut(m)).try_for_each(stage))
         } else {
             zs.chunks_exact(d).zip(out.chunks_exact_mut(m)).try_for_each(stage)
         }
@@ -86,7 +87,7 @@ impl Compensator for Expansion<'_> {
             None => points.map(|p| (p, None)).collect(),
         };
         if parallel_stages(self, rows.len()) {
-            rows.into_par_iter().try_for_each(stage)
+            on_pool(|_| rows.into_par_iter().try_for_each(stage))
         } else {
             rows.into_iter().try_for_each(stage)
         }

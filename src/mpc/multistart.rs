@@ -10,6 +10,7 @@ use super::problem::{Reference, SolveOptions, WarmStart};
 use super::sqp::{Ended, Mpc, Progress, Solution};
 use super::tuning::{DROP_AFTER, DROP_MARGIN, DROP_SETTLED_CONTRACTION, DROP_SETTLED_MARGIN, DROP_SLOPE_FACTOR};
 use crate::error::MpcError;
+use crate::parallel::process_pool;
 
 type Result<T> = std::result::Result<T, MpcError>;
 
@@ -190,16 +191,17 @@ impl Mpc {
         for warm in starts {
             self.check_inputs(model, x0, reference, warm, radii)?;
         }
-        let threads = if multistart.parallel { rayon::current_num_threads().min(starts.len()) } else { 1 };
+        let pool = if multistart.parallel { process_pool() } else { None };
+        let threads = pool.map_or(1, |p| p.current_num_threads().min(starts.len()));
         let search = Search { model, x0, reference, starts, radii, drop: multistart.early_drop, options };
         let shared = Shared { next: AtomicUsize::new(0), best: Mutex::new(f64::INFINITY), stop: AtomicBool::new(false) };
         let mut helpers = self.take_helpers(threads - 1)?;
         let mut outcomes = Vec::with_capacity(starts.len());
-        if helpers.is_empty() {
-            outcomes = search.work(self, &shared, true);
-        } else {
+        if let (Some(pool), false) = (pool, helpers.is_empty()) {
             let found = Mutex::new(Vec::new());
-            rayon::in_place_scope(|scope| {
+            // The helpers on the process's own pool (`crate::parallel`), this thread's share here,
+            // where Ctrl-C can be seen.
+            pool.in_place_scope(|scope| {
                 for helper in helpers.iter_mut() {
                     let (search, shared, found) = (&search, &shared, &found);
                     scope.spawn(move |_| {
@@ -210,6 +212,8 @@ impl Mpc {
                 outcomes = search.work(self, &shared, true);
             });
             outcomes.extend(found.into_inner().unwrap_or_else(|p| p.into_inner()));
+        } else {
+            outcomes = search.work(self, &shared, true);
         }
         self.return_helpers(helpers);
         outcomes.sort_by_key(|(i, _)| *i);

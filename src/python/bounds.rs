@@ -4,7 +4,7 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use super::{bounds_err, count, real, shape2, values2};
-use crate::bounds::{self, Decision, TriggerParams};
+use crate::bounds::{self, Decision, SafetyStep, Threshold, TriggerParams};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(growth, m)?)?;
@@ -19,7 +19,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyDecision>()?;
     m.add_class::<PyPaperTrigger>()?;
     m.add_class::<PyMeasuredErrorTrigger>()?;
-    m.add_class::<PyPeriodicTrigger>()
+    m.add_class::<PyPeriodicTrigger>()?;
+    m.add_class::<PySafetyRule>()
 }
 
 // Scalars arrive as Python objects so that a wrong type or a negative count is named (`count`,
@@ -606,5 +607,130 @@ impl PyPeriodicTrigger {
     #[getter]
     fn every(&self) -> usize {
         self.inner.every()
+    }
+}
+
+/// The safety rule's decision at one step (design note 10): the state outside the box
+/// ("left_box"), a one-step error above the bound assumed, or the prediction error above the
+/// threshold ("bound_exceeded"). `etmpc.safety.SafetyRule` builds it from the controller's
+/// options and asks it at every step.
+///
+/// Parameters
+/// ----------
+/// x_min, x_max : sequence of float
+///     The box the constants hold on (x_min <= x_max).
+/// threshold : str
+///     "margin", "measured", "radii" or "linear".
+/// lfhat : float
+///     L_f̂ > 0 ("margin", "radii"; any positive value for the others).
+/// horizon : int
+///     N ("radii" stops growing there).
+/// amplification_fraction : float
+///     ν^(1/w) >= 0: "margin" adds the measured check outside this fraction of r*'s distance to
+///     the box.
+///
+/// Raises
+/// ------
+/// InvalidArgumentError
+///     A box with x_min > x_max or NaN, an unknown threshold, L_f̂ <= 0.
+#[pyclass(module = "etmpc._core", name = "SafetyRule", frozen)]
+pub(crate) struct PySafetyRule {
+    inner: bounds::SafetyRule,
+}
+
+#[pymethods]
+impl PySafetyRule {
+    #[new]
+    fn new(x_min: Vec<f64>, x_max: Vec<f64>, threshold: &str, lfhat: f64, horizon: usize, amplification_fraction: f64) -> PyResult<Self> {
+        let threshold = Threshold::parse(threshold).map_err(bounds_err)?;
+        let inner = bounds::SafetyRule::new(x_min, x_max, threshold, lfhat, horizon, amplification_fraction).map_err(bounds_err)?;
+        Ok(Self { inner })
+    }
+    /// A forced solve (a `Decision` with rule "left_box" or "bound_exceeded"), or None.
+    ///
+    /// Parameters
+    /// ----------
+    /// x, reference : sequence of float
+    ///     The measured state and r*.
+    /// e : float
+    ///     The prediction error ‖x − x̂(t|s)‖.
+    /// since : int
+    ///     Steps since the last solve.
+    /// next_predicted : sequence of float or None
+    ///     x̂(t+1|s) of the plan in force; None before the first plan (only the box is checked).
+    /// model_error, assumed_bound : float
+    ///     The last one-step error of f̂ and the bound it was measured against.
+    /// error_sum : float
+    ///     The one-step errors since the solve, summed.
+    /// bound : float
+    ///     The trigger's bound in force (NaN for none).
+    /// quiet : bool
+    ///     The trigger decided "quiet": only the box is checked.
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (x, reference, e, since, next_predicted, model_error, assumed_bound, error_sum, bound, quiet))]
+    fn check(
+        &self,
+        x: Vec<f64>,
+        reference: Vec<f64>,
+        e: f64,
+        since: usize,
+        next_predicted: Option<Vec<f64>>,
+        model_error: f64,
+        assumed_bound: f64,
+        error_sum: f64,
+        bound: f64,
+        quiet: bool,
+    ) -> PyResult<Option<PyDecision>> {
+        let step = SafetyStep {
+            x: &x,
+            reference: &reference,
+            e,
+            since,
+            next_predicted: next_predicted.as_deref(),
+            model_error,
+            assumed_bound,
+            error_sum,
+            bound,
+        };
+        Ok(self.inner.check(&step, quiet).map_err(bounds_err)?.map(|inner| PyDecision { inner }))
+    }
+    /// The prediction error the rule allows at this step (arguments as for `check`; NaN where
+    /// the threshold needs a bound the trigger does not have).
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (x, reference, since, next_predicted, error_sum, bound))]
+    fn allowed_error(
+        &self,
+        x: Vec<f64>,
+        reference: Vec<f64>,
+        since: usize,
+        next_predicted: Option<Vec<f64>>,
+        error_sum: f64,
+        bound: f64,
+    ) -> PyResult<f64> {
+        let step = SafetyStep {
+            x: &x,
+            reference: &reference,
+            e: 0.0,
+            since,
+            next_predicted: next_predicted.as_deref(),
+            model_error: 0.0,
+            assumed_bound: 0.0,
+            error_sum,
+            bound,
+        };
+        self.inner.allowed_error(&step).map_err(bounds_err)
+    }
+    /// The distance from `reference` to the box's boundary (the triggers' ``quiet_limit``).
+    fn distance_inside(&self, reference: Vec<f64>) -> f64 {
+        self.inner.distance_inside(&reference)
+    }
+    /// The ball around r* inside which "margin" leaves out the measured check.
+    fn amplification_radius(&self, reference: Vec<f64>) -> f64 {
+        self.inner.amplification_radius(&reference)
+    }
+    /// The threshold's name.
+    #[getter]
+    fn threshold(&self) -> &'static str {
+        self.inner.threshold().name()
     }
 }
