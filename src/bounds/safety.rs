@@ -136,15 +136,15 @@ impl SafetyRule {
         self.amplification_fraction * self.distance_inside(reference)
     }
 
-    /// The prediction error allowed at this step (NaN where the threshold needs a bound and the
-    /// trigger has none, and for Radii and Linear where the bound is 0).
+    /// The prediction error allowed at this step (NaN where the trigger has no bound, and for
+    /// Radii and Linear where the bound is 0).
     pub fn allowed_error(&self, s: &SafetyStep<'_>) -> Result<f64> {
         self.check_state("x", s.x)?;
         self.check_state("reference", s.reference)?;
         // rounding: a model without error predicts the plant to ~1e-15, not exactly
         let measured = s.error_sum + 1e-9 * (1.0 + s.x.iter().map(|v| v * v).sum::<f64>().sqrt());
-        if s.bound.is_nan() && self.threshold != Threshold::Measured {
-            return Ok(f64::NAN);
+        if s.bound.is_nan() {
+            return Ok(f64::NAN); // a trigger without a bound (periodic) makes no claim about the error
         }
         Ok(match self.threshold {
             Threshold::Measured => measured,
@@ -217,8 +217,11 @@ mod tests {
         // outside the ball the measured sum applies too, where it is the smaller
         let far = step(&[0.5, 0.0], Some(&[0.7, 0.5]), 1, 0.0, 0.01, 0.1);
         assert!((r.allowed_error(&far).unwrap() - (0.01 + 1e-9 * 1.5)).abs() < 1e-15);
-        // without a bound the margin is not defined
-        assert!(r.allowed_error(&step(&[0.0, 0.0], Some(&[0.0, 0.0]), 1, 0.0, 0.0, f64::NAN)).unwrap().is_nan());
+        // without a bound (a periodic trigger) no threshold makes a claim, and the rule does not fire
+        for t in [Threshold::Margin, Threshold::Measured, Threshold::Radii, Threshold::Linear] {
+            let s = step(&[0.0, 0.0], Some(&[0.0, 0.0]), 2, 1.0, 0.0, f64::NAN);
+            assert!(rule(t).allowed_error(&s).unwrap().is_nan() && rule(t).check(&s, false).unwrap().is_none());
+        }
     }
 
     #[test]
