@@ -2,7 +2,7 @@
 //!
 //! A child made by `fork` (Python's multiprocessing, a Dask worker started that way) has none of
 //! its parent's threads, and rayon's global pool that it inherits would wait for them forever: a
-//! compensated solve or a multistart in such a child hung. So every parallel step runs on
+//! multistart in such a child hung. So every parallel step runs on
 //! [`process_pool`], which a child builds anew (the parent's is left alone).
 
 use std::sync::Mutex;
@@ -20,14 +20,5 @@ pub(crate) fn process_pool() -> Option<&'static rayon::ThreadPool> {
             *slot = Some((pid, pool));
             Some(pool)
         }
-    }
-}
-
-/// Runs `f` on the process's pool with its thread count, or on this thread with 1 where no pool
-/// can be started.
-pub(crate) fn on_pool<R: Send>(f: impl FnOnce(usize) -> R + Send) -> R {
-    match process_pool() {
-        Some(pool) => pool.install(|| f(rayon::current_num_threads())),
-        None => f(1),
     }
 }

@@ -432,8 +432,7 @@ def test_save_names_paths_it_cannot_write_and_takes_long_names(tmp_path):
 
 
 def _parallel_solves():
-    """A compensated solve whose stages run on threads (20 stages × 400 centres) and a parallel
-    multistart: the two places the core starts threads during a solve."""
+    """A parallel multistart (the core's threads during a solve) and a compensated solve."""
     rng = np.random.default_rng(0)
     Z = rng.uniform(-1, 1, size=(400, 5))
     g = etmpc.LSSVR(gamma=0.5, c=1e3).fit(Z, 0.01 * np.sin(Z[:, :3]))

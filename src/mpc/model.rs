@@ -1,11 +1,8 @@
 //! The prediction model f̂(x, u) = f(x, u) + g(x, u) and its derivatives, evaluated a whole
 //! horizon at a time (one call into a Python or CasADi system per quantity and SQP iteration).
 
-use rayon::prelude::*;
-
-use super::tuning::{DIFFERENCE_STEP, PARALLEL_STAGE_WORK};
+use super::tuning::DIFFERENCE_STEP;
 use crate::lssvr::Expansion;
-use crate::parallel::on_pool;
 use crate::systems::{Dynamics, ModelResult};
 
 /// What the MPC needs of a prediction model. Stage arrays are row-major: `xs` N × nx, `us` N × nu.
@@ -51,9 +48,9 @@ pub trait Compensator: Send + Sync {
 }
 
 /// The LSSVR family's kernel expansion, evaluated natively (one kernel row per stage for the
-/// Jacobian and the curvature together). The stages are independent, so a long horizon over many
-/// centres is split across the process's threads (`crate::parallel`; bit-identical to one thread: each stage is computed
-/// alone either way).
+/// Jacobian and the curvature together), on one thread: split across two by rayon, the stages'
+/// derivatives ran 1.5× faster back to back (benches/lssvr.rs `compensator_stages`), but inside
+/// a solve, between QPs, waking the threads cost more than that (README, Performance).
 impl Compensator for Expansion<'_> {
     fn dim(&self) -> usize {
         Expansion::dim(self)
@@ -63,47 +60,27 @@ impl Compensator for Expansion<'_> {
     }
     fn eval_stages(&self, zs: &[f64], out: &mut [f64]) -> ModelResult {
         let (d, m) = (Expansion::dim(self), Expansion::n_outputs(self));
-        let stage =
-            |(z, o): (&[f64], &mut [f64])| -> ModelResult { self.predict_into(z, o).map_err(|e| format!("compensator: {e}").into()) };
-        if parallel_stages(self, zs.len() / d.max(1)) {
-            on_pool(|_| zs.par_chunks_exact(d).zip(out.par_chunks_exact_mut(m)).try_for_each(stage))
-        } else {
-            zs.chunks_exact(d).zip(out.chunks_exact_mut(m)).try_for_each(stage)
+        for (z, o) in zs.chunks_exact(d).zip(out.chunks_exact_mut(m)) {
+            self.predict_into(z, o).map_err(|e| format!("compensator: {e}"))?;
         }
+        Ok(())
     }
     fn derivatives_stages(&self, zs: &[f64], jac: &mut [f64], hessian: Option<(&[f64], &mut [f64])>) -> ModelResult {
         let (d, m) = (Expansion::dim(self), Expansion::n_outputs(self));
-        let stage = |((z, j), h): StageRow<'_>| -> ModelResult {
-            let (gj, gh) = self.derivatives(z, h.as_ref().map(|(y, _)| *y)).map_err(|e| format!("compensator: {e}"))?;
+        let mut hessian = hessian;
+        for (i, (z, j)) in zs.chunks_exact(d).zip(jac.chunks_exact_mut(m * d)).enumerate() {
+            let y = hessian.as_ref().map(|(ys, _)| &ys[i * m..(i + 1) * m]);
+            let (gj, gh) = self.derivatives(z, y).map_err(|e| format!("compensator: {e}"))?;
             j.copy_from_slice(&gj);
-            if let (Some(gh), Some((_, h))) = (gh, h) {
-                h.copy_from_slice(&gh);
+            if let (Some(gh), Some((_, h))) = (gh, hessian.as_mut()) {
+                h[i * d * d..(i + 1) * d * d].copy_from_slice(&gh);
             }
-            Ok(())
-        };
-        let points = zs.chunks_exact(d).zip(jac.chunks_exact_mut(m * d));
-        let rows: Vec<_> = match hessian {
-            Some((ys, h)) => points.zip(ys.chunks_exact(m).zip(h.chunks_exact_mut(d * d)).map(Some)).collect(),
-            None => points.map(|p| (p, None)).collect(),
-        };
-        if parallel_stages(self, rows.len()) {
-            on_pool(|_| rows.into_par_iter().try_for_each(stage))
-        } else {
-            rows.into_iter().try_for_each(stage)
         }
+        Ok(())
     }
     fn has_second_derivatives(&self) -> bool {
         true
     }
-}
-
-/// One stage of [`Compensator::derivatives_stages`]: its point and Jacobian block and, with
-/// weights, its weights and Hessian block.
-type StageRow<'a> = ((&'a [f64], &'a mut [f64]), Option<(&'a [f64], &'a mut [f64])>);
-
-/// Whether `stages` stages of `g` are worth splitting across threads (see [`PARALLEL_STAGE_WORK`]).
-fn parallel_stages(g: &Expansion<'_>, stages: usize) -> bool {
-    stages > 1 && stages * g.n_centers() >= PARALLEL_STAGE_WORK
 }
 
 /// f + g, with g any [`Compensator`] over z = (x, u) with nx outputs.
@@ -352,32 +329,6 @@ mod tests {
         sys.derivatives_stages(&xs, &us, &mut a, &mut b, Some((&ys, &mut f_only))).unwrap();
         let gap = h1.iter().zip(&f_only).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
         assert!(gap > 1e-2 * scale);
-    }
-
-    #[test]
-    fn stages_split_across_threads_equal_each_stage_alone_bit_for_bit() {
-        let model = fitted();
-        let g = model.expansion();
-        // 80 stages × 60 centres reach PARALLEL_STAGE_WORK; 2 stages do not.
-        for n in [80usize, 2] {
-            assert_eq!(parallel_stages(&g, n), n == 80);
-            let mut rng = Lcg::new(11);
-            let zs: Vec<f64> = (0..n * 5).map(|_| 2.0 * rng.next()).collect();
-            let ys: Vec<f64> = (0..n * 3).map(|_| rng.next()).collect();
-            let (mut out, mut jac, mut h) = (vec![0.0; n * 3], vec![0.0; n * 15], vec![0.0; n * 25]);
-            g.eval_stages(&zs, &mut out).unwrap();
-            g.derivatives_stages(&zs, &mut jac, Some((&ys, &mut h))).unwrap();
-            for (i, z) in zs.chunks_exact(5).enumerate() {
-                assert_eq!(out[i * 3..(i + 1) * 3], g.predict_one(z).unwrap()[..]);
-                let (gj, gh) = g.derivatives(z, Some(&ys[i * 3..(i + 1) * 3])).unwrap();
-                assert_eq!((&jac[i * 15..(i + 1) * 15], &h[i * 25..(i + 1) * 25]), (&gj[..], &gh.unwrap()[..]));
-            }
-            // A bad point anywhere is the error, whichever thread meets it.
-            let mut bad = zs.clone();
-            bad[(n - 1) * 5] = f64::NAN;
-            assert!(g.eval_stages(&bad, &mut out).unwrap_err().to_string().starts_with("compensator: "));
-            assert!(g.derivatives_stages(&bad, &mut jac, None).is_err());
-        }
     }
 
     #[test]

@@ -133,12 +133,6 @@ pub(crate) const COST_SCALE_RANGE: (f64, f64) = (1e-3, 1e4);
 /// it balances the central difference's truncation error O(h²) against rounding O(ε/h).
 pub(crate) const DIFFERENCE_STEP: f64 = 6.0554544523933395e-6;
 
-/// A kernel-expansion compensator evaluates its stages on rayon's threads when stages × centres
-/// reach this (about 25 ns of derivative work per centre and stage against a split's few µs):
-/// the paper's 20 stages × 400 centres (~200 µs per SQP iteration on one thread) run in parallel,
-/// a 50-sample window's (~25 µs) on one.
-pub(crate) const PARALLEL_STAGE_WORK: usize = 4000;
-
 #[cfg(test)]
 mod tests {
     #[test]
