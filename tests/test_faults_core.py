@@ -373,6 +373,7 @@ def test_objects_of_the_wrong_kind_are_refused_when_the_controller_is_made():
         ({"terminal_radius": -1.0}, "^terminal_radius: must be a radius >= 0 or 'auto'"),
         ({"terminal_radius": float("nan")}, "^terminal_radius: must be a radius"),
         ({"terminal_radius": "big"}, "^terminal_radius: must be a radius"),
+        ({"terminal_radius": np.array([1.0, 2.0])}, "^terminal_radius: must be a radius"),
         ({"eps_window": 2**64}, "^eps_window: must be an integer in"),
         ({"eps_safety": "x"}, "^eps_safety:"),
     ]:

@@ -214,7 +214,8 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(
                 f"terminal_controller: must be a function h(x) -> u or None, got {type(terminal_controller).__name__}"
             )
-        if terminal_radius != "auto" and (
+        auto_radius = isinstance(terminal_radius, str) and terminal_radius == "auto"
+        if not auto_radius and (
             isinstance(terminal_radius, bool)
             or not isinstance(terminal_radius, (int, float, np.integer, np.floating))
             or not terminal_radius >= 0
@@ -238,7 +239,7 @@ class EventTriggeredMPC:
         self.mpc, self.trigger, self.learner = mpc, trigger, learner
         self.terminal_controller = terminal_controller
         """h(x) as given (None: the default, chosen at each :meth:`reset`)."""
-        self.terminal_radius = terminal_radius if terminal_radius == "auto" else float(terminal_radius)
+        self.terminal_radius = "auto" if auto_radius else float(terminal_radius)
         """The radius within which h holds the state, as given ("auto": h's own, else 0)."""
         self.eps_safety, self.eps_window, self.tighten = float(eps_safety), int(eps_window), bool(tighten)
         self.constants = constants

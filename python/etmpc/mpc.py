@@ -521,9 +521,10 @@ class MPC:
 
         The core solves the starts in parallel, one solver per thread, without the GIL; where
         the system or the compensator is a Python object (its methods need the GIL) it solves
-        them one after the other. Either way a start is dropped once its SQP iterate cannot beat
-        the best plan finished so far (design note 22): the plan returned is the one solving
-        every start to its end would return, in less time.
+        them one after the other. Either way a start is dropped once its SQP iterate is
+        estimated unable to beat the best plan finished so far (design note 22). The estimate
+        is not a bound: on the 990 searches it was measured on (the paper's problem, nominal and
+        compensated) the drop never changed the plan returned, and saved 19 % of the iterations.
 
         Parameters
         ----------
