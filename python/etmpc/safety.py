@@ -61,7 +61,7 @@ class SafetyRule:
     constants: Any = None
     horizon: int = 0
     core: Any = field(default=None, compare=False)
-    """The rule itself (:class:`etmpc._core.SafetyRule`, in the Rust core), built from the
+    """The rule itself (``etmpc._core.SafetyRule``, in the Rust core), built from the
     fields above; this class checks the controller's options and reads the run's state for it."""
 
     def __post_init__(self):
