@@ -126,7 +126,7 @@ def cases(quick: bool) -> list[Case]:
     ks = _load("tests/kappa_systems.py", "etmpc_bench_kappa_systems")
     out = [
         _example("pendulum", 80, "example"),
-        _example("cartpole", 60, "example"),
+        _example("cartpole", 160, "example"),  # 60 steps leave its cart still travelling
         _kappa_system(ks, "drag", "own (κ default chosen on it)"),
     ]
     if not quick:
