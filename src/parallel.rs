@@ -1,8 +1,8 @@
 //! The threads of etmpc's parallel work: a rayon pool of this process's own.
 //!
 //! A child made by `fork` (Python's multiprocessing, a Dask worker started that way) has none of
-//! its parent's threads, and rayon's global pool that it inherits would wait for them forever: a
-//! multistart in such a child hung. So every parallel step runs on
+//! its parent's threads, and rayon's global pool that it inherits would wait for them forever
+//! (a sweep's forked workers hung on it). So every parallel step runs on
 //! [`process_pool`], which a child builds anew (the parent's is left alone).
 
 use std::sync::Mutex;

@@ -25,6 +25,15 @@ UNICYCLE = paper.Setting().mpc_options()
 """The paper's MPC arguments besides the system (``MPC(system, **UNICYCLE)``)."""
 
 
+def paper_lssvr():
+    """An LSSVR (γ = 0.2, c = 1e4) of the paper's pre-training data: a native compensator of the
+    paper's problem."""
+    import etmpc
+
+    Z, D = paper.pretraining_data(paper.Setting())
+    return etmpc.LSSVR(gamma=0.2, c=1e4).fit(Z, D)
+
+
 class PythonUnicycle:
     """The paper's unicycle written in Python, with its exact second derivatives."""
 

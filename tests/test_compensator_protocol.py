@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures import UNICYCLE
+from fixtures import UNICYCLE, paper_lssvr
 
 import etmpc
 from etmpc.experiments import paper
@@ -20,8 +20,7 @@ STARTS = [[0.0, 0.0, 0.0], [-3.0, 2.0, 1.0], [4.0, -5.0, -2.0]]
 
 @pytest.fixture(scope="module")
 def lssvr():
-    Z, D = paper.pretraining_data(SETTING)
-    return etmpc.LSSVR(gamma=0.2, c=1e4).fit(Z, D)
+    return paper_lssvr()
 
 
 class Delegate:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures import UNICYCLE, PythonUnicycle
+from fixtures import UNICYCLE, PythonUnicycle, paper_lssvr
 
 import etmpc
 from etmpc.experiments import paper
@@ -48,8 +48,7 @@ def random_x0s(count, seed):
 
 @pytest.fixture(scope="module")
 def lssvr():
-    Z, D = paper.pretraining_data(SETTING)
-    return etmpc.LSSVR(gamma=0.2, c=1e4).fit(Z, D)
+    return paper_lssvr()
 
 
 class Delegate:

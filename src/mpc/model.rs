@@ -50,7 +50,8 @@ pub trait Compensator: Send + Sync {
 /// The LSSVR family's kernel expansion, evaluated natively (one kernel row per stage for the
 /// Jacobian and the curvature together), on one thread: split across two by rayon, the stages'
 /// derivatives ran 1.5× faster back to back (benches/lssvr.rs `compensator_stages`), but inside
-/// a solve, between QPs, waking the threads cost more than that (README, Performance).
+/// a solve, between QPs, waking the threads cost more than that (docs/performance.md, "The
+/// compensated solve").
 impl Compensator for Expansion<'_> {
     fn dim(&self) -> usize {
         Expansion::dim(self)

@@ -137,6 +137,13 @@ pub struct Progress {
     pub contraction: f64,
 }
 
+/// The ℓ₁ merit's penalty μ after a QP: kept above `PENALTY_FACTOR` × the QP's largest
+/// multiplier (+1), never lowered.
+fn raised_penalty(mu: f64, out: &QpOutcome) -> f64 {
+    let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
+    mu.max(PENALTY_FACTOR * max_dual + 1.0)
+}
+
 /// A prediction model whose evaluations are timed.
 struct Timed<'a> {
     model: &'a dyn PredictionModel,
@@ -709,9 +716,8 @@ impl Mpc {
         let (u_qp, x_qp) = out.z.split_at(n * nu);
         let du: Vec<f64> = u_qp.iter().zip(&it.u).map(|(a, b)| a - b).collect();
         let dx: Vec<f64> = x_qp.iter().zip(&it.x[nx..]).map(|(a, b)| a - b).collect();
-        // The merit's penalty as the line search is about to raise it (see `line_search`).
-        let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
-        let mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
+        // The merit's penalty as the line search is about to raise it.
+        let mu = raised_penalty(adapt.mu, out);
         let s = self.cost_scale;
         Progress {
             iteration,
@@ -937,8 +943,7 @@ impl Mpc {
         step: f64,
         scale: f64,
     ) -> Result<(bool, f64)> {
-        let max_dual = out.dyn_duals.iter().fold(out.max_bound_dual, |m, v| m.max(v.abs()));
-        adapt.mu = adapt.mu.max(PENALTY_FACTOR * max_dual + 1.0);
+        adapt.mu = raised_penalty(adapt.mu, out);
         let mut dir = Direction::new(self, it, lin, out, reference, radii, adapt.mu, step);
         if adapt.shortened {
             dir.merit_slack = FILTER_MERIT_SLACK_AFTER_SHORTENED;
