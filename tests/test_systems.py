@@ -156,6 +156,28 @@ def test_a_batched_system_is_called_once_per_iteration_and_never_at_the_same_poi
     assert_no_point_in_two_calls(counted.points)
 
 
+@pytest.mark.parametrize("make", [cartpole, bicycle])
+def test_a_casadi_system_read_through_its_buffers_solves_like_its_batch_methods(make):
+    """The core evaluates a CasadiSystem in its CasADi buffers (no Python call per evaluation);
+    through the public batch methods alone (a wrapper without the buffers) every iterate is the
+    same, so a transposed block or a stale buffer would show here."""
+    system, setup = make()
+    assert hasattr(system, "_stage_evaluators")
+    through_methods = Counting(system, BATCHED)
+    rng = np.random.default_rng(3)
+    for x0 in rng.uniform(-0.5, 0.5, size=(3, system.nx)):
+        direct = etmpc.MPC(system, **setup).solve(x0, np.zeros(system.nx))
+        wrapped = etmpc.MPC(through_methods, **setup).solve(x0, np.zeros(system.nx))
+        assert direct.status == wrapped.status == "converged"
+        assert direct.iterations == wrapped.iterations and direct.qp_iterations == wrapped.qp_iterations
+        np.testing.assert_array_equal(direct.inputs, wrapped.inputs)
+        np.testing.assert_array_equal(direct.multipliers, wrapped.multipliers)
+    assert through_methods.calls["derivatives_batch"] > 0
+    # the layout the core writes in: a mapped argument (n, N), column-major
+    (f_eval, _) = system._stage_evaluators(setup["horizon"])
+    assert f_eval.args[0].shape == (system.nx, setup["horizon"]) and f_eval.args[0].flags.f_contiguous
+
+
 def test_a_per_stage_python_system_gives_the_batched_result_and_evaluates_no_point_twice():
     system, setup = cartpole()
     per_stage = Counting(system, ("f", "jacobians", "hessian"))

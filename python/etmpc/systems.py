@@ -139,27 +139,31 @@ class _Evaluator:
     and the results read from others, without the DM conversions of a plain call (about 50 µs a
     call; f over 20 cart-pole stages took 148 µs, through the buffer 25 µs). A buffer writes only
     a result's nonzeros, so sparse results are made dense first. One call at a time (a lock): the
-    arrays are shared."""
+    arrays are shared.
+
+    The MPC's core evaluates through the same buffers without this call: it writes ``args`` and
+    reads ``results`` (column-major arrays, so a mapped argument (n, N) holds the (N, n) stages
+    row by row) around ``trigger()``, holding ``lock`` (see :meth:`CasadiSystem._stage_evaluators`)."""
 
     def __init__(self, ca, fun):
         if any(not fun.sparsity_out(i).is_dense() for i in range(fun.n_out())):
             ins = fun.mx_in()
             fun = ca.Function(f"{fun.name()}_dense", ins, [ca.densify(o) for o in fun.call(ins)])
-        self._args = [np.zeros(fun.size_in(i), order="F") for i in range(fun.n_in())]
-        self._results = [np.zeros(fun.size_out(i), order="F") for i in range(fun.n_out())]
-        self._buffer, self._trigger = fun.buffer()
-        for i, a in enumerate(self._args):
+        self.args = [np.zeros(fun.size_in(i), order="F") for i in range(fun.n_in())]
+        self.results = [np.zeros(fun.size_out(i), order="F") for i in range(fun.n_out())]
+        self._buffer, self.trigger = fun.buffer()
+        for i, a in enumerate(self.args):
             self._buffer.set_arg(i, memoryview(a.reshape(-1, order="F")))
-        for i, r in enumerate(self._results):
+        for i, r in enumerate(self.results):
             self._buffer.set_res(i, memoryview(r.reshape(-1, order="F")))
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
 
     def __call__(self, *args) -> list[np.ndarray]:
-        with self._lock:
-            for dst, src in zip(self._args, args):
+        with self.lock:
+            for dst, src in zip(self.args, args):
                 dst[...] = np.reshape(src, dst.shape)
-            self._trigger()
-            return [r.copy() for r in self._results]
+            self.trigger()
+            return [r.copy() for r in self.results]
 
 
 class CasadiSystem:
@@ -441,6 +445,13 @@ class CasadiSystem:
             )
             self._batched[N] = tuple(_Evaluator(ca, fun) for fun in funs)
         return self._batched[N]
+
+    def _stage_evaluators(self, N: int):
+        """f and the derivatives (A, B, H) mapped over N stages, as the buffers the MPC's core
+        evaluates through directly: the arguments' checks and copies of :meth:`f_batch` and
+        :meth:`derivatives_batch` cost about as much as CasADi's own evaluation of f."""
+        maps = self._maps(N)
+        return maps[0], maps[4]
 
     def __getstate__(self):
         # the mapped functions' buffers and locks are made again where they are needed

@@ -1,6 +1,6 @@
 //! Bindings of the built-in systems.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 
 use super::{bounds_err, float_values, matrix, InvalidArgumentError};
@@ -308,6 +308,9 @@ struct Batch {
     hessian: bool,
     derivatives: bool,
     rollout: bool,
+    /// An `etmpc.CasadiSystem`: f and the derivatives are evaluated through its CasADi buffers
+    /// (`_stage_evaluators`), without a Python call that checks and copies the arrays.
+    buffers: bool,
 }
 
 impl PySystem {
@@ -326,6 +329,7 @@ impl PySystem {
             hessian: has("hessian_batch")?,
             derivatives: has("derivatives_batch")?,
             rollout: has("rollout")?,
+            buffers: has("_stage_evaluators")?,
         };
         // An object without the attribute is not affine; one whose property raises is a bug
         // in the system, reported as such.
@@ -371,6 +375,43 @@ impl PySystem {
     /// The exception a method raised during the last solve, if any (taken, so reported once).
     pub(crate) fn take_error(&self) -> Option<PyErr> {
         self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
+    }
+
+    /// Evaluates one of the CasADi system's mapped functions over the `n` stages of `inputs`
+    /// (0: f, 1: the derivatives; see `CasadiSystem._stage_evaluators`) in its own buffers:
+    /// `inputs` (row-major (n × width) each, which is the layout of the column-major (width × n)
+    /// arguments) are written into its arguments, and `read` gets its results, column-major.
+    /// Errors are reported as `label` (the batch method this stands for) raising them.
+    fn through_buffers(&self, which: usize, label: &str, inputs: &[&[f64]], read: impl FnOnce(&[&[f64]])) -> ModelResult {
+        let n = inputs[0].len() / self.nx;
+        Python::attach(|py| {
+            let raised = |e: PyErr| {
+                let message = format!("system.{label} raised {e}");
+                *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                ModelError::Raised(message)
+            };
+            let evaluator = self.obj.bind(py).call_method1("_stage_evaluators", (n,)).and_then(|e| e.get_item(which)).map_err(raised)?;
+            let lock = evaluator.getattr("lock").map_err(raised)?;
+            lock.call_method0("acquire").map_err(raised)?;
+            let evaluated = (|| -> PyResult<()> {
+                let args = evaluator.getattr("args")?;
+                for (i, values) in inputs.iter().enumerate() {
+                    let arg = args.get_item(i)?.cast_into::<numpy::PyArrayDyn<f64>>()?;
+                    arg.try_readwrite()?.as_slice_mut()?.copy_from_slice(values);
+                }
+                evaluator.getattr("trigger")?.call0()?;
+                let results: Vec<_> = evaluator
+                    .getattr("results")?
+                    .try_iter()?
+                    .map(|r| Ok(r?.cast_into::<numpy::PyArrayDyn<f64>>()?.try_readonly()?))
+                    .collect::<PyResult<_>>()?;
+                let slices: Vec<&[f64]> = results.iter().map(|r| r.as_slice()).collect::<Result<_, _>>()?;
+                read(&slices);
+                Ok(())
+            })();
+            let released = lock.call_method0("release");
+            evaluated.and(released.map(drop)).map_err(raised)
+        })
     }
 
     fn array1<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyAny> {
@@ -420,6 +461,9 @@ impl Dynamics for PySystem {
     fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         if !self.batch.f {
             return default_step_stages(self, xs, us, out);
+        }
+        if self.batch.buffers {
+            return self.through_buffers(0, "f_batch", &[xs, us], |r| out.copy_from_slice(r[0]));
         }
         let n = xs.len() / self.nx;
         let v = self.call("f_batch", |py| vec![Self::array2(py, xs, self.nx), Self::array2(py, us, self.nu)], &[&[vec![n, self.nx]]])?;
@@ -473,6 +517,14 @@ impl Dynamics for PySystem {
         };
         let (nx, nu) = (self.nx, self.nu);
         let (n, d) = (xs.len() / nx, nx + nu);
+        if self.batch.buffers {
+            // Mapped results are the stages' column-major blocks side by side.
+            return self.through_buffers(1, "derivatives_batch", &[xs, us, ys], |r| {
+                transpose_blocks(r[0], n, nx, nx, a);
+                transpose_blocks(r[1], n, nx, nu, b);
+                transpose_blocks(r[2], n, d, d, h);
+            });
+        }
         let parts = self.call(
             "derivatives_batch",
             |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu), Self::array2(py, ys, nx)],
@@ -497,6 +549,18 @@ impl Dynamics for PySystem {
         }
         out.copy_from_slice(&v[0]);
         Ok(())
+    }
+}
+
+/// `n` column-major (rows × cols) blocks one after the other, as row-major blocks into `out`.
+fn transpose_blocks(blocks: &[f64], n: usize, rows: usize, cols: usize, out: &mut [f64]) {
+    for k in 0..n {
+        let (src, dst) = (&blocks[k * rows * cols..(k + 1) * rows * cols], &mut out[k * rows * cols..(k + 1) * rows * cols]);
+        for r in 0..rows {
+            for c in 0..cols {
+                dst[r * cols + c] = src[c * rows + r];
+            }
+        }
     }
 }
 
