@@ -171,10 +171,12 @@ def test_a_casadi_system_read_through_its_buffers_solves_like_its_batch_methods(
         assert direct.status == wrapped.status == "converged"
         assert direct.iterations == wrapped.iterations and direct.qp_iterations == wrapped.qp_iterations
         np.testing.assert_array_equal(direct.inputs, wrapped.inputs)
+        np.testing.assert_array_equal(direct.states, wrapped.states)
         np.testing.assert_array_equal(direct.multipliers, wrapped.multipliers)
-    assert through_methods.calls["derivatives_batch"] > 0
+    # every function the core reads in the buffers was called through the methods too
+    assert {"f_batch", "jacobians_batch", "derivatives_batch", "rollout"} <= set(through_methods.calls)
     # the layout the core writes in: a mapped argument (n, N), column-major
-    (f_eval, _) = system._stage_evaluators(setup["horizon"])
+    f_eval = system._stage_evaluators(setup["horizon"])[0]
     assert f_eval.args[0].shape == (system.nx, setup["horizon"]) and f_eval.args[0].flags.f_contiguous
 
 

@@ -447,11 +447,12 @@ class CasadiSystem:
         return self._batched[N]
 
     def _stage_evaluators(self, N: int):
-        """f and the derivatives (A, B, H) mapped over N stages, as the buffers the MPC's core
-        evaluates through directly: the arguments' checks and copies of :meth:`f_batch` and
-        :meth:`derivatives_batch` cost about as much as CasADi's own evaluation of f."""
-        maps = self._maps(N)
-        return maps[0], maps[4]
+        """f, the Jacobians, the derivatives (A, B, H) mapped over N stages and the N-step
+        rollout, as the buffers the MPC's core evaluates through directly: the checks and copies
+        of :meth:`f_batch` and the other batch methods cost about as much as CasADi's own
+        evaluation of f."""
+        f, jacobians, _, rollout, derivatives = self._maps(N)
+        return f, jacobians, derivatives, rollout
 
     def __getstate__(self):
         # the mapped functions' buffers and locks are made again where they are needed

@@ -300,6 +300,15 @@ pub(crate) struct PySystem {
     batch: Batch,
 }
 
+/// The functions of `CasadiSystem._stage_evaluators`, in its order.
+#[derive(Clone, Copy)]
+enum Buffered {
+    F = 0,
+    Jacobians = 1,
+    Derivatives = 2,
+    Rollout = 3,
+}
+
 /// Which horizon-at-once methods the Python object has.
 #[derive(Clone, Copy)]
 struct Batch {
@@ -377,13 +386,13 @@ impl PySystem {
         self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 
-    /// Evaluates one of the CasADi system's mapped functions over the `n` stages of `inputs`
-    /// (0: f, 1: the derivatives; see `CasadiSystem._stage_evaluators`) in its own buffers:
-    /// `inputs` (row-major (n × width) each, which is the layout of the column-major (width × n)
-    /// arguments) are written into its arguments, and `read` gets its results, column-major.
-    /// Errors are reported as `label` (the batch method this stands for) raising them.
-    fn through_buffers(&self, which: usize, label: &str, inputs: &[&[f64]], read: impl FnOnce(&[&[f64]])) -> ModelResult {
-        let n = inputs[0].len() / self.nx;
+    /// Evaluates one of the CasADi system's functions over `n` stages (`which`: see [`Buffered`])
+    /// in its own buffers: `inputs` (row-major (n × width) each, which is the layout of the
+    /// column-major (width × n) arguments) are written into its arguments, and `read` gets its
+    /// results, column-major. Errors are reported as `label` (the batch method this stands for)
+    /// raising them.
+    fn through_buffers(&self, which: Buffered, n: usize, label: &str, inputs: &[&[f64]], read: impl FnOnce(&[&[f64]])) -> ModelResult {
+        let which = which as usize;
         Python::attach(|py| {
             let raised = |e: PyErr| {
                 let message = format!("system.{label} raised {e}");
@@ -463,7 +472,7 @@ impl Dynamics for PySystem {
             return default_step_stages(self, xs, us, out);
         }
         if self.batch.buffers {
-            return self.through_buffers(0, "f_batch", &[xs, us], |r| out.copy_from_slice(r[0]));
+            return self.through_buffers(Buffered::F, xs.len() / self.nx, "f_batch", &[xs, us], |r| out.copy_from_slice(r[0]));
         }
         let n = xs.len() / self.nx;
         let v = self.call("f_batch", |py| vec![Self::array2(py, xs, self.nx), Self::array2(py, us, self.nu)], &[&[vec![n, self.nx]]])?;
@@ -476,6 +485,12 @@ impl Dynamics for PySystem {
         }
         let (nx, nu) = (self.nx, self.nu);
         let n = xs.len() / nx;
+        if self.batch.buffers {
+            return self.through_buffers(Buffered::Jacobians, n, "jacobians_batch", &[xs, us], |r| {
+                transpose_blocks(r[0], n, nx, nx, a);
+                transpose_blocks(r[1], n, nx, nu, b);
+            });
+        }
         let parts = self.call(
             "jacobians_batch",
             |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)],
@@ -519,7 +534,7 @@ impl Dynamics for PySystem {
         let (n, d) = (xs.len() / nx, nx + nu);
         if self.batch.buffers {
             // Mapped results are the stages' column-major blocks side by side.
-            return self.through_buffers(1, "derivatives_batch", &[xs, us, ys], |r| {
+            return self.through_buffers(Buffered::Derivatives, n, "derivatives_batch", &[xs, us, ys], |r| {
                 transpose_blocks(r[0], n, nx, nx, a);
                 transpose_blocks(r[1], n, nx, nu, b);
                 transpose_blocks(r[2], n, d, d, h);
@@ -540,6 +555,11 @@ impl Dynamics for PySystem {
             return default_rollout(self, x0, us, out);
         }
         let n = us.len() / self.nu;
+        if self.batch.buffers {
+            // x₁ … x_N after x₀ (which the function does not return)
+            out[..self.nx].copy_from_slice(x0);
+            return self.through_buffers(Buffered::Rollout, n, "rollout", &[x0, us], |r| out[self.nx..].copy_from_slice(r[0]));
+        }
         let v = self.call("rollout", |py| vec![Self::array1(py, x0), Self::array2(py, us, self.nu)], &[&[vec![n + 1, self.nx]]])?;
         if v[0][..self.nx] != *x0 {
             return Err(ModelError::Invalid(format!(
