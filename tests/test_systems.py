@@ -107,6 +107,26 @@ def test_casadi_cold_start_reaches_the_ipopt_cost(make, starts):
         np.testing.assert_allclose(sol.states, system.rollout(x0, sol.inputs), atol=1e-10)
 
 
+def test_a_cold_start_on_an_unstable_linearisation_reaches_the_ipopt_cost():
+    """Van der Pol from x0 = (−1.2, 2.24), where the linearisation at the cold start's constant
+    states is unstable (eigenvalue 1.9/s, 3 s horizon): the first QP's multipliers reach 5·10⁵.
+    Taken whole after shortened steps, their curvature grew tenfold an iteration and the solve
+    ended qp_failed (cost 198.5 against IPOPT's 143.7); stepped with the primal step it converges
+    there."""
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    rhs = ca.vertcat(xs[1], (1 - xs[0] ** 2) * xs[1] - xs[0] + us[0])
+    system = etmpc.CasadiSystem.from_ode(xs, us, rhs, dt=0.1, method="rk4")
+    free = [1e20, 1e20]
+    setup = dict(horizon=30, Q=np.eye(2), R=np.array([[0.1]]), P=np.eye(2), u_min=[-1], u_max=[1],
+                 x_min=[-v for v in free], x_max=free)  # fmt: skip
+    x0 = np.array([-1.199, 2.2413])
+    sol = etmpc.MPC(system, **setup).solve(x0, np.zeros(2))
+    J, _, U, ok = peer("ipopt", system, setup).solve(x0, *cold_guess(x0, 30, 1), np.zeros(2))
+    assert ok and sol.status == etmpc.Status.CONVERGED, (sol.status, sol.message)
+    assert abs(sol.cost - J) <= 1e-6 * J, (sol.cost, J)
+    np.testing.assert_allclose(sol.inputs, U, atol=1e-4)
+
+
 class Counting:
     """A CasADi system seen through a Python object that counts its calls and records the
     points f is evaluated at."""

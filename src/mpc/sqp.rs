@@ -662,12 +662,16 @@ impl Mpc {
                     break;
                 }
             }
-            it.duals = Some(out.dyn_duals.clone());
+            let previous_duals = it.duals.take();
             let (at_accuracy_floor, length) = if settings.line_search && settings.mode == Mode::Sqp {
                 self.line_search(model, &mut it, &lin, &out, reference, radii, &mut adapt, step, scale)?
             } else {
                 (false, 1.0)
             };
+            // Not with softened boxes: there short steps trade the violation by design, and
+            // damped multipliers stalled the QPs of an infeasible, badly scaled reactor (tests).
+            let dual_length = if adapt.elastic { 1.0 } else { length };
+            it.duals = Some(dual_step(previous_duals.as_deref(), &out.dyn_duals, dual_length));
             if length < MIN_STEP_LENGTH && adapt.elastic && adapt.restarts < MAX_ROLLOUT_RESTARTS {
                 restart_from_rollout(model, x0, &mut it, &mut adapt, n)?;
             }
@@ -1166,6 +1170,19 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
     };
     it.f = Some(f);
     Ok(lin)
+}
+
+/// The multipliers after a step of length t: y + t·(y_QP − y) (y = 0 before the first), as
+/// IPOPT steps its multipliers with the primal step. A shortened step is taken where the QP's
+/// model is poor, and so are its multipliers: from a cold start on an unstable linearisation
+/// (Van der Pol, states all at x₀) the first QP's reached 5·10⁵, and taken whole, their
+/// curvature Σ yᵣ∇²f̂ᵣ grew with them tenfold an iteration until no QP could be solved.
+fn dual_step(previous: Option<&[f64]>, qp: &[f64], t: f64) -> Vec<f64> {
+    match previous {
+        Some(y) if t < 1.0 => y.iter().zip(qp).map(|(a, b)| a + t * (b - a)).collect(),
+        None if t < 1.0 => qp.iter().map(|b| t * b).collect(),
+        _ => qp.to_vec(),
+    }
 }
 
 /// Where no step along the softened QP's direction lowers the merit (linearised at states far

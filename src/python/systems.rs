@@ -399,18 +399,23 @@ impl PySystem {
                 *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
                 ModelError::Raised(message)
             };
-            let evaluator = self.obj.bind(py).call_method1("_stage_evaluators", (n,)).and_then(|e| e.get_item(which)).map_err(raised)?;
-            let lock = evaluator.getattr("lock").map_err(raised)?;
-            lock.call_method0("acquire").map_err(raised)?;
+            let evaluator = self
+                .obj
+                .bind(py)
+                .call_method1(pyo3::intern!(py, "_stage_evaluators"), (n,))
+                .and_then(|e| e.get_item(which))
+                .map_err(raised)?;
+            let lock = evaluator.getattr(pyo3::intern!(py, "lock")).map_err(raised)?;
+            lock.call_method0(pyo3::intern!(py, "acquire")).map_err(raised)?;
             let evaluated = (|| -> PyResult<()> {
-                let args = evaluator.getattr("args")?;
+                let args = evaluator.getattr(pyo3::intern!(py, "args"))?;
                 for (i, values) in inputs.iter().enumerate() {
                     let arg = args.get_item(i)?.cast_into::<numpy::PyArrayDyn<f64>>()?;
                     arg.try_readwrite()?.as_slice_mut()?.copy_from_slice(values);
                 }
-                evaluator.getattr("trigger")?.call0()?;
+                evaluator.getattr(pyo3::intern!(py, "trigger"))?.call0()?;
                 let results: Vec<_> = evaluator
-                    .getattr("results")?
+                    .getattr(pyo3::intern!(py, "results"))?
                     .try_iter()?
                     .map(|r| Ok(r?.cast_into::<numpy::PyArrayDyn<f64>>()?.try_readonly()?))
                     .collect::<PyResult<_>>()?;
@@ -418,7 +423,7 @@ impl PySystem {
                 read(&slices);
                 Ok(())
             })();
-            let released = lock.call_method0("release");
+            let released = lock.call_method0(pyo3::intern!(py, "release"));
             evaluated.and(released.map(drop)).map_err(raised)
         })
     }
