@@ -42,6 +42,11 @@ def real(name: str, value) -> float:
     return float(value)
 
 
+def input_divisors(input_scale) -> list[float] | None:
+    """A fixed ``input_scale`` as the core takes it: a list of floats, or None for none."""
+    return None if input_scale is None else [float(v) for v in np.atleast_1d(input_scale)]
+
+
 def check_path(path) -> str | os.PathLike:
     """A file path (str or os.PathLike); an int would be taken by open() as a file descriptor."""
     if not isinstance(path, (str, os.PathLike)):

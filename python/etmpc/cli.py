@@ -8,6 +8,7 @@ and prints a table (or JSON with ``--json``). ``etmpc <command> --help`` lists t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from dataclasses import asdict
@@ -187,6 +188,18 @@ def _connect(args):
         ) from None
 
 
+@contextlib.contextmanager
+def _engine(args):
+    """The task engine's arguments shared by ``etmpc sweep`` and ``etmpc tradeoff`` (the Dask
+    client for ``--scheduler`` among them, closed when the block ends)."""
+    client = _connect(args)
+    try:
+        yield {"jobs": args.jobs, "progress": not args.json, "executor": client, "out": args.out, "resume": args.resume}
+    finally:
+        if client is not None:
+            client.close()
+
+
 class _NotAScheduler(ValueError):
     """What answers at a ``--scheduler`` address is not a Dask scheduler."""
 
@@ -276,24 +289,16 @@ def _sweep(args) -> int:
 
     _check_engine_args(args)
     _check_out(args.out)
-    client = _connect(args)
-    try:
+    with _engine(args) as engine:
         rows, aggregate, kappa = sweep.run_sweep(
             args.deltas,
             trials=args.trials,
             steps=args.steps,
-            jobs=args.jobs,
             kappa=args.kappa,
             sigma=args.sigma,
             seed=args.seed,
-            progress=not args.json,
-            executor=client,
-            out=args.out,
-            resume=args.resume,
+            **engine,
         )
-    finally:
-        if client is not None:
-            client.close()
     sweep.write(rows, aggregate, kappa, args.out)
     failed = sweep.failed_tasks(rows)
     if args.json:
@@ -387,21 +392,8 @@ def _tradeoff(args) -> int:
     if args.system is not None:
         return _tradeoff_system(args)
     _check_engine_args(args)
-    client = _connect(args)
-    try:
-        result = tradeoff.run_tradeoff(
-            args.kappas,
-            args.sigmas,
-            steps=args.steps,
-            jobs=args.jobs,
-            progress=not args.json,
-            executor=client,
-            out=args.out,
-            resume=args.resume,
-        )
-    finally:
-        if client is not None:
-            client.close()
+    with _engine(args) as engine:
+        result = tradeoff.run_tradeoff(args.kappas, args.sigmas, steps=args.steps, **engine)
     tradeoff.write(result, args.out)
     table = tradeoff.compare_fronts(result)
     if args.json:

@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
-from ._expansion import FittedExpansion, check_features, flag, real, squeeze
+from ._expansion import FittedExpansion, check_features, flag, input_divisors, real, squeeze
 from .errors import InvalidArgumentError
 
 __all__ = ["FixedSizeLSSVR"]
@@ -152,8 +152,7 @@ class FixedSizeLSSVR(FittedExpansion):
             cand = 0
         elif isinstance(cand, bool) or not isinstance(cand, (int, np.integer)) or cand < 1:
             raise InvalidArgumentError(f"candidates: must be an integer >= 1 or None, got {cand!r}")
-        scale = None if self.input_scale is None else [float(v) for v in np.atleast_1d(self.input_scale)]
-        return count, given, int(cand), scale
+        return count, given, int(cand), input_divisors(self.input_scale)
 
     # -- fitting ---------------------------------------------------------------------------
     def fit(self, X, y) -> FixedSizeLSSVR:

@@ -22,7 +22,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
-from ._expansion import ExpansionPredictor, FittedExpansion, flag, squeeze
+from ._expansion import ExpansionPredictor, FittedExpansion, flag, input_divisors, squeeze
 from .errors import InvalidArgumentError, NotFittedError
 from .fixed_size import FixedSizeLSSVR
 
@@ -352,11 +352,10 @@ class OnlineLSSVR(ExpansionPredictor):
             raise InvalidArgumentError(f"window: must be an integer >= 2, got {window!r}")
         if window < 2:
             raise InvalidArgumentError(f"window: must be at least 2, got {window}")
-        scale = None if input_scale is None else [float(v) for v in np.atleast_1d(input_scale)]
-        self._core = _core.OnlineLssvrModel(int(window), str(kernel), float(gamma), float(c), scale, float(drift_tol))
         self.window, self.kernel, self.gamma, self.c = int(window), kernel, gamma, c
         self.input_scale, self.drift_tol = input_scale, drift_tol
-        self._single: bool | None = None
+        self._single: bool | None = None  # scalar targets; None while empty
+        self.clear()
 
     @classmethod
     def tune(
@@ -440,11 +439,7 @@ class OnlineLSSVR(ExpansionPredictor):
             A failed update changes nothing.
         """
         y_arr = to_float("y", y)
-        single = y_arr.ndim == 0
-        if self._single is not None and single != self._single:
-            raise InvalidArgumentError(
-                f"y: this model was started with {'scalar' if self._single else 'vector'} targets"
-            )
+        single = self._target_kind("y", y_arr.ndim == 0)
         self._core.update(as_point("x", x), np.ascontiguousarray(y_arr.reshape(-1)))
         self._single = single
 
@@ -467,20 +462,24 @@ class OnlineLSSVR(ExpansionPredictor):
         Y_arr = to_float("Y", Y)
         if Y_arr.shape[:1] != (X.shape[0],) or Y_arr.ndim > 2:
             raise InvalidArgumentError(f"Y: has shape {Y_arr.shape} but X has {X.shape[0]} rows")
-        single = Y_arr.ndim == 1
-        if self._single is not None and single != self._single:
-            raise InvalidArgumentError(
-                f"Y: this model was started with {'scalar' if self._single else 'vector'} targets"
-            )
+        single = self._target_kind("Y", Y_arr.ndim == 1)
         self._core.extend(X, np.ascontiguousarray(Y_arr.reshape(X.shape[0], -1)))
         self._single = single
+
+    def _target_kind(self, name: str, single: bool) -> bool:
+        """``single`` (scalar targets), refused if it is not the kind this model started with."""
+        if self._single is not None and single != self._single:
+            raise InvalidArgumentError(
+                f"{name}: this model was started with {'scalar' if self._single else 'vector'} targets"
+            )
+        return single
 
     def clear(self) -> None:
         """Empties the window: the model as constructed, with its parameters.
 
         ``EventTriggeredMPC.reset`` calls it before giving the learner its pre-training again.
         """
-        scale = None if self.input_scale is None else [float(v) for v in np.atleast_1d(self.input_scale)]
+        scale = input_divisors(self.input_scale)
         self._core = _core.OnlineLssvrModel(
             self.window, str(self.kernel), float(self.gamma), float(self.c), scale, float(self.drift_tol)
         )

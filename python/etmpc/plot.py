@@ -54,6 +54,11 @@ def _names(prefix, n, names):
     return [str(v) for v in names]
 
 
+def _series(result, values, prefix, names):
+    """The time axis of ``values`` (one row per step) and its columns' labels, checked."""
+    return result.time[: len(values)], _names(prefix, values.shape[1], names)
+
+
 def states(ax, result, names=None, which=None):
     """The states against the reference (dotted), over time.
 
@@ -68,10 +73,9 @@ def states(ax, result, names=None, which=None):
     which : sequence of int, optional
         The indices of the states to draw (default all).
     """
-    n = result.states.shape[1]
-    names = _names("x", n, names)
-    for i in range(n) if which is None else which:
-        (line,) = ax.plot(result.time[: len(result.states)], result.states[:, i], label=names[i])
+    t, names = _series(result, result.states, "x", names)
+    for i in range(len(names)) if which is None else which:
+        (line,) = ax.plot(t, result.states[:, i], label=names[i])
         ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
     ax.set(xlabel=_time_label(result), title=f"states, {result.name} (dotted: reference)")
     ax.legend(fontsize=8)
@@ -89,10 +93,8 @@ def inputs(ax, result, names=None):
     names : sequence of str, optional
         m labels (default u0, u1, …).
     """
-    m = result.inputs.shape[1]
-    names = _names("u", m, names)
-    t = result.time[: len(result.inputs)]
-    for i in range(m):
+    t, names = _series(result, result.inputs, "u", names)
+    for i in range(len(names)):
         (line,) = ax.step(t, result.inputs[:, i], where="post", label=names[i])
         for b in (result.u_min, result.u_max):
             if b is not None and np.isfinite(b[i]):
@@ -234,10 +236,8 @@ def disturbance(ax, result, names=None):
     names : sequence of str, optional
         n labels (default d0, d1, …).
     """
-    n = result.disturbance.shape[1]
-    names = _names("d", n, names)
-    t = result.time[: len(result.disturbance)]
-    for i in range(n):
+    t, names = _series(result, result.disturbance, "d", names)
+    for i in range(len(names)):
         (line,) = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
     ax.set(xlabel=_time_label(result), title=f"disturbance and its prediction, {result.name}")
