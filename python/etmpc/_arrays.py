@@ -82,6 +82,12 @@ def as_targets(name: str, value, n_samples: int) -> tuple[np.ndarray, bool]:
     return np.ascontiguousarray(arr), single
 
 
+def check_count(name: str, value, least: int = 1) -> None:
+    """An integer ≥ ``least`` (a bool, a float or a string is refused); errors name it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+        raise InvalidArgumentError(f"{name}: must be an integer >= {least}, got {value!r}")
+
+
 def float_list(name: str, v) -> list[float]:
     """v flattened to a list of floats; errors name it."""
     try:

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ._arrays import check_count
 from .errors import AssumptionWarning, CalibrationWarning, InvalidArgumentError
 from .simulation import simulate
 
@@ -112,8 +113,7 @@ def calibrate_kappa(
     >>> abs(int(res.triggered.sum()) - 5) <= 1     # the count is a step function of κ
     True
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    check_count("steps", steps)
     if isinstance(target, bool) or not isinstance(target, (int, float, np.integer, np.floating)):
         raise InvalidArgumentError(f"target: must be a trigger count or a fraction of the steps, got {target!r}")
     if isinstance(target, (float, np.floating)) and not float(target).is_integer():
@@ -122,8 +122,7 @@ def calibrate_kappa(
         target = target * steps
     if not 1 <= target <= steps:
         raise InvalidArgumentError(f"target: must lie in 1 … {steps} triggers, got {target}")
-    if isinstance(iters, bool) or not isinstance(iters, (int, np.integer)) or iters < 1:
-        raise InvalidArgumentError(f"iters: must be an integer >= 1, got {iters!r}")
+    check_count("iters", iters)
     if not callable(make_controller):
         raise InvalidArgumentError("make_controller: must be callable, make_controller(kappa) -> EventTriggeredMPC")
     default = log10_range is None
@@ -565,8 +564,7 @@ def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, 
         raise InvalidArgumentError(
             f"x0s: must be one start (n,) or starts (k, n) of finite values, got {np.shape(x0s)}"
         )
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    check_count("steps", steps)
     if not callable(make_controllers):
         raise InvalidArgumentError("make_controllers: must be callable, make_controllers(kappa) -> controller(s)")
     from .controller import EventTriggeredMPC

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import bounds
+from .._arrays import check_count
 from .._core import PaperTrigger, PeriodicTrigger, Unicycle
 from ..calibrate import calibrate_kappa as _calibrate
 from ..controller import EventTriggeredMPC
@@ -193,12 +194,18 @@ def pretraining_data(s: Setting):
         d = x⁺ − f(x, u) of the plant with ``s.delta``.
     """
     rng = np.random.default_rng(s.seed)
-    lo = np.array([-s.pos_max, -s.pos_max, -math.pi, -s.v_max, -s.w_max])
-    hi = np.array([s.pos_max, s.pos_max, 2 * math.pi, s.v_max, s.w_max])
-    Z = rng.uniform(lo, hi, size=(s.pretrain_samples, 5))
+    Z = rng.uniform(*_z_box(s), size=(s.pretrain_samples, 5))
     plant, nominal = Unicycle(dt=s.dt, delta=s.delta), Unicycle(dt=s.dt)
     D = np.array([plant.f(z[:3], z[3:]) - nominal.f(z[:3], z[3:]) for z in Z])
     return Z, D
+
+
+def _z_box(s: Setting) -> tuple[np.ndarray, np.ndarray]:
+    """The box of z = (x, u) that the compensator is trained on and the constants hold over:
+    the state and input boxes, with θ ∈ [−π, 2π]."""
+    lo = np.array([-s.pos_max, -s.pos_max, -math.pi, -s.v_max, -s.w_max])
+    hi = np.array([s.pos_max, s.pos_max, 2 * math.pi, s.v_max, s.w_max])
+    return lo, hi
 
 
 def _learner(s: Setting) -> OnlineLSSVR:
@@ -227,15 +234,16 @@ def constants_for(s: Setting, kappa: float = 1.0):
     g = _learner(s)
     g.extend(Z, D)
     lg = max(np.linalg.norm(g.jacobian(z)[:, :3], 2) for z in Z)
+    lo, hi = _z_box(s)
     c = bounds.Constants.compute(
         Unicycle(dt=s.dt),
         Q=s.Q,
         R=s.R,
         P=s.P,
-        x_min=[-s.pos_max, -s.pos_max, -math.pi],
-        x_max=[s.pos_max, s.pos_max, 2 * math.pi],
-        u_min=[-s.v_max, -s.w_max],
-        u_max=[s.v_max, s.w_max],
+        x_min=lo[:3].tolist(),
+        x_max=hi[:3].tolist(),
+        u_min=lo[3:].tolist(),
+        u_max=hi[3:].tolist(),
         reference=list(s.reference),
         horizon=s.horizon,
         lg=float(lg),
@@ -390,8 +398,7 @@ def run_paper(
     results : dict
         Name → :class:`~etmpc.SimulationResult`.
     """
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    check_count("steps", steps)
     if not (0 < sigma < 1):
         raise InvalidArgumentError(f"sigma: must lie in (0, 1), got {sigma}")
     if kappa is not None and not (math.isfinite(kappa) and kappa > 0):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._arrays import check_count
 from ..errors import InvalidArgumentError
 from . import paper
 from ._engine import check_engine, run_logged, write_csv
@@ -195,11 +196,9 @@ def run_sweep(
         raise InvalidArgumentError(f"deltas: must be finite and > -0.9, got {deltas}")
     if len(set(deltas)) != len(deltas):
         raise InvalidArgumentError(f"deltas: has repeated values, got {deltas}")
-    for name, value in (("trials", trials), ("steps", steps)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise InvalidArgumentError(f"{name}: must be an integer >= 1, got {value!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidArgumentError(f"seed: must be an integer >= 0, got {seed!r}")
+    check_count("trials", trials)
+    check_count("steps", steps)
+    check_count("seed", seed, least=0)
     if not 0 < sigma < 1:
         raise InvalidArgumentError(f"sigma: must lie in (0, 1), got {sigma}")
     if kappa is not None and not (math.isfinite(kappa) and kappa > 0):

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._arrays import check_count
 from ..calibrate import front
 from ..errors import InvalidArgumentError
 from . import paper
@@ -143,8 +144,7 @@ def run_tradeoff(
         raise InvalidArgumentError(f"sigmas: need values in (0, 1), got {sigmas}")
     if len(set(sigmas)) != len(sigmas):
         raise InvalidArgumentError(f"sigmas: has repeated values, got {sigmas}")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise InvalidArgumentError(f"steps: must be an integer >= 1, got {steps!r}")
+    check_count("steps", steps)
     check_engine(executor, jobs)
     if resume and out is None:
         raise InvalidArgumentError("resume: needs out, the folder holding the interrupted run's tradeoff.csv")
