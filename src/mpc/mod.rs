@@ -16,7 +16,7 @@ mod sqp;
 mod test_cases;
 mod tuning;
 
-pub use model::{Compensated, Compensator, PredictionModel};
+pub use model::{Compensated, Compensator};
 pub use multistart::{better, EarlyDrop, Multistart, MultistartOptions};
 pub use problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 pub use sqp::{Mpc, Progress, Solution, Status};

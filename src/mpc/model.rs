@@ -3,33 +3,7 @@
 
 use super::tuning::DIFFERENCE_STEP;
 use crate::lssvr::Expansion;
-use crate::systems::{Dynamics, ModelResult};
-
-/// What the MPC needs of a prediction model. Stage arrays are row-major: `xs` N × nx, `us` N × nu.
-/// Errors are messages from user code.
-pub trait PredictionModel {
-    fn nx(&self) -> usize;
-    fn nu(&self) -> usize;
-    /// f̂ at every stage into `out` (N × nx).
-    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
-    /// ∂f̂/∂x (N × nx × nx) and ∂f̂/∂u (N × nx × nu) at every stage and, with multipliers `ys`
-    /// (N × nx), Σᵣ yᵣ ∇²f̂ᵣ over (x, u) into `h` (N × (nx+nu)²); the Hessian only where
-    /// [`PredictionModel::has_second_derivatives`].
-    fn derivatives_stages(
-        &self,
-        xs: &[f64],
-        us: &[f64],
-        a: &mut [f64],
-        b: &mut [f64],
-        hessian: Option<(&[f64], &mut [f64])>,
-    ) -> ModelResult;
-    /// Whether the Hessian blocks of [`PredictionModel::derivatives_stages`] are available.
-    fn has_second_derivatives(&self) -> bool;
-    /// f̂ is affine: the problem is one QP.
-    fn is_affine(&self) -> bool;
-    /// x̂₀ = x₀, x̂ᵢ₊₁ = f̂(x̂ᵢ, uᵢ) into `out` ((N+1) × nx).
-    fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult;
-}
+use crate::systems::{default_rollout, Dynamics, ModelResult};
 
 /// What the SQP needs of a compensator g: z = (x, u) ∈ R^dim → R^n_outputs, at the points `zs`
 /// (row-major N × dim, one per stage). Errors are messages (from user code, or the model's
@@ -86,13 +60,13 @@ impl Compensator for Expansion<'_> {
 
 /// f + g, with g any [`Compensator`] over z = (x, u) with nx outputs.
 pub struct Compensated<'a> {
-    pub system: &'a dyn Dynamics,
+    pub system: &'a (dyn Dynamics + Sync),
     pub compensator: Option<&'a dyn Compensator>,
 }
 
 impl<'a> Compensated<'a> {
     /// Checks that g maps (x, u) ∈ R^{nx+nu} to R^{nx}.
-    pub fn new(system: &'a dyn Dynamics, compensator: Option<&'a dyn Compensator>) -> Result<Self, String> {
+    pub fn new(system: &'a (dyn Dynamics + Sync), compensator: Option<&'a dyn Compensator>) -> Result<Self, String> {
         if let Some(g) = compensator {
             let (nx, nu) = (system.nx(), system.nu());
             if g.dim() != nx + nu || g.n_outputs() != nx {
@@ -114,30 +88,41 @@ impl<'a> Compensated<'a> {
         xs.chunks_exact(nx).zip(us.chunks_exact(nu)).flat_map(|(x, u)| x.iter().chain(u).copied()).collect()
     }
 
-    /// `out` += g at the stages' points (`out` N × nx).
-    fn add_compensation(&self, g: &dyn Compensator, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+    /// `out` holds f at the stages (N × nx): checked, then g added and checked.
+    fn compensate(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        check(out, "f(x, u)")?;
+        let Some(g) = self.compensator else { return Ok(()) };
         let mut gz = vec![0.0; out.len()];
         g.eval_stages(&self.points(xs, us), &mut gz)?;
         out.iter_mut().zip(gz).for_each(|(o, v)| *o += v);
-        Ok(())
+        check(out, "f(x, u) + g(x, u)")
     }
 }
 
-impl PredictionModel for Compensated<'_> {
+/// The per-point methods are one stage of the batched ones (the SQP asks for those alone), except
+/// `step`, which the rollout calls: f + g at one point, checked as `step_stages` checks.
+impl Dynamics for Compensated<'_> {
     fn nx(&self) -> usize {
         self.system.nx()
     }
     fn nu(&self) -> usize {
         self.system.nu()
     }
-    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
+        self.system.step(x, u, out)?;
+        self.compensate(x, u, out)
+    }
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        self.derivatives_stages(x, u, a, b, None)
+    }
+    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> ModelResult {
+        let (nx, nu) = (self.nx(), self.nu());
+        let (mut a, mut b) = (vec![0.0; nx * nx], vec![0.0; nx * nu]);
+        self.derivatives_stages(x, u, &mut a, &mut b, Some((y, out)))
+    }
+    fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         self.system.step_stages(xs, us, out)?;
-        check(out, "f(x, u)")?;
-        if let Some(g) = self.compensator {
-            self.add_compensation(g, xs, us, out)?;
-            check(out, "f(x, u) + g(x, u)")?;
-        }
-        Ok(())
+        self.compensate(xs, us, out)
     }
     /// The system's curvature plus the compensator's, Σᵣ yᵣ ∇²gᵣ (without g's, the SQP on f + g
     /// fell back to linear convergence: 12–20 QPs per closed-loop step instead of 2–3).
@@ -197,19 +182,11 @@ impl PredictionModel for Compensated<'_> {
         self.system.is_affine() && self.compensator.is_none()
     }
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
-        let Some(g) = self.compensator else {
-            self.system.rollout(x0, us, out)?;
-            return check(out, "f(x, u)");
-        };
-        let (nx, nu) = (self.nx(), self.nu());
-        out[..nx].copy_from_slice(x0);
-        for (i, u) in us.chunks_exact(nu).enumerate() {
-            let (head, tail) = out.split_at_mut((i + 1) * nx);
-            let x = &head[i * nx..];
-            self.system.step(x, u, &mut tail[..nx])?;
-            self.add_compensation(g, x, u, &mut tail[..nx])?;
+        if self.compensator.is_some() {
+            return default_rollout(self, x0, us, out);
         }
-        check(out, "f(x, u) + g(x, u)")
+        self.system.rollout(x0, us, out)?;
+        check(out, "f(x, u)")
     }
 }
 
@@ -330,6 +307,36 @@ mod tests {
         sys.derivatives_stages(&xs, &us, &mut a, &mut b, Some((&ys, &mut f_only))).unwrap();
         let gap = h1.iter().zip(&f_only).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
         assert!(gap > 1e-2 * scale);
+    }
+
+    #[test]
+    fn the_per_point_methods_of_f_plus_g_are_one_stage_of_the_batched_ones() {
+        let g = fitted();
+        let e = g.expansion();
+        let sys = Unicycle::new(0.2, 0.0).unwrap();
+        let model = Compensated::new(&sys, Some(&e)).unwrap();
+        let (n, mut rng) = (3, Lcg::new(5));
+        let xs: Vec<f64> = (0..n * 3).map(|_| rng.next()).collect();
+        let us: Vec<f64> = (0..n * 2).map(|_| rng.next()).collect();
+        let ys: Vec<f64> = (0..n * 3).map(|_| rng.next()).collect();
+        let mut f = vec![0.0; n * 3];
+        model.step_stages(&xs, &us, &mut f).unwrap();
+        let (mut a, mut b, mut h) = (vec![0.0; n * 9], vec![0.0; n * 6], vec![0.0; n * 25]);
+        model.derivatives_stages(&xs, &us, &mut a, &mut b, Some((&ys, &mut h))).unwrap();
+        for i in 0..n {
+            let (x, u, y) = (&xs[i * 3..(i + 1) * 3], &us[i * 2..(i + 1) * 2], &ys[i * 3..(i + 1) * 3]);
+            let (mut fi, mut ai, mut bi, mut hi) = (vec![0.0; 3], vec![0.0; 9], vec![0.0; 6], vec![0.0; 25]);
+            model.step(x, u, &mut fi).unwrap();
+            model.jacobians(x, u, &mut ai, &mut bi).unwrap();
+            model.weighted_hessian(x, u, y, &mut hi).unwrap();
+            assert_eq!(fi, f[i * 3..(i + 1) * 3]);
+            assert_eq!((ai, bi), (a[i * 9..(i + 1) * 9].to_vec(), b[i * 6..(i + 1) * 6].to_vec()));
+            assert_eq!(hi, h[i * 25..(i + 1) * 25]);
+        }
+        // g is in them: f alone differs.
+        let mut f_only = vec![0.0; 3];
+        sys.step(&xs[..3], &us[..2], &mut f_only).unwrap();
+        assert_ne!(f_only, f[..3]);
     }
 
     #[test]

@@ -5,12 +5,12 @@
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use super::model::PredictionModel;
 use super::problem::{Reference, SolveOptions, WarmStart};
 use super::sqp::{Ended, Mpc, Progress, Solution};
 use super::tuning::{DROP_AFTER, DROP_MARGIN, DROP_SETTLED_CONTRACTION, DROP_SETTLED_MARGIN, DROP_SLOPE_FACTOR};
 use crate::error::MpcError;
 use crate::parallel::process_pool;
+use crate::systems::Dynamics;
 
 type Result<T> = std::result::Result<T, MpcError>;
 
@@ -122,7 +122,7 @@ impl Shared {
 
 /// The inputs of one multistart search.
 struct Search<'a> {
-    model: &'a (dyn PredictionModel + Sync),
+    model: &'a (dyn Dynamics + Sync),
     x0: &'a [f64],
     reference: &'a Reference,
     starts: &'a [WarmStart<'a>],
@@ -179,7 +179,7 @@ impl Mpc {
         &mut self,
         options: &SolveOptions<'_>,
         multistart: &MultistartOptions,
-        model: &(dyn PredictionModel + Sync),
+        model: &(dyn Dynamics + Sync),
         x0: &[f64],
         reference: &Reference,
         starts: &[WarmStart<'_>],

@@ -8,13 +8,12 @@ use std::time::Instant;
 use clarabel::solver::SolverStatus;
 
 use super::convexify::{clip_stages, convexify, Convexified};
-use super::model::PredictionModel;
 use super::newton::{newton_step, NewtonStep, NextQp};
 use super::problem::{Mode, MpcProblem, MpcSettings, Reference, SolveOptions, WarmStart};
 use super::qp::{Qp, QpData, QpOutcome};
 use super::tuning::*;
 use crate::error::{ModelError, MpcError};
-use crate::systems::ModelResult;
+use crate::systems::{Dynamics, ModelResult};
 
 type Result<T> = std::result::Result<T, MpcError>;
 
@@ -146,7 +145,7 @@ fn raised_penalty(mu: f64, out: &QpOutcome) -> f64 {
 
 /// A prediction model whose evaluations are timed.
 struct Timed<'a> {
-    model: &'a dyn PredictionModel,
+    model: &'a dyn Dynamics,
     seconds: Cell<f64>,
 }
 
@@ -159,15 +158,30 @@ impl Timed<'_> {
     }
 }
 
-impl PredictionModel for Timed<'_> {
+impl Dynamics for Timed<'_> {
     fn nx(&self) -> usize {
         self.model.nx()
     }
     fn nu(&self) -> usize {
         self.model.nu()
     }
-    fn eval_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
-        self.time(|| self.model.eval_stages(xs, us, out))
+    fn step(&self, x: &[f64], u: &[f64], out: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.step(x, u, out))
+    }
+    fn jacobians(&self, x: &[f64], u: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.jacobians(x, u, a, b))
+    }
+    fn has_second_derivatives(&self) -> bool {
+        self.model.has_second_derivatives()
+    }
+    fn is_affine(&self) -> bool {
+        self.model.is_affine()
+    }
+    fn weighted_hessian(&self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.weighted_hessian(x, u, y, out))
+    }
+    fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
+        self.time(|| self.model.step_stages(xs, us, out))
     }
     fn derivatives_stages(
         &self,
@@ -178,12 +192,6 @@ impl PredictionModel for Timed<'_> {
         hessian: Option<(&[f64], &mut [f64])>,
     ) -> ModelResult {
         self.time(|| self.model.derivatives_stages(xs, us, a, b, hessian))
-    }
-    fn has_second_derivatives(&self) -> bool {
-        self.model.has_second_derivatives()
-    }
-    fn is_affine(&self) -> bool {
-        self.model.is_affine()
     }
     fn rollout(&self, x0: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         self.time(|| self.model.rollout(x0, us, out))
@@ -480,7 +488,7 @@ impl Mpc {
 
     pub(crate) fn check_inputs(
         &self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         reference: &Reference,
         warm: &WarmStart<'_>,
@@ -529,7 +537,7 @@ impl Mpc {
     /// `radii[j]` at step j when given.
     pub fn solve(
         &mut self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         reference: &Reference,
         warm: &WarmStart<'_>,
@@ -543,7 +551,7 @@ impl Mpc {
     pub fn solve_with(
         &mut self,
         options: &SolveOptions<'_>,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         reference: &Reference,
         warm: &WarmStart<'_>,
@@ -562,7 +570,7 @@ impl Mpc {
         &mut self,
         options: &SolveOptions<'_>,
         drop: Option<&dyn Fn(&Progress) -> bool>,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         reference: &Reference,
         warm: &WarmStart<'_>,
@@ -572,7 +580,7 @@ impl Mpc {
         self.check_inputs(model, x0, reference, warm, radii)?;
         let start = Instant::now();
         let timed = Timed { model, seconds: Cell::new(0.0) };
-        let model: &dyn PredictionModel = &timed;
+        let model: &dyn Dynamics = &timed;
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut it = self.initial_iterate(model, x0, warm)?;
         let affine = model.is_affine();
@@ -764,7 +772,7 @@ impl Mpc {
     /// start (first row x₀), else from a rollout of warm-start inputs, else all at x₀ (for an
     /// unstable system the rollout of zero inputs runs away, and a cold start from it ends in
     /// poor local minima); duals from the warm start.
-    fn initial_iterate(&self, model: &dyn PredictionModel, x0: &[f64], warm: &WarmStart<'_>) -> Result<Iterate> {
+    fn initial_iterate(&self, model: &dyn Dynamics, x0: &[f64], warm: &WarmStart<'_>) -> Result<Iterate> {
         let (nx, nu, n) = (self.problem.nx, self.problem.nu, self.problem.horizon);
         let mut u = warm.inputs.map_or_else(|| vec![0.0; n * nu], <[f64]>::to_vec);
         clamp(&mut u, &self.problem);
@@ -933,7 +941,7 @@ impl Mpc {
     #[allow(clippy::too_many_arguments)]
     fn line_search(
         &self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         it: &mut Iterate,
         lin: &Linearisation,
         out: &QpOutcome,
@@ -971,14 +979,7 @@ impl Mpc {
 
     /// The point at step length t along a direction, or None where the model cannot evaluate it
     /// (a compensator failure; what user code raised is the caller's).
-    fn trial(
-        &self,
-        model: &dyn PredictionModel,
-        dir: &Direction,
-        t: f64,
-        reference: &Reference,
-        radii: Option<&[f64]>,
-    ) -> Result<Option<Trial>> {
+    fn trial(&self, model: &dyn Dynamics, dir: &Direction, t: f64, reference: &Reference, radii: Option<&[f64]>) -> Result<Option<Trial>> {
         let pb = &self.problem;
         let (nx, n) = (pb.nx, pb.horizon);
         let mut u: Vec<f64> = dir.u.iter().zip(&dir.du).map(|(a, d)| a + t * d).collect();
@@ -986,7 +987,7 @@ impl Mpc {
         let mut x = dir.x.clone();
         x[nx..].iter_mut().zip(&dir.dx).for_each(|(a, d)| *a += t * d);
         let mut f = vec![0.0; n * nx];
-        match model.eval_stages(&x[..n * nx], &u, &mut f) {
+        match model.step_stages(&x[..n * nx], &u, &mut f) {
             Ok(()) => {}
             Err(e) if matches!(e, ModelError::Raised(_)) || t < MIN_STEP_LENGTH => return Err(e.into()),
             Err(_) => return Ok(None),
@@ -1008,7 +1009,7 @@ impl Mpc {
     #[allow(clippy::too_many_arguments)]
     fn backtrack(
         &self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         it: &mut Iterate,
         dir: &Direction,
         mut t: f64,
@@ -1057,7 +1058,7 @@ impl Mpc {
     /// violation too.)
     fn finish(
         &self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         u: Vec<f64>,
         multipliers: Vec<f64>,
@@ -1108,7 +1109,7 @@ impl Mpc {
     #[allow(clippy::too_many_arguments)]
     fn failure(
         &self,
-        model: &dyn PredictionModel,
+        model: &dyn Dynamics,
         x0: &[f64],
         guess_u: Vec<f64>,
         reference: &Reference,
@@ -1132,7 +1133,7 @@ fn finite_of_len(arg: &'static str, v: &[f64], len: usize) -> Result<()> {
 }
 
 /// x̂₀ = x₀, x̂_{i+1} = f̂(x̂ᵢ, uᵢ); row-major (N+1) × nx.
-pub(crate) fn rollout(model: &dyn PredictionModel, x0: &[f64], u: &[f64], n: usize) -> Result<Vec<f64>> {
+pub(crate) fn rollout(model: &dyn Dynamics, x0: &[f64], u: &[f64], n: usize) -> Result<Vec<f64>> {
     let mut x = vec![0.0; (n + 1) * model.nx()];
     model.rollout(x0, u, &mut x)?;
     Ok(x)
@@ -1140,7 +1141,7 @@ pub(crate) fn rollout(model: &dyn PredictionModel, x0: &[f64], u: &[f64], n: usi
 
 /// f̂ (reused when the iterate already has it), Aᵢ, Bᵢ and, with multipliers, the Lagrangian's
 /// curvature at every stage of the iterate.
-fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<Linearisation> {
+fn linearise(model: &dyn Dynamics, it: &mut Iterate, n: usize) -> Result<Linearisation> {
     let (nx, nu) = (model.nx(), model.nu());
     let d = nx + nu;
     let xs = &it.x[..n * nx];
@@ -1148,7 +1149,7 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
         Some(f) => f,
         None => {
             let mut f = vec![0.0; n * nx];
-            model.eval_stages(xs, &it.u, &mut f)?;
+            model.step_stages(xs, &it.u, &mut f)?;
             f
         }
     };
@@ -1172,7 +1173,7 @@ fn linearise(model: &dyn PredictionModel, it: &mut Iterate, n: usize) -> Result<
 /// from a trajectory, its plan leaves the boxes more than it closes the defects): the states
 /// become the rollout of the inputs (no defects), so that the QPs trade cost against the boxes'
 /// violation alone, and the filter starts afresh.
-fn restart_from_rollout(model: &dyn PredictionModel, x0: &[f64], it: &mut Iterate, adapt: &mut Adaptive, n: usize) -> Result<()> {
+fn restart_from_rollout(model: &dyn Dynamics, x0: &[f64], it: &mut Iterate, adapt: &mut Adaptive, n: usize) -> Result<()> {
     let nx = model.nx();
     it.x = rollout(model, x0, &it.u, n)?;
     it.f = Some(it.x[nx..].to_vec());

@@ -40,7 +40,7 @@ enum System {
 }
 
 impl System {
-    fn dynamics(&self) -> &dyn Dynamics {
+    fn dynamics(&self) -> &(dyn Dynamics + Sync) {
         match self {
             System::Unicycle(s) => s,
             System::Linear(s) => s,

@@ -383,6 +383,38 @@ impl PySystem {
     fn vector_shapes(n: usize) -> Vec<Vec<usize>> {
         vec![vec![n], vec![n, 1]]
     }
+    /// The Jacobians of every stage (`jacobians_batch`, else a loop over `jacobians`): what
+    /// `derivatives_stages` calls where the system has no `derivatives_batch`.
+    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
+        if !self.batch.jacobians {
+            return default_jacobians_stages(self, xs, us, a, b);
+        }
+        let (nx, nu) = (self.nx, self.nu);
+        let n = xs.len() / nx;
+        let parts = self.call(
+            "jacobians_batch",
+            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)],
+            &[&[vec![n, nx, nx]], &[vec![n, nx, nu]]],
+        )?;
+        a.copy_from_slice(&parts[0]);
+        b.copy_from_slice(&parts[1]);
+        Ok(())
+    }
+    /// The weighted Hessians of every stage (`hessian_batch`, else a loop over `hessian`).
+    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
+        if !self.batch.hessian {
+            return default_weighted_hessian_stages(self, xs, us, ys, out);
+        }
+        let (nx, nu) = (self.nx, self.nu);
+        let (n, d) = (xs.len() / nx, nx + nu);
+        let v = self.call(
+            "hessian_batch",
+            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu), Self::array2(py, ys, nx)],
+            &[&[vec![n, d, d]]],
+        )?;
+        out.copy_from_slice(&v[0]);
+        Ok(())
+    }
 }
 
 impl Dynamics for PySystem {
@@ -423,35 +455,6 @@ impl Dynamics for PySystem {
         }
         let n = xs.len() / self.nx;
         let v = self.call("f_batch", |py| vec![Self::array2(py, xs, self.nx), Self::array2(py, us, self.nu)], &[&[vec![n, self.nx]]])?;
-        out.copy_from_slice(&v[0]);
-        Ok(())
-    }
-    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
-        if !self.batch.jacobians {
-            return default_jacobians_stages(self, xs, us, a, b);
-        }
-        let (nx, nu) = (self.nx, self.nu);
-        let n = xs.len() / nx;
-        let parts = self.call(
-            "jacobians_batch",
-            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu)],
-            &[&[vec![n, nx, nx]], &[vec![n, nx, nu]]],
-        )?;
-        a.copy_from_slice(&parts[0]);
-        b.copy_from_slice(&parts[1]);
-        Ok(())
-    }
-    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
-        if !self.batch.hessian {
-            return default_weighted_hessian_stages(self, xs, us, ys, out);
-        }
-        let (nx, nu) = (self.nx, self.nu);
-        let (n, d) = (xs.len() / nx, nx + nu);
-        let v = self.call(
-            "hessian_batch",
-            |py| vec![Self::array2(py, xs, nx), Self::array2(py, us, nu), Self::array2(py, ys, nx)],
-            &[&[vec![n, d, d]]],
-        )?;
         out.copy_from_slice(&v[0]);
         Ok(())
     }

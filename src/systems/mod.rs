@@ -1,5 +1,6 @@
-//! Discrete-time systems x⁺ = f(x, u) with their Jacobians: the `Dynamics` trait, the paper's
-//! unicycle and linear systems. (Systems written in Python live in `src/python`.)
+//! Discrete-time systems x⁺ = f(x, u) with their Jacobians: the `Dynamics` trait (which the MPC
+//! solves on), the paper's unicycle and linear systems. (Systems written in Python live in
+//! `src/python`.)
 
 use crate::error::{BoundsError, ModelError};
 
@@ -7,14 +8,17 @@ type Result<T> = std::result::Result<T, BoundsError>;
 /// The outcome of a model evaluation.
 pub type ModelResult = std::result::Result<(), ModelError>;
 
-/// A discrete-time system x⁺ = f(x, u) with its Jacobians and, optionally, second derivatives.
+/// A discrete-time model x⁺ = f(x, u) with its Jacobians and, optionally, second derivatives:
+/// a system, or the prediction model f̂ = f + g the MPC solves on ([`crate::mpc::Compensated`]).
 ///
-/// The per-point methods are required; the `*_stages` methods evaluate all N stages of a horizon
-/// at once (`xs` row-major N × nx, `us` N × nu) and default to a loop over the per-point ones.
-/// A system whose evaluations are expensive to start (a Python or CasADi model) overrides them,
-/// so that an SQP iteration costs one call per quantity instead of N. Errors are messages from
-/// user code for the caller to report.
-pub trait Dynamics: Send + Sync {
+/// The per-point `step` and `jacobians` are required; the `*_stages` methods evaluate all N
+/// stages of a horizon at once (`xs` row-major N × nx, `us` N × nu) and, like `rollout`, default
+/// to loops over the per-point ones. A model whose evaluations are expensive to start (a Python
+/// or CasADi system) or that adds a batched g overrides them, so that an SQP iteration costs one
+/// call per quantity instead of N. Errors are messages from user code for the caller to report.
+/// Thread safety is not asked here: the multistart, which shares one model between threads,
+/// asks for `dyn Dynamics + Sync`.
+pub trait Dynamics {
     fn nx(&self) -> usize;
     fn nu(&self) -> usize;
     /// f(x, u) into `out` (length nx). Inputs have the right lengths (checked by callers).
@@ -37,16 +41,10 @@ pub trait Dynamics: Send + Sync {
     fn step_stages(&self, xs: &[f64], us: &[f64], out: &mut [f64]) -> ModelResult {
         default_step_stages(self, xs, us, out)
     }
-    /// The Jacobians of every stage into `a` (N × nx × nx) and `b` (N × nx × nu).
-    fn jacobians_stages(&self, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
-        default_jacobians_stages(self, xs, us, a, b)
-    }
-    /// The weighted Hessian of every stage (`ys` N × nx) into `out` (N × (nx+nu)²).
-    fn weighted_hessian_stages(&self, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
-        default_weighted_hessian_stages(self, xs, us, ys, out)
-    }
-    /// The Jacobians of every stage and, with multipliers `ys`, the weighted Hessians into `h`:
-    /// what an SQP iteration needs, in one call where the system can share the work.
+    /// The Jacobians of every stage into `a` (N × nx × nx) and `b` (N × nx × nu) and, with
+    /// multipliers `ys` (N × nx), the weighted Hessians into `h` (N × (nx+nu)²), asked for only
+    /// where [`Dynamics::has_second_derivatives`]: what an SQP iteration needs, in one call where
+    /// the model can share the work.
     fn derivatives_stages(
         &self,
         xs: &[f64],
@@ -55,9 +53,9 @@ pub trait Dynamics: Send + Sync {
         b: &mut [f64],
         hessian: Option<(&[f64], &mut [f64])>,
     ) -> ModelResult {
-        self.jacobians_stages(xs, us, a, b)?;
+        default_jacobians_stages(self, xs, us, a, b)?;
         match hessian {
-            Some((ys, h)) => self.weighted_hessian_stages(xs, us, ys, h),
+            Some((ys, h)) => default_weighted_hessian_stages(self, xs, us, ys, h),
             None => Ok(()),
         }
     }
@@ -86,7 +84,7 @@ pub fn default_step_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64]
     Ok(())
 }
 
-/// [`Dynamics::jacobians_stages`] as a loop over [`Dynamics::jacobians`].
+/// The Jacobians of every stage as a loop over [`Dynamics::jacobians`].
 pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], a: &mut [f64], b: &mut [f64]) -> ModelResult {
     let (nx, nu) = (sys.nx(), sys.nu());
     let (sa, sb) = (nx * nx, nx * nu);
@@ -106,7 +104,8 @@ pub fn default_jacobians_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &
     Ok(())
 }
 
-/// [`Dynamics::weighted_hessian_stages`] as a loop over [`Dynamics::weighted_hessian`].
+/// The weighted Hessians of every stage (`ys` N × nx) as a loop over
+/// [`Dynamics::weighted_hessian`].
 pub fn default_weighted_hessian_stages<D: Dynamics + ?Sized>(sys: &D, xs: &[f64], us: &[f64], ys: &[f64], out: &mut [f64]) -> ModelResult {
     let (nx, nu) = (sys.nx(), sys.nu());
     let dd = (nx + nu) * (nx + nu);
