@@ -1045,6 +1045,42 @@ def test_a_multistart_first_solve_starts_the_run_in_the_better_basin():
         etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(), first_solve="best")
 
 
+def test_a_pretrained_fixed_size_learner_holds_its_own_equilibrium_to_its_data_error():
+    """A FixedSizeLSSVR keeps no samples, so it has no leave-one-out residuals to widen the
+    equilibrium threshold: pre-trained on a plant that needs 1.25× the model's holding input,
+    ``u_ref="equilibrium"`` was refused at reset (its Nyström fit misses f + g = r* by more than
+    1e-6). Its residuals on the pre-training now widen it, as they set its initial ε; a drift no
+    input can cancel is still refused."""
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    box = dict(u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])
+    mpc = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), **box)
+    Z, D = _actuator_mismatch_data(model, plant, n=200)
+    D = D + 1e-4 * np.random.default_rng(1).standard_normal(D.shape)  # measured: θ's row is noise
+
+    def controller(D):
+        learner = etmpc.FixedSizeLSSVR(prototypes=40, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+        return etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=learner, pretrain=(Z, D))
+
+    ctrl = controller(D)
+    fitted = etmpc.FixedSizeLSSVR(prototypes=40, gamma=0.5, c=1e4, input_scale=[1, 2, 10]).fit(Z, D)
+    r = [0.5, 0.0]
+    with pytest.raises(etmpc.InvalidArgumentError, match="no input"):  # no input cancels θ's noise fit
+        etmpc.equilibrium_input(model, r, fitted, u_min=[-10], u_max=[10])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # and no least-squares warning either
+        res = etmpc.simulate(plant.f, ctrl, [0.0, 0.0], 200, r, u_ref="equilibrium")
+    assert res.u_ref[-1][0] == pytest.approx(9.81 * np.sin(0.5) / 0.8, rel=2e-3)  # the plant's own
+    assert np.linalg.norm(res.states[-1] - r) < 5e-3
+    # the accuracy is added as given, and checked
+    assert etmpc.terminal.equilibrium_threshold(r, fitted, accuracy=0.25) == pytest.approx(1e-6 * 1.5 + 0.25)
+    with pytest.raises(etmpc.InvalidArgumentError, match="accuracy"):
+        etmpc.terminal.equilibrium_threshold(r, fitted, accuracy=-1.0)
+    # a drift of θ that no input cancels is far above the data error: refused at reset
+    drifting = D + [0.01, 0.0]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^reference: no input"):
+        controller(drifting).reset(r, u_ref="equilibrium")
+
+
 def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
     model = _Pendulum()
     box = dict(u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])

@@ -303,16 +303,28 @@ class EventTriggeredMPC:
             residuals on the pre-training), or, without a learner (or data), the trigger's own
             ``bound`` (γ).
         """
-        if self.learner is not None and self.learner.n_samples_ >= 2:
-            if hasattr(self.learner, "loo_residuals"):
-                res = np.atleast_2d(self.learner.loo_residuals())
-            elif self._pretrain is not None:
-                Z, D = self._pretrain
-                res = D - np.asarray(self.learner.predict(Z)).reshape(D.shape)
-            else:
-                return float(getattr(self.trigger, "bound", 0.0))
-            return float(self.eps_safety * np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
-        return float(getattr(self.trigger, "bound", 0.0))
+        error = self._learner_data_error(loo=True)
+        if error is None:
+            return float(getattr(self.trigger, "bound", 0.0))
+        return float(self.eps_safety * error)
+
+    def _learner_data_error(self, loo: bool) -> float | None:
+        """The largest norm of the learner's residuals on its data: its leave-one-out ones
+        (with ``loo``, where it has them), else those on its pre-training (a FixedSizeLSSVR keeps
+        no samples); None without a learner or data."""
+        learner = self.learner
+        if learner is None or learner.n_samples_ < 2:
+            return None
+        if hasattr(learner, "loo_residuals"):
+            if not loo:
+                return None
+            res = np.atleast_2d(learner.loo_residuals())
+        elif self._pretrain is not None:
+            Z, D = self._pretrain
+            res = D - np.asarray(learner.predict(Z)).reshape(D.shape)
+        else:
+            return None
+        return float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
 
     def reset(self, reference, u_ref=None) -> None:
         """Starts a run towards ``reference``.
@@ -389,7 +401,8 @@ class EventTriggeredMPC:
 
     def _equilibrium(self, reference, learner):
         mpc = self.mpc
-        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
+        accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
+        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max, accuracy=accuracy)
 
     def _learned_equilibrium(self, run, learner):
         """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
@@ -397,7 +410,8 @@ class EventTriggeredMPC:
         a state the input cannot reach."""
         mpc = self.mpc
         u, res, r = _equilibrium_search(mpc.system, run.reference, learner, mpc.u_min, mpc.u_max, run.u_ref, 1e-10)
-        threshold = equilibrium_threshold(r, learner)
+        accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
+        threshold = equilibrium_threshold(r, learner, accuracy=accuracy)
         if np.linalg.norm(res) > threshold and not run.warned_equilibrium:
             run.warned_equilibrium = True
             warnings.warn(

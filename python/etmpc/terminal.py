@@ -283,7 +283,9 @@ _DEFAULT_TERMINAL: dict[type, Callable[..., Callable[[np.ndarray], np.ndarray]]]
 is the one place for them; a system written in Python defines the method instead."""
 
 
-def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=None, u0=None, tol: float = 1e-10):
+def equilibrium_input(
+    system, reference, compensator=None, u_min=None, u_max=None, u0=None, tol: float = 1e-10, accuracy=None
+):
     """The input that holds the prediction model f + g at the reference: f̂(r*, u) = r*.
 
     The input reference a set point needs (a pendulum held off the vertical, a tank level with an
@@ -309,6 +311,9 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
         Where the iteration starts (default zeros, clipped to the box).
     tol : float, default 1e-10
         Stops when ‖f̂(r*, u) − r*‖ ≤ tol · (1 + ‖r*‖), a number in (0, 1).
+    accuracy : float, optional
+        g's error on its data, for a compensator without leave-one-out residuals (see
+        :func:`equilibrium_threshold`).
 
     Returns
     -------
@@ -349,7 +354,7 @@ def equilibrium_input(system, reference, compensator=None, u_min=None, u_max=Non
     True
     """
     u, res, r = _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol)
-    threshold = equilibrium_threshold(r, compensator, tol)
+    threshold = equilibrium_threshold(r, compensator, tol, accuracy)
     if not np.linalg.norm(res) <= threshold:
         raise InvalidArgumentError(
             f"reference: no input in the box holds the model at {r.tolist()}; the closest found, u = {u.tolist()}, "
@@ -367,12 +372,13 @@ and an integrator's own error (RK4 over a step) stays well below 1e-6 of the sta
 compensator adds its own accuracy (:func:`equilibrium_threshold`)."""
 
 
-def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10) -> float:
+def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10, accuracy=None) -> float:
     """The residual ‖f̂(r*, u) − r*‖ up to which an input counts as holding f + g at r*.
 
     max(tol, :data:`EQUILIBRIUM_TOLERANCE`) · (1 + ‖r*‖), plus the largest norm of the
     compensator's leave-one-out residuals where it has them (``loo_residuals()``, as the LSSVRs
-    do): a residual below the learned model's own error on its data cannot be told from zero.
+    do), else ``accuracy``: a residual below the learned model's own error on its data cannot be
+    told from zero.
 
     Parameters
     ----------
@@ -382,6 +388,10 @@ def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10) -> fl
         g (None, an empty OnlineLSSVR or one without ``loo_residuals`` adds nothing).
     tol : float, default 1e-10
         The search's tolerance (:func:`equilibrium_input`).
+    accuracy : float, optional
+        g's error on its data where it has no leave-one-out residuals: a
+        :class:`~etmpc.FixedSizeLSSVR` keeps no samples, and :class:`~etmpc.EventTriggeredMPC`
+        passes the largest residual norm on its pre-training (as for its initial ε).
 
     Returns
     -------
@@ -396,6 +406,10 @@ def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10) -> fl
     r = np.asarray(reference, dtype=float).reshape(-1)
     base = max(float(tol), EQUILIBRIUM_TOLERANCE) * (1.0 + float(np.linalg.norm(r)))
     loo = getattr(compensator, "loo_residuals", None)
+    if compensator is not None and not callable(loo) and accuracy is not None:
+        if not (isinstance(accuracy, (int, float, np.integer, np.floating)) and 0 <= accuracy < math.inf):
+            raise InvalidArgumentError(f"accuracy: must be a finite number >= 0, got {accuracy!r}")
+        return base + float(accuracy)
     if compensator is None or not callable(loo) or getattr(compensator, "n_samples_", 2) < 2:
         return base
     try:
