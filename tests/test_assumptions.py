@@ -126,3 +126,34 @@ def test_a_stale_plan_whose_cost_decrease_failed_is_named_and_its_error_ratio_re
     # a periodic trigger has no bound: the ratio is NaN
     periodic = etmpc.simulate(plant, etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger()), [0.0], 5, [1.0])
     assert np.isnan(periodic.summary()["max_error_ratio"])
+
+
+def test_constants_for_another_reference_or_system_are_named():
+    """Constants hold around the reference they were computed for: a run towards another one
+    warns once at step 0 ("reference"), the same reference says nothing; constants of a system
+    with another number of states are refused by name (they had surfaced as a safety_box error)."""
+    system = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [[0.0], [0.1]])
+    box = dict(x_min=[-2, -2], x_max=[2, 2], u_min=[-1], u_max=[1])
+    weights = dict(Q=np.eye(2), R=[[0.1]], P=np.eye(2))
+    mpc = etmpc.MPC(system, horizon=10, **weights, **box)
+    constants = etmpc.Constants.compute(system, **weights, **box, reference=[0.5, 0.0], horizon=10)
+
+    def warned_on(reference):
+        ctrl = etmpc.EventTriggeredMPC(mpc, constants.paper_trigger(0.5, 0.01), constants=constants)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ctrl.reset(reference)
+        return [str(w.message) for w in caught if issubclass(w.category, AssumptionWarning)], ctrl
+
+    found, ctrl = warned_on([0.0, 0.0])
+    assert ctrl.assumption_violations == {"reference": 0}
+    assert len(found) == 1 and "computed around r* = [0.5, 0.0], this run tracks [0.0, 0.0]" in found[0]
+    found, ctrl = warned_on([0.5, 0.0])
+    assert found == [] and ctrl.assumption_violations == {}
+    unicycle = etmpc.Constants.compute(etmpc.Unicycle(dt=0.2), Q=np.eye(3), R=np.eye(2), P=np.eye(3),
+                                       x_min=[-10, -10, -3], x_max=[10, 10, 6], u_min=[-2, -2], u_max=[2, 2],
+                                       reference=[5, 8, 3], horizon=10)  # fmt: skip
+    with pytest.raises(
+        etmpc.InvalidArgumentError, match=r"^constants: computed for a system with 3 states, the MPC's has 2"
+    ):
+        etmpc.EventTriggeredMPC(mpc, unicycle.paper_trigger(0.5, 0.16), constants=unicycle)

@@ -250,6 +250,10 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(
                 f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
             )
+        if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
+            raise InvalidArgumentError(
+                f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
+            )
         self._safety = SafetyRule.from_options(safety, safety_box, safety_threshold, mpc, constants)
         if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
             raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
@@ -392,6 +396,7 @@ class EventTriggeredMPC:
             u_ref_equilibrium=equilibrium,
         )
         self._set_terminal_radius(self._run)
+        self._assumptions.check_reference(self._run)
 
     def _set_terminal_radius(self, run) -> None:
         """Gives the trigger the radius within which the run's h holds the state."""
@@ -627,7 +632,8 @@ class EventTriggeredMPC:
         ``"bound"`` (a one-step error of the prediction model above the trigger's bound, γ or
         ε) and ``"decrease"`` (the cost decrease Theorem 1 promises while the rules hold did not
         happen: (1 − σ) α Σ‖x_i − r*‖^w since the solve passed the plan's cost J*, a stale plan
-        that the constants scaled by κ count as harmless). Each also raised an
+        that the constants scaled by κ count as harmless) and ``"reference"`` (the run tracks
+        another reference than the constants were computed around; step 0). Each also raised an
         :class:`~etmpc.errors.AssumptionWarning` once, when it first failed. Empty before a run and when none failed."""
         return {} if self._run is None else dict(self._run.violations)
 

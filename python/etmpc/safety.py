@@ -177,7 +177,8 @@ class SafetyRule:
 class AssumptionChecks:
     """Warns once per run where an assumption of the analysis fails, and records the step in
     ``run.violations``: the box the constants were computed over (``"box"``), the one-step error
-    bound (``"bound"``) and Theorem 1's cost decrease (``"decrease"``).
+    bound (``"bound"``), Theorem 1's cost decrease (``"decrease"``) and the constants' reference
+    (``"reference"``: a run towards another one).
 
     Parameters
     ----------
@@ -195,6 +196,22 @@ class AssumptionChecks:
             tuple(np.asarray(b, dtype=float) for b in box) if None not in box and hasattr(trigger, "bound") else None
         )
         self.safety = safety
+        reference = getattr(constants, "reference", None)
+        self.reference = None if reference is None or self.box is None else np.asarray(reference, dtype=float)
+
+    def check_reference(self, run) -> None:
+        """L_V, L_c and the box's distance to r* hold around the reference the constants were
+        computed for: warn when a run tracks another one (recorded as ``"reference"``)."""
+        if self.reference is None or np.allclose(run.reference, self.reference, rtol=1e-12, atol=1e-12):
+            return
+        run.violations["reference"] = 0
+        warnings.warn(
+            f"assumption failed at step 0: the constants were computed around r* = {self.reference.tolist()}, this run "
+            f"tracks {run.reference.tolist()}; L_V, L_c, the quiet region and the rules (19)–(21) hold around the "
+            "former: compute them for this reference (Constants.compute(..., reference=...))",
+            AssumptionWarning,
+            stacklevel=5,
+        )
 
     def check_box(self, run, x) -> None:
         """Assumptions 1–3 hold on the constants' box: warn when the state leaves it (the
