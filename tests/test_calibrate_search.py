@@ -52,6 +52,17 @@ def test_a_count_that_is_not_monotone_is_detected():
         etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=40)
 
 
+def test_a_count_that_falls_by_a_few_solves_before_a_jump_is_not_monotone():
+    """A new user's two-tank plant: 6 solves at small κ, 2 in between, 100 above a jump, target
+    25: the closest count is 6, and the warning says that the count fell (6 → 2) as κ grew, not
+    only that it jumps (a fall of 4 solves is below the target's ±20 %, which had hidden it)."""
+    make = periodic(lambda k: 17 if k < 1e-6 else (50 if k < 1e-3 else 1))
+    with pytest.warns(CalibrationWarning) as caught:
+        kappa, n = etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 100, [0, 0], target=25, full_output=True)
+    (w,) = [w for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert n == 6 and "not monotone in κ (6 solves at κ" in str(w.message) and "but 2 at the larger κ" in str(w.message)
+
+
 @pytest.fixture(scope="module")
 def thermal():
     pytest.importorskip("casadi")

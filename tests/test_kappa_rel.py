@@ -92,6 +92,14 @@ def test_a_bad_kappa_rel_is_named(bad):
             compute(kappa_rel=bad)
 
 
+def test_a_kappa_rel_of_one_or_more_warns_that_the_quiet_region_is_void():
+    with pytest.warns(etmpc.errors.EtmpcWarning, match=r"^kappa_rel = 5 >= 1: the quiet region .* turns void"):
+        compute().with_kappa_rel(5.0)
+    with warnings.catch_warnings():  # just below: a quiet region, and no word
+        warnings.simplefilter("error", etmpc.errors.EtmpcWarning)
+        compute().with_kappa_rel(0.99)
+
+
 def test_the_other_misuses_are_named():
     with pytest.raises(etmpc.InvalidArgumentError, match="^kappa_rel: give a raw kappa or a relative"):
         compute(kappa=1e-3, kappa_rel=0.1)
@@ -153,7 +161,7 @@ def test_the_default_solves_within_twice_the_calibrated_count_and_the_old_defaul
     assert default.triggered.sum() / calibrated <= 2.0
     if kind == "standard_etmpc":
         assert default.triggered.sum() / calibrated >= 0.5
-    assert default.constants["kappa"] == pytest.approx(1e-3 * s.consts.with_kappa_rel(1.0).kappa_for(0.5, s.gamma))
+    assert default.constants["kappa"] == pytest.approx(1e-3 * s.consts.kappa_unit(0.5, s.gamma))
     # no worse than the calibrated κ's control, and the learned controller's within 2 % of the periodic MPC's
     assert default.closed_loop_cost() <= 1.02 * s.run(kind, kappa=kappa).closed_loop_cost()
     if kind == "lssvr_etmpc":

@@ -51,6 +51,7 @@ error against σα‖x − r*‖^w:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
@@ -58,7 +59,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import float_list
-from .errors import InvalidArgumentError
+from .errors import EtmpcWarning, InvalidArgumentError
 from .lipschitz import (
     cost_alpha_w,
     quadratic_lipschitz,
@@ -216,6 +217,14 @@ class Constants:
             if isinstance(nu, bool) or not isinstance(nu, (int, float)) or not (math.isfinite(nu) and nu > 0):
                 raise InvalidArgumentError(
                     f"kappa_rel: must be a finite number > 0 where kappa is None (a relative κ), got {nu!r}"
+                )
+            if nu >= 1:
+                warnings.warn(
+                    f"kappa_rel = {nu:g} >= 1: the quiet region of the bound (radius ν^(1/w) D) fills the box the "
+                    "constants hold on and turns void, so the rules fire at nearly every step at rest, on the model's "
+                    "own error; ν < 1 gives a quiet region (the default is DEFAULT_KAPPA_REL = 1e-3)",
+                    EtmpcWarning,
+                    stacklevel=3,
                 )
         elif self.kappa_rel is not None:
             raise InvalidArgumentError(

@@ -308,12 +308,13 @@ def _rule_counts(res) -> dict:
     return counts
 
 
-def _non_monotone(trials, tol) -> str | None:
-    """The first pair of trials where a larger κ gives fewer solves by more than ``tol``."""
+def _non_monotone(trials) -> str | None:
+    """The first pair of trials where a larger κ gives fewer solves, by more than one solve and
+    20 % of the count (a fall from 6 to 2 solves counts, a fluctuation of one does not)."""
     ordered = sorted(trials, key=lambda t: t.kappa)
     for i, a in enumerate(ordered):
         for b in ordered[i + 1 :]:
-            if b.count < a.count - tol:
+            if b.count < a.count - max(1.0, CALIBRATION_TOLERANCE * a.count):
                 return f"{a.count} solves at κ = {a.kappa:.3g} but {b.count} at the larger κ = {b.kappa:.3g}"
     return None
 
@@ -415,7 +416,7 @@ def _calibration_failure(trials, target, tol, jump) -> str:
                 f"; {largest.rules['quiet']} steps were quiet at κ = {largest.kappa:.3g}: a larger κ widens the quiet "
                 "region until it turns void, where the rules fire at nearly every step, so no κ may reach the target"
             )
-    bad = _non_monotone(trials, tol)
+    bad = _non_monotone(trials)
     if bad is not None:
         why += f"; the count is not monotone in κ ({bad}), so the bisection may have missed a κ that meets the target"
     broken = sorted({a for t in trials for a in t.broken})
