@@ -784,6 +784,18 @@ def test_defects_found_by_a_new_user_stay_fixed():
         etmpc.calibrate_kappa(lambda k: ctrl, plant, [0, 0, 0], 5, REF, target=2, iters=0)
 
 
+def test_a_non_finite_pretraining_value_is_named_by_its_array_row_and_column():
+    Z, D = np.zeros((6, 5)), np.zeros((6, 3))
+    for arr, name in ((Z, "Z"), (D, "D")):
+        arr[3, 1] = np.nan
+        with pytest.raises(etmpc.InvalidArgumentError) as err:
+            etmpc.EventTriggeredMPC(
+                nominal_mpc(), etmpc.PeriodicTrigger(), learner=etmpc.OnlineLSSVR(window=300), pretrain=(Z, D)
+            )
+        assert str(err.value) == f"pretrain: {name}: contains a non-finite value (NaN) at row 3, column 1"
+        arr[3, 1] = 0.0
+
+
 def test_a_system_without_a_stabilising_linearisation_falls_back_to_zero_inputs_with_a_warning():
     # a double integrator whose input does not reach the unstable mode at the reference
     sys = etmpc.LinearSystem(np.diag([1.2, 0.5]), np.array([[0.0], [1.0]]))

@@ -234,6 +234,17 @@ def test_the_your_system_script_is_the_pages_blocks():
     assert not missing, missing
 
 
+def test_the_closed_loop_caption_counts_the_solves_the_your_system_run_prints():
+    # closed-loop.md's caption of oscillator_lssvr.png once said 4 solves while the run (whose
+    # printed output the page test above holds your-system.md to) made 1
+    if not (ROOT / "docs").is_dir():
+        pytest.skip("no docs/")
+    printed = re.search(r"^lssvr_etmpc +solves +(\d+) ", (ROOT / "docs/guide/your-system.md").read_text(), re.M)
+    caption = re.search(r"oscillator of \[your own system\]\(your-system.md\)\s+\((\d+) solves? in 60 steps",
+                        (ROOT / "docs/guide/closed-loop.md").read_text())  # fmt: skip
+    assert printed and caption and caption.group(1) == printed.group(1) == "1"
+
+
 def test_the_documented_defaults_of_safety_threshold_are_the_signatures():
     # closed-loop.md once called "measured" the default while the signature and concepts.md said "auto"
     import inspect

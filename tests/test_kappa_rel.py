@@ -127,7 +127,9 @@ def test_the_results_record_the_kappa_the_trigger_used():
     ctrl = etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.01), constants=c)
     res = etmpc.simulate(etmpc.LinearSystem(A, [0.006, 0.12]), ctrl, [1.0, 0.0], 5, REF)
     assert res.constants["kappa"] == pytest.approx(c.kappa_for(0.5, 0.01), rel=1e-12)
-    assert res.constants["kappa_rel"] is None and res.constants["sources"]["kappa"].startswith("relative")
+    # and the ν it came from, as the constants and the sources say (both, though Constants holds one)
+    assert res.constants["kappa_rel"] == c.kappa_rel == 1e-3
+    assert res.constants["sources"]["kappa"] == "relative: kappa_rel = 0.001"
     np.testing.assert_allclose(res.constants["lz"], c.lz_for(0.5, 0.01), rtol=1e-12)
     assert ctrl.constants is c  # as given
 

@@ -1,6 +1,8 @@
 """etmpc.kappa_tradeoff and `etmpc tradeoff --system`: the trade-off over κ for any system."""
 
 import json
+import os
+import sys
 import textwrap
 
 import numpy as np
@@ -132,3 +134,31 @@ def test_the_cli_runs_a_users_system_and_names_a_bad_one(tmp_path, capsys):
         assert main(["tradeoff", "--system", spec, "--out", str(out)]) == 2
         assert match in capsys.readouterr().err
     assert main(["tradeoff", "--system", f"{module}:setup", "--jobs", "2", "--out", str(out)]) == 2
+
+
+def test_the_cli_imports_a_users_file_beside_its_helpers_and_a_module_from_the_working_directory(
+    tmp_path, monkeypatch, capsys
+):
+    # the set-up imports a module next to it, as tanks_setup.py imports tanks.py
+    folder = tmp_path / "user"
+    folder.mkdir()
+    (folder / "etmpc_test_helper_a.py").write_text(SETUP)
+    (folder / "etmpc_test_setup_a.py").write_text("from etmpc_test_helper_a import setup\n")
+    for name in ("etmpc_test_helper_a", "etmpc_test_setup_a"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    # the `etmpc` script does not have the working directory on sys.path (`python -m pytest` does)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".", str(tmp_path)) and p != os.getcwd()])
+    before = list(sys.path)
+    out = tmp_path / "out"
+    spec = f"{folder / 'etmpc_test_setup_a.py'}:setup"
+    assert main(["tradeoff", "--system", spec, "--steps", "5", "--out", str(out), "--json"]) == 0
+    assert sys.path == before
+    # MODULE:FUNCTION run from the module's folder, as `python -m` would find it
+    monkeypatch.delitem(sys.modules, "etmpc_test_helper_a")
+    monkeypatch.chdir(folder)
+    assert main(["tradeoff", "--system", "etmpc_test_setup_a:setup", "--steps", "5", "--out", str(out), "--json"]) == 0
+    assert sys.path == before
+    capsys.readouterr()

@@ -1,6 +1,7 @@
 """LSSVR against independent computations: dense KKT solves, explicit refits, finite differences."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -181,6 +182,36 @@ def test_tune_picks_least_leave_one_out_error_by_explicit_refits(rng):
     i, j = np.unravel_index(np.argmin(explicit), explicit.shape)
     assert (best.gamma, best.c) == (gammas[i], cs[j])
     np.testing.assert_allclose(best.predict(X), etmpc.LSSVR(gamma=gammas[i], c=cs[j]).fit(X, y).predict(X))
+
+
+def tune_data():
+    """60 samples of sin(2x) on [-2, 2], without and with noise (σ = 0.3)."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-2, 2, size=(60, 1))
+    y = np.sin(2 * X[:, 0])
+    return X, y, y + 0.3 * rng.normal(size=60)
+
+
+TUNE_GAMMAS = [0.03, 0.3, 3.0]
+
+
+def test_tune_warns_when_the_best_value_is_at_the_grids_edge_and_not_inside():
+    X, y, noisy = tune_data()
+    # noiseless targets: the least LOO error is at the largest c (1e8), γ = 0.3 inside
+    with pytest.warns(etmpc.errors.EtmpcWarning) as record:
+        best = etmpc.LSSVR.tune(X, y, gammas=TUNE_GAMMAS, cs=[1e2, 1e4, 1e8])
+    assert (best.gamma, best.c) == (0.3, 1e8)
+    assert [str(w.message) for w in record] == [
+        "LSSVR.tune: the best c = 1e+08 is the largest value of cs, the grid's edge; "
+        "the leave-one-out error may be lower beyond it: extend cs above 1e+08"
+    ]
+    assert record[0].filename == __file__  # the caller's line
+    # noisy targets: both inside, no warning; nor for an axis of one value
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        best = etmpc.LSSVR.tune(X, noisy, gammas=TUNE_GAMMAS, cs=[1e0, 1e2, 1e4, 1e6, 1e8])
+        assert (best.gamma, best.c) == (0.3, 1e6)
+        etmpc.LSSVR.tune(X, noisy, gammas=[0.3], cs=[1e6])
 
 
 def test_accepts_integer_and_float32_input(rng):

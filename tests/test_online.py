@@ -1,5 +1,7 @@
 """The sliding window against fresh batch fits on the same window."""
 
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -139,6 +141,22 @@ def test_extend_is_all_or_nothing_and_names_the_row():
     assert w.n_samples_ == 5
 
 
+def test_extend_names_its_argument_and_the_batch_row_of_a_non_finite_value():
+    # as LSSVR.fit does: the argument, then the row of the batch once (not "x: row 3: ... at row 0")
+    rng = np.random.default_rng(0)
+    Z, D = rng.normal(size=(10, 3)), rng.normal(size=(10, 2))
+    Z[3, 1] = np.nan
+    with pytest.raises(etmpc.InvalidArgumentError) as batch:
+        etmpc.LSSVR().fit(Z, D)
+    with pytest.raises(etmpc.InvalidArgumentError) as online:
+        etmpc.OnlineLSSVR(window=300).extend(Z, D)
+    assert str(online.value) == str(batch.value) == "X: contains a non-finite value (NaN) at row 3, column 1"
+    Z[3, 1], D[7, 0] = 0.0, -np.inf
+    with pytest.raises(etmpc.InvalidArgumentError) as online:
+        etmpc.OnlineLSSVR(window=300).extend(Z, D)
+    assert str(online.value) == "Y: contains a non-finite value (-inf) at row 7, column 0"
+
+
 def test_predictions_and_updates_from_several_threads_neither_fail_nor_starve():
     import threading
 
@@ -198,6 +216,26 @@ def test_a_tuned_window_picks_the_loo_best_pair_in_its_own_units_and_equals_the_
     assert etmpc.LSSVR.tune(Z, D, gammas, cs).input_scale_.tolist() != [1.0, 1.0]
     with pytest.raises(etmpc.InvalidArgumentError, match="^input_scale:"):
         etmpc.OnlineLSSVR.tune(Z, D, gammas, cs, input_scale=[1.0, -1.0])
+
+
+def test_a_tuned_window_warns_when_the_best_value_is_at_the_grids_edge_and_not_inside():
+    rng = np.random.default_rng(0)
+    Z = rng.uniform(-2, 2, size=(60, 1))
+    D = np.sin(2 * Z[:, 0])
+    noisy = D + 0.3 * rng.normal(size=60)
+    gammas = [0.03, 0.3, 3.0]
+    with pytest.warns(etmpc.errors.EtmpcWarning) as record:
+        w = etmpc.OnlineLSSVR.tune(Z, D, gammas, [1e2, 1e4, 1e8], window=50)
+    assert (w.gamma, w.c) == (0.3, 1e8)
+    assert [str(r.message) for r in record] == [
+        "OnlineLSSVR.tune: the best c = 1e+08 is the largest value of cs, the grid's edge; "
+        "the leave-one-out error may be lower beyond it: extend cs above 1e+08"
+    ]
+    assert record[0].filename == __file__
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        w = etmpc.OnlineLSSVR.tune(Z, noisy, gammas, [1e0, 1e2, 1e4, 1e6, 1e8], window=50)
+    assert (w.gamma, w.c) == (0.3, 1e4)
 
 
 @pytest.mark.parametrize("outputs", [None, 2])

@@ -45,6 +45,17 @@ def as_float_array(name: str, value, ndim: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+def check_finite(name: str, arr: np.ndarray) -> None:
+    """Refuses NaN and infinite entries of a 2-D array, naming the first one's row and column
+    (in the core's words)."""
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        row, col = (int(i) for i in bad[0])
+        v = float(arr[row, col])
+        text = "NaN" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        raise InvalidArgumentError(f"{name}: contains a non-finite value ({text}) at row {row}, column {col}")
+
+
 def as_matrix(name: str, value) -> np.ndarray:
     """A 2-D (n_samples, n_features) array."""
     arr = as_float_array(name, value, 2, "(n_samples, n_features)")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 from dataclasses import asdict
 from pathlib import Path
@@ -325,21 +326,34 @@ def _load_system(spec: str) -> dict:
     module_name, sep, func_name = spec.rpartition(":")
     if not sep or not module_name or not func_name:
         raise InvalidArgumentError(f"--system: expected MODULE:FUNCTION, got {spec!r}")
+    # As `python FILE.py` does, FILE's folder is searched first for the modules it imports; as
+    # `python -m MODULE` does, a module name is looked up in the working directory too. The
+    # folder is on sys.path while the module is imported and FUNCTION() runs, then taken off.
+    is_file = module_name.endswith(".py")
+    folder = str(Path(module_name).resolve().parent) if is_file else os.getcwd()
+    added = is_file or not {"", ".", folder} & set(sys.path)
+    if added:
+        sys.path.insert(0, folder)
     try:
-        if module_name.endswith(".py"):
-            loader = importlib.util.spec_from_file_location(Path(module_name).stem, module_name)
-            if loader is None or not Path(module_name).is_file():
-                raise ImportError(f"no file {module_name}")
-            module = importlib.util.module_from_spec(loader)
-            loader.loader.exec_module(module)  # type: ignore[union-attr]
-        else:
-            module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise InvalidArgumentError(f"--system: cannot import {module_name!r} ({exc})") from None
-    func = getattr(module, func_name, None)
-    if not callable(func):
-        raise InvalidArgumentError(f"--system: {module_name!r} has no function {func_name!r}")
-    setup = func()
+        try:
+            importlib.invalidate_caches()
+            if is_file:
+                loader = importlib.util.spec_from_file_location(Path(module_name).stem, module_name)
+                if loader is None or not Path(module_name).is_file():
+                    raise ImportError(f"no file {module_name}")
+                module = importlib.util.module_from_spec(loader)
+                loader.loader.exec_module(module)  # type: ignore[union-attr]
+            else:
+                module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise InvalidArgumentError(f"--system: cannot import {module_name!r} ({exc})") from None
+        func = getattr(module, func_name, None)
+        if not callable(func):
+            raise InvalidArgumentError(f"--system: {module_name!r} has no function {func_name!r}")
+        setup = func()
+    finally:
+        if added and folder in sys.path:
+            sys.path.remove(folder)
     missing = [
         k for k in ("plant", "make_controllers", "x0s", "reference") if not isinstance(setup, dict) or k not in setup
     ]

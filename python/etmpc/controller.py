@@ -8,6 +8,7 @@ to its learner. :func:`~etmpc.simulation.simulate` runs it against a plant and r
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import warnings
@@ -18,7 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._arrays import real_vector
+from ._arrays import check_finite, real_vector
 from .compensator import check_learner, predict_one
 from .errors import ConcurrentUseError, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
@@ -268,6 +269,8 @@ class EventTriggeredMPC:
                     f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
                     f"(l, {mpc.nx}), got {Z.shape} and {D.shape}"
                 )
+            check_finite("pretrain: Z", Z)
+            check_finite("pretrain: D", D)
             learner.extend(Z, D)
             pretrain = (Z, D)
         self._pretrain = pretrain
@@ -696,7 +699,7 @@ class EventTriggeredMPC:
             disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
             qp_failures=run.qp_failures,
             tightening_skipped=run.tightening_skipped,
-            constants=self._recorded_constants.to_dict() if self._recorded_constants is not None else {},
+            constants=copy.deepcopy(self._recorded_constants),
             Q=self.mpc.Q,
             R=self.mpc.R,
             P=self.mpc.P,
@@ -708,17 +711,24 @@ class EventTriggeredMPC:
         )
 
 
-def _resolved(constants, trigger):
-    """The constants as the results record them: with the raw κ the trigger uses where they
-    scale relative to it (read from the trigger's L_Z_0)."""
-    if constants is None or getattr(constants, "kappa", 1.0) is not None:
-        return constants
+def _resolved(constants, trigger) -> dict:
+    """The constants as the results record them (:meth:`~etmpc.Constants.to_dict`; empty without):
+    where they scale relative to the trigger, with the raw κ the trigger uses (read from its
+    L_Z_0) beside the constants' ``kappa_rel`` it came from."""
+    if constants is None:
+        return {}
+    if getattr(constants, "kappa", 1.0) is not None:
+        return constants.to_dict()
     try:
         kappa = float(trigger.lz[0]) / float(constants.lz_unscaled[0])
     except (AttributeError, TypeError, ValueError, IndexError):
-        return constants
+        return constants.to_dict()
     sources = {**constants.sources, "kappa": f"relative: kappa_rel = {constants.kappa_rel:g}"}
-    return replace(constants, kappa=kappa, kappa_rel=None, sources=sources)
+    # Constants holds one of kappa and kappa_rel; the record keeps both.
+    return {
+        **replace(constants, kappa=kappa, kappa_rel=None, sources=sources).to_dict(),
+        "kappa_rel": constants.kappa_rel,
+    }
 
 
 def _checked(decision, first: bool):

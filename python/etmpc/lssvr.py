@@ -16,6 +16,7 @@ the MPC's ``compensator``; the MPC then uses their Jacobians to linearise f + g.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,12 +24,30 @@ import numpy as np
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
 from ._expansion import ExpansionPredictor, FittedExpansion, flag, input_divisors, squeeze
-from .errors import InvalidArgumentError, NotFittedError
+from .errors import EtmpcWarning, InvalidArgumentError, NotFittedError
 from .fixed_size import FixedSizeLSSVR
 
 __all__ = ["LSSVR", "OnlineLSSVR", "FixedSizeLSSVR"]  # FixedSizeLSSVR: its home is etmpc.fixed_size
 # The defaults are the core's (one owner); the signatures below read them.
 _BATCH, _WINDOW = _core.defaults()["lssvr"], _core.defaults()["online_lssvr"]
+
+
+def _warn_at_grid_edge(caller: str, results: dict, gamma: float, c: float) -> None:
+    """An :class:`~etmpc.errors.EtmpcWarning` for each of gamma and c that the grid's least
+    leave-one-out error put at the smallest or largest value of its axis (an axis of one value
+    is not searched and not warned about): the best may lie beyond the grid."""
+    for name, axis, value in (("gamma", "gammas", gamma), ("c", "cs", c)):
+        grid = results[axis]
+        lo, hi = float(np.min(grid)), float(np.max(grid))
+        if lo == hi or value not in (lo, hi):
+            continue
+        side, beyond = ("largest", "above") if value == hi else ("smallest", "below")
+        warnings.warn(
+            f"{caller}: the best {name} = {value:g} is the {side} value of {axis}, the grid's edge; "
+            f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g}",
+            EtmpcWarning,
+            stacklevel=3,
+        )
 
 
 class LSSVR(FittedExpansion):
@@ -195,6 +214,12 @@ class LSSVR(FittedExpansion):
             (G,), ``"cs"`` (C,) and ``"loo_mse"`` (G, C), the leave-one-out mean squared error of
             each pair.
 
+        Warns
+        -----
+        etmpc.errors.EtmpcWarning
+            The best gamma or c is the smallest or largest value of its grid (the optimum may lie
+            beyond it: extend the grid); not for a grid of one value.
+
         Examples
         --------
         >>> import numpy as np, etmpc
@@ -204,6 +229,13 @@ class LSSVR(FittedExpansion):
         >>> g.tune_results_["loo_mse"].shape, g.gamma in (0.1, 1.0)
         ((2, 2), True)
         """
+        est = cls._tune(X, y, gammas, cs, kernel, standardize)
+        _warn_at_grid_edge(f"{cls.__name__}.tune", est.tune_results_, est.gamma, est.c)
+        return est
+
+    @classmethod
+    def _tune(cls, X, y, gammas, cs, kernel, standardize) -> LSSVR:
+        """:meth:`tune` without the warning at the grid's edge."""
         gammas = [float(g) for g in np.atleast_1d(gammas)]
         cs = [float(c) for c in np.atleast_1d(cs)]
         if not gammas:
@@ -394,6 +426,11 @@ class OnlineLSSVR(ExpansionPredictor):
         OnlineLSSVR
             The tuned window with its samples; ``tune_results_`` as in :meth:`LSSVR.tune`.
 
+        Warns
+        -----
+        etmpc.errors.EtmpcWarning
+            At the grid's edge, as :meth:`LSSVR.tune`.
+
         Examples
         --------
         >>> import numpy as np, etmpc
@@ -407,7 +444,8 @@ class OnlineLSSVR(ExpansionPredictor):
         scale = np.ones(X.shape[1]) if input_scale is None else np.asarray(input_scale, dtype=float).reshape(-1)
         if scale.shape != (X.shape[1],) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
             raise InvalidArgumentError(f"input_scale: need {X.shape[1]} finite values > 0, got {input_scale!r}")
-        best = LSSVR.tune(X / scale, Y, gammas, cs, kernel=kernel, standardize=False)
+        best = LSSVR._tune(X / scale, Y, gammas, cs, kernel, False)
+        _warn_at_grid_edge(f"{cls.__name__}.tune", best.tune_results_, best.gamma, best.c)
         est = cls(
             window=window, kernel=kernel, gamma=best.gamma, c=best.c, input_scale=input_scale, drift_tol=drift_tol
         )

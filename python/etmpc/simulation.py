@@ -95,7 +95,8 @@ class SimulationResult:
     tightening_skipped: int
     """Solves at which the tightening was skipped because a tightened box would be empty."""
     constants: dict = field(default_factory=dict)
-    """``Constants.to_dict()`` of the controller's constants (empty without)."""
+    """``Constants.to_dict()`` of the controller's constants (empty without). For a relative κ,
+    ``"kappa"`` is the raw κ the trigger used and ``"kappa_rel"`` the constants' ν it came from."""
     Q: np.ndarray | None = None
     """The MPC's state weight (n, n), for :meth:`closed_loop_cost`."""
     R: np.ndarray | None = None

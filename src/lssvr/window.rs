@@ -197,6 +197,9 @@ impl OnlineLssvr {
             ));
         }
         let (d, m) = (xs.len() / n, ys.len() / n);
+        // Checked on the whole batch so that the error names the batch's row, once.
+        check_finite("X", xs, d)?;
+        check_finite("Y", ys, m)?;
         let before = self.clone();
         for i in 0..n {
             if let Err(e) = self.update(&xs[i * d..(i + 1) * d], &ys[i * m..(i + 1) * m]) {

@@ -138,7 +138,7 @@ def run(samples: int = 400, seed: int = 0, window: int = 200, out: str | Path | 
     dt_true = disturbance(Zt)
 
     t0 = time.perf_counter()
-    model = LSSVR.tune(Z, d, gammas=[0.02, 0.05, 0.1, 0.2, 0.5], cs=[1e2, 1e4, 1e6])
+    model = LSSVR.tune(Z, d, gammas=[0.02, 0.05, 0.1, 0.2, 0.5], cs=[1e2, 1e4, 1e6, 1e8, 1e10])
     fit_s = time.perf_counter() - t0
     pred = model.predict(Zt)
     err = pred - dt_true
