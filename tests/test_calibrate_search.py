@@ -63,6 +63,45 @@ def test_a_count_that_falls_by_a_few_solves_before_a_jump_is_not_monotone():
     assert n == 6 and "not monotone in κ (6 solves at κ" in str(w.message) and "but 2 at the larger κ" in str(w.message)
 
 
+def lost_below(threshold, every_lost=8, box_lost=1e-9):
+    """Periodic controllers whose runs below κ = ``threshold`` end outside their safety box (a box
+    of ±``box_lost`` around r* that a run from (1, 0) does not reach in 40 steps: the plant lost,
+    as far as calibrate_kappa can tell) after 40 / ``every_lost`` solves; above, 40 solves inside."""
+
+    def make(kappa):
+        lost = kappa < threshold
+        half = box_lost if lost else 5.0
+        trigger = etmpc.PeriodicTrigger(every=every_lost if lost else 1)
+        return etmpc.EventTriggeredMPC(MPC, trigger, safety=False, safety_box=([-half] * 2, [half] * 2))
+
+    return make
+
+
+def test_a_kappa_whose_run_lost_the_plant_is_not_returned():
+    """A new user's ball-and-beam: calibrated with safety=False, the κ whose count met the target
+    was one whose run lost the ball. Trials that end outside the safety box are not returned
+    while another kept the plant, and the warning says how many lost it."""
+    make = lost_below(1e-10)
+    with pytest.warns(CalibrationWarning) as caught:
+        kappa, n = etmpc.calibrate_kappa(make, SYS, [1.0, 0.0], 40, [0, 0], target=5, full_output=True)
+    (w,) = [w for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert kappa >= 1e-10 and n == 40 == count(make, kappa)
+    kept = r"of the runs that kept the plant in the safety box \(\d+ of \d+ trial runs ended outside"
+    assert re.search(kept, str(w.message))
+    assert "(5 solves)" in str(w.message)
+    # every run lost: that comes first
+    with pytest.warns(CalibrationWarning) as caught:
+        etmpc.calibrate_kappa(lost_below(1e300), SYS, [1.0, 0.0], 40, [0, 0], target=5)
+    (w,) = [w for w in caught if issubclass(w.category, CalibrationWarning)]
+    assert str(w.message).startswith("calibrate_kappa: every trial run ended outside the safety box")
+    # the negative control: the same counts inside a box the runs keep meet the target silently
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        kept = lost_below(1e-10, box_lost=5.0)
+        kappa, n = etmpc.calibrate_kappa(kept, SYS, [1.0, 0.0], 40, [0, 0], target=5, full_output=True)
+    assert kappa < 1e-10 and n == 5
+
+
 @pytest.fixture(scope="module")
 def thermal():
     pytest.importorskip("casadi")

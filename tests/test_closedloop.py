@@ -784,6 +784,26 @@ def test_defects_found_by_a_new_user_stay_fixed():
         etmpc.calibrate_kappa(lambda k: ctrl, plant, [0, 0, 0], 5, REF, target=2, iters=0)
 
 
+def test_a_non_finite_state_or_reference_is_named_by_its_entry_and_constants_refuse_an_outside_reference():
+    # a new user's NaN in x0 read "x0: needs 4 finite entries, got (4,)": the shape was right
+    ctrl = etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger())
+    plant = etmpc.Unicycle(dt=T)
+    with pytest.raises(etmpc.InvalidArgumentError, match=r"^x0: needs 3 finite entries, entry 1 is nan$"):
+        etmpc.simulate(plant, ctrl, [0.0, np.nan, 0.0], 3, REF)
+    with pytest.raises(etmpc.InvalidArgumentError, match=r"^reference: needs 3 finite entries, entry 2 is inf$"):
+        etmpc.simulate(plant, ctrl, [0.0, 0.0, 0.0], 3, [5.0, 8.0, np.inf])
+    assert etmpc.simulate(plant, ctrl, [0.0, 0.0, 0.0], 3, REF).triggered.all()  # usable afterwards
+    # constants around an r* outside their box had a negative box distance, refused later by a
+    # trigger's kappa_rel, an argument the user never gave
+    sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+    box = dict(Q=np.eye(2), R=[[0.1]], P=np.eye(2), x_min=[-0.5, -1], x_max=[0.5, 1], u_min=[-1], u_max=[1], horizon=5)
+    with pytest.raises(
+        etmpc.InvalidArgumentError, match=r"^reference: entry 0 = 0.8 lies outside the box .*\[-0.5, 0.5\]"
+    ):
+        etmpc.Constants.compute(sys, reference=[0.8, 0.0], **box)
+    assert etmpc.Constants.compute(sys, reference=[0.5, 0.0], **box).box_distance == 0.0  # on the face: allowed
+
+
 def test_a_non_finite_pretraining_value_is_named_by_its_array_row_and_column():
     Z, D = np.zeros((6, 5)), np.zeros((6, 3))
     for arr, name in ((Z, "Z"), (D, "D")):
@@ -1185,6 +1205,14 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
     c5 = etmpc.Constants(lf=1.01, lg=0.0, lv=10.0, lc=10.0, alpha=0.5, w=2.0, horizon=5, kappa=1e-12)
     with pytest.raises(etmpc.InvalidArgumentError, match="constants: computed for horizon 5"):
         etmpc.EventTriggeredMPC(mpc, c5.paper_trigger(sigma=0.5, bound=0.01), constants=c5)
+    # and so is their trigger alone (a new user's N = 10 trigger on an N = 30 MPC lapsed at step 10)
+    with pytest.raises(etmpc.InvalidArgumentError, match="trigger: made for horizon 5 .*, the MPC's is 10"):
+        etmpc.EventTriggeredMPC(mpc, c5.paper_trigger(sigma=0.5, bound=0.01))
+    # a trigger class instead of an instance is named as such (it failed in simulate, unbound reset)
+    with pytest.raises(
+        etmpc.InvalidArgumentError, match=r"trigger: got the class PeriodicTrigger.*PeriodicTrigger\(\)"
+    ):
+        etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger)
     with pytest.raises(etmpc.InvalidArgumentError, match="log10_range"):
         etmpc.calibrate_kappa(lambda k: ctrl, model, [0.0, 0.0], 5, [0.2, 0.0], target=2, log10_range=(-np.inf, 0))
 

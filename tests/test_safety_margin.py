@@ -99,3 +99,39 @@ def test_at_rest_margin_stops_the_safety_solves_that_measured_makes(at_rest):
     # at the same closed-loop cost, inside the constants' box
     assert margin.summary()["closed_loop_cost"] <= 1.02 * measured.summary()["closed_loop_cost"]
     assert np.all(np.abs(margin.states[:, 0]) <= 0.4)
+
+
+def test_a_bound_as_large_as_the_box_distance_warns_that_the_margin_is_void():
+    """A new user's ball-and-beam: γ = max‖d‖ = 0.99 against a box distance of 0.5 made the
+    "margin" threshold 0 at every step, and the nominal controller a periodic MPC, silently.
+    The warning comes at the run's start, where r* and the bound are known; its negative control
+    is the same controller with a bound below the distance."""
+    s = kappa_systems.pendulum(steps=10)
+    c = s.constants()
+    D = c.box_distance  # 0.4: r* = 0 to the face θ = ±0.4
+    assert D == pytest.approx(0.4)
+
+    def run(bound):
+        ctrl = etmpc.EventTriggeredMPC(s.mpc, c.paper_trigger(0.5, bound), constants=c)
+        assert ctrl.safety_threshold == "margin"
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = etmpc.simulate(s.plant, ctrl, s.x0, s.steps, s.ref)
+        void = [w for w in caught if "allows no prediction error near r*" in str(w.message)]
+        return res, void
+
+    res, void = run(1.5 * D)
+    assert len(void) == 1 and issubclass(void[0].category, etmpc.errors.EtmpcWarning)
+    assert f"the bound in force {1.5 * D:.4g} is at least the distance {D:.4g}" in str(void[0].message)
+    assert void[0].filename == __file__  # the caller's simulate
+    # what it warns of: no error allowed at any step with a plan in force
+    assert np.nanmax(res.safety_threshold) == 0.0
+    _, void = run(0.5 * D)
+    assert not void
+    # nor with the rule off or another threshold
+    for options in ({"safety": False}, {"safety_threshold": "measured"}):
+        ctrl = etmpc.EventTriggeredMPC(s.mpc, c.paper_trigger(0.5, 1.5 * D), constants=c, **options)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            etmpc.simulate(s.plant, ctrl, s.x0, s.steps, s.ref)
+        assert not [w for w in caught if "allows no prediction error" in str(w.message)], options

@@ -34,6 +34,19 @@ def real_vector(name: str, value) -> np.ndarray:
     return to_float(name, arr).reshape(-1)
 
 
+def finite_vector(name: str, value, n: int, what: str = "entries") -> np.ndarray:
+    """A flat float vector of ``n`` finite entries (:func:`real_vector`), refusing a wrong shape
+    by its shape and a NaN or infinite entry by its index."""
+    arr = real_vector(name, value)
+    if arr.shape != (n,):
+        raise InvalidArgumentError(f"{name}: needs {n} finite {what}, got shape {np.shape(value)}")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidArgumentError(f"{name}: needs {n} finite {what}, entry {i} is {arr[i]}")
+    return arr
+
+
 def as_float_array(name: str, value, ndim: int, what: str) -> np.ndarray:
     """`value` as a C-contiguous float64 array of exactly `ndim` dimensions."""
     arr = to_float(name, value)

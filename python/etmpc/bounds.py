@@ -154,6 +154,25 @@ class Trigger(Protocol):
         """
 
 
+def _check_reference_in_box(reference, x_min, x_max) -> None:
+    """The constants are maxima over the box around r*: an r* outside it has none (the box
+    distance D would be negative)."""
+    r, lo, hi = (np.asarray(v, dtype=float).reshape(-1) for v in (reference, x_min, x_max))
+    if not (r.shape == lo.shape == hi.shape):
+        raise InvalidArgumentError(
+            f"reference: needs {lo.size} entries, one per state of x_min and x_max, got {r.size}"
+        )
+    if not np.all(np.isfinite(r)):
+        raise InvalidArgumentError(f"reference: must be finite, got {r.tolist()}")
+    outside = np.flatnonzero((r < lo) | (r > hi))
+    if outside.size:
+        i = int(outside[0])
+        raise InvalidArgumentError(
+            f"reference: entry {i} = {r[i]:g} lies outside the box the constants are computed over "
+            f"([{lo[i]:g}, {hi[i]:g}])"
+        )
+
+
 @dataclass(frozen=True)
 class Constants:
     """The constants of the analysis, and where each came from.
@@ -598,6 +617,7 @@ class Constants:
             )
         if kappa is None:
             kappa_rel = DEFAULT_KAPPA_REL if kappa_rel is None else kappa_rel
+        _check_reference_in_box(reference, x_min, x_max)
         if lf is None:
             if callable(getattr(system, "state_lipschitz", None)):  # the system knows its own L_f
                 lf = float(system.state_lipschitz(float_list("u_min", u_min), float_list("u_max", u_max)))

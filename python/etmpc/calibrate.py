@@ -95,6 +95,9 @@ def calibrate_kappa(
     float, or (float, int) with ``full_output``
         The κ of the trial whose count was closest to the target (of equally close ones, the
         last, nearest the jump the bisection converges to), and with ``full_output`` its count.
+        Trials whose run ended outside the controller's safety box (the plant lost, as an
+        unstable plant can be with ``safety=False``) are not returned while another kept it;
+        where every run lost it, the warning says so first.
 
     Examples
     --------
@@ -149,15 +152,16 @@ def calibrate_kappa(
         given = np.asarray(res.eps, dtype=float)
         given = given[np.isfinite(given) & (given > 0)]
         running = float(np.median(given)) if given.size else math.nan
-        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running)
+        lost = _lost(res.states[-1], ctrl)
+        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running, lost)
         trials.append(t)
         return t
 
     def done(t: _Trial) -> bool:
         return abs(t.count - target) <= tol
 
-    def exact(t: _Trial) -> bool:  # nothing closer to find
-        return abs(t.count - target) < 0.5
+    def exact(t: _Trial) -> bool:  # nothing closer to find (a run that lost the plant does not count)
+        return not t.lost and abs(t.count - target) < 0.5
 
     # A coarse scan of the bracket, then one loop: bisect the first pair of neighbours (by κ) whose
     # counts straddle the target, increasing or decreasing (near r* a wider quiet region can lower
@@ -195,11 +199,24 @@ def calibrate_kappa(
         ((p, q) for p, q in zip(pts, pts[1:]) if (p.count - target) * (q.count - target) < 0),
         None,
     )  # the first pair of neighbours that straddles the target: a jump, or the bracket left
-    # The last of the closest trials: later ones lie nearer the jump the bisection converges to.
-    best = min(reversed(trials), key=lambda t: abs(t.count - target))
-    if not done(best):
-        warnings.warn(_calibration_failure(trials, target, tol, jump), CalibrationWarning, stacklevel=2)
+    # The last of the closest trials (later ones lie nearer the jump the bisection converges to),
+    # of those whose run kept the plant in the safety box: a count reached by losing it is none.
+    kept = [t for t in trials if not t.lost] or trials
+    best = min(reversed(kept), key=lambda t: abs(t.count - target))
+    if not done(best) or best.lost:
+        warnings.warn(_calibration_failure(kept, target, tol, jump, trials), CalibrationWarning, stacklevel=2)
     return (best.kappa, best.count) if full_output else best.kappa
+
+
+def _lost(x_end, ctrl) -> bool:
+    """Whether a trial run ended outside the controller's safety box (or not finite): the plant
+    was lost, whatever the count."""
+    x_end = np.asarray(x_end, dtype=float)
+    try:
+        lo, hi = (np.asarray(b, dtype=float) for b in ctrl.safety_box)
+    except (AttributeError, TypeError, ValueError):
+        return not bool(np.all(np.isfinite(x_end)))
+    return not bool(np.all(np.isfinite(x_end)) and np.all(x_end >= lo) and np.all(x_end <= hi))
 
 
 SCAN_POINTS = 5
@@ -250,6 +267,8 @@ class _Trial:
     """The run's failed assumptions (EventTriggeredMPC.assumption_violations)."""
     eps: float = math.nan
     """The median bound the run gave its trigger (γ, or the learner's running ε)."""
+    lost: bool = False
+    """The run ended outside the controller's safety box (or not finite)."""
 
 
 @dataclass(frozen=True)
@@ -345,9 +364,32 @@ def _jump_cause(a: _Trial, b: _Trial) -> str:
     return "; ".join(parts)
 
 
-def _calibration_failure(trials, target, tol, jump) -> str:
+def _calibration_failure(trials, target, tol, jump, tried=None) -> str:
+    """The warning's text: why ``trials`` (those that kept the plant, or all where none did)
+    missed the target; ``tried``, every trial run, names the runs that lost the plant first."""
+    tried = trials if tried is None else tried
     best = min(reversed(trials), key=lambda t: abs(t.count - target))
-    head = f"calibrate_kappa: the closest trigger count to the target {target:g} is {best.count} (κ = {best.kappa:.3g})"
+    lost = [t for t in tried if t.lost]
+    if best.lost:
+        head = (
+            f"calibrate_kappa: every trial run ended outside the safety box (the plant was lost; {len(lost)} runs, "
+            f"κ = {min(t.kappa for t in lost):.3g} … {max(t.kappa for t in lost):.3g}), so no κ tried keeps it: "
+            "a κ calibrated with the safety rule off does not carry over to an unstable plant (calibrate with "
+            f"safety=True, or from a start it can hold); the closest count to the target {target:g} is "
+            f"{best.count} (κ = {best.kappa:.3g})"
+        )
+    else:
+        head = (
+            f"calibrate_kappa: the closest trigger count to the target {target:g} is {best.count} "
+            f"(κ = {best.kappa:.3g})"
+        )
+        if lost:
+            head += (
+                f", of the runs that kept the plant in the safety box ({len(lost)} of {len(tried)} trial runs ended "
+                f"outside it, the plant lost: κ = {', '.join(f'{t.kappa:.3g} ({t.count} solves)' for t in lost[:4])}"
+                + (", …" if len(lost) > 4 else "")
+                + ")"
+            )
     smallest, largest = min(trials, key=lambda t: t.kappa), max(trials, key=lambda t: t.kappa)
     if jump is not None:
         a, b = sorted(jump, key=lambda t: t.kappa)

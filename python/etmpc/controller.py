@@ -19,9 +19,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ._arrays import check_finite, real_vector
+from ._arrays import check_finite, finite_vector, real_vector
 from .compensator import check_learner, predict_one
-from .errors import ConcurrentUseError, InvalidArgumentError
+from .errors import ConcurrentUseError, EtmpcWarning, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Solution, Status
 from .safety import AssumptionChecks, SafetyDecision, SafetyRule
@@ -232,6 +232,10 @@ class EventTriggeredMPC:
             check_learner(learner)
         from .bounds import Trigger
 
+        if isinstance(trigger, type):
+            raise InvalidArgumentError(
+                f"trigger: got the class {trigger.__name__}, not a trigger; pass an instance, e.g. {trigger.__name__}()"
+            )
         if not isinstance(trigger, Trigger):
             missing = [m for m in ("reset", "solved", "check") if not callable(getattr(trigger, m, None))]
             raise InvalidArgumentError(
@@ -254,6 +258,11 @@ class EventTriggeredMPC:
         if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
             raise InvalidArgumentError(
                 f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
+            )
+        made_for = getattr(trigger, "horizon", None)
+        if isinstance(made_for, (int, np.integer)) and not isinstance(made_for, bool) and made_for != mpc.horizon:
+            raise InvalidArgumentError(
+                f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
             )
         self._safety = SafetyRule.from_options(safety, safety_box, safety_threshold, mpc, constants)
         if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
@@ -363,9 +372,7 @@ class EventTriggeredMPC:
 
     def _reset(self, reference, u_ref=None) -> None:
         mpc = self.mpc
-        ref = real_vector("reference", reference)
-        if ref.shape != (mpc.nx,) or not np.all(np.isfinite(ref)):
-            raise InvalidArgumentError(f"reference: needs {mpc.nx} finite entries, got {np.asarray(reference).shape}")
+        ref = finite_vector("reference", reference, mpc.nx)
         for c in range(mpc.nx):
             if not (mpc.x_min[c] <= ref[c] <= mpc.x_max[c]):
                 raise InvalidArgumentError(f"reference: entry {c} = {ref[c]} lies outside the state box")
@@ -375,9 +382,7 @@ class EventTriggeredMPC:
         if u_ref is None or equilibrium:
             ur = np.zeros(mpc.nu)
         else:
-            ur = np.asarray(u_ref, dtype=float).reshape(-1)
-            if ur.shape != (mpc.nu,) or not np.all(np.isfinite(ur)):
-                raise InvalidArgumentError(f"u_ref: needs {mpc.nu} finite entries, got {np.asarray(u_ref).shape}")
+            ur = finite_vector("u_ref", u_ref, mpc.nu)
             if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
         self._run = None  # no run in force until this one has started
@@ -400,6 +405,10 @@ class EventTriggeredMPC:
         )
         self._set_terminal_radius(self._run)
         self._assumptions.check_reference(self._run)
+        bound = self._run.eps if self.learner is not None else float(getattr(self.trigger, "bound", math.nan))
+        void = self._safety.void_margin(ref, bound)
+        if void is not None:
+            warnings.warn(void, EtmpcWarning, stacklevel=4)  # the caller of simulate
 
     def _set_terminal_radius(self, run) -> None:
         """Gives the trigger the radius within which the run's h holds the state."""
@@ -465,9 +474,7 @@ class EventTriggeredMPC:
     def _measurement(self, run, x) -> np.ndarray:
         """A measured state, checked before anything records it: n finite numbers whose distance
         from r* does not overflow (the triggers' norms)."""
-        x = real_vector("x", x)
-        if x.shape != (self.mpc.nx,) or not np.all(np.isfinite(x)):
-            raise InvalidArgumentError(f"x: a measured state needs {self.mpc.nx} finite entries, got {x}")
+        x = finite_vector("x", x, self.mpc.nx, "entries (a measured state)")
         if not np.isfinite(np.linalg.norm(x - run.reference)):
             raise InvalidArgumentError(f"x: {x} is too far from the reference (‖x − r*‖ overflows); a glitch?")
         return x

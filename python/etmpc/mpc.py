@@ -13,7 +13,7 @@ from enum import Enum
 import numpy as np
 
 from . import _core
-from ._arrays import to_float
+from ._arrays import finite_vector, to_float
 from .compensator import check_protocol, predict_one
 from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
@@ -666,9 +666,7 @@ class MPC:
             x0, x̂_1, … x̂_K.
         """
         comp = self.compensator if _is_default(compensator) else compensator
-        x = to_float("x0", x0).reshape(-1)
-        if x.shape != (self.nx,) or not np.all(np.isfinite(x)):
-            raise InvalidArgumentError(f"x0: needs {self.nx} finite entries, got shape {np.shape(x0)}")
+        x = finite_vector("x0", x0, self.nx)
         U = to_float("inputs", inputs)
         if U.ndim == 1:  # K inputs of a single-input system, or one step of several inputs
             U = U.reshape(-1, 1) if self.nu == 1 else U.reshape(1, -1)

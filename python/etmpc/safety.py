@@ -130,6 +130,24 @@ class SafetyRule:
         """The distance from ``reference`` to the box's boundary (the triggers' ``quiet_limit``)."""
         return self.core.distance_inside(np.asarray(reference, dtype=float))
 
+    def void_margin(self, reference, bound: float) -> str | None:
+        """Why the "margin" threshold allows no prediction error at r*, or None: (m − b)/L_f̂ is 0
+        wherever the next state's distance m to the box is at most the bound b, and near r* m is
+        about the distance D from r* to the box's nearest face. With b ≥ D the rule solves at
+        every step outside the quiet region, a periodic MPC there, and says nothing else."""
+        if not (self.on and self.threshold == "margin" and math.isfinite(bound) and bound > 0):
+            return None
+        distance = self.distance_inside(reference)
+        if bound < distance:
+            return None
+        return (
+            f"safety_threshold='margin': the bound in force {bound:.4g} is at least the distance {distance:.4g} "
+            "from r* to the safety box's nearest face, so the margin (m − bound)/L_f̂ allows no prediction error "
+            "near r* and the safety rule solves at every step outside the quiet region (a periodic MPC there). "
+            "The bound counts along every state's axis, the distance along the narrowest: pass a smaller bound "
+            "(a learner's ε, or a γ measured in scaled states), a wider safety_box, or safety_threshold='measured'"
+        )
+
     def check(self, run, x, e: float, quiet: bool, bound):
         """A forced solve (a :class:`~etmpc.bounds.Decision` with rule "left_box" or "bound_exceeded"),
         or None: the state outside the box, then (with a plan in force and outside the quiet

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._arrays import check_count, real_vector
+from ._arrays import check_count, finite_vector
 from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError
 
 if TYPE_CHECKING:
@@ -260,9 +260,7 @@ def simulate(
     if not isinstance(controller, EventTriggeredMPC):
         raise InvalidArgumentError(f"controller: must be an etmpc.EventTriggeredMPC, got {type(controller).__name__}")
     check_count("steps", steps)
-    x = real_vector("x0", x0)
-    if x.shape != (controller.mpc.nx,) or not np.all(np.isfinite(x)):
-        raise InvalidArgumentError(f"x0: needs {controller.mpc.nx} finite entries, got {np.shape(x0)}")
+    x = finite_vector("x0", x0, controller.mpc.nx)
     with controller._exclusive("simulate"):
         controller.reset(reference, u_ref)
         iterator = range(steps)
