@@ -176,7 +176,7 @@ def last_decisions(res, ctrl, last: int) -> list[dict]:
         {
             "k": k,
             "solve": bool(res.triggered[k]),
-            "rule": res.trigger_rules[k],
+            "rule": str(res.trigger_rules[k]),
             "lhs": float(res.trigger_sides[k, 0]),
             "rhs": float(res.trigger_sides[k, 1]),
             "eps": float(res.eps[k]),
@@ -212,7 +212,7 @@ def system_row(case: Case, quick: bool, log) -> dict:
         "learned_violations": dict(ctrl.assumption_violations),
         # (a)
         "last_solves": int(tail.sum()),
-        "last_rules": dict(Counter(r for r, t in zip(res.trigger_rules[-LAST:], tail) if t)),
+        "last_rules": dict(Counter(r for r, t in zip(res.trigger_rules[-LAST:].tolist(), tail) if t)),
         "last_max_error": float(err.max()),
         "settled": bool(err.max() <= SETTLED * D),
         "quiet_radius_end": float(getattr(ctrl.trigger, "quiet_radius", math.nan)),
@@ -261,7 +261,7 @@ def swing_up_row(case: Case, angle: int, log) -> dict:
         "note": case.note,
         "steps": case.steps,
         "nominal": s,
-        "rules": dict(Counter(r for r, t in zip(res.trigger_rules, res.triggered) if t)),
+        "rules": dict(Counter(r for r, t in zip(res.trigger_rules.tolist(), res.triggered) if t)),
         "last_max_abs_theta": float(tail.max()),
         "upright": upright,
         "violations": violations,

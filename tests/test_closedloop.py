@@ -5,6 +5,7 @@ import csv
 import dataclasses
 import json
 import math
+import pickle
 import threading
 import warnings
 
@@ -293,7 +294,43 @@ def test_stepping_by_hand_equals_simulate():
     by_hand = ctrl.result()
     np.testing.assert_array_equal(by_hand.states, res.states)
     np.testing.assert_array_equal(by_hand.inputs, res.inputs)
-    assert by_hand.trigger_rules == res.trigger_rules
+    np.testing.assert_array_equal(by_hand.trigger_rules, res.trigger_rules)
+
+
+def test_the_rules_and_statuses_of_a_run_are_arrays_that_compare_elementwise():
+    # As tuples, res.trigger_rules == "eq19" was a silent False where every other field compares
+    # elementwise; the arrays must also mask, count, and survive a pickle (Dask, multiprocessing).
+    ctrl, s = paper_controller()
+    res = etmpc.simulate(etmpc.Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference)
+    rules, status, solved = res.trigger_rules, res.solve_status, res.triggered
+    assert isinstance(rules, np.ndarray) and rules.dtype.kind == "U" and rules.shape == (s.steps,)
+    assert isinstance(status, np.ndarray) and status.dtype == object and status.shape == (s.steps,)
+    initial = rules == "initial"
+    assert initial.dtype == bool and initial.shape == (s.steps,)
+    assert initial[0] and initial.sum() == 1
+    # No rule name means "no solve" (a step where (19) held is "eq19", as is one where it fired):
+    # the status is None exactly where nothing was solved.
+    np.testing.assert_array_equal(solved, np.array([st is not None for st in status]))
+    np.testing.assert_array_equal(solved, np.not_equal(status, None))
+    assert 1 < solved.sum() < s.steps and len(set(rules[~solved].tolist())) >= 2
+    names, counts = np.unique(rules[solved], return_counts=True)
+    by_hand = {r: sum(1 for q, t in zip(rules.tolist(), solved) if t and q == r) for r in set(rules[solved].tolist())}
+    assert dict(zip(names.tolist(), counts.tolist())) == by_hand and by_hand["initial"] == 1
+    assert res.summary()["safety_solves"] == by_hand.get("bound_exceeded", 0) + by_hand.get("left_box", 0)
+    converged = status == etmpc.Status.CONVERGED
+    assert converged.dtype == bool and converged.sum() == solved.sum()  # every solve of this run converged
+    values, n = np.unique(status[solved], return_counts=True)
+    assert values.tolist() == [etmpc.Status.CONVERGED] and n.tolist() == [solved.sum()]
+    again = pickle.loads(pickle.dumps(res))
+    np.testing.assert_array_equal(again.trigger_rules, rules)
+    assert again.solve_status.dtype == object and again.solve_status.tolist() == status.tolist()
+    assert type(again.solve_status[0]) is etmpc.Status
+    # A periodic rule decides both ways: its name is in the solves and in the steps between them.
+    per = etmpc.simulate(
+        etmpc.Unicycle(dt=s.dt), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(every=3)), s.x0, 7, REF
+    )
+    assert (per.trigger_rules == "periodic").tolist() == [False, True, True, True, True, True, True]
+    assert per.triggered.tolist() == [True, False, False, True, False, False, True]
 
 
 def test_closed_loop_cost_is_the_mpcs_own_cost_along_the_run():

@@ -166,7 +166,7 @@ def _assert_same_run(res, kind, steps=10):
     base = _BASELINES[kind, steps]
     np.testing.assert_array_equal(res.states, base.states)
     np.testing.assert_array_equal(res.inputs, base.inputs)
-    assert res.trigger_rules == base.trigger_rules
+    np.testing.assert_array_equal(res.trigger_rules, base.trigger_rules)
 
 
 def named(exc, *names):

@@ -25,7 +25,7 @@ Examples
 >>> ctrl = etmpc.EventTriggeredMPC(mpc, c.paper_trigger(sigma=0.5, bound=0.16))
 >>> res = etmpc.simulate(etmpc.Unicycle(dt=0.2, delta=0.4), ctrl, x0=[0, 0, 0], steps=20,
 ...                      reference=[5, 8, np.pi])
->>> res.trigger_rules[0], bool(res.triggered.sum() < 20)
+>>> str(res.trigger_rules[0]), bool(res.triggered.sum() < 20)
 ('initial', True)
 """
 

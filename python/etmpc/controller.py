@@ -182,8 +182,8 @@ class EventTriggeredMPC:
     ...     x = plant.f(x, u)
     >>> ctrl.observe(x)
     >>> res = ctrl.result()
-    >>> res.triggered.tolist(), res.trigger_rules[:2], res.states.shape
-    ([True, False, False, True, False, False], ('initial', 'periodic'), (7, 2))
+    >>> res.triggered.tolist(), res.trigger_rules[:2].tolist(), res.states.shape
+    ([True, False, False, True, False, False], ['initial', 'periodic'], (7, 2))
     """
 
     def __init__(
@@ -687,14 +687,14 @@ class EventTriggeredMPC:
             states=states,
             inputs=np.array(run.inputs).reshape(steps, m),
             triggered=np.array(run.triggered, dtype=bool),
-            trigger_rules=tuple(run.rules),
+            trigger_rules=np.array(run.rules, dtype=str).reshape(steps),
             trigger_sides=np.array(run.sides, dtype=float).reshape(steps, 2),
             predicted_states=np.array(run.preds).reshape(-1, n),
             prediction_errors=np.array(run.errs, dtype=float),
             eps=np.array(run.eps_hist, dtype=float),
             solve_times=np.array(run.times, dtype=float),
             solve_iterations=np.array(run.iters, dtype=int),
-            solve_status=tuple(run.statuses),
+            solve_status=_objects(run.statuses),
             disturbance=np.array(run.dist).reshape(-1, n),
             disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
             qp_failures=run.qp_failures,
@@ -729,6 +729,13 @@ def _resolved(constants, trigger) -> dict:
         **replace(constants, kappa=kappa, kappa_rel=None, sources=sources).to_dict(),
         "kappa_rel": constants.kappa_rel,
     }
+
+
+def _objects(values) -> np.ndarray:
+    """A 1-D object array of ``values`` as they are (np.array would unpack sequences among them)."""
+    out = np.empty(len(values), dtype=object)
+    out[:] = values
+    return out
 
 
 def _checked(decision, first: bool):

@@ -68,9 +68,12 @@ class SimulationResult:
     """The applied inputs, shape (steps, m)."""
     triggered: np.ndarray
     """Bool, shape (steps,): an optimal control problem was solved at k."""
-    trigger_rules: tuple
-    """The rule that decided at each step (steps strings): "initial", "eq19", "eq20", "eq21",
-    "measured_error", "horizon_lapse", "periodic", "bound_exceeded", "left_box" or your rule's."""
+    trigger_rules: np.ndarray
+    """The rule that decided at each step, solve or not: a numpy str array, shape (steps,), of
+    "initial", "eq19", "eq20", "eq21", "measured_error", "horizon_lapse", "periodic",
+    "bound_exceeded", "left_box", "quiet" or your rule's. It compares elementwise
+    (``res.trigger_rules == "eq19"`` is a bool array); a rule name alone does not say whether
+    the step solved (a step where (19) held is "eq19" too): ``triggered`` does."""
     trigger_sides: np.ndarray
     """The deciding inequality's left and right sides, shape (steps, 2) (NaN where none)."""
     predicted_states: np.ndarray
@@ -84,8 +87,11 @@ class SimulationResult:
     """Seconds per solve, shape (steps,), NaN where no solve."""
     solve_iterations: np.ndarray
     """SQP iterations (QPs) of the solve at k, shape (steps,), 0 where none."""
-    solve_status: tuple
-    """The solve's :class:`~etmpc.Status` at k (steps entries), None where none."""
+    solve_status: np.ndarray
+    """The solve's :class:`~etmpc.Status` at k, None where none: an object array, shape (steps,).
+    It compares elementwise (``res.solve_status == "converged"``); count the statuses with
+    ``np.unique(res.solve_status[res.triggered], return_counts=True)`` (None does not sort
+    with them)."""
     disturbance: np.ndarray
     """The true d(x_k, u_k) = x_(k+1) − f(x_k, u_k), shape (steps, n)."""
     disturbance_predicted: np.ndarray
@@ -180,11 +186,12 @@ class SimulationResult:
         """
         err = self.states - self.reference
         st = self.solve_times[np.isfinite(self.solve_times)]
-        rules = [r for r, t in zip(self.trigger_rules, self.triggered) if t]
+        # np.asarray: a result made by hand may hold a list or a tuple of rules
+        fired = np.asarray(self.trigger_rules, dtype=str)[np.asarray(self.triggered, dtype=bool)]
         return {
             "triggers": int(self.triggered.sum()),
             "closed_loop_cost": self.closed_loop_cost() if self.Q is not None else math.nan,
-            "safety_solves": int(sum(r in ("bound_exceeded", "left_box") for r in rules)),
+            "safety_solves": int(np.isin(fired, ["bound_exceeded", "left_box"]).sum()),
             "tracking_cost": float(np.sum(err**2)),
             "final_error": float(np.linalg.norm(err[-1])),
             "input_variation": float(np.sum(np.abs(np.diff(self.inputs, axis=0)))),
