@@ -3,6 +3,7 @@ streaming against one fit, derivatives, bounds, persistence, refusals, and the M
 Constants paths."""
 
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -213,6 +214,42 @@ def _linear_problem():
         return A @ x + B @ u + disturbance(x)
 
     return system, mpc, disturbance, plant
+
+
+def test_fit_warns_when_it_uses_fewer_prototypes_than_asked_and_says_why(rng):
+    X, Y = _data(rng, 30)
+    cases = [
+        (X, Y, "the fit had 30 samples, and each becomes at most one prototype"),  # l < M, every sample used
+        (np.vstack([X, X]), np.vstack([Y, Y]), "the fit had 60 samples"),  # each row twice: 30 at most
+    ]
+    for Xs, Ys, why in cases:
+        with pytest.warns(etmpc.errors.EtmpcWarning) as caught:
+            m = etmpc.FixedSizeLSSVR(prototypes=100, gamma=0.5, c=1e3).fit(Xs, Ys)
+        (w,) = caught
+        used = m.n_prototypes_
+        assert used <= 30 and str(w.message).startswith(f"prototypes: 100 asked, {used} used: {why}")
+        assert w.filename == __file__  # the user's fit call, not etmpc's code
+    assert "the other 30 within tol = 1e-06" in str(w.message)  # the repeats say why they are not used
+    # l >= M: the greedy stops where no residual exceeds tol (the class example's data)
+    X2 = rng.uniform(-2, 2, size=(5000, 2))
+    greedy = r"^prototypes: 100 asked, (\d+) used: the greedy .* tol = 1e-06"
+    with pytest.warns(etmpc.errors.EtmpcWarning, match=greedy):
+        m = etmpc.FixedSizeLSSVR(prototypes=100, gamma=0.5, c=1e4).fit(X2, np.sin(X2[:, 0]) * X2[:, 1])
+    assert m.n_prototypes_ < 100
+
+
+def test_fit_is_silent_when_it_uses_the_prototypes_asked_and_while_streaming(rng):
+    X, Y = _data(rng, 200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert etmpc.FixedSizeLSSVR(prototypes=40, gamma=0.5, c=1e3).fit(X, Y).n_prototypes_ == 40
+        assert etmpc.FixedSizeLSSVR(prototypes=30, gamma=0.5, c=1e3).fit(X[:30], Y[:30]).n_prototypes_ == 30
+        assert etmpc.FixedSizeLSSVR(prototypes=X[:25], gamma=0.5, c=1e3).fit(X, Y).n_prototypes_ == 25
+        # a learner fed row by row starts below M and grows: its first partial_fit does not warn
+        streamed = etmpc.FixedSizeLSSVR(prototypes=40, gamma=0.5, c=1e3)
+        for i in range(0, 60, 10):
+            streamed.partial_fit(X[i : i + 10], Y[i : i + 10])
+        assert streamed.n_prototypes_ == 40
 
 
 def test_mpc_and_constants_take_it_where_they_take_an_lssvr(rng):

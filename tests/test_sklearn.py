@@ -71,6 +71,7 @@ def test_check_estimator():
     assert xfailed <= set(EXPECTED_FAILED_CHECKS)
 
 
+@pytest.mark.filterwarnings("ignore:prototypes:etmpc.errors.EtmpcWarning")  # its data sets have fewer rows than M = 500
 def test_check_estimator_fixed_size():
     from sklearn.utils.estimator_checks import check_estimator
 
@@ -82,6 +83,7 @@ def test_check_estimator_fixed_size():
     assert xfailed <= set(EXPECTED_FAILED_CHECKS)
 
 
+@pytest.mark.filterwarnings("ignore:prototypes:etmpc.errors.EtmpcWarning")  # gamma = 0.01 needs few prototypes
 def test_fixed_size_clone_and_grid_search(rng):
     X = rng.uniform(-2, 2, size=(150, 2))
     y = np.sin(X[:, 0]) * X[:, 1]

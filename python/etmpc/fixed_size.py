@@ -7,12 +7,14 @@ as a kernel expansion on the prototypes, so it is a compensator wherever :class:
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
 from ._expansion import FittedExpansion, check_features, flag, input_divisors, real, squeeze
-from .errors import InvalidArgumentError
+from .errors import EtmpcWarning, InvalidArgumentError
 
 __all__ = ["FixedSizeLSSVR"]
 
@@ -48,7 +50,9 @@ class FixedSizeLSSVR(FittedExpansion):
     ----------
     prototypes : int or array_like of shape (M, d), default 500
         M, the largest number of prototypes; or the prototypes themselves (in the units of X,
-        used in order; none is added later).
+        used in order; none is added later). Where :meth:`fit` chooses fewer than M (fewer
+        samples than M, or the greedy stopped at ``tol``) it warns (an
+        :class:`~etmpc.errors.EtmpcWarning`).
     kernel : {"rbf", "laplacian"}, default "rbf"
         As in :class:`LSSVR`.
     gamma : float > 0, default 0.5
@@ -94,9 +98,12 @@ class FixedSizeLSSVR(FittedExpansion):
     >>> rng = np.random.default_rng(0)
     >>> X = rng.uniform(-2, 2, size=(5000, 2))
     >>> y = np.sin(X[:, 0]) * X[:, 1]
-    >>> m = etmpc.FixedSizeLSSVR(prototypes=100, gamma=0.5, c=1e4).fit(X, y)
-    >>> m.n_prototypes_, bool(abs(m.predict_one([0.5, 1.0]) - np.sin(0.5)) < 1e-2)  # 73 < M: no residual > tol
-    (73, True)
+    >>> m = etmpc.FixedSizeLSSVR(prototypes=60, gamma=0.5, c=1e4).fit(X, y)
+    >>> m.n_prototypes_, bool(abs(m.predict_one([0.5, 1.0]) - np.sin(0.5)) < 1e-2)
+    (60, True)
+
+    With ``prototypes=100`` the greedy stops at 73 (no residual exceeds ``tol``) and :meth:`fit`
+    warns, naming the 100 asked, the 73 used and why.
     """
 
     _FILE_FORMAT = "etmpc.FixedSizeLSSVR"
@@ -175,7 +182,38 @@ class FixedSizeLSSVR(FittedExpansion):
         InvalidArgumentError
             Bad shapes, NaN or infinite values, a bad parameter (named), given prototypes that
             repeat one another (within ``tol``). A failed fit leaves a previous fit in place.
+
+        Warns
+        -----
+        EtmpcWarning
+            Fewer prototypes were chosen than ``prototypes`` asks for, with the number used and
+            why: fewer samples than M (each becomes at most one prototype), or the greedy stopped
+            at ``tol``. (The first :meth:`partial_fit` does not warn: later rows may add
+            prototypes.)
         """
+        self._fit_all(X, y)
+        count = self.prototypes
+        if isinstance(count, (int, np.integer)) and not isinstance(count, bool) and self.n_prototypes_ < count:
+            warnings.warn(self._fewer_prototypes(int(count), self.n_samples_), EtmpcWarning, stacklevel=2)
+        return self
+
+    def _fewer_prototypes(self, asked: int, samples: int) -> str:
+        """Why the greedy chose fewer prototypes than asked, for :meth:`fit`'s warning."""
+        used, tol = self.n_prototypes_, float(self.tol)
+        head = f"prototypes: {asked} asked, {used} used: "
+        if samples < asked:
+            why = f"the fit had {samples} samples, and each becomes at most one prototype"
+            if used < samples:
+                close = "duplicates or too close"
+                why += f" (the other {samples - used} within tol = {tol:g} of the span of those chosen: {close})"
+            return head + why + "; partial_fit adds prototypes from new rows up to the number asked"
+        return (
+            head + f"the greedy pivoted Cholesky stopped as no candidate's Nyström residual exceeds tol = {tol:g} "
+            f"(the {used} represent the candidate pool's kernel matrix to that accuracy); a smaller tol adds prototypes"
+        )
+
+    def _fit_all(self, X, y) -> None:
+        """The fit itself (fit and the first partial_fit)."""
         X = as_matrix("X", X)
         Y, single = as_targets("y", y, X.shape[0])
         count, given, cand, scale = self._core_params()
@@ -193,7 +231,6 @@ class FixedSizeLSSVR(FittedExpansion):
             scale,
         )
         self._set_model(model, single)
-        return self
 
     def _set_model(self, model, single: bool) -> None:
         self._fit = (model, single)
@@ -223,7 +260,8 @@ class FixedSizeLSSVR(FittedExpansion):
         """
         pair = self.__dict__.get("_fit")
         if pair is None:
-            return self.fit(X, y)
+            self._fit_all(X, y)
+            return self
         model, single = pair
         X = check_features(X, model, type(self).__name__)
         Y, single_now = as_targets("y", y, X.shape[0])
