@@ -618,7 +618,7 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
         etmpc.Unicycle(dt=0.2), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger()), [0, 0, 0], 3, REF
     )
     assert timed.dt == 0.2 and timed.time[-1] == pytest.approx(0.6)
-    assert {a.get_xlabel() for a in timed.plot().axes} == {"time"}
+    assert {a.get_xlabel() for a in timed.plot().axes} == {"t (dt = 0.2)"}
     with pytest.raises(etmpc.InvalidArgumentError, match="^state_names:"):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 
@@ -649,6 +649,45 @@ def _check_drawn(fig, r):
         for i in range(n):
             assert has_line(ax[rows + 4], r.time[:-1], r.disturbance[:, i])
             assert has_line(ax[rows + 4], r.time[:-1], r.disturbance_predicted[:, i])
+
+
+def test_the_time_axis_says_what_it_counts_the_sample_time_or_the_step():
+    import matplotlib.pyplot as plt
+
+    def run(system):
+        ctrl = etmpc.EventTriggeredMPC(
+            etmpc.MPC(system, horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1]),
+            etmpc.PeriodicTrigger(every=2),
+        )
+        return etmpc.simulate(system, ctrl, [1.0, 0.0], 6, [0.0, 0.0])
+
+    A, B = np.array([[1.0, 0.05], [0.0, 1.0]]), np.array([0.00125, 0.05])
+    steps = run(etmpc.LinearSystem(A, B))  # no sample time: the axis counts steps
+
+    class Sampled:  # the same system with dt = 0.05 (a Python system carries its dt)
+        dt = 0.05
+        inner = etmpc.LinearSystem(A, B)
+
+        def f(self, x, u):
+            return self.inner.f(x, u)
+
+        def jacobians(self, x, u):
+            return self.inner.jacobians(x, u)
+
+    timed = run(Sampled())
+    assert steps.dt is None and timed.dt == 0.05
+    np.testing.assert_allclose(timed.time, 0.05 * steps.time)
+    for res, label in ((timed, "t (dt = 0.05)"), (steps, "step k")):
+        fig = res.plot()
+        assert {a.get_xlabel() for a in fig.axes} == {label}  # every panel of the result figure
+        assert etmpc.plot.compare([res, res]).axes[-1].get_xlabel() == label  # the shared axis of compare
+        fig, ax = plt.subplots()
+        etmpc.plot.triggers(ax, res)  # and an axis-level function drawn into one's own figure
+        assert ax.get_xlabel() == label
+        plt.close("all")
+    # overlaid runs of different sample times: no one dt labels their axis
+    assert etmpc.plot.compare([timed, steps]).axes[-1].get_xlabel() == "t (each run's own dt)"
+    plt.close("all")
 
 
 def test_the_result_plot_draws_the_rule_sides_of_a_paper_trigger():

@@ -4,7 +4,8 @@ Axis-level functions (``states``, ``inputs``, ``triggers``, ``rule_sides``,
 ``prediction_error``, ``disturbance``) draw one panel of a :class:`~etmpc.SimulationResult` into a matplotlib axis;
 :func:`plot_result` (also ``SimulationResult.plot``) puts them on one figure and :func:`compare`
 overlays several runs. matplotlib is imported when a figure is made, with the Agg backend when a
-file is written. Times are in the system's seconds (``result.time``), steps are k.
+file is written. The time axis is ``result.time``: t = k·dt in the system's time unit, labelled
+with the sample time ("t (dt = 0.2)"), or the step k ("step k") for a system without ``dt``.
 
 Examples
 --------
@@ -245,9 +246,10 @@ def disturbance(ax, result, names=None):
 
 
 def _time_label(result):
-    """The time axis' label: time (k·dt, in the system's time unit) where the system has a
-    sample time, else the step k."""
-    return "time" if getattr(result, "dt", None) is not None else "step k"
+    """The time axis' label: the time t = k·dt with the sample time (in the system's time unit,
+    which etmpc does not know) where the system has one, else the step k."""
+    dt = getattr(result, "dt", None)
+    return "step k" if dt is None else f"t (dt = {dt:g})"
 
 
 def _span(result):
@@ -385,7 +387,9 @@ def compare(results, path=None, state_names=None, input_names=None):
         ax[i].set(ylabel=xs[i])
     for i in range(m):
         ax[n + i].set(ylabel=us[i])
-    ax[-1].set(ylabel="solves", xlabel=_time_label(results[0]))
+    labels = {_time_label(r) for r in results}
+    # runs of other sample times share the axis in their own times: no one dt describes it
+    ax[-1].set(ylabel="solves", xlabel=labels.pop() if len(labels) == 1 else "t (each run's own dt)")
     ax[0].legend(fontsize=8)
     return _finish(fig, plt, path)
 
