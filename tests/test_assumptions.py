@@ -157,3 +157,29 @@ def test_constants_for_another_reference_or_system_are_named():
         etmpc.InvalidArgumentError, match=r"^constants: computed for a system with 3 states, the MPC's has 2"
     ):
         etmpc.EventTriggeredMPC(mpc, unicycle.paper_trigger(0.5, 0.16), constants=unicycle)
+
+
+def test_a_learned_bound_passed_before_any_measured_error_names_the_initial_eps_and_its_data():
+    # The swing-up starts at θ = π − 0.1, far outside the pre-training's |θ| ≤ 0.5: the first
+    # error (0.37) passes ε₀ = 1.5 × the largest leave-one-out residual (0.0176) there. That is a
+    # true failure, but no error has been measured yet: the warning says where ε₀ came from.
+    s = kappa_systems.pendulum_swing_up(steps=2)
+    res, ctrl, found = run_recording(s, "lssvr_etmpc")
+    (m,) = [m for m in found if "one-step error" in m]
+    assert ctrl.assumption_violations["bound"] == 0
+    g = s.learner()
+    g.extend(s.Z, s.D)
+    loo = float(np.max(np.linalg.norm(g.loo_residuals(), axis=1)))
+    assert res.eps[0] == pytest.approx(1.5 * loo, rel=1e-12)
+    assert f"exceeds {1.5 * loo:.4g} = ε" in m and "before any error was measured" in m
+    assert f"eps_safety 1.5 × the largest leave-one-out residual of the learner on its pre-training ({loo:.4g})" in m
+    assert "measured so far" not in m
+    lo, hi = s.Z[:, 0].min(), s.Z[:, 0].max()
+    assert f"z[0] = {s.x0[0]:.4g}, the samples' range [{lo:.4g}, {hi:.4g}]" in m
+    # A failure after the first step is against the running estimate, and says so.
+    later = kappa_systems.vanderpol(steps=4)
+    later.x0 = np.array([-1.78, 2.69])
+    res, ctrl, found = run_recording(later, "lssvr_etmpc")
+    (m,) = [m for m in found if "one-step error" in m]
+    assert ctrl.assumption_violations["bound"] == 1 and "estimated from the errors measured so far" in m
+    assert "before any error was measured" not in m

@@ -310,10 +310,34 @@ class EventTriggeredMPC:
             residuals on the pre-training), or, without a learner (or data), the trigger's own
             ``bound`` (γ).
         """
+        return self._initial_eps()[0]
+
+    def _initial_eps(self) -> tuple[float, str]:
+        """:meth:`initial_eps` and where it came from, for the warning when the first measured
+        error passes it (no error has been measured then, so the usual "estimated from the
+        errors measured so far" would be wrong)."""
         error = self._learner_data_error(loo=True)
         if error is None:
-            return float(getattr(self.trigger, "bound", 0.0))
-        return float(self.eps_safety * error)
+            return float(getattr(self.trigger, "bound", 0.0)), "the trigger's own bound (the learner had no data yet)"
+        kind = "leave-one-out residual" if hasattr(self.learner, "loo_residuals") else "residual"
+        source = (
+            f"eps_safety {self.eps_safety:g} × the largest {kind} of the learner on its pre-training ({error:.4g}), "
+            "which holds near those samples"
+        )
+        return float(self.eps_safety * error), source
+
+    def _outside_pretraining(self, z) -> str:
+        """Where z = (x, u) lies outside the range of the pre-training samples (the first entry
+        that does), or "": an error there is not what their residuals estimate."""
+        if self._pretrain is None:
+            return ""
+        Z = np.asarray(self._pretrain[0], dtype=float)
+        lo, hi = Z.min(axis=0), Z.max(axis=0)
+        outside = np.flatnonzero((z < lo) | (z > hi))
+        if outside.size == 0:
+            return ""
+        i = int(outside[0])
+        return f"; this z = (x, u) is outside them: z[{i}] = {z[i]:.4g}, the samples' range [{lo[i]:.4g}, {hi[i]:.4g}]"
 
     def _learner_data_error(self, loo: bool) -> float | None:
         """The largest norm of the learner's residuals on its data: its leave-one-out ones
@@ -390,13 +414,15 @@ class EventTriggeredMPC:
             ur = self._equilibrium(ref, self._compensator())
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
+        eps, eps_source = self._initial_eps()
         self._run = _Run(
             ref,
             self._h(ref, ur),
-            self.initial_eps(),
+            eps,
             deque(maxlen=self.eps_window),
             u_ref=ur,
             u_ref_equilibrium=equilibrium,
+            eps_source=eps_source,
         )
         self._set_terminal_radius(self._run)
         self._assumptions.check_reference(self._run)
@@ -495,7 +521,9 @@ class EventTriggeredMPC:
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
-        self._assumptions.check_bound(run, model_error, learned=learner is not None)
+        # before any measured error (the first transition) ε is the initial one: say where it came from
+        source = run.eps_source + self._outside_pretraining(z) if learner is not None and not run.recent else None
+        self._assumptions.check_bound(run, model_error, learned=learner is not None, source=source)
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
         if learner is not None:
@@ -794,6 +822,8 @@ class _Run:
     allowed: list = field(default_factory=list)
     violations: dict = field(default_factory=dict)
     """Assumption → the first step it failed at (EventTriggeredMPC.assumption_violations)."""
+    eps_source: str = ""
+    """Where the initial ε came from (the learner's residuals, or the trigger's bound)."""
     decrease_sum: float = 0.0
     """Σ α‖x − r*‖^w over the non-quiet steps since the solve (the solve's state included)."""
     since_solve_states: int = 0

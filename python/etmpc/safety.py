@@ -238,19 +238,21 @@ class AssumptionChecks:
             stacklevel=4,
         )
 
-    def check_bound(self, run, model_error: float, learned: bool) -> None:
+    def check_bound(self, run, model_error: float, learned: bool, source: str | None = None) -> None:
         """Lemma 1 and the rules assume ‖x⁺ − f̂(x, u)‖ ≤ the bound in force (γ, or ε with a
         learner): warn when a measured one-step error passes it (by a relative margin: an error
-        exactly at γ is not a failure, and its rounding is not either)."""
+        exactly at γ is not a failure, and its rounding is not either). ``source`` says where a
+        learned ε came from before any error was measured (the first transition)."""
         if not model_error > run.assumed_bound * (1 + 1e-9) > 0 or "bound" in run.violations:
             return
         k = len(run.states) - 1  # the step whose transition this is
         run.violations["bound"] = k
-        which = (
-            "ε, the learned model's bound (3) ‖d − g‖ ≤ ε, estimated from the errors measured so far"
-            if learned
-            else "γ, the nominal model's disturbance bound (6) ‖d‖ ≤ γ"
-        )
+        if not learned:
+            which = "γ, the nominal model's disturbance bound (6) ‖d‖ ≤ γ"
+        elif source:
+            which = f"ε, the learned model's bound (3) ‖d − g‖ ≤ ε, before any error was measured: {source}"
+        else:
+            which = "ε, the learned model's bound (3) ‖d − g‖ ≤ ε, estimated from the errors measured so far"
         warnings.warn(
             f"assumption failed at step {k}: the plant's one-step error ‖x⁺ − f̂(x, u)‖ = {model_error:.4g} exceeds "
             f"{run.assumed_bound:.4g} = {which}; Lemma 1 and the rules (19)–(21) assume it does not, so the "
