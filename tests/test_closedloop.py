@@ -5,6 +5,7 @@ import csv
 import dataclasses
 import json
 import math
+import pickle
 import threading
 import warnings
 
@@ -293,7 +294,43 @@ def test_stepping_by_hand_equals_simulate():
     by_hand = ctrl.result()
     np.testing.assert_array_equal(by_hand.states, res.states)
     np.testing.assert_array_equal(by_hand.inputs, res.inputs)
-    assert by_hand.trigger_rules == res.trigger_rules
+    np.testing.assert_array_equal(by_hand.trigger_rules, res.trigger_rules)
+
+
+def test_the_rules_and_statuses_of_a_run_are_arrays_that_compare_elementwise():
+    # As tuples, res.trigger_rules == "eq19" was a silent False where every other field compares
+    # elementwise; the arrays must also mask, count, and survive a pickle (Dask, multiprocessing).
+    ctrl, s = paper_controller()
+    res = etmpc.simulate(etmpc.Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference)
+    rules, status, solved = res.trigger_rules, res.solve_status, res.triggered
+    assert isinstance(rules, np.ndarray) and rules.dtype.kind == "U" and rules.shape == (s.steps,)
+    assert isinstance(status, np.ndarray) and status.dtype == object and status.shape == (s.steps,)
+    initial = rules == "initial"
+    assert initial.dtype == bool and initial.shape == (s.steps,)
+    assert initial[0] and initial.sum() == 1
+    # No rule name means "no solve" (a step where (19) held is "eq19", as is one where it fired):
+    # the status is None exactly where nothing was solved.
+    np.testing.assert_array_equal(solved, np.array([st is not None for st in status]))
+    np.testing.assert_array_equal(solved, np.not_equal(status, None))
+    assert 1 < solved.sum() < s.steps and len(set(rules[~solved].tolist())) >= 2
+    names, counts = np.unique(rules[solved], return_counts=True)
+    by_hand = {r: sum(1 for q, t in zip(rules.tolist(), solved) if t and q == r) for r in set(rules[solved].tolist())}
+    assert dict(zip(names.tolist(), counts.tolist())) == by_hand and by_hand["initial"] == 1
+    assert res.summary()["safety_solves"] == by_hand.get("bound_exceeded", 0) + by_hand.get("left_box", 0)
+    converged = status == etmpc.Status.CONVERGED
+    assert converged.dtype == bool and converged.sum() == solved.sum()  # every solve of this run converged
+    values, n = np.unique(status[solved], return_counts=True)
+    assert values.tolist() == [etmpc.Status.CONVERGED] and n.tolist() == [solved.sum()]
+    again = pickle.loads(pickle.dumps(res))
+    np.testing.assert_array_equal(again.trigger_rules, rules)
+    assert again.solve_status.dtype == object and again.solve_status.tolist() == status.tolist()
+    assert type(again.solve_status[0]) is etmpc.Status
+    # A periodic rule decides both ways: its name is in the solves and in the steps between them.
+    per = etmpc.simulate(
+        etmpc.Unicycle(dt=s.dt), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger(every=3)), s.x0, 7, REF
+    )
+    assert (per.trigger_rules == "periodic").tolist() == [False, True, True, True, True, True, True]
+    assert per.triggered.tolist() == [True, False, False, True, False, False, True]
 
 
 def test_closed_loop_cost_is_the_mpcs_own_cost_along_the_run():
@@ -581,7 +618,7 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
         etmpc.Unicycle(dt=0.2), etmpc.EventTriggeredMPC(nominal_mpc(), etmpc.PeriodicTrigger()), [0, 0, 0], 3, REF
     )
     assert timed.dt == 0.2 and timed.time[-1] == pytest.approx(0.6)
-    assert {a.get_xlabel() for a in timed.plot().axes} == {"time"}
+    assert {a.get_xlabel() for a in timed.plot().axes} == {"t (dt = 0.2)"}
     with pytest.raises(etmpc.InvalidArgumentError, match="^state_names:"):
         results[0].plot(tmp_path / "bad.png", state_names=["only one"] * (n + 1))
 
@@ -612,6 +649,45 @@ def _check_drawn(fig, r):
         for i in range(n):
             assert has_line(ax[rows + 4], r.time[:-1], r.disturbance[:, i])
             assert has_line(ax[rows + 4], r.time[:-1], r.disturbance_predicted[:, i])
+
+
+def test_the_time_axis_says_what_it_counts_the_sample_time_or_the_step():
+    import matplotlib.pyplot as plt
+
+    def run(system):
+        ctrl = etmpc.EventTriggeredMPC(
+            etmpc.MPC(system, horizon=5, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1]),
+            etmpc.PeriodicTrigger(every=2),
+        )
+        return etmpc.simulate(system, ctrl, [1.0, 0.0], 6, [0.0, 0.0])
+
+    A, B = np.array([[1.0, 0.05], [0.0, 1.0]]), np.array([0.00125, 0.05])
+    steps = run(etmpc.LinearSystem(A, B))  # no sample time: the axis counts steps
+
+    class Sampled:  # the same system with dt = 0.05 (a Python system carries its dt)
+        dt = 0.05
+        inner = etmpc.LinearSystem(A, B)
+
+        def f(self, x, u):
+            return self.inner.f(x, u)
+
+        def jacobians(self, x, u):
+            return self.inner.jacobians(x, u)
+
+    timed = run(Sampled())
+    assert steps.dt is None and timed.dt == 0.05
+    np.testing.assert_allclose(timed.time, 0.05 * steps.time)
+    for res, label in ((timed, "t (dt = 0.05)"), (steps, "step k")):
+        fig = res.plot()
+        assert {a.get_xlabel() for a in fig.axes} == {label}  # every panel of the result figure
+        assert etmpc.plot.compare([res, res]).axes[-1].get_xlabel() == label  # the shared axis of compare
+        fig, ax = plt.subplots()
+        etmpc.plot.triggers(ax, res)  # and an axis-level function drawn into one's own figure
+        assert ax.get_xlabel() == label
+        plt.close("all")
+    # overlaid runs of different sample times: no one dt labels their axis
+    assert etmpc.plot.compare([timed, steps]).axes[-1].get_xlabel() == "t (each run's own dt)"
+    plt.close("all")
 
 
 def test_the_result_plot_draws_the_rule_sides_of_a_paper_trigger():

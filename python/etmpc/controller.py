@@ -182,8 +182,8 @@ class EventTriggeredMPC:
     ...     x = plant.f(x, u)
     >>> ctrl.observe(x)
     >>> res = ctrl.result()
-    >>> res.triggered.tolist(), res.trigger_rules[:2], res.states.shape
-    ([True, False, False, True, False, False], ('initial', 'periodic'), (7, 2))
+    >>> res.triggered.tolist(), res.trigger_rules[:2].tolist(), res.states.shape
+    ([True, False, False, True, False, False], ['initial', 'periodic'], (7, 2))
     """
 
     def __init__(
@@ -319,10 +319,34 @@ class EventTriggeredMPC:
             residuals on the pre-training), or, without a learner (or data), the trigger's own
             ``bound`` (γ).
         """
+        return self._initial_eps()[0]
+
+    def _initial_eps(self) -> tuple[float, str]:
+        """:meth:`initial_eps` and where it came from, for the warning when the first measured
+        error passes it (no error has been measured then, so the usual "estimated from the
+        errors measured so far" would be wrong)."""
         error = self._learner_data_error(loo=True)
         if error is None:
-            return float(getattr(self.trigger, "bound", 0.0))
-        return float(self.eps_safety * error)
+            return float(getattr(self.trigger, "bound", 0.0)), "the trigger's own bound (the learner had no data yet)"
+        kind = "leave-one-out residual" if hasattr(self.learner, "loo_residuals") else "residual"
+        source = (
+            f"eps_safety {self.eps_safety:g} × the largest {kind} of the learner on its pre-training ({error:.4g}), "
+            "which holds near those samples"
+        )
+        return float(self.eps_safety * error), source
+
+    def _outside_pretraining(self, z) -> str:
+        """Where z = (x, u) lies outside the range of the pre-training samples (the first entry
+        that does), or "": an error there is not what their residuals estimate."""
+        if self._pretrain is None:
+            return ""
+        Z = np.asarray(self._pretrain[0], dtype=float)
+        lo, hi = Z.min(axis=0), Z.max(axis=0)
+        outside = np.flatnonzero((z < lo) | (z > hi))
+        if outside.size == 0:
+            return ""
+        i = int(outside[0])
+        return f"; this z = (x, u) is outside them: z[{i}] = {z[i]:.4g}, the samples' range [{lo[i]:.4g}, {hi[i]:.4g}]"
 
     def _learner_data_error(self, loo: bool) -> float | None:
         """The largest norm of the learner's residuals on its data: its leave-one-out ones
@@ -395,13 +419,15 @@ class EventTriggeredMPC:
             ur = self._equilibrium(ref, self._compensator())
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
+        eps, eps_source = self._initial_eps()
         self._run = _Run(
             ref,
             self._h(ref, ur),
-            self.initial_eps(),
+            eps,
             deque(maxlen=self.eps_window),
             u_ref=ur,
             u_ref_equilibrium=equilibrium,
+            eps_source=eps_source,
         )
         self._set_terminal_radius(self._run)
         self._assumptions.check_reference(self._run)
@@ -502,7 +528,9 @@ class EventTriggeredMPC:
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
-        self._assumptions.check_bound(run, model_error, learned=learner is not None)
+        # before any measured error (the first transition) ε is the initial one: say where it came from
+        source = run.eps_source + self._outside_pretraining(z) if learner is not None and not run.recent else None
+        self._assumptions.check_bound(run, model_error, learned=learner is not None, source=source)
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
         if learner is not None:
@@ -694,14 +722,14 @@ class EventTriggeredMPC:
             states=states,
             inputs=np.array(run.inputs).reshape(steps, m),
             triggered=np.array(run.triggered, dtype=bool),
-            trigger_rules=tuple(run.rules),
+            trigger_rules=np.array(run.rules, dtype=str).reshape(steps),
             trigger_sides=np.array(run.sides, dtype=float).reshape(steps, 2),
             predicted_states=np.array(run.preds).reshape(-1, n),
             prediction_errors=np.array(run.errs, dtype=float),
             eps=np.array(run.eps_hist, dtype=float),
             solve_times=np.array(run.times, dtype=float),
             solve_iterations=np.array(run.iters, dtype=int),
-            solve_status=tuple(run.statuses),
+            solve_status=_objects(run.statuses),
             disturbance=np.array(run.dist).reshape(-1, n),
             disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
             qp_failures=run.qp_failures,
@@ -736,6 +764,13 @@ def _resolved(constants, trigger) -> dict:
         **replace(constants, kappa=kappa, kappa_rel=None, sources=sources).to_dict(),
         "kappa_rel": constants.kappa_rel,
     }
+
+
+def _objects(values) -> np.ndarray:
+    """A 1-D object array of ``values`` as they are (np.array would unpack sequences among them)."""
+    out = np.empty(len(values), dtype=object)
+    out[:] = values
+    return out
 
 
 def _checked(decision, first: bool):
@@ -794,6 +829,8 @@ class _Run:
     allowed: list = field(default_factory=list)
     violations: dict = field(default_factory=dict)
     """Assumption → the first step it failed at (EventTriggeredMPC.assumption_violations)."""
+    eps_source: str = ""
+    """Where the initial ε came from (the learner's residuals, or the trigger's bound)."""
     decrease_sum: float = 0.0
     """Σ α‖x − r*‖^w over the non-quiet steps since the solve (the solve's state included)."""
     since_solve_states: int = 0
