@@ -14,21 +14,21 @@ import threading
 import warnings
 from collections import deque
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from ._arrays import check_finite, finite_vector, real_vector
+from ._run import Run
 from .compensator import check_learner, predict_one
 from .errors import ConcurrentUseError, EtmpcWarning, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
-from .mpc import Solution, Status
+from .mpc import Status
 from .safety import AssumptionChecks, SafetyDecision, SafetyRule
 from .simulation import SimulationResult
 from .terminal import (
     _equilibrium_search,
-    _Lqr,
     default_terminal_controller,
     equilibrium_input,
     equilibrium_threshold,
@@ -285,7 +285,7 @@ class EventTriggeredMPC:
         self._pretrain = pretrain
         self._recorded_constants = _resolved(constants, trigger)
         self._assumptions = AssumptionChecks(constants, trigger, self._safety)
-        self._run: _Run | None = None
+        self._run: Run | None = None
         self._in_use = threading.RLock()
 
     @contextmanager
@@ -420,7 +420,7 @@ class EventTriggeredMPC:
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
         eps, eps_source = self._initial_eps()
-        self._run = _Run(
+        self._run = Run(
             ref,
             self._h(ref, ur),
             eps,
@@ -472,7 +472,7 @@ class EventTriggeredMPC:
         :class:`SafetyDecision` (None before the first step)."""
         return None if self._run is None or not self._run.rules else self._run.last_decision
 
-    def _require_run(self) -> _Run:
+    def _require_run(self) -> Run:
         if self._run is None:
             raise InvalidArgumentError("reset: call ctrl.reset(reference) first, to start a run")
         return self._run
@@ -709,41 +709,9 @@ class EventTriggeredMPC:
 
     def _result(self) -> SimulationResult:
         run = self._require_run()
-        n, m = self.mpc.nx, self.mpc.nu
-        steps = len(run.inputs)
-        if steps == 0:
+        if not run.inputs:
             raise InvalidArgumentError("result: no step taken yet; call step(x) first")
-        dt = getattr(self.mpc.system, "dt", None)
-        states = np.array(run.states).reshape(-1, n)
-        return SimulationResult(
-            name=self.name,
-            reference=run.reference,
-            time=np.arange(len(states)) * (1.0 if dt is None else float(dt)),
-            states=states,
-            inputs=np.array(run.inputs).reshape(steps, m),
-            triggered=np.array(run.triggered, dtype=bool),
-            trigger_rules=np.array(run.rules, dtype=str).reshape(steps),
-            trigger_sides=np.array(run.sides, dtype=float).reshape(steps, 2),
-            predicted_states=np.array(run.preds).reshape(-1, n),
-            prediction_errors=np.array(run.errs, dtype=float),
-            eps=np.array(run.eps_hist, dtype=float),
-            solve_times=np.array(run.times, dtype=float),
-            solve_iterations=np.array(run.iters, dtype=int),
-            solve_status=_objects(run.statuses),
-            disturbance=np.array(run.dist).reshape(-1, n),
-            disturbance_predicted=np.array(run.dist_pred).reshape(-1, n),
-            qp_failures=run.qp_failures,
-            tightening_skipped=run.tightening_skipped,
-            constants=copy.deepcopy(self._recorded_constants),
-            Q=self.mpc.Q,
-            R=self.mpc.R,
-            P=self.mpc.P,
-            u_min=np.asarray(self.mpc.u_min, dtype=float),
-            u_max=np.asarray(self.mpc.u_max, dtype=float),
-            u_ref=np.array(run.u_refs).reshape(steps, m),
-            dt=None if dt is None else float(dt),
-            safety_threshold=np.array(run.allowed, dtype=float),
-        )
+        return run.result(self.name, self.mpc, copy.deepcopy(self._recorded_constants))
 
 
 def _resolved(constants, trigger) -> dict:
@@ -766,13 +734,6 @@ def _resolved(constants, trigger) -> dict:
     }
 
 
-def _objects(values) -> np.ndarray:
-    """A 1-D object array of ``values`` as they are (np.array would unpack sequences among them)."""
-    out = np.empty(len(values), dtype=object)
-    out[:] = values
-    return out
-
-
 def _checked(decision, first: bool):
     """A trigger's decision, held to the :class:`~etmpc.Trigger` contract (a user's rule may not)."""
     solve = getattr(decision, "solve", None)
@@ -785,80 +746,3 @@ def _checked(decision, first: bool):
             f"trigger: its first check of a run (no plan yet) must ask for a solve (rule 'initial'), got {decision!r}"
         )
     return decision
-
-
-@dataclass
-class _Run:
-    """The state of one run of a controller."""
-
-    reference: np.ndarray
-    h: Callable[[np.ndarray], np.ndarray]
-    eps: float
-    recent: deque
-    plan: Solution | None = None
-    since: int = 0
-    pending: bool = False
-    qp_failures: int = 0
-    tightening_skipped: int = 0
-    last_decision: object = None
-    error_sum: float = 0.0
-    """Σ of the one-step errors of f̂ measured since the plan in force was solved."""
-    retry: Any = None
-    """The decision of a step that raised before acting: the next step acts on it."""
-    model_error: float = 0.0
-    assumed_bound: float = math.inf
-    beyond: list = field(default_factory=list)
-    """x̂ after the plan in force is spent (f̂ run on with h), as far as the run has needed them."""
-    states: list = field(default_factory=list)
-    inputs: list = field(default_factory=list)
-    triggered: list = field(default_factory=list)
-    rules: list = field(default_factory=list)
-    sides: list = field(default_factory=list)
-    preds: list = field(default_factory=list)
-    errs: list = field(default_factory=list)
-    eps_hist: list = field(default_factory=list)
-    times: list = field(default_factory=list)
-    iters: list = field(default_factory=list)
-    statuses: list = field(default_factory=list)
-    dist: list = field(default_factory=list)
-    dist_pred: list = field(default_factory=list)
-    u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    u_ref_equilibrium: bool = False
-    warned_equilibrium: bool = False
-    u_refs: list = field(default_factory=list)
-    allowed: list = field(default_factory=list)
-    violations: dict = field(default_factory=dict)
-    """Assumption → the first step it failed at (EventTriggeredMPC.assumption_violations)."""
-    eps_source: str = ""
-    """Where the initial ε came from (the learner's residuals, or the trigger's bound)."""
-    decrease_sum: float = 0.0
-    """Σ α‖x − r*‖^w over the non-quiet steps since the solve (the solve's state included)."""
-    since_solve_states: int = 0
-    """The states in ``decrease_sum``."""
-
-    def set_u_ref(self, u_ref) -> None:
-        """A new input reference; the default LQR terminal controller is re-centred on it."""
-        self.u_ref = u_ref
-        if isinstance(self.h, _Lqr):
-            self.h = replace(self.h, u_ref=u_ref)
-
-    def prediction(self, k: int) -> np.ndarray:
-        """x̂(s + k|s) of the plan in force, k steps after its solve at s (beyond its horizon as
-        far as the controller has extended it with h)."""
-        assert self.plan is not None  # predictions start with the first plan
-        xs = self.plan.states
-        return xs[k] if k < len(xs) else self.beyond[k - len(xs)]
-
-    def record(self, decision, e, bound, solve_t, solve_it, solve_st, u):
-        if not self.preds:
-            self.preds.append(self.states[0].copy())
-        self.last_decision = decision
-        self.triggered.append(bool(decision.solve))
-        self.rules.append(decision.rule)
-        self.sides.append((decision.lhs, decision.rhs))
-        self.errs.append(e)
-        self.eps_hist.append(bound)
-        self.times.append(solve_t)
-        self.iters.append(solve_it)
-        self.statuses.append(solve_st)
-        self.inputs.append(u)
