@@ -8,9 +8,9 @@ each with the library's defaults: the relative κ DEFAULT_KAPPA_REL (no calibrat
 rule on, its box the constants' box, the quiet region on. The systems are the two examples
 (examples/pendulum.py, examples/cartpole.py), three of tests/kappa_systems.py (the double
 integrator with drag and the thermal model, on which DEFAULT_KAPPA_REL was chosen; the Van der
-Pol oscillator, held out of that choice but run by the tests) and a CSTR defined here and held
+Pol oscillator, held out of that choice but run by the tests), a CSTR defined here and held
 out of every choice (nothing was tuned on it; its set-up was written once, before its first
-run). The goals (GOALS below):
+run), and a new user's ball-and-beam, held out likewise. The goals (GOALS below):
 
   (a) learned: solves in the last LAST steps once settled (0), and the plant never leaves the
       box the constants were computed over;
@@ -122,6 +122,33 @@ def cstr(ks, steps: int = 80):
                     [0.0, 0.0], steps, [0.25, 1.5, 2.0])  # fmt: skip
 
 
+def ballbeam(ks, steps: int = 200):
+    """A ball on a beam driven by its torque (x = (r, ṙ, θ, θ̇), |τ| ≤ 2 N·m, RK4 over two
+    substeps of 0.025 s), balanced at r = 0 from r = 0.3 m: r̈ = 5/7 (r θ̇² − g sin θ) − c_b ṙ,
+    θ̈ = (τ − 2 m r ṙ θ̇ − m g r cos θ − F tanh(20 θ̇) − 0.01 θ̇)/(J + m r²); the plant's ball is
+    30 % heavier, its beam 25 % more inert, with pivot friction F = 0.03 and ball drag c_b = 0.3
+    the model has not. Held out: a new user's plant (session 11), added after its trial and run
+    here as written, with ks.setup's learner (its default β = 0.5) and γ = max ‖d‖."""
+    import casadi as ca
+    from scipy.linalg import solve_discrete_are
+
+    def system(m, inertia, friction, drag):
+        x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
+        r, rd, th, thd = x[0], x[1], x[2], x[3]
+        rdd = (5.0 / 7.0) * (r * thd**2 - 9.81 * ca.sin(th)) - drag * rd
+        thdd = (u[0] - 2 * m * r * rd * thd - m * 9.81 * r * ca.cos(th) - friction * ca.tanh(20 * thd) - 0.01 * thd) / (
+            inertia + m * r**2
+        )
+        return etmpc.CasadiSystem.from_ode(x, u, ca.vertcat(rd, rdd, thd, thdd), dt=0.05, method="rk4", substeps=2)
+
+    model, plant = system(0.1, 0.02, 0.0, 0.0), system(0.13, 0.025, 0.03, 0.3)
+    Q, R = np.diag([50.0, 1.0, 5.0, 0.1]), np.array([[1.0]])
+    A, B = model.jacobians(np.zeros(4), np.zeros(1))
+    box = ([-0.5, -1.0, -0.5, -3.0], [0.5, 1.0, 0.5, 3.0])
+    return ks.setup(model, plant, box, [2.0], Q, R, solve_discrete_are(A, B, Q, R), 30, box, [0.3, 0.0, 0.0, 0.0],
+                    [0.0] * 4, steps, [0.5, 1.0, 0.5, 3.0, 2.0])  # fmt: skip
+
+
 def cases(quick: bool) -> list[Case]:
     ks = _load("tests/kappa_systems.py", "etmpc_bench_kappa_systems")
     out = [
@@ -136,6 +163,10 @@ def cases(quick: bool) -> list[Case]:
         ]
     s = cstr(ks)
     out.append(Case("cstr", s.plant, s.x0, s.ref, s.steps, s.constants(), s.controller, "held out (CSTR)"))
+    if not quick:
+        s = ballbeam(ks)
+        note = "held out (ball-and-beam)"
+        out.append(Case("ballbeam", s.plant, s.x0, s.ref, s.steps, s.constants(), s.controller, note))
     return out
 
 
