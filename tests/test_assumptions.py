@@ -157,6 +157,17 @@ def test_constants_for_another_reference_or_system_are_named():
         etmpc.InvalidArgumentError, match=r"^constants: computed for a system with 3 states, the MPC's has 2"
     ):
         etmpc.EventTriggeredMPC(mpc, unicycle.paper_trigger(0.5, 0.16), constants=unicycle)
+    # constants of other weights (a new user's identity Q and P beside the MPC's) had L_V and L_c
+    # silently wrong; each weight that a computed constant used is checked, and only those
+    for name, other in (("Q", 2 * np.eye(2)), ("R", [[0.2]]), ("P", 3 * np.eye(2))):
+        c = etmpc.Constants.compute(system, **{**weights, name: other}, **box, reference=[0.5, 0.0], horizon=10)
+        with pytest.raises(etmpc.InvalidArgumentError, match=rf"^constants: computed with another {name} than"):
+            etmpc.EventTriggeredMPC(mpc, c.paper_trigger(0.5, 0.01), constants=c)
+    given = etmpc.Constants.compute(system, **{**weights, "P": 3 * np.eye(2)}, **box, reference=[0.5, 0.0],
+                                    horizon=10, lv=constants.lv)  # fmt: skip
+    assert set(given.weights) == {"Q", "R"}
+    etmpc.EventTriggeredMPC(mpc, given.paper_trigger(0.5, 0.01), constants=given)  # L_V given: P unused
+    assert constants.weights["P"] == ((1.0, 0.0), (0.0, 1.0)) and constants.to_dict()["weights"]["R"] == ((0.1,),)
 
 
 def test_a_learned_bound_passed_before_any_measured_error_names_the_initial_eps_and_its_data():

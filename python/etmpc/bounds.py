@@ -229,6 +229,10 @@ class Constants:
     reference: tuple | None = None
     """r* the constants were computed around (None when built directly): with the box, it gives
     the distance D of :attr:`kappa_rel`."""
+    weights: dict | None = None
+    """The weights :meth:`compute` derived constants from, as nested tuples: ``"Q"`` and ``"R"``
+    where it computed L_c or α, w, ``"P"`` where it computed L_V (None when built directly). An
+    :class:`~etmpc.EventTriggeredMPC` refuses constants whose weights are not its MPC's."""
 
     def __post_init__(self):
         if self.kappa is None:
@@ -676,7 +680,18 @@ class Constants:
             x_min=tuple(float_list("x_min", x_min)),
             x_max=tuple(float_list("x_max", x_max)),
             reference=tuple(float_list("reference", reference)),
+            weights=_used_weights(sources, Q, R, P),
         )
+
+
+def _used_weights(sources: dict, Q, R, P) -> dict:
+    """The weights that computed constants depend on (L_c, α and w on Q and R; L_V on P)."""
+    used: dict = {}
+    if "computed" in (sources.get("lc"), sources.get("alpha_w")):
+        used.update(Q=Q, R=R)
+    if sources.get("lv") == "computed":
+        used["P"] = P
+    return {k: tuple(map(tuple, np.atleast_2d(np.asarray(v, dtype=float)))) for k, v in used.items()}
 
 
 def _number(name, v) -> float:

@@ -259,6 +259,13 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(
                 f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
             )
+        for name, given in (getattr(constants, "weights", None) or {}).items():
+            ours = np.asarray(getattr(mpc, name), dtype=float)
+            if np.shape(given) != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
+                raise InvalidArgumentError(
+                    f"constants: computed with another {name} than the MPC's (L_V, L_c, α and w depend on the "
+                    f"weights): compute them with the MPC's {name}, or give lv=, lc=, alpha= and w="
+                )
         made_for = getattr(trigger, "horizon", None)
         if isinstance(made_for, (int, np.integer)) and not isinstance(made_for, bool) and made_for != mpc.horizon:
             raise InvalidArgumentError(
