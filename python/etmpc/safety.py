@@ -145,7 +145,8 @@ class SafetyRule:
             "from r* to the safety box's nearest face, so the margin (m − bound)/L_f̂ allows no prediction error "
             "near r* and the safety rule solves at every step outside the quiet region (a periodic MPC there). "
             "The bound counts along every state's axis, the distance along the narrowest: pass a smaller bound "
-            "(a learner's ε, or a γ measured in scaled states), a wider safety_box, or safety_threshold='measured'"
+            "(a learner's ε), a wider safety_box, safety_threshold='measured', or write the model in states "
+            "scaled to the box (each divided by its half-width) so that both are measured alike"
         )
 
     def check(self, run, x, e: float, quiet: bool, bound):
