@@ -251,26 +251,7 @@ class EventTriggeredMPC:
         """The constants, as given (or None)."""
         self.name = name or ("lssvr_etmpc" if learner is not None else "standard_etmpc")
         """The name used in results."""
-        if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
-            raise InvalidArgumentError(
-                f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}"
-            )
-        if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
-            raise InvalidArgumentError(
-                f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
-            )
-        for name, given in (getattr(constants, "weights", None) or {}).items():
-            ours = np.asarray(getattr(mpc, name), dtype=float)
-            if np.shape(given) != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
-                raise InvalidArgumentError(
-                    f"constants: computed with another {name} than the MPC's (L_V, L_c, α and w depend on the "
-                    f"weights): compute them with the MPC's {name}, or give lv=, lc=, alpha= and w="
-                )
-        made_for = getattr(trigger, "horizon", None)
-        if isinstance(made_for, (int, np.integer)) and not isinstance(made_for, bool) and made_for != mpc.horizon:
-            raise InvalidArgumentError(
-                f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
-            )
+        _check_pairing(mpc, trigger, constants)
         self._safety = SafetyRule.from_options(safety, safety_box, safety_threshold, mpc, constants)
         if not isinstance(first_solve, str) or first_solve not in ("cold", "multistart"):
             raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
@@ -719,6 +700,29 @@ class EventTriggeredMPC:
         if not run.inputs:
             raise InvalidArgumentError("result: no step taken yet; call step(x) first")
         return run.result(self.name, self.mpc, copy.deepcopy(self._recorded_constants))
+
+
+def _check_pairing(mpc, trigger, constants) -> None:
+    """Constants and a trigger made for this MPC: its horizon, its number of states and the
+    weights that the constants' L_V, L_c, α and w were computed from."""
+    if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
+        raise InvalidArgumentError(f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}")
+    if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
+        raise InvalidArgumentError(
+            f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
+        )
+    for weight, given in (getattr(constants, "weights", None) or {}).items():
+        ours = np.asarray(getattr(mpc, weight), dtype=float)
+        if np.shape(given) != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
+            raise InvalidArgumentError(
+                f"constants: computed with another {weight} than the MPC's (L_V, L_c, α and w depend on the "
+                f"weights): compute them with the MPC's {weight}, or give lv=, lc=, alpha= and w="
+            )
+    made_for = getattr(trigger, "horizon", None)
+    if isinstance(made_for, (int, np.integer)) and not isinstance(made_for, bool) and made_for != mpc.horizon:
+        raise InvalidArgumentError(
+            f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
+        )
 
 
 def _resolved(constants, trigger) -> dict:
