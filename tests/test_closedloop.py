@@ -608,6 +608,10 @@ def test_plots_work_for_any_number_of_states_and_inputs(tmp_path, n, m):
         assert has_line(fig.axes[-1], r.time[:-1], np.cumsum(r.triggered))
         legend = fig.axes[0].get_legend().get_texts()[j].get_text()
         assert legend.startswith(f"{r.name}: {int(r.triggered.sum())} solves")
+    # a dict's keys label its runs (a researcher's {"learned": res, ...} showed the runs' names)
+    fig = etmpc.plot.compare({"A": results[0], "B": results[1]})
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert texts[0].startswith("A: ") and texts[1].startswith(f"B: {int(results[1].triggered.sum())} solves")
     etmpc.plot.compare(results, tmp_path / "compare.png")
     assert png_size(tmp_path / "compare.png") == (990, 220 * (n + m + 1))
     fig = results[1].plot()
@@ -1183,10 +1187,20 @@ def test_a_pretrained_fixed_size_learner_holds_its_own_equilibrium_to_its_data_e
     assert etmpc.terminal.equilibrium_threshold(r, fitted, accuracy=0.25) == pytest.approx(1e-6 * 1.5 + 0.25)
     with pytest.raises(etmpc.InvalidArgumentError, match="accuracy"):
         etmpc.terminal.equilibrium_threshold(r, fitted, accuracy=-1.0)
-    # a drift of θ that no input cancels is far above the data error: refused at reset
+    # a drift of θ that no input cancels is far above the data error: the least-squares input,
+    # with a warning (it was refused at reset, which stopped a researcher's long run where a
+    # window had learned at another set point); of f alone it is still refused
     drifting = D + [0.01, 0.0]
+    ctrl = controller(drifting)
+    with pytest.warns(RuntimeWarning, match=r"^u_ref: the learned model f \+ g holds no input at r\*"):
+        ctrl.reset(r, u_ref="equilibrium")
+    closest, *_ = etmpc.terminal._equilibrium_search(model, r, ctrl.learner, [-10], [10], None, 1e-10)
+    np.testing.assert_allclose(ctrl._run.u_ref, closest, rtol=1e-12)
+    far = [2.9, 0.0]  # 9.81 sin 2.9 = 2.35 is held; the box [-10, 10] holds f; a box of ±1 does not
+    weak = etmpc.MPC(model, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1],
+                     x_min=[-3, -10], x_max=[3, 10])  # fmt: skip
     with pytest.raises(etmpc.InvalidArgumentError, match="^reference: no input"):
-        controller(drifting).reset(r, u_ref="equilibrium")
+        etmpc.EventTriggeredMPC(weak, etmpc.PeriodicTrigger()).reset(far, u_ref="equilibrium")
 
 
 def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
@@ -1231,9 +1245,10 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             etmpc.equilibrium_input(model, **args)
 
-    # A learned model that holds no input (a drift of θ that no input reaches) warns and goes on
-    # where it learned that online, and is refused at reset where its pre-training knew it; one
-    # that misses only by its own error (noise in that row) is an equilibrium, and says nothing.
+    # A learned model that holds no input (a drift of θ that no input reaches) warns and goes on,
+    # whether it learned that online or its pre-training knew it at reset (the least-squares
+    # input, u = 5.87); one that misses only by its own error (noise in that row) is an
+    # equilibrium, and says nothing.
     rng = np.random.default_rng(0)
     weak = _Pendulum(gain=0.8)
 
@@ -1255,8 +1270,10 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
         said = [str(w.message) for w in caught if "holds no input at r*" in str(w.message)]
         assert len(said) == (1 if warns else 0), said
         assert len(res.inputs) == 15 and np.all(np.isfinite(res.u_ref))
-    with pytest.raises(etmpc.InvalidArgumentError, match=r"^reference: no input .*pass a fixed u_ref=\[5\.87"):
-        learned(drifting(0.01), True).reset([0.5, 0.0], u_ref="equilibrium")
+    ctrl = learned(drifting(0.01), True)
+    with pytest.warns(RuntimeWarning, match="holds no input at r"):
+        ctrl.reset([0.5, 0.0], u_ref="equilibrium")
+    assert 5.87 <= ctrl._run.u_ref[0] < 5.88  # the input the refusal had named
 
     # A failed reset leaves no run in force; a failing first step is a SimulationError (an
     # EtmpcError) with no partial result and the cause attached.
@@ -1327,3 +1344,52 @@ def test_references_and_start_states_are_checked_with_their_names():
     ]:
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             call()
+
+
+def test_a_spent_plan_recentres_the_learned_equilibrium_while_the_trigger_stays_quiet():
+    """A researcher's arm held an offset for ~970 steps after its last solve: u_ref="equilibrium"
+    was the learner's equilibrium at that solve, and h kept it while the learner learned the
+    plant's. Here a trigger that solves once and a learner pre-trained on a drift of 0, against
+    the plant's 0.02 on the rate (holding input −0.2): once the plan is spent, every N steps u_ref
+    and h follow the learner to the plant's holding input and the offset vanishes; with the
+    refresh switched off (the negative control) u_ref stays 0 and x₁ settles 0.075 off r*."""
+    from types import SimpleNamespace
+
+    A, B = np.array([[1.0, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1],
+                    u_max=[1], x_min=[-3, -3], x_max=[3, 3])  # fmt: skip
+
+    def plant(x, u):
+        return A @ x + B @ u + np.array([0.0, 0.02])
+
+    Z = np.random.default_rng(0).uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+
+    class Once:
+        def reset(self):
+            self.k = 0
+
+        def solved(self, x_err):
+            pass
+
+        def check(self, x_err, e):
+            first, self.k = self.k == 0, self.k + 1
+            return SimpleNamespace(solve=first, rule="initial" if first else "held", lhs=np.nan, rhs=np.nan, j=0)
+
+    def run(refresh):
+        learner = etmpc.OnlineLSSVR(window=200, gamma=0.5, c=1e4)
+        ctrl = etmpc.EventTriggeredMPC(mpc, Once(), learner=learner, pretrain=(Z, np.zeros((60, 2))), safety=False)
+        if not refresh:
+            ctrl._refresh_learned_equilibrium = lambda run: None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", etmpc.errors.EtmpcWarning)
+            return etmpc.simulate(plant, ctrl, [1.5, 0.0], 80, [1.0, 0.0], u_ref="equilibrium"), learner
+
+    res, learner = run(True)
+    assert res.triggered.sum() == 1
+    u = res.u_ref[:, 0]
+    assert np.all(u[:10] == 0.0)  # the plan's N = 10 steps: the pre-training's equilibrium
+    assert (np.flatnonzero(np.diff(u)) + 1).tolist() == [10, 20, 30, 40, 50, 60, 70]  # every N steps, h in use
+    # each u_ref is the learner's equilibrium (f + g holds r* with it), and ends at the plant's
+    assert abs(u[-1] + 0.2) < 2e-3 and abs(res.states[-1, 0] - 1.0) < 3e-3
+    off, _ = run(False)
+    assert np.all(off.u_ref == 0.0) and abs(off.states[-1, 0] - 1.0) > 0.05

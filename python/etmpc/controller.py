@@ -368,7 +368,8 @@ class EventTriggeredMPC:
             The input reference of every solve's ‖u − u_ref‖²_R and the default terminal
             controller's centre: zeros by default (the paper's ‖u‖²_R), a fixed input, or
             ``"equilibrium"``: the input that holds the prediction model f + g at r*
-            (:func:`equilibrium_input`), recomputed with the learner at every solve, so that a
+            (:func:`equilibrium_input`), recomputed with the learner at every solve and, while
+            the terminal controller holds the state after a plan, every N steps, so that a
             set point with a non-zero holding input is tracked without an offset once g has
             learned the plant.
 
@@ -376,8 +377,14 @@ class EventTriggeredMPC:
         ------
         InvalidArgumentError
             A reference of the wrong shape, not finite, or outside the state box; a u_ref of the
-            wrong shape, outside the input box, or (``"equilibrium"``) no input in the box that
-            holds f at r*.
+            wrong shape, outside the input box, or (``"equilibrium"`` without a compensator or
+            learner) no input in the box that holds f at r*.
+
+        Warns
+        -----
+        RuntimeWarning
+            ``"equilibrium"`` of a learned model that holds no input at r* to its own accuracy
+            (:func:`~etmpc.terminal.equilibrium_threshold`): the least-squares input is used.
         """
         with self._exclusive("reset"):
             return self._reset(reference, u_ref)
@@ -431,28 +438,46 @@ class EventTriggeredMPC:
             self.trigger.terminal_radius = float(getattr(run.h, "terminal_radius", 0.0)) if given == "auto" else given
 
     def _equilibrium(self, reference, learner):
+        """u_ref="equilibrium" at a run's start: of f alone it must exist (a reference the model
+        cannot hold is refused); of a learned model, the least-squares input with a warning where
+        it holds none to its own accuracy (the learner may yet learn one; a long run is not
+        stopped by a window that learned at another set point)."""
         mpc = self.mpc
-        accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
-        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max, accuracy=accuracy)
+        if learner is None:
+            return equilibrium_input(mpc.system, reference, None, u_min=mpc.u_min, u_max=mpc.u_max)
+        u, missed = self._least_squares_equilibrium(reference, learner, None)
+        if missed:
+            warnings.warn(missed, RuntimeWarning, stacklevel=5)
+        return u
 
     def _learned_equilibrium(self, run, learner):
         """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
         once per run) where the learned model holds none exactly, e.g. g has picked up noise in
         a state the input cannot reach."""
+        u, missed = self._least_squares_equilibrium(run.reference, learner, run.u_ref)
+        if missed and not run.warned_equilibrium:
+            run.warned_equilibrium = True
+            warnings.warn(missed, RuntimeWarning, stacklevel=4)
+        return u
+
+    def _least_squares_equilibrium(self, reference, learner, u0) -> tuple[np.ndarray, str]:
+        """The input that holds f + g at r* best, and what to warn where that is not within the
+        model's accuracy ("" where it is): from ``u0`` first (the last solve's input), then, only
+        where that misses, restarted over the box (each search costs tens of model evaluations)."""
         mpc = self.mpc
-        u, res, r = _equilibrium_search(mpc.system, run.reference, learner, mpc.u_min, mpc.u_max, run.u_ref, 1e-10)
+        args = (mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, 1e-10)
+        u, res, r = _equilibrium_search(*args, restarts=u0 is None)
         accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
         threshold = equilibrium_threshold(r, learner, accuracy=accuracy)
-        if np.linalg.norm(res) > threshold and not run.warned_equilibrium:
-            run.warned_equilibrium = True
-            warnings.warn(
-                f"u_ref: the learned model f + g holds no input at r* (‖f̂(r*, u) − r*‖ = "
-                f"{np.linalg.norm(res):.3g} at best, above {threshold:.3g}, its own accuracy: equilibrium_threshold); "
-                "using that least-squares input",
-                RuntimeWarning,
-                stacklevel=3,
-            )
-        return u
+        if np.linalg.norm(res) > threshold and u0 is not None:
+            u, res, r = _equilibrium_search(*args)
+        if not np.linalg.norm(res) > threshold:
+            return u, ""
+        return u, (
+            f"u_ref: the learned model f + g holds no input at r* (‖f̂(r*, u) − r*‖ = "
+            f"{np.linalg.norm(res):.3g} at best, above {threshold:.3g}, its own accuracy: equilibrium_threshold); "
+            "using that least-squares input"
+        )
 
     @property
     def last_decision(self):
@@ -606,6 +631,8 @@ class EventTriggeredMPC:
                 decision = self._safety.check(run, x, e, decision.rule == "quiet", bound) or decision
             run.retry = decision  # until this step has acted
         solve_t, solve_it, solve_st = math.nan, 0, None
+        if not decision.solve:
+            self._refresh_learned_equilibrium(run)
         if decision.solve:
             radii = None
             if self.tighten and self.constants is not None:
@@ -662,6 +689,22 @@ class EventTriggeredMPC:
         another reference than the constants were computed around; step 0). Each also raised an
         :class:`~etmpc.errors.AssumptionWarning` once, when it first failed. Empty before a run and when none failed."""
         return {} if self._run is None else dict(self._run.violations)
+
+    def _refresh_learned_equilibrium(self, run) -> None:
+        """Once the plan is spent and h holds the state, re-centres u_ref="equilibrium" (and h) on
+        the learner's current equilibrium every N steps: without a solve it would keep the one of
+        the last solve, and the learner's later data would never move the offset it leaves."""
+        N, spent = self.mpc.horizon, run.since - len(run.plan.inputs)
+        if not (run.u_ref_equilibrium and self.learner is not None and spent >= 0 and spent % N == 0):
+            return
+        comp = self._compensator()
+        if comp is None:
+            return
+        run.set_u_ref(self._learned_equilibrium(run, comp))
+        self._set_terminal_radius(run)
+        # the predictions after this step follow the new h
+        del run.beyond[run.since - len(run.plan.states) + 1 :]
+        self._extend_prediction(run, run.since + 1)
 
     def _extend_prediction(self, run, k: int) -> None:
         """Makes x̂(s + k|s) available: once the plan is spent, the prediction model f̂ runs on

@@ -352,7 +352,8 @@ def compare(results, path=None, state_names=None, input_names=None):
     Parameters
     ----------
     results : sequence of SimulationResult, or dict of them
-        The runs (of one system: the first gives n, m and the reference).
+        The runs (of one system: the first gives n, m and the reference), labelled by their
+        ``name``, or by their keys when given as a dict.
     path : str or os.PathLike, optional
         Write the figure there and close it (checked as in :func:`plot_result`).
     state_names : sequence of str, optional
@@ -366,15 +367,17 @@ def compare(results, path=None, state_names=None, input_names=None):
         The figure (n + m + 1 panels) when no ``path`` is given.
     """
     _check_path(path)
+    names = [str(k) for k in results] if isinstance(results, dict) else None
     results = list(results.values()) if isinstance(results, dict) else list(results)
     if not results:
         raise InvalidArgumentError("results: give at least one SimulationResult")
+    names = names or [r.name for r in results]
     n, m = results[0].states.shape[1], results[0].inputs.shape[1]
     xs, us = _names("x", n, state_names), _names("u", m, input_names)
     plt = _pyplot(path)
     fig, ax = plt.subplots(n + m + 1, 1, figsize=(9, 2.0 * (n + m + 1)), constrained_layout=True, sharex=True)
     for j, r in enumerate(results):
-        label = f"{r.name}: {int(r.triggered.sum())} solves, cost {r.summary()['closed_loop_cost']:.4g}"
+        label = f"{names[j]}: {int(r.triggered.sum())} solves, cost {r.summary()['closed_loop_cost']:.4g}"
         style = dict(color=f"C{j % 10}", ls=_STYLES[j % len(_STYLES)])
         for i in range(n):
             ax[i].plot(r.time[: len(r.states)], r.states[:, i], label=label if i == 0 else None, **style)

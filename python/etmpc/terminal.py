@@ -421,9 +421,10 @@ def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10, accur
     return base + float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
 
 
-def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, nu=None):
+def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, nu=None, restarts=True):
     """(u, residual, r) of the projected Gauss–Newton search of :func:`equilibrium_input`, from u0
-    and, where that stalls above tol, from the box's centre and half-corners: the best found."""
+    and, where that stalls above tol (and ``restarts``), from the box's centre and half-corners:
+    the best found."""
     from ._arrays import to_float
 
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.integer, np.floating)) or not 0 < tol < 1:
@@ -485,6 +486,10 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
             if not (np.all(np.isfinite(Bu)) and np.all(np.isfinite(res))):
                 break
             du = np.linalg.lstsq(Bu, -res, rcond=None)[0]
+            # a least-squares point (no exact equilibrium) leaves no step: backtracking to
+            # t = 1e-8 would only evaluate the model ~27 more times
+            if np.linalg.norm(np.clip(u + du, lo, hi) - u) <= STATIONARY_STEP * (1.0 + np.linalg.norm(u)):
+                break
             t, improved = 1.0, False
             while t > 1e-8:
                 trial = np.clip(u + t * du, lo, hi)
@@ -499,7 +504,7 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
 
     scale = 1.0 + np.linalg.norm(r)
     best = search(start)
-    if not np.linalg.norm(best[1]) <= tol * scale:
+    if restarts and not np.linalg.norm(best[1]) <= tol * scale:
         bounded = np.isfinite(lo) & np.isfinite(hi)
         centre = np.where(bounded, (np.where(bounded, lo, 0) + np.where(bounded, hi, 0)) / 2, np.clip(0.0, lo, hi))
         half = np.where(bounded, (np.where(bounded, hi, 1) - np.where(bounded, lo, 0)) / 2, 1.0)
@@ -511,6 +516,11 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
             if np.linalg.norm(best[1]) <= tol * scale:
                 break
     return best[0], best[1], r
+
+
+STATIONARY_STEP = 1e-12
+"""The equilibrium search stops where its Gauss–Newton step (clipped to the box) is below this
+fraction of 1 + ‖u‖: a least-squares input, where the model holds none exactly."""
 
 
 def _input_count(system, u_min, u_max, u0, nu) -> int:
