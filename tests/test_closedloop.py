@@ -1393,3 +1393,33 @@ def test_a_spent_plan_recentres_the_learned_equilibrium_while_the_trigger_stays_
     assert abs(u[-1] + 0.2) < 2e-3 and abs(res.states[-1, 0] - 1.0) < 3e-3
     off, _ = run(False)
     assert np.all(off.u_ref == 0.0) and abs(off.states[-1, 0] - 1.0) > 0.05
+
+
+def test_a_schedule_of_set_points_keeps_what_the_learner_learned_when_asked():
+    """A researcher ran five set points as consecutive runs and had to subclass the learner, as
+    every reset started it again from the pre-training. keep_learned=True keeps its data across
+    runs (its update count goes on; the first run, empty, still gets the pre-training); the
+    default restarts it, the negative control."""
+    A, B = np.array([[1.0, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1],
+                    u_max=[1], x_min=[-3, -3], x_max=[3, 3])  # fmt: skip
+
+    def plant(x, u):
+        return A @ x + B @ u + np.array([0.0, 0.02])
+
+    Z = np.random.default_rng(0).uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+    learner = etmpc.OnlineLSSVR(window=500, gamma=0.5, c=1e4)
+    ctrl = etmpc.EventTriggeredMPC(
+        mpc, etmpc.PeriodicTrigger(every=5), learner=learner, pretrain=(Z, np.zeros((60, 2)))
+    )
+    x, seen = np.array([1.5, 0.0]), []
+    for r in ([1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]):
+        res = etmpc.simulate(plant, ctrl, x, 30, r, u_ref="equilibrium", keep_learned=True)
+        x = res.states[-1]
+        seen.append(learner.n_samples_)
+    assert seen == [90, 120, 150]  # 60 pre-training samples, then 30 transitions per run
+    # back at the first set point the learner knows most of the plant's holding input (−0.2)
+    # from the start; started again from the pre-training (the default) it knows none
+    assert res.u_ref[0, 0] < -0.15
+    again = etmpc.simulate(plant, ctrl, x, 30, [1.0, 0.0], u_ref="equilibrium")
+    assert learner.n_samples_ == 90 and again.u_ref[0, 0] == pytest.approx(0.0, abs=1e-6)

@@ -354,7 +354,7 @@ class EventTriggeredMPC:
             return None
         return float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
 
-    def reset(self, reference, u_ref=None) -> None:
+    def reset(self, reference, u_ref=None, keep_learned: bool = False) -> None:
         """Starts a run towards ``reference``.
 
         The trigger forgets its solves, the learner starts again from its pre-training, no plan
@@ -372,6 +372,11 @@ class EventTriggeredMPC:
             the terminal controller holds the state after a plan, every N steps, so that a
             set point with a non-zero holding input is tracked without an offset once g has
             learned the plant.
+        keep_learned : bool, default False
+            Keep what the learner has learned in earlier runs (its data and updates) instead of
+            starting it again from ``pretrain``: a schedule of set points as consecutive runs,
+            each from the state the last ended in (a learner with no data yet still gets the
+            pre-training).
 
         Raises
         ------
@@ -387,9 +392,9 @@ class EventTriggeredMPC:
             (:func:`~etmpc.terminal.equilibrium_threshold`): the least-squares input is used.
         """
         with self._exclusive("reset"):
-            return self._reset(reference, u_ref)
+            return self._reset(reference, u_ref, keep_learned)
 
-    def _reset(self, reference, u_ref=None) -> None:
+    def _reset(self, reference, u_ref=None, keep_learned: bool = False) -> None:
         mpc = self.mpc
         ref = finite_vector("reference", reference, mpc.nx)
         for c in range(mpc.nx):
@@ -406,7 +411,7 @@ class EventTriggeredMPC:
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
         self._run = None  # no run in force until this one has started
         self.trigger.reset()
-        if self.learner is not None:
+        if self.learner is not None and not (keep_learned and self.learner.n_samples_ > 0):
             self.learner.clear()
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)

@@ -212,7 +212,14 @@ def _max_ratio(errors, bounds) -> float:
 
 
 def simulate(
-    plant, controller: EventTriggeredMPC, x0, steps: int, reference, progress: bool = False, u_ref=None
+    plant,
+    controller: EventTriggeredMPC,
+    x0,
+    steps: int,
+    reference,
+    progress: bool = False,
+    u_ref=None,
+    keep_learned: bool = False,
 ) -> SimulationResult:
     """Runs a controller against a plant: a thin loop over :meth:`EventTriggeredMPC.step`.
 
@@ -235,6 +242,9 @@ def simulate(
         A tqdm bar.
     u_ref : array_like of shape (m,) or "equilibrium", optional
         The input reference (see :meth:`EventTriggeredMPC.reset`).
+    keep_learned : bool, default False
+        Keep what the controller's learner learned in earlier runs (see
+        :meth:`EventTriggeredMPC.reset`): a schedule of set points as consecutive runs.
 
     Returns
     -------
@@ -269,7 +279,7 @@ def simulate(
     check_count("steps", steps)
     x = finite_vector("x0", x0, controller.mpc.nx)
     with controller._exclusive("simulate"):
-        controller.reset(reference, u_ref)
+        controller.reset(reference, u_ref, keep_learned)
         iterator = range(steps)
         if progress:
             from tqdm import tqdm
