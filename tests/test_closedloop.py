@@ -1423,3 +1423,36 @@ def test_a_schedule_of_set_points_keeps_what_the_learner_learned_when_asked():
     assert res.u_ref[0, 0] < -0.15
     again = etmpc.simulate(plant, ctrl, x, 30, [1.0, 0.0], u_ref="equilibrium")
     assert learner.n_samples_ == 90 and again.u_ref[0, 0] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_saved_run_loads_bit_for_bit_and_a_file_that_is_not_one_is_named(tmp_path):
+    """A researcher could only pickle a 5000-step run. SimulationResult.save/load: a learned run
+    (statuses, NaN solve times, ε, the safety threshold, u_ref, constants) round-trips through
+    strict JSON; its summary and plot are those of the original."""
+    import json
+
+    ctrl, s = paper_controller(steps=12)
+    res = etmpc.simulate(etmpc.Unicycle(dt=s.dt, delta=s.delta), ctrl, s.x0, s.steps, s.reference)
+    path = tmp_path / "run.json"
+    res.save(path)
+    json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    again = etmpc.SimulationResult.load(path)
+    for f in dataclasses.fields(res):
+        a, b = getattr(res, f.name), getattr(again, f.name)
+        if isinstance(a, np.ndarray) and a.dtype != object:
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f.name
+        elif f.name == "constants":
+            assert b == json.loads(json.dumps(a)), f.name
+        else:
+            assert list(a) == list(b) if f.name == "solve_status" else a == b, f.name
+    assert np.isnan(again.solve_times).any() and isinstance(again.solve_status[0], etmpc.Status)
+    assert again.summary() == res.summary()
+    assert again.plot() is not None
+    (tmp_path / "other.json").write_text('{"format": "etmpc.LSSVR"}')
+    with pytest.raises(etmpc.errors.ModelFormatError, match="is not a saved etmpc SimulationResult"):
+        etmpc.SimulationResult.load(tmp_path / "other.json")
+    doc = json.loads(path.read_text())
+    del doc["states"]
+    (tmp_path / "cut.json").write_text(json.dumps(doc))
+    with pytest.raises(etmpc.errors.ModelFormatError, match="the field 'states' is missing"):
+        etmpc.SimulationResult.load(tmp_path / "cut.json")

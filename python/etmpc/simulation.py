@@ -6,18 +6,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import os
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._arrays import check_count, finite_vector
-from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError
+from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError, ModelFormatError
 
 if TYPE_CHECKING:
     from .controller import EventTriggeredMPC
 
 __all__ = ["simulate", "SimulationResult", "SimulationError"]
+
+_RESULT_FORMAT = "etmpc.SimulationResult"
 
 
 def _plant_step(plant, x, u):
@@ -123,6 +126,90 @@ class SimulationResult:
     ``safety_threshold``: the one-step errors measured since the solve, summed ("measured", what
     the default "auto" resolves to), radius j of (12) ("radii") or j × the bound ("linear");
     NaN where the rule was off or had no bound."""
+
+    def save(self, path) -> None:
+        """Writes the run to a portable JSON file, to plot or compare later.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file (strict JSON: NaN and ±inf as strings); :meth:`load` restores the arrays
+            bit for bit with their dtype and shape, the statuses as :class:`~etmpc.Status`, and
+            ``constants`` as JSON has it (tuples as lists). Written through a temporary file
+            that then replaces ``path``, as :meth:`LSSVR.save <etmpc.LSSVR.save>`.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc, tempfile, os
+        >>> sys = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1])
+        >>> mpc = etmpc.MPC(sys, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+        >>> res = etmpc.simulate(sys, etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=3)), [1, 0], 9, [0, 0])
+        >>> path = os.path.join(tempfile.mkdtemp(), "run.json")
+        >>> res.save(path)
+        >>> again = etmpc.SimulationResult.load(path)
+        >>> bool(np.array_equal(again.states, res.states)), again.solve_status[0], again.summary() == res.summary()
+        (True, <Status.CONVERGED: 'converged'>, True)
+        """
+        from ._expansion import write_json
+
+        doc = {"format": _RESULT_FORMAT}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "solve_status":
+                value = [None if v is None else v.value for v in value]
+            elif isinstance(value, np.ndarray):
+                data = value.ravel().tolist()
+                if value.dtype.kind == "f":  # NaN and ±inf as "nan", "inf", "-inf": strict JSON
+                    data = [v if math.isfinite(v) else repr(v) for v in data]
+                value = {"dtype": value.dtype.str, "shape": list(value.shape), "data": data}
+            doc[f.name] = value
+        write_json(path, doc)
+
+    @classmethod
+    def load(cls, path) -> SimulationResult:
+        """Reads a run written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        SimulationResult
+
+        Raises
+        ------
+        ModelFormatError
+            The file is not a saved run (not JSON, or a field missing or of the wrong kind).
+        InvalidArgumentError
+            ``path`` cannot be read.
+        """
+        from ._expansion import check_path, read_json
+        from ._run import object_array
+        from .mpc import Status
+
+        path = check_path(path)
+        doc = read_json(path)
+        where = f"path: {os.fspath(path)!r}"
+        if not isinstance(doc, dict) or doc.get("format") != _RESULT_FORMAT:
+            raise ModelFormatError(f"{where} is not a saved etmpc SimulationResult")
+        values = {}
+        try:
+            for f in fields(cls):
+                value = doc[f.name]
+                if f.name == "solve_status":
+                    value = object_array([None if v is None else Status(v) for v in value])
+                elif isinstance(value, dict) and set(value) == {"dtype", "shape", "data"}:
+                    dtype = np.dtype(value["dtype"])
+                    data = [float(v) for v in value["data"]] if dtype.kind == "f" else value["data"]
+                    value = np.array(data, dtype=dtype).reshape(value["shape"])
+                values[f.name] = value
+        except KeyError as exc:
+            raise ModelFormatError(f"{where}: the field {exc} is missing") from None
+        except (TypeError, ValueError) as exc:
+            raise ModelFormatError(f"{where}: {exc}") from None
+        return cls(**values)
 
     def plot(self, path=None, state_names=None, input_names=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).
