@@ -1440,7 +1440,9 @@ def test_a_saved_run_loads_bit_for_bit_and_a_file_that_is_not_one_is_named(tmp_p
     for f in dataclasses.fields(res):
         a, b = getattr(res, f.name), getattr(again, f.name)
         if isinstance(a, np.ndarray) and a.dtype != object:
-            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f.name
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), (
+                f.name
+            )
         elif f.name == "constants":
             assert b == json.loads(json.dumps(a)), f.name
         else:
