@@ -27,12 +27,7 @@ from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Status
 from .safety import AssumptionChecks, SafetyDecision, SafetyRule
 from .simulation import SimulationResult
-from .terminal import (
-    _equilibrium_search,
-    default_terminal_controller,
-    equilibrium_input,
-    equilibrium_threshold,
-)
+from .terminal import _least_squares_equilibrium, default_terminal_controller, equilibrium_input
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
 
@@ -466,23 +461,11 @@ class EventTriggeredMPC:
         return u
 
     def _least_squares_equilibrium(self, reference, learner, u0) -> tuple[np.ndarray, str]:
-        """The input that holds f + g at r* best, and what to warn where that is not within the
-        model's accuracy ("" where it is): from ``u0`` first (the last solve's input), then, only
-        where that misses, restarted over the box (each search costs tens of model evaluations)."""
+        """The least-squares equilibrium (`terminal._least_squares_equilibrium`) of the MPC's model and box, to the
+        learner's own accuracy."""
         mpc = self.mpc
-        args = (mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, 1e-10)
-        u, res, r = _equilibrium_search(*args, restarts=u0 is None)
         accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
-        threshold = equilibrium_threshold(r, learner, accuracy=accuracy)
-        if np.linalg.norm(res) > threshold and u0 is not None:
-            u, res, r = _equilibrium_search(*args)
-        if not np.linalg.norm(res) > threshold:
-            return u, ""
-        return u, (
-            f"u_ref: the learned model f + g holds no input at r* (‖f̂(r*, u) − r*‖ = "
-            f"{np.linalg.norm(res):.3g} at best, above {threshold:.3g}, its own accuracy: equilibrium_threshold); "
-            "using that least-squares input"
-        )
+        return _least_squares_equilibrium(mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, accuracy)
 
     @property
     def last_decision(self):

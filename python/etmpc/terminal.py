@@ -365,6 +365,25 @@ def equilibrium_input(
     return u
 
 
+def _least_squares_equilibrium(system, reference, learner, u_min, u_max, u0, accuracy) -> tuple[np.ndarray, str]:
+    """The input that holds a learned model f + g at r* best, and what to warn where that is not
+    within the model's accuracy (:func:`equilibrium_threshold`; "" where it is): from ``u0``
+    first (the last solve's input), then, only where that misses, restarted over the box (each
+    search costs tens of model evaluations); from the box's points at once where u0 is None."""
+    args = (system, reference, learner, u_min, u_max, u0, 1e-10)
+    u, res, r = _equilibrium_search(*args, restarts=u0 is None)
+    threshold = equilibrium_threshold(r, learner, accuracy=accuracy)
+    if np.linalg.norm(res) > threshold and u0 is not None:
+        u, res, r = _equilibrium_search(*args)
+    if not np.linalg.norm(res) > threshold:
+        return u, ""
+    return u, (
+        f"u_ref: the learned model f + g holds no input at r* (‖f̂(r*, u) − r*‖ = "
+        f"{np.linalg.norm(res):.3g} at best, above {threshold:.3g}, its own accuracy: equilibrium_threshold); "
+        "using that least-squares input"
+    )
+
+
 EQUILIBRIUM_TOLERANCE = 1e-6
 """The relative residual ‖f̂(r*, u) − r*‖/(1 + ‖r*‖) below which :func:`equilibrium_input` calls an
 input an equilibrium of an exact model: the Gauss–Newton search reaches ~1e-12 where one exists,
