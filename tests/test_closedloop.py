@@ -1275,14 +1275,14 @@ def test_faults_found_by_probing_the_new_closed_loop_options_stay_fixed():
         ctrl.reset([0.5, 0.0], u_ref="equilibrium")
     assert 5.87 <= ctrl._run.u_ref[0] < 5.88  # the input the refusal had named
 
-    # A failed reset leaves no run in force; a failing first step is a SimulationError (an
-    # EtmpcError) with no partial result and the cause attached.
+    # A failed reset leaves the run in force as it was (it had dropped it: a failed call changes
+    # nothing); a failing first step is a SimulationError (an EtmpcError) with no partial result
+    # and the cause attached.
     ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger())
-    etmpc.simulate(model, ctrl, [0.0, 0.0], 3, [0.2, 0.0])
+    first = etmpc.simulate(model, ctrl, [0.0, 0.0], 3, [0.2, 0.0])
     with pytest.raises(etmpc.InvalidArgumentError):
         ctrl.reset([0.3, 1.0], u_ref="equilibrium")  # no input holds a pendulum turning at 1 rad/s
-    with pytest.raises(etmpc.InvalidArgumentError, match="reset"):
-        ctrl.step([0.0, 0.0])
+    np.testing.assert_array_equal(ctrl.result().states, first.states)
 
     class Breaks(_Pendulum):
         def f(self, x, u):
@@ -1458,3 +1458,97 @@ def test_a_saved_run_loads_bit_for_bit_and_a_file_that_is_not_one_is_named(tmp_p
     (tmp_path / "cut.json").write_text(json.dumps(doc))
     with pytest.raises(etmpc.errors.ModelFormatError, match="the field 'states' is missing"):
         etmpc.SimulationResult.load(tmp_path / "cut.json")
+    # an edited file is refused by the field it broke (found by probing: some loaded and failed
+    # later in summary() or plot(), some raised OverflowError)
+    edits = {
+        "states": lambda d: d["states"].update(dtype="<U3"),
+        "inputs": lambda d: d["inputs"].update(shape=[3, 2], data=d["inputs"]["data"][:6]),
+        "eps": lambda d: d["eps"].update(data=[10**400] * len(d["eps"]["data"])),
+        "solve_iterations": lambda d: d["solve_iterations"].update(data=[1.5] * len(d["solve_iterations"]["data"])),
+        "qp_failures": lambda d: d.update(qp_failures="many"),
+        "dt": lambda d: d.update(dt="0.1"),
+        "solve_status": lambda d: d.update(solve_status=d["solve_status"][:1]),
+    }
+    for name, edit in edits.items():
+        doc = json.loads(path.read_text())
+        edit(doc)
+        (tmp_path / "edit.json").write_text(json.dumps(doc))
+        with pytest.raises(etmpc.errors.ModelFormatError, match=f"'{name}'"):
+            etmpc.SimulationResult.load(tmp_path / "edit.json")
+    # constants with an infinite box and numpy scalars still give strict JSON, and come back
+    wide = dataclasses.replace(res, constants={**res.constants, "x_min": [-math.inf, -2.0], "horizon": np.int64(12)})
+    wide.save(path)
+    json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    back = etmpc.SimulationResult.load(path).constants
+    assert back["x_min"] == [-math.inf, -2.0] and back["horizon"] == 12
+
+
+def test_faults_found_by_probing_the_set_point_and_saving_apis_stay_fixed():
+    """helper-21's probe of this session's APIs: each fault, and the behaviour that replaced it."""
+    A, B = np.array([[0.9, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
+    sys = etmpc.LinearSystem(A, B)
+    mpc = etmpc.MPC(sys, horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+    # a learner without data predicts with f alone: its unholdable equilibrium warns (it raised)
+    ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=5), learner=etmpc.OnlineLSSVR())
+    with pytest.warns(RuntimeWarning, match="holds no input at r"):
+        res = etmpc.simulate(sys, ctrl, [0.0, 0.0], 15, [2.0, 2.0], u_ref="equilibrium")
+    assert len(res.inputs) == 15 and ctrl.learner.n_samples_ == 15
+    # ... once per run, not again at the first solve
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        etmpc.simulate(sys, ctrl, [0.0, 0.0], 6, [2.0, 2.0], u_ref="equilibrium", keep_learned=True)
+    assert len([w for w in caught if "holds no input" in str(w.message)]) == 1
+    # keep_learned is a bool ("no" had kept the data, an array raised a raw ValueError), checked
+    # before anything changes
+    before = ctrl.learner.n_samples_
+    for bad in ("no", 0.5, None, np.array([True, False])):
+        with pytest.raises(etmpc.InvalidArgumentError, match="keep_learned: must be True or False"):
+            ctrl.reset([1.0, 0.0], keep_learned=bad)
+        assert ctrl.learner.n_samples_ == before and ctrl.last_decision is not None
+    # f alone that holds no input is refused before the run in force is dropped
+    plain = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger())
+    etmpc.simulate(sys, plain, [0.0, 0.0], 3, [0.0, 0.0])
+    with pytest.raises(etmpc.InvalidArgumentError, match="^reference: no input"):
+        plain.reset([2.0, 2.0], u_ref="equilibrium")
+    assert plain.last_decision is not None and len(plain.result().inputs) == 3
+
+    # a trigger's float horizon is compared too
+    class Lapsing:
+        horizon = 20.0
+
+        def reset(self):
+            pass
+
+        def solved(self, x_err):
+            pass
+
+        def check(self, x_err, e):
+            return etmpc.PeriodicTrigger().check(x_err, e)
+
+    with pytest.raises(etmpc.InvalidArgumentError, match="trigger: made for horizon 20.0"):
+        etmpc.EventTriggeredMPC(mpc, Lapsing())
+    # junk weights in constants are named, not an AttributeError from inside
+    c = etmpc.Constants.compute(sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), x_min=[-3, -3], x_max=[3, 3], u_min=[-1],
+                                u_max=[1], reference=[0, 0], horizon=10)  # fmt: skip
+    for junk in ("abc", {"X": [[1.0]]}, {"Q": [[1.0, 0.0], [0.0, "a"]]}):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^constants: weights"):
+            etmpc.EventTriggeredMPC(mpc, c.paper_trigger(0.5, 0.01), constants=dataclasses.replace(c, weights=junk))
+    # compare: a mapping of any kind, results only, and a key starting with "_" still in the legend
+    from types import MappingProxyType
+
+    fig = etmpc.plot.compare(MappingProxyType({"_a": res, "b": res}))
+    assert [t.get_text()[:3] for t in fig.axes[0].get_legend().get_texts()] == [" _a", "b: "]
+    for bad in ({"a": 5}, [res, None], "abc"):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^results: "):
+            etmpc.plot.compare(bad)
+    assert etmpc.plot.compare(res) is not None  # one result
+    # calibrate_kappa: a trial whose plant goes non-finite counts as lost instead of aborting
+    calls = {"n": 0}
+
+    def diverging(x, u):
+        calls["n"] += 1
+        return np.array([np.nan, 0.0]) if calls["n"] % 7 == 6 else sys.f(x, u)
+
+    with pytest.warns(etmpc.errors.CalibrationWarning, match="every trial run ended outside"):
+        etmpc.calibrate_kappa(lambda k: etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2), safety=False),
+                              diverging, [1.0, 0.0], 20, [0, 0], target=5, iters=3)  # fmt: skip

@@ -14,7 +14,7 @@ import numpy as np
 
 from ._arrays import check_count
 from .errors import AssumptionWarning, CalibrationWarning, InvalidArgumentError
-from .simulation import simulate
+from .simulation import SimulationError, simulate
 
 __all__ = ["Tradeoff", "calibrate_kappa", "front", "kappa_tradeoff"]
 
@@ -147,12 +147,17 @@ def calibrate_kappa(
         ctrl = make_controller(10**log10_kappa)
         with warnings.catch_warnings():  # a trial's broken assumptions are reported with its count
             warnings.simplefilter("ignore", AssumptionWarning)
-            res = simulate(plant, ctrl, x0, steps, reference, u_ref=u_ref)
+            try:
+                res = simulate(plant, ctrl, x0, steps, reference, u_ref=u_ref)
+            except SimulationError as exc:
+                if exc.result is None:  # the first step failed: nothing to count
+                    raise
+                res = exc.result  # the plant diverged (a non-finite state): lost, as far as it went
         broken = dict(getattr(ctrl, "assumption_violations", {}) or {})
         given = np.asarray(res.eps, dtype=float)
         given = given[np.isfinite(given) & (given > 0)]
         running = float(np.median(given)) if given.size else math.nan
-        lost = _lost(res.states[-1], ctrl)
+        lost = _lost(res.states[-1], ctrl) or len(res.triggered) < steps
         t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running, lost)
         trials.append(t)
         return t

@@ -229,7 +229,8 @@ class EventTriggeredMPC:
 
         if isinstance(trigger, type):
             raise InvalidArgumentError(
-                f"trigger: got the class {trigger.__name__}, not a trigger; pass an instance, e.g. {trigger.__name__}()"
+                f"trigger: got the class {trigger.__name__}, not a trigger; pass an instance of it (e.g. "
+                "etmpc.PeriodicTrigger(), or Constants.paper_trigger(sigma, bound))"
             )
         if not isinstance(trigger, Trigger):
             missing = [m for m in ("reset", "solved", "check") if not callable(getattr(trigger, m, None))]
@@ -404,14 +405,24 @@ class EventTriggeredMPC:
             ur = finite_vector("u_ref", u_ref, mpc.nu)
             if np.any(ur < mpc.u_min) or np.any(ur > mpc.u_max):
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
+        if not isinstance(keep_learned, (bool, np.bool_)):
+            raise InvalidArgumentError(f"keep_learned: must be True or False, got {keep_learned!r}")
+        if equilibrium and self.learner is None and self.mpc.compensator is None:
+            # f alone: refused before anything changes (a learned model warns, further down)
+            ur = self._equilibrium(ref, None)
         self._run = None  # no run in force until this one has started
         self.trigger.reset()
         if self.learner is not None and not (keep_learned and self.learner.n_samples_ > 0):
             self.learner.clear()
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)
-        if equilibrium:  # of the model the first solve predicts with
-            ur = self._equilibrium(ref, self._compensator())
+        warned = False
+        if equilibrium and not (self.learner is None and self.mpc.compensator is None):
+            # of the model the first solve predicts with (f alone while a learner has no data)
+            ur, missed = self._least_squares_equilibrium(ref, self._compensator(), None)
+            if missed:
+                warnings.warn(missed, RuntimeWarning, stacklevel=4)
+                warned = True
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
         eps, eps_source = self._initial_eps()
@@ -423,6 +434,7 @@ class EventTriggeredMPC:
             u_ref=ur,
             u_ref_equilibrium=equilibrium,
             eps_source=eps_source,
+            warned_equilibrium=warned,
         )
         self._set_terminal_radius(self._run)
         self._assumptions.check_reference(self._run)
@@ -438,17 +450,12 @@ class EventTriggeredMPC:
             self.trigger.terminal_radius = float(getattr(run.h, "terminal_radius", 0.0)) if given == "auto" else given
 
     def _equilibrium(self, reference, learner):
-        """u_ref="equilibrium" at a run's start: of f alone it must exist (a reference the model
-        cannot hold is refused); of a learned model, the least-squares input with a warning where
-        it holds none to its own accuracy (the learner may yet learn one; a long run is not
+        """u_ref="equilibrium" of f alone at a run's start: it must exist (a reference the model
+        cannot hold is refused). A learned model's is the least-squares input, with a warning
+        where it holds none to its own accuracy (the learner may yet learn one; a long run is not
         stopped by a window that learned at another set point)."""
         mpc = self.mpc
-        if learner is None:
-            return equilibrium_input(mpc.system, reference, None, u_min=mpc.u_min, u_max=mpc.u_max)
-        u, missed = self._least_squares_equilibrium(reference, learner, None)
-        if missed:
-            warnings.warn(missed, RuntimeWarning, stacklevel=5)
-        return u
+        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
 
     def _learned_equilibrium(self, run, learner):
         """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
@@ -742,15 +749,23 @@ def _check_pairing(mpc, trigger, constants) -> None:
         raise InvalidArgumentError(
             f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
         )
-    for weight, given in (getattr(constants, "weights", None) or {}).items():
+    weights = getattr(constants, "weights", None) or {}
+    if not isinstance(weights, dict) or not set(weights) <= {"Q", "R", "P"}:
+        raise InvalidArgumentError(f"constants: weights must be a dict of 'Q', 'R' and 'P', got {weights!r}")
+    for weight, given in weights.items():
         ours = np.asarray(getattr(mpc, weight), dtype=float)
-        if np.shape(given) != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
+        try:
+            given = np.asarray(given, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"constants: weights[{weight!r}] is not a matrix of numbers") from None
+        if given.shape != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
             raise InvalidArgumentError(
                 f"constants: computed with another {weight} than the MPC's (L_V, L_c, α and w depend on the "
                 f"weights): compute them with the MPC's {weight}, or give lv=, lc=, alpha= and w="
             )
     made_for = getattr(trigger, "horizon", None)
-    if isinstance(made_for, (int, np.integer)) and not isinstance(made_for, bool) and made_for != mpc.horizon:
+    numeric = isinstance(made_for, (int, float, np.integer, np.floating)) and not isinstance(made_for, bool)
+    if numeric and made_for != mpc.horizon:
         raise InvalidArgumentError(
             f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
         )

@@ -367,11 +367,24 @@ def compare(results, path=None, state_names=None, input_names=None):
         The figure (n + m + 1 panels) when no ``path`` is given.
     """
     _check_path(path)
-    names = [str(k) for k in results] if isinstance(results, dict) else None
-    results = list(results.values()) if isinstance(results, dict) else list(results)
+    from collections.abc import Mapping
+
+    from .simulation import SimulationResult
+
+    if isinstance(results, SimulationResult):
+        results = [results]
+    names = [str(k) for k in results] if isinstance(results, Mapping) else None
+    try:
+        results = list(results.values()) if isinstance(results, Mapping) else list(results)
+    except TypeError:
+        raise InvalidArgumentError(f"results: give SimulationResults (a sequence or a dict), got {results!r}") from None
     if not results:
         raise InvalidArgumentError("results: give at least one SimulationResult")
-    names = names or [r.name for r in results]
+    bad = [r for r in results if not isinstance(r, SimulationResult)]
+    if bad:
+        raise InvalidArgumentError(f"results: every entry must be a SimulationResult, got {type(bad[0]).__name__}")
+    # matplotlib leaves a label starting with "_" out of the legend
+    names = [n if not n.startswith("_") else " " + n for n in (names or [r.name for r in results])]
     n, m = results[0].states.shape[1], results[0].inputs.shape[1]
     xs, us = _names("x", n, state_names), _names("u", m, input_names)
     plt = _pyplot(path)

@@ -134,8 +134,9 @@ class SimulationResult:
         ----------
         path : str or os.PathLike
             The file (strict JSON: NaN and ±inf as strings); :meth:`load` restores the arrays
-            bit for bit with their dtype and shape, the statuses as :class:`~etmpc.Status`, and
-            ``constants`` as JSON has it (tuples as lists). Written through a temporary file
+            bit for bit with their dtype and shape (a NaN as NaN: its sign and payload are not
+            kept), the statuses as :class:`~etmpc.Status`, and ``constants`` as JSON has it
+            (tuples as lists). Written through a temporary file
             that then replaces ``path``, as :meth:`LSSVR.save <etmpc.LSSVR.save>`.
 
         Examples
@@ -158,10 +159,10 @@ class SimulationResult:
             if f.name == "solve_status":
                 value = [None if v is None else v.value for v in value]
             elif isinstance(value, np.ndarray):
-                data = value.ravel().tolist()
-                if value.dtype.kind == "f":  # NaN and ±inf as "nan", "inf", "-inf": strict JSON
-                    data = [v if math.isfinite(v) else repr(v) for v in data]
+                data = _strict(value.astype(float).ravel().tolist() if value.dtype.kind == "f" else value.tolist())
                 value = {"dtype": value.dtype.str, "shape": list(value.shape), "data": data}
+            else:
+                value = _strict(value)
             doc[f.name] = value
         write_json(path, doc)
 
@@ -181,7 +182,8 @@ class SimulationResult:
         Raises
         ------
         ModelFormatError
-            The file is not a saved run (not JSON, or a field missing or of the wrong kind).
+            The file is not a saved run (not JSON, a field missing, of the wrong kind or dtype,
+            or arrays whose rows do not match the run's steps), naming the field.
         InvalidArgumentError
             ``path`` cannot be read.
         """
@@ -194,20 +196,18 @@ class SimulationResult:
         where = f"path: {os.fspath(path)!r}"
         if not isinstance(doc, dict) or doc.get("format") != _RESULT_FORMAT:
             raise ModelFormatError(f"{where} is not a saved etmpc SimulationResult")
+        missing = [f.name for f in fields(cls) if f.name not in doc]
+        if missing:
+            raise ModelFormatError(f"{where}: the field {missing[0]!r} is missing")
         values = {}
+        for f in fields(cls):
+            try:
+                values[f.name] = _decoded(f.name, doc[f.name], Status, object_array)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise ModelFormatError(f"{where}: the field {f.name!r}: {exc}") from None
         try:
-            for f in fields(cls):
-                value = doc[f.name]
-                if f.name == "solve_status":
-                    value = object_array([None if v is None else Status(v) for v in value])
-                elif isinstance(value, dict) and set(value) == {"dtype", "shape", "data"}:
-                    dtype = np.dtype(value["dtype"])
-                    data = [float(v) for v in value["data"]] if dtype.kind == "f" else value["data"]
-                    value = np.array(data, dtype=dtype).reshape(value["shape"])
-                values[f.name] = value
-        except KeyError as exc:
-            raise ModelFormatError(f"{where}: the field {exc} is missing") from None
-        except (TypeError, ValueError) as exc:
+            _check_shapes(values)
+        except ValueError as exc:
             raise ModelFormatError(f"{where}: {exc}") from None
         return cls(**values)
 
@@ -391,3 +391,110 @@ def simulate(
                 )
             controller.observe(x)
         return controller.result()
+
+
+# What each array field of a saved run must decode to: its dtype kind and its leading length
+# ("steps", "steps+1", or "any"); per-step fields have one row per step.
+_ARRAY_FIELDS = {
+    "reference": ("f", "any"),
+    "time": ("f", "states"),
+    "states": ("f", "any"),
+    "inputs": ("f", "steps"),
+    "triggered": ("b", "steps"),
+    "trigger_rules": ("U", "steps"),
+    "trigger_sides": ("f", "steps"),
+    "predicted_states": ("f", "any"),
+    "prediction_errors": ("f", "steps"),
+    "eps": ("f", "steps"),
+    "solve_times": ("f", "steps"),
+    "solve_iterations": ("i", "steps"),
+    "disturbance": ("f", "any"),
+    "disturbance_predicted": ("f", "any"),
+    "Q": ("f", "any"),
+    "R": ("f", "any"),
+    "P": ("f", "any"),
+    "u_min": ("f", "any"),
+    "u_max": ("f", "any"),
+    "u_ref": ("f", "steps"),
+    "safety_threshold": ("f", "steps"),
+}
+_SCALAR_FIELDS = {"name": str, "qp_failures": int, "tightening_skipped": int, "dt": float, "constants": dict}
+
+
+def _strict(value):
+    """``value`` with non-finite floats as "nan", "inf", "-inf" and numpy scalars as Python ones,
+    so that the JSON is strict (json would write NaN and refuse numpy types)."""
+    if isinstance(value, dict):
+        return {str(k): _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _strict(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    return value
+
+
+def _restored(value):
+    """The inverse of :func:`_strict` for a JSON value (the strings "nan", "inf", "-inf")."""
+    if isinstance(value, dict):
+        return {k: _restored(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_restored(v) for v in value]
+    return float(value) if value in ("nan", "inf", "-inf") else value
+
+
+def _decoded(name: str, value, status, object_array):
+    """One field of a saved run, checked against what a run holds there."""
+    if name == "solve_status":
+        if not isinstance(value, list):
+            raise TypeError("must be a list of statuses")
+        return object_array([None if v is None else status(v) for v in value])
+    if name in _ARRAY_FIELDS:
+        if value is None and name in ("Q", "R", "P", "u_min", "u_max", "u_ref", "safety_threshold"):
+            return None
+        if not (isinstance(value, dict) and set(value) == {"dtype", "shape", "data"}):
+            raise TypeError("must be an array: {dtype, shape, data}")
+        kind = _ARRAY_FIELDS[name][0]
+        dtype = np.dtype(value["dtype"])
+        if dtype.kind != kind or not isinstance(value["data"], list):
+            raise TypeError(f"dtype {dtype.str!r} is not of kind {kind!r}, or its data is not a list")
+        shape = value["shape"]
+        if not (isinstance(shape, list) and all(isinstance(d, int) and d >= 0 for d in shape)):
+            raise ValueError(f"shape {shape!r} is not a list of sizes")
+        data = value["data"]
+        if kind == "f":
+            data = [float(v) for v in data]
+        elif not all(isinstance(v, bool if kind == "b" else (int if kind == "i" else str)) for v in data):
+            raise TypeError(f"its data are not all of dtype {dtype.str!r}")
+        return np.array(data, dtype=dtype).reshape(shape)
+    wanted = _SCALAR_FIELDS[name]
+    if value is None and name == "dt":
+        return None
+    if name == "constants":
+        value = _restored(value)
+    if wanted is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, wanted) or isinstance(value, bool):
+        raise TypeError(f"must be a {wanted.__name__}, got {value!r}")
+    return value
+
+
+def _check_shapes(values: dict) -> None:
+    """The per-step fields of a loaded run agree with its step count and state dimension."""
+    steps, n = len(values["triggered"]), values["reference"].shape[0] if values["reference"].ndim == 1 else -1
+    if n < 1:
+        raise ValueError("the field 'reference' must be a vector of the states")
+    if values["states"].ndim != 2 or values["states"].shape[1] != n or len(values["states"]) not in (steps, steps + 1):
+        raise ValueError(f"the field 'states' must have shape ({steps} + 1, {n}), got {values['states'].shape}")
+    for name, (_, leading) in _ARRAY_FIELDS.items():
+        arr = values[name]
+        if arr is None or leading == "any":
+            continue
+        length = len(values["states"]) if leading == "states" else steps
+        if arr.ndim == 0 or len(arr) != length:
+            raise ValueError(f"the field {name!r} must have {length} rows, got shape {arr.shape}")
+    if len(values["solve_status"]) != steps:
+        raise ValueError(f"the field 'solve_status' must have {steps} entries, got {len(values['solve_status'])}")
