@@ -154,6 +154,51 @@ class Trigger(Protocol):
         """
 
 
+def _check_pairing(mpc, trigger, constants) -> None:
+    """Constants and a trigger made for this MPC: its horizon, its number of states and the
+    weights that the constants' L_V, L_c, α and w were computed from."""
+    if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
+        raise InvalidArgumentError(f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}")
+    if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
+        raise InvalidArgumentError(
+            f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
+        )
+    weights = getattr(constants, "weights", None) or {}
+    if not isinstance(weights, dict) or not set(weights) <= {"Q", "R", "P"}:
+        raise InvalidArgumentError(f"constants: weights must be a dict of 'Q', 'R' and 'P', got {weights!r}")
+    for weight, given in weights.items():
+        ours = np.asarray(getattr(mpc, weight), dtype=float)
+        try:
+            given = np.asarray(given, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"constants: weights[{weight!r}] is not a matrix of numbers") from None
+        if given.shape != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
+            raise InvalidArgumentError(
+                f"constants: computed with another {weight} than the MPC's (L_V, L_c, α and w depend on the "
+                f"weights): compute them with the MPC's {weight}, or give lv=, lc=, alpha= and w="
+            )
+    made_for = getattr(trigger, "horizon", None)
+    numeric = isinstance(made_for, (int, float, np.integer, np.floating)) and not isinstance(made_for, bool)
+    if numeric and made_for != mpc.horizon:
+        raise InvalidArgumentError(
+            f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
+        )
+
+
+def _checked_decision(decision, first: bool):
+    """A trigger's decision, held to the :class:`~etmpc.Trigger` contract (a user's rule may not)."""
+    solve = getattr(decision, "solve", None)
+    if not isinstance(solve, (bool, np.bool_)) or not isinstance(getattr(decision, "rule", None), str):
+        raise InvalidArgumentError(
+            f"trigger: check must return a decision with a bool solve and a str rule, got {decision!r}"
+        )
+    if first and not solve:
+        raise InvalidArgumentError(
+            f"trigger: its first check of a run (no plan yet) must ask for a solve (rule 'initial'), got {decision!r}"
+        )
+    return decision
+
+
 def _check_reference_in_box(reference, x_min, x_max) -> None:
     """The constants are maxima over the box around r*: an r* outside it has none (the box
     distance D would be negative)."""

@@ -21,6 +21,7 @@ import numpy as np
 
 from ._arrays import check_finite, finite_vector, real_vector
 from ._run import Run
+from .bounds import _check_pairing, _checked_decision
 from .compensator import check_learner, predict_one
 from .errors import ConcurrentUseError, EtmpcWarning, InvalidArgumentError
 from .lssvr import FixedSizeLSSVR, OnlineLSSVR
@@ -621,7 +622,7 @@ class EventTriggeredMPC:
         if run.retry is not None:  # the decision of the step that raised, so the trigger counts it once
             decision = run.retry
         else:
-            decision = _checked(trig.check(x_err, e), first=run.plan is None)
+            decision = _checked_decision(trig.check(x_err, e), first=run.plan is None)
             if not decision.solve:
                 decision = self._safety.check(run, x, e, decision.rule == "quiet", bound) or decision
             run.retry = decision  # until this step has acted
@@ -740,37 +741,6 @@ class EventTriggeredMPC:
         return run.result(self.name, self.mpc, copy.deepcopy(self._recorded_constants))
 
 
-def _check_pairing(mpc, trigger, constants) -> None:
-    """Constants and a trigger made for this MPC: its horizon, its number of states and the
-    weights that the constants' L_V, L_c, α and w were computed from."""
-    if constants is not None and int(getattr(constants, "horizon", mpc.horizon)) != mpc.horizon:
-        raise InvalidArgumentError(f"constants: computed for horizon {constants.horizon}, the MPC's is {mpc.horizon}")
-    if constants is not None and constants.x_min is not None and len(constants.x_min) != mpc.nx:
-        raise InvalidArgumentError(
-            f"constants: computed for a system with {len(constants.x_min)} states, the MPC's has {mpc.nx}"
-        )
-    weights = getattr(constants, "weights", None) or {}
-    if not isinstance(weights, dict) or not set(weights) <= {"Q", "R", "P"}:
-        raise InvalidArgumentError(f"constants: weights must be a dict of 'Q', 'R' and 'P', got {weights!r}")
-    for weight, given in weights.items():
-        ours = np.asarray(getattr(mpc, weight), dtype=float)
-        try:
-            given = np.asarray(given, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidArgumentError(f"constants: weights[{weight!r}] is not a matrix of numbers") from None
-        if given.shape != ours.shape or not np.allclose(given, ours, rtol=1e-12, atol=0.0):
-            raise InvalidArgumentError(
-                f"constants: computed with another {weight} than the MPC's (L_V, L_c, α and w depend on the "
-                f"weights): compute them with the MPC's {weight}, or give lv=, lc=, alpha= and w="
-            )
-    made_for = getattr(trigger, "horizon", None)
-    numeric = isinstance(made_for, (int, float, np.integer, np.floating)) and not isinstance(made_for, bool)
-    if numeric and made_for != mpc.horizon:
-        raise InvalidArgumentError(
-            f"trigger: made for horizon {made_for} (its constants' L_Z_j and lapse), the MPC's is {mpc.horizon}"
-        )
-
-
 def _resolved(constants, trigger) -> dict:
     """The constants as the results record them (:meth:`~etmpc.Constants.to_dict`; empty without):
     where they scale relative to the trigger, with the raw κ the trigger uses (read from its
@@ -789,17 +759,3 @@ def _resolved(constants, trigger) -> dict:
         **replace(constants, kappa=kappa, kappa_rel=None, sources=sources).to_dict(),
         "kappa_rel": constants.kappa_rel,
     }
-
-
-def _checked(decision, first: bool):
-    """A trigger's decision, held to the :class:`~etmpc.Trigger` contract (a user's rule may not)."""
-    solve = getattr(decision, "solve", None)
-    if not isinstance(solve, (bool, np.bool_)) or not isinstance(getattr(decision, "rule", None), str):
-        raise InvalidArgumentError(
-            f"trigger: check must return a decision with a bool solve and a str rule, got {decision!r}"
-        )
-    if first and not solve:
-        raise InvalidArgumentError(
-            f"trigger: its first check of a run (no plan yet) must ask for a solve (rule 'initial'), got {decision!r}"
-        )
-    return decision
