@@ -6,6 +6,8 @@ own model, and the rollout of f + g."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from fixtures import UNICYCLE, paper_lssvr
@@ -87,7 +89,8 @@ def test_a_wrapper_of_an_lssvr_gives_the_native_plan_and_iteration_count(lssvr, 
         assert g.calls.get("hessian", 0) + g.calls.get("hessian_batch", 0) > 0
     # the horizon-at-once forms replace the per-stage calls: one call per SQP iteration
     if wrapper is DelegateBatched:
-        assert "jacobian" not in g.calls and "hessian" not in g.calls
+        # (one jacobian(z): the check of the Jacobian against predict at the first solve)
+        assert g.calls.get("jacobian", 0) <= 1 and "hessian" not in g.calls
         assert g.calls["jacobian_batch"] <= mine.iterations + 1
     # the constructor's compensator and MPC.predict take it too
     by_default = paper.mpc(compensator=wrapper(lssvr)).solve(STARTS[0], REF)
@@ -485,3 +488,24 @@ def test_a_learner_without_the_learning_methods_is_named():
         etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=PredictOnly(None))
     with pytest.raises(etmpc.InvalidArgumentError, match="^learner: .* has no predict, jacobian, update"):
         etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(), learner=object())
+
+
+class FlippedDrag(CubicDrag):
+    """CubicDrag with its Jacobian's sign wrong: a researcher's such model converged silently."""
+
+    def jacobian(self, z):
+        return -super().jacobian(z)
+
+
+def test_a_jacobian_that_is_not_its_predictions_derivative_warns_once():
+    mpc = paper.mpc()
+    wrong = FlippedDrag()
+    with pytest.warns(etmpc.errors.EtmpcWarning, match=r"FlippedDrag.jacobian\(z\) differs from central differences"):
+        mpc.solve(STARTS[0], REF, compensator=wrong)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", etmpc.errors.EtmpcWarning)
+        mpc.solve(STARTS[1], REF, compensator=wrong)  # once per object
+        mpc.solve(STARTS[0], REF, compensator=CubicDrag())  # the negative control: a right one
+        mpc.solve_multistart(STARTS[0], REF, compensator=CubicDrag())
+    with pytest.warns(etmpc.errors.EtmpcWarning, match="differs from central differences"):
+        mpc.solve_multistart(STARTS[0], REF, compensator=FlippedDrag())

@@ -39,11 +39,13 @@ True
 
 from __future__ import annotations
 
+import warnings
+import weakref
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from .errors import EtmpcWarning, InvalidArgumentError
 
 __all__ = ["Compensator", "CompensatedSystem", "compensated", "check_protocol", "check_learner", "predict_one"]
 
@@ -124,6 +126,51 @@ def check_learner(obj) -> None:
         raise InvalidArgumentError(
             f"learner: must be an etmpc.OnlineLSSVR, FixedSizeLSSVR or an object with predict(Z), jacobian(z), "
             f"update(z, d), extend(Z, D), clear() and n_samples_; {type(obj).__name__} has no {', '.join(missing)}"
+        )
+
+
+JACOBIAN_CHECK_TOLERANCE = 1e-2
+"""A compensator object's ``jacobian`` that differs from central differences of its ``predict``
+by more than this, relative to the larger of the two, warns at its first solve: a wrong
+Jacobian (a sign, a scale such as a Gaussian process's ``normalize_y``) makes the SQP converge
+to a wrong plan or stop at max_iter without another sign. Differences with a step of 1e-6
+(relative) are accurate to ~1e-8 on smooth models; the margin leaves room for stiff ones."""
+
+_JACOBIANS_CHECKED: weakref.WeakSet = weakref.WeakSet()
+
+
+def check_jacobian_once(g, z) -> None:
+    """Warns (:class:`~etmpc.errors.EtmpcWarning`) where a compensator object's Jacobian at z
+    does not match central differences of its predictions, once per object (and not while it
+    has no data: it then predicts zeros). Its own errors are left to the solve to report."""
+    try:
+        if g in _JACOBIANS_CHECKED or getattr(g, "n_samples_", 1) == 0:
+            return
+        _JACOBIANS_CHECKED.add(g)
+    except TypeError:  # not weak-referenceable or not hashable: not checked
+        return
+    z = np.asarray(z, dtype=float).reshape(-1)
+    d = z.size
+    steps = 1e-6 * np.maximum(1.0, np.abs(z))
+    try:
+        J = np.asarray(g.jacobian(z), dtype=float)
+        G = np.asarray(g.predict(np.concatenate([z + np.diag(steps), z - np.diag(steps)])), dtype=float)
+        differences = ((G[:d] - G[d:]).reshape(d, -1) / (2 * steps)[:, None]).T
+    except Exception:
+        return
+    if differences.shape != J.shape or not (np.all(np.isfinite(J)) and np.all(np.isfinite(differences))):
+        return
+    # the floor: entries below 1e-6 are within the differences' rounding of a g of order 1
+    scale = max(float(np.abs(differences).max()), float(np.abs(J).max()), 1e-6)
+    error = float(np.abs(J - differences).max()) / scale
+    if error > JACOBIAN_CHECK_TOLERANCE:
+        warnings.warn(
+            f"compensator: {type(g).__name__}.jacobian(z) differs from central differences of its predict by "
+            f"{error:.3g} (relative to the larger) at z = {np.round(z, 6).tolist()}; a wrong Jacobian makes the "
+            "SQP converge to a wrong plan or stop at max_iter (a sign, or a scale such as a GaussianProcessRegressor's "
+            "normalize_y=True)",
+            EtmpcWarning,
+            stacklevel=3,
         )
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import finite_vector, to_float
-from .compensator import check_protocol, predict_one
+from .compensator import check_jacobian_once, check_protocol, predict_one
 from .errors import InvalidArgumentError, InvalidTypeError, NumericalError
 from .lssvr import LSSVR, FixedSizeLSSVR, OnlineLSSVR
 
@@ -427,6 +427,17 @@ class MPC:
             out.append(arr.reshape(-1).tolist())
         return tuple(out)
 
+    def _check_jacobian(self, comp, x0) -> None:
+        """A compensator object's Jacobian against its predictions, at its first solve
+        (:func:`~etmpc.compensator.check_jacobian_once`; the LSSVR family's are the core's own)."""
+        if comp is None or isinstance(comp, (LSSVR, OnlineLSSVR, FixedSizeLSSVR)):
+            return
+        x = np.asarray(x0, dtype=float).reshape(-1)[: self.nx]
+        # halfway to the upper input bound: at u = 0 many models' input terms vanish
+        hi = np.asarray(self.u_max, dtype=float)
+        u = np.clip(0.5 * np.where(np.isfinite(hi), hi, 1.0), self.u_min, self.u_max)
+        check_jacobian_once(comp, np.concatenate([x, u]))
+
     def solve(
         self,
         x0,
@@ -500,6 +511,7 @@ class MPC:
         if tightening is not None:
             tightening = to_float("tightening", tightening).reshape(-1).tolist()
         comp = self.compensator if _is_default(compensator) else compensator
+        self._check_jacobian(comp, x0)
         out = self._core.solve(
             x0, reference, u_ref, warm_inputs, warm_states, warm_multipliers, tightening, _compensator_core(comp), mode
         )
@@ -604,6 +616,7 @@ class MPC:
             tightening = to_float("tightening", tightening).reshape(-1).tolist()
         compensator = options.get("compensator", "default")
         comp = self.compensator if _is_default(compensator) else compensator
+        self._check_jacobian(comp, x0)
         out = self._core.solve_multistart(
             x0,
             reference,
