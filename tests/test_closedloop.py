@@ -1346,6 +1346,19 @@ def test_references_and_start_states_are_checked_with_their_names():
             call()
 
 
+def drifting_rate():
+    """A damped double integrator whose plant drifts 0.02 on the rate (holding input −0.2), its
+    MPC (N = 10), and 60 pre-training inputs z = (x, u) for a learner told the drift is 0."""
+    A, B = np.array([[1.0, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
+    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1],
+                    u_max=[1], x_min=[-3, -3], x_max=[3, 3])  # fmt: skip
+
+    def plant(x, u):
+        return A @ x + B @ u + np.array([0.0, 0.02])
+
+    return mpc, plant, np.random.default_rng(0).uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+
+
 def test_a_spent_plan_recentres_the_learned_equilibrium_while_the_trigger_stays_quiet():
     """A researcher's arm held an offset for ~970 steps after its last solve: u_ref="equilibrium"
     was the learner's equilibrium at that solve, and h kept it while the learner learned the
@@ -1355,14 +1368,7 @@ def test_a_spent_plan_recentres_the_learned_equilibrium_while_the_trigger_stays_
     refresh switched off (the negative control) u_ref stays 0 and x₁ settles 0.075 off r*."""
     from types import SimpleNamespace
 
-    A, B = np.array([[1.0, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
-    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1],
-                    u_max=[1], x_min=[-3, -3], x_max=[3, 3])  # fmt: skip
-
-    def plant(x, u):
-        return A @ x + B @ u + np.array([0.0, 0.02])
-
-    Z = np.random.default_rng(0).uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+    mpc, plant, Z = drifting_rate()
 
     class Once:
         def reset(self):
@@ -1400,14 +1406,7 @@ def test_a_schedule_of_set_points_keeps_what_the_learner_learned_when_asked():
     every reset started it again from the pre-training. keep_learned=True keeps its data across
     runs (its update count goes on; the first run, empty, still gets the pre-training); the
     default restarts it, the negative control."""
-    A, B = np.array([[1.0, 0.1], [0.0, 0.9]]), np.array([[0.0], [0.1]])
-    mpc = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1],
-                    u_max=[1], x_min=[-3, -3], x_max=[3, 3])  # fmt: skip
-
-    def plant(x, u):
-        return A @ x + B @ u + np.array([0.0, 0.02])
-
-    Z = np.random.default_rng(0).uniform([-2, -2, -1], [2, 2, 1], size=(60, 3))
+    mpc, plant, Z = drifting_rate()
     learner = etmpc.OnlineLSSVR(window=500, gamma=0.5, c=1e4)
     ctrl = etmpc.EventTriggeredMPC(
         mpc, etmpc.PeriodicTrigger(every=5), learner=learner, pretrain=(Z, np.zeros((60, 2)))
