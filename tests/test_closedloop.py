@@ -1529,6 +1529,13 @@ def test_faults_found_by_probing_the_set_point_and_saving_apis_stay_fixed():
     # junk weights in constants are named, not an AttributeError from inside
     c = etmpc.Constants.compute(sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), x_min=[-3, -3], x_max=[3, 3], u_min=[-1],
                                 u_max=[1], reference=[0, 0], horizon=10)  # fmt: skip
+    # and Constants.compute names a wrong weight (a wrong Q was reported under P's name) and a
+    # horizon that is not an integer (2.5 had become 2)
+    box = dict(x_min=[-3, -3], x_max=[3, 3], u_min=[-1], u_max=[1], reference=[0, 0])
+    for bad, match in ((dict(Q=np.eye(3)), r"^Q: must be 2×2"), (dict(R=np.eye(2)), r"^R: must be 1×1"),
+                       (dict(horizon=2.5), r"^horizon: must be an integer")):  # fmt: skip
+        with pytest.raises(etmpc.InvalidArgumentError, match=match):
+            etmpc.Constants.compute(sys, **{"Q": np.eye(2), "R": [[0.1]], "P": np.eye(2), "horizon": 10, **box, **bad})
     for junk in ("abc", {"X": [[1.0]]}, {"Q": [[1.0, 0.0], [0.0, "a"]]}):
         with pytest.raises(etmpc.InvalidArgumentError, match="^constants: weights"):
             etmpc.EventTriggeredMPC(mpc, c.paper_trigger(0.5, 0.01), constants=dataclasses.replace(c, weights=junk))

@@ -58,7 +58,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from . import _core
-from ._arrays import float_list
+from ._arrays import check_count, float_list
 from .errors import EtmpcWarning, InvalidArgumentError
 from .lipschitz import (
     cost_alpha_w,
@@ -197,6 +197,17 @@ def _checked_decision(decision, first: bool):
             f"trigger: its first check of a run (no plan yet) must ask for a solve (rule 'initial'), got {decision!r}"
         )
     return decision
+
+
+def _check_weights(Q, R, P, n: int, m: int) -> None:
+    """Q and P n × n, R m × m, each named (a wrong Q had been reported under P's name)."""
+    for name, weight, size, what in (("Q", Q, n, "states"), ("R", R, m, "inputs"), ("P", P, n, "states")):
+        try:
+            shape = np.atleast_2d(np.asarray(weight, dtype=float)).shape
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"{name}: must be a matrix of numbers, got {weight!r}") from None
+        if shape != (size, size):
+            raise InvalidArgumentError(f"{name}: must be {size}×{size} (the box has {size} {what}), got shape {shape}")
 
 
 def _check_reference_in_box(reference, x_min, x_max) -> None:
@@ -667,6 +678,8 @@ class Constants:
         if kappa is None:
             kappa_rel = DEFAULT_KAPPA_REL if kappa_rel is None else kappa_rel
         _check_reference_in_box(reference, x_min, x_max)
+        check_count("horizon", horizon)
+        _check_weights(Q, R, P, len(float_list("x_min", x_min)), len(float_list("u_min", u_min)))
         if lf is None:
             if callable(getattr(system, "state_lipschitz", None)):  # the system knows its own L_f
                 lf = float(system.state_lipschitz(float_list("u_min", u_min), float_list("u_max", u_max)))
