@@ -1536,6 +1536,17 @@ def test_faults_found_by_probing_the_set_point_and_saving_apis_stay_fixed():
                        (dict(horizon=2.5), r"^horizon: must be an integer")):  # fmt: skip
         with pytest.raises(etmpc.InvalidArgumentError, match=match):
             etmpc.Constants.compute(sys, **{"Q": np.eye(2), "R": [[0.1]], "P": np.eye(2), "horizon": 10, **box, **bad})
+    with pytest.raises(etmpc.InvalidArgumentError, match="^reference: must be numbers, got booleans"):
+        etmpc.Constants.compute(
+            sys, Q=np.eye(2), R=[[0.1]], P=np.eye(2), horizon=10, **{**box, "reference": [True, False]}
+        )
+    # constants built directly with array boxes (a raw "truth value is ambiguous" before)
+    direct = etmpc.Constants(lf=1.1, lg=0.0, lv=1.0, lc=1.0, alpha=0.1, w=2.0, horizon=10,
+                             x_min=np.array([-2.0, -2.0]), x_max=np.array([2.0, 2.0]))  # fmt: skip
+    lo, _ = etmpc.EventTriggeredMPC(mpc, direct.paper_trigger(0.5, 0.01), constants=direct).safety_box
+    assert lo.tolist() == [-2.0, -2.0]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^log10_range: must be two numbers"):  # "12" was (1, 2)
+        etmpc.calibrate_kappa(lambda k: plain, sys, [1.0, 0.0], 5, [0, 0], target=2, log10_range="12")
     for junk in ("abc", {"X": [[1.0]]}, {"Q": [[1.0, 0.0], [0.0, "a"]]}):
         with pytest.raises(etmpc.InvalidArgumentError, match="^constants: weights"):
             etmpc.EventTriggeredMPC(mpc, c.paper_trigger(0.5, 0.01), constants=dataclasses.replace(c, weights=junk))

@@ -58,7 +58,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from . import _core
-from ._arrays import check_count, float_list
+from ._arrays import check_count, float_list, real_vector
 from .errors import EtmpcWarning, InvalidArgumentError
 from .lipschitz import (
     cost_alpha_w,
@@ -213,7 +213,8 @@ def _check_weights(Q, R, P, n: int, m: int) -> None:
 def _check_reference_in_box(reference, x_min, x_max) -> None:
     """The constants are maxima over the box around r*: an r* outside it has none (the box
     distance D would be negative)."""
-    r, lo, hi = (np.asarray(v, dtype=float).reshape(-1) for v in (reference, x_min, x_max))
+    r = real_vector("reference", reference)  # booleans and strings refused by name
+    lo, hi = (np.asarray(v, dtype=float).reshape(-1) for v in (x_min, x_max))
     if not (r.shape == lo.shape == hi.shape):
         raise InvalidArgumentError(
             f"reference: needs {lo.size} entries, one per state of x_min and x_max, got {r.size}"

@@ -133,6 +133,8 @@ def calibrate_kappa(
     if log10_range is None:
         log10_range = _bracket(unit, unit.bounds) if unit is not None else FALLBACK_BRACKET
     try:
+        if isinstance(log10_range, (str, bytes)):  # "12" would unpack as (1, 2)
+            raise TypeError
         lo, hi = (float(v) for v in log10_range)
     except (TypeError, ValueError):
         raise InvalidArgumentError(f"log10_range: must be two numbers (low, high), got {log10_range!r}") from None

@@ -81,7 +81,7 @@ class SafetyRule:
         defaults to the one the constants were computed over, else the MPC's state box."""
         if safety_box is None:
             box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
-            safety_box = box if None not in box else (mpc.x_min, mpc.x_max)
+            safety_box = box if all(b is not None for b in box) else (mpc.x_min, mpc.x_max)
         lo, hi = (np.asarray(b, dtype=float).reshape(-1) for b in safety_box)
         if lo.shape != (mpc.nx,) or hi.shape != (mpc.nx,) or np.any(np.isnan(lo) | np.isnan(hi)) or np.any(lo > hi):
             raise InvalidArgumentError(
@@ -212,7 +212,9 @@ class AssumptionChecks:
     def __init__(self, constants, trigger, safety: SafetyRule):
         box = (getattr(constants, "x_min", None), getattr(constants, "x_max", None))
         self.box = (
-            tuple(np.asarray(b, dtype=float) for b in box) if None not in box and hasattr(trigger, "bound") else None
+            tuple(np.asarray(b, dtype=float) for b in box)
+            if all(b is not None for b in box) and hasattr(trigger, "bound")
+            else None
         )
         self.safety = safety
         reference = getattr(constants, "reference", None)
