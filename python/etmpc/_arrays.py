@@ -47,6 +47,13 @@ def finite_vector(name: str, value, n: int, what: str = "entries") -> np.ndarray
     return arr
 
 
+def object_array(values) -> np.ndarray:
+    """A 1-D object array of ``values`` as they are (np.array would unpack sequences among them)."""
+    out = np.empty(len(values), dtype=object)
+    out[:] = values
+    return out
+
+
 def as_float_array(name: str, value, ndim: int, what: str) -> np.ndarray:
     """`value` as a C-contiguous float64 array of exactly `ndim` dimensions."""
     arr = to_float(name, value)

@@ -11,16 +11,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ._arrays import object_array
 from .mpc import Solution
 from .simulation import SimulationResult
 from .terminal import _Lqr
-
-
-def object_array(values) -> np.ndarray:
-    """A 1-D object array of ``values`` as they are (np.array would unpack sequences among them)."""
-    out = np.empty(len(values), dtype=object)
-    out[:] = values
-    return out
 
 
 @dataclass

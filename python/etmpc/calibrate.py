@@ -211,7 +211,7 @@ def calibrate_kappa(
     kept = [t for t in trials if not t.lost] or trials
     best = min(reversed(kept), key=lambda t: abs(t.count - target))
     if not done(best) or best.lost:
-        warnings.warn(_calibration_failure(kept, target, tol, jump, trials), CalibrationWarning, stacklevel=2)
+        warnings.warn(_calibration_failure(kept, target, jump, trials), CalibrationWarning, stacklevel=2)
     return (best.kappa, best.count) if full_output else best.kappa
 
 
@@ -371,10 +371,9 @@ def _jump_cause(a: _Trial, b: _Trial) -> str:
     return "; ".join(parts)
 
 
-def _calibration_failure(trials, target, tol, jump, tried=None) -> str:
+def _calibration_failure(trials, target, jump, tried) -> str:
     """The warning's text: why ``trials`` (those that kept the plant, or all where none did)
     missed the target; ``tried``, every trial run, names the runs that lost the plant first."""
-    tried = trials if tried is None else tried
     best = min(reversed(trials), key=lambda t: abs(t.count - target))
     lost = [t for t in tried if t.lost]
     if best.lost:

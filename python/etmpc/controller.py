@@ -408,9 +408,11 @@ class EventTriggeredMPC:
                 raise InvalidArgumentError(f"u_ref: {ur.tolist()} lies outside the input box")
         if not isinstance(keep_learned, (bool, np.bool_)):
             raise InvalidArgumentError(f"keep_learned: must be True or False, got {keep_learned!r}")
-        if equilibrium and self.learner is None and self.mpc.compensator is None:
-            # f alone: refused before anything changes (a learned model warns, further down)
-            ur = self._equilibrium(ref, None)
+        learned_model = self.learner is not None or mpc.compensator is not None
+        if equilibrium and not learned_model:
+            # f alone must hold r*: refused before anything changes (a learned model's is the
+            # least-squares input, further down, with a warning where it holds none)
+            ur = equilibrium_input(mpc.system, ref, None, u_min=mpc.u_min, u_max=mpc.u_max)
         self._run = None  # no run in force until this one has started
         self.trigger.reset()
         if self.learner is not None and not (keep_learned and self.learner.n_samples_ > 0):
@@ -418,7 +420,7 @@ class EventTriggeredMPC:
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)
         warned = False
-        if equilibrium and not (self.learner is None and self.mpc.compensator is None):
+        if equilibrium and learned_model:
             # of the model the first solve predicts with (f alone while a learner has no data)
             ur, missed = self._least_squares_equilibrium(ref, self._compensator(), None)
             if missed:
@@ -450,23 +452,16 @@ class EventTriggeredMPC:
             given = self.terminal_radius
             self.trigger.terminal_radius = float(getattr(run.h, "terminal_radius", 0.0)) if given == "auto" else given
 
-    def _equilibrium(self, reference, learner):
-        """u_ref="equilibrium" of f alone at a run's start: it must exist (a reference the model
-        cannot hold is refused). A learned model's is the least-squares input, with a warning
-        where it holds none to its own accuracy (the learner may yet learn one; a long run is not
-        stopped by a window that learned at another set point)."""
-        mpc = self.mpc
-        return equilibrium_input(mpc.system, reference, learner, u_min=mpc.u_min, u_max=mpc.u_max)
-
-    def _learned_equilibrium(self, run, learner):
-        """The input that holds f + g at r* for this solve: the least-squares one (with a warning,
-        once per run) where the learned model holds none exactly, e.g. g has picked up noise in
-        a state the input cannot reach."""
+    def _recentre(self, run, learner) -> None:
+        """u_ref (and h, and the trigger's terminal radius) on the input that holds f + g at r*
+        now: the least-squares one (with a warning, once per run) where the learned model holds
+        none exactly, e.g. g has picked up noise in a state the input cannot reach."""
         u, missed = self._least_squares_equilibrium(run.reference, learner, run.u_ref)
         if missed and not run.warned_equilibrium:
             run.warned_equilibrium = True
             warnings.warn(missed, RuntimeWarning, stacklevel=4)
-        return u
+        run.set_u_ref(u)
+        self._set_terminal_radius(run)
 
     def _least_squares_equilibrium(self, reference, learner, u0) -> tuple[np.ndarray, str]:
         """The least-squares equilibrium (`terminal._least_squares_equilibrium`) of the MPC's model and box, to the
@@ -640,8 +635,7 @@ class EventTriggeredMPC:
             warm = run.plan.shifted(None, run.since) if run.plan is not None and run.since <= N else None
             comp = self._compensator()
             if run.u_ref_equilibrium and comp is not None:
-                run.set_u_ref(self._learned_equilibrium(run, comp))
-                self._set_terminal_radius(run)
+                self._recentre(run, comp)
             options = dict(tightening=radii, compensator=comp, u_ref=run.u_ref)
             if run.plan is None:
                 # A real-time iteration improves the plan in force; with none yet (the first step of
@@ -696,8 +690,7 @@ class EventTriggeredMPC:
         comp = self._compensator()
         if comp is None:
             return
-        run.set_u_ref(self._learned_equilibrium(run, comp))
-        self._set_terminal_radius(run)
+        self._recentre(run, comp)
         # the predictions after this step follow the new h
         del run.beyond[run.since - len(run.plan.states) + 1 :]
         self._extend_prediction(run, run.since + 1)

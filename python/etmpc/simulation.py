@@ -12,8 +12,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._arrays import check_count, finite_vector
+from ._arrays import check_count, finite_vector, object_array
 from .errors import ConcurrentUseError, EtmpcError, InvalidArgumentError, ModelFormatError
+from .mpc import Status
 
 if TYPE_CHECKING:
     from .controller import EventTriggeredMPC
@@ -188,8 +189,6 @@ class SimulationResult:
             ``path`` cannot be read.
         """
         from ._expansion import check_path, read_json
-        from ._run import object_array
-        from .mpc import Status
 
         path = check_path(path)
         doc = read_json(path)
@@ -202,7 +201,7 @@ class SimulationResult:
         values = {}
         for f in fields(cls):
             try:
-                values[f.name] = _decoded(f.name, doc[f.name], Status, object_array)
+                values[f.name] = _decoded(f.name, doc[f.name])
             except (TypeError, ValueError, OverflowError) as exc:
                 raise ModelFormatError(f"{where}: the field {f.name!r}: {exc}") from None
         try:
@@ -446,12 +445,12 @@ def _restored(value):
     return float(value) if value in ("nan", "inf", "-inf") else value
 
 
-def _decoded(name: str, value, status, object_array):
+def _decoded(name: str, value):
     """One field of a saved run, checked against what a run holds there."""
     if name == "solve_status":
         if not isinstance(value, list):
             raise TypeError("must be a list of statuses")
-        return object_array([None if v is None else status(v) for v in value])
+        return object_array([None if v is None else Status(v) for v in value])
     if name in _ARRAY_FIELDS:
         if value is None and name in ("Q", "R", "P", "u_min", "u_max", "u_ref", "safety_threshold"):
             return None
