@@ -973,8 +973,13 @@ def test_equilibrium_input_holds_the_model_and_the_learned_model_at_the_referenc
     # No input holds a double integrator's position with a velocity; none in the box holds θ = 1.4.
     with pytest.raises(etmpc.InvalidArgumentError, match="reference: no input in the box holds"):
         etmpc.equilibrium_input(etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.005, 0.1]), [0.0, 1.0])
-    with pytest.raises(etmpc.InvalidArgumentError, match="reference: no input"):
+    with pytest.raises(etmpc.errors.NoEquilibriumError, match="reference: no input") as raised:
         etmpc.equilibrium_input(model, [1.4, 0.0], u_min=[-5], u_max=[5])
+    # the closest input is the largest torque, and its residual is the model's own at it
+    assert isinstance(raised.value, etmpc.InvalidArgumentError)
+    np.testing.assert_allclose(raised.value.closest_input, [5.0], rtol=1e-9)
+    r = np.array([1.4, 0.0])
+    assert raised.value.residual == pytest.approx(np.linalg.norm(model.f(r, [5.0]) - r), rel=1e-9)
     with pytest.raises(etmpc.InvalidArgumentError, match="u0"):
         etmpc.equilibrium_input(model, [0.5, 0.0], u0=[1.0, 2.0])
 

@@ -63,6 +63,19 @@ def test_a_run_that_raises_is_listed_and_its_point_is_nan():
     assert np.isnan(t.points["standard_etmpc"][0]["closed_loop_cost"]) and t.fronts["standard_etmpc"] == []
 
 
+def test_each_controller_runs_with_its_own_u_ref_when_given_by_name():
+    u_refs = {"nominal": [0.0], "periodic": [0.2]}
+    t = etmpc.kappa_tradeoff(PLANT, make, [1e-5], STARTS[:1], 15, [0, 0], u_ref=u_refs)
+    for name, u_ref in u_refs.items():
+        run = etmpc.simulate(PLANT, make(1e-5)[name], STARTS[0], 15, [0, 0], u_ref=u_ref)
+        assert t.points[name][0]["closed_loop_cost"] == pytest.approx(run.closed_loop_cost(), rel=1e-12)
+    # the periodic controller's cost does change with its u_ref (the test has teeth)
+    same = etmpc.kappa_tradeoff(PLANT, make, [1e-5], STARTS[:1], 15, [0, 0], u_ref=[0.0])
+    assert same.points["periodic"][0]["closed_loop_cost"] != t.points["periodic"][0]["closed_loop_cost"]
+    with pytest.raises(etmpc.InvalidArgumentError, match="^u_ref: names \\['learned'\\]"):
+        etmpc.kappa_tradeoff(PLANT, make, [1e-5], STARTS[:1], 5, [0, 0], u_ref={"learned": "equilibrium"})
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [

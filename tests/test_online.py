@@ -258,3 +258,87 @@ def test_an_online_model_pickles_and_predicts_as_before(outputs):
     # an empty model pickles too and stays empty
     empty = pickle.loads(pickle.dumps(etmpc.OnlineLSSVR(window=5)))
     assert empty.n_samples_ == 0 and empty.window == 5
+
+
+@pytest.mark.parametrize("outputs", [None, 2])
+def test_a_saved_window_loads_with_its_samples_parameters_and_predictions(outputs, tmp_path):
+    rng = np.random.default_rng(6)
+    X = rng.normal(size=(70, 3))
+    Y = rng.normal(size=(70,) if outputs is None else (70, outputs))
+    w = etmpc.OnlineLSSVR(window=50, kernel="laplacian", gamma=0.7, c=1e3, input_scale=[1.0, 2.0, 0.5], drift_tol=1e-8)
+    w.extend(X, Y)
+    path = tmp_path / "window.json"
+    w.save(path)
+    back = etmpc.OnlineLSSVR.load(path)
+    params = ("window", "kernel", "gamma", "c", "input_scale", "drift_tol")
+    assert [getattr(back, k) for k in params] == [50, "laplacian", 0.7, 1e3, [1.0, 2.0, 0.5], 1e-8]
+    np.testing.assert_array_equal(back.window_X_, X[-50:])
+    np.testing.assert_array_equal(back.window_y_, Y[-50:])
+    assert back.predict(X[:5]).shape == w.predict(X[:5]).shape
+    np.testing.assert_allclose(back.predict(X[:5]), w.predict(X[:5]), rtol=1e-10, atol=1e-13)
+    # the loaded window slides on as the original does
+    back.update(X[0], Y[0])
+    w.update(X[0], Y[0])
+    np.testing.assert_allclose(back.predict(X[:5]), w.predict(X[:5]), rtol=1e-10, atol=1e-13)
+    # an empty window round-trips empty
+    etmpc.OnlineLSSVR(window=5).save(path)
+    assert etmpc.OnlineLSSVR.load(path).n_samples_ == 0
+
+
+def _case(name):
+    """Names the failing case of a loop in the failure's notes."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def named():
+        try:
+            yield
+        except BaseException as exc:
+            exc.add_note(f"case: {name}")
+            raise
+
+    return named()
+
+
+def test_a_damaged_window_file_is_refused_by_the_field_it_gets_wrong(tmp_path):
+    import json
+
+    w = etmpc.OnlineLSSVR(window=10, c=1e3)
+    w.extend(np.linspace(0, 1, 12)[:, None], np.sin(np.linspace(0, 1, 12)))
+    path = tmp_path / "window.json"
+    w.save(path)
+    good = json.loads(path.read_text())
+    cases = {
+        "format": ({**good, "format": "etmpc.LSSVR"}, "not a saved etmpc OnlineLSSVR"),
+        "params": ({**good, "params": {**good["params"], "extra": 1}}, "params must hold exactly"),
+        "gamma": ({**good, "params": {**good["params"], "gamma": -1.0}}, "params: gamma"),
+        "single": ({**good, "single_output": "yes"}, "single_output"),
+        "rows": ({**good, "X": good["X"] + good["X"]}, "1 … 10 rows"),
+        "nan": ({**good, "X": [["nan"]] + good["X"][1:]}, "samples:"),
+        "pairing": ({**good, "Y": good["Y"][:-1]}, "samples:"),
+    }
+    for name, (doc, message) in cases.items():
+        path.write_text(json.dumps(doc))
+        with pytest.raises(etmpc.errors.ModelFormatError, match=message), _case(name):
+            etmpc.OnlineLSSVR.load(path)
+    path.write_text("not json")
+    with pytest.raises(etmpc.errors.ModelFormatError, match="not a saved etmpc OnlineLSSVR"):
+        etmpc.OnlineLSSVR.load(path)
+
+
+def test_the_window_and_the_fixed_size_model_give_the_batch_models_hessian(rng):
+    X = rng.uniform(-2, 2, size=(40, 3))
+    Y = np.column_stack([np.sin(X[:, 0]) * X[:, 1], np.cos(X[:, 2])])
+    w = etmpc.OnlineLSSVR(window=40, gamma=0.6, c=200.0)
+    w.extend(X, Y)
+    batch = etmpc.LSSVR(gamma=0.6, c=200.0, standardize=False).fit(X, Y)
+    z, y = np.array([0.3, -0.4, 1.1]), np.array([0.7, -1.3])
+    np.testing.assert_allclose(w.hessian(z, y), batch.hessian(z, y), rtol=1e-8, atol=1e-10)
+    # the fixed-size model's against central differences of its own Jacobian
+    fs = etmpc.FixedSizeLSSVR(prototypes=20, gamma=0.6, c=200.0).fit(X, Y)
+    h, eps = fs.hessian(z, y), 1e-6
+    fd = np.column_stack([(y @ fs.jacobian(z + eps * e) - y @ fs.jacobian(z - eps * e)) / (2 * eps) for e in np.eye(3)])
+    np.testing.assert_allclose(h, fd, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(h, h.T, rtol=0, atol=0)
+    with pytest.raises(etmpc.errors.InvalidArgumentError, match="y"):
+        w.hessian(z, [1.0])

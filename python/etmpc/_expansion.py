@@ -18,7 +18,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from ._arrays import as_matrix, as_point
+from ._arrays import as_matrix, as_point, to_float
 from ._estimator import RegressorBase
 from .errors import InvalidArgumentError, InvalidTypeError, ModelFormatError, NotFittedError
 
@@ -82,13 +82,13 @@ def write_json(path, doc: dict) -> None:
         raise
 
 
-def read_json(path):
-    """The JSON document at ``path``; errors name ``path``."""
+def read_json(path, kind: str = "model"):
+    """The JSON document at ``path``; errors name ``path`` and what it should have held."""
     try:
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-        raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc model ({exc})") from None
+        raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc {kind} ({exc})") from None
     except OSError as exc:
         raise InvalidArgumentError(f"path: cannot read {os.fspath(path)!r} ({exc.strerror or exc})") from None
 
@@ -170,6 +170,32 @@ class ExpansionPredictor:
             Always 2-D, in the original (unstandardised) units.
         """
         return self._fitted().jacobian(as_point("x", x))
+
+    def hessian(self, x, y) -> np.ndarray:
+        """The curvature Σⱼ yⱼ ∇²gⱼ(x) at one point: what the MPC's Newton QPs take of g (the
+        ``hessian`` of :class:`~etmpc.compensator.Compensator`).
+
+        Parameters
+        ----------
+        x : array_like, shape (d,)
+            The point (for a compensator, z = (x, u)).
+        y : array_like, shape (n_outputs,)
+            The weights, one per output (for the MPC, the dynamics multipliers).
+
+        Returns
+        -------
+        numpy.ndarray, shape (d, d)
+            Symmetric, in the original (unstandardised) units.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc
+        >>> g = etmpc.LSSVR(gamma=0.5).fit(np.linspace(-2, 2, 30)[:, None], np.sin(np.linspace(-2, 2, 30)))
+        >>> g.hessian([0.3], [1.0]).shape
+        (1, 1)
+        """
+        w = to_float("y", y).reshape(-1)
+        return self._fitted().weighted_hessian(as_point("x", x), np.ascontiguousarray(w))
 
     def lipschitz_bound(self) -> float:
         """A global upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b.

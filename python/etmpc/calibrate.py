@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -570,8 +571,10 @@ def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, 
         Closed-loop steps of each run (≥ 1).
     reference : array_like, shape (n,)
         r*.
-    u_ref : array_like or "equilibrium", optional
-        As in :func:`~etmpc.simulate`.
+    u_ref : array_like, "equilibrium" or dict, optional
+        As in :func:`~etmpc.simulate`, for every controller; or a dict by controller name (a
+        name it does not list runs with None), e.g. ``{"nominal": u_fixed, "learned":
+        "equilibrium"}`` where the nominal model holds no equilibrium at r*.
     progress : bool, default False
         A tqdm bar over the runs.
 
@@ -629,6 +632,16 @@ def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, 
             )
         return made
 
+    def u_ref_of(name):
+        if not isinstance(u_ref, Mapping):
+            return u_ref
+        unknown = set(u_ref) - set(made)
+        if unknown:
+            raise InvalidArgumentError(
+                f"u_ref: names {sorted(map(str, unknown))} that make_controllers does not return"
+            )
+        return u_ref.get(name)
+
     runs = [(k, c) for k in grid for c in range(len(starts))]
     if progress:
         from tqdm import tqdm
@@ -642,7 +655,7 @@ def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, 
             made = controllers(kappa)
         for name, ctrl in made.items():
             try:
-                res = simulate(plant, ctrl, starts[c], int(steps), reference, u_ref=u_ref)
+                res = simulate(plant, ctrl, starts[c], int(steps), reference, u_ref=u_ref_of(name))
                 value = (float(res.triggered.sum()), float(res.closed_loop_cost()))
             except (KeyboardInterrupt, InvalidArgumentError):
                 raise

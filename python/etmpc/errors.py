@@ -41,6 +41,24 @@ class InvalidTypeError(InvalidArgumentError, TypeError):
     """
 
 
+class NoEquilibriumError(InvalidArgumentError):
+    """No input in the box holds the model at the reference (from
+    :func:`~etmpc.equilibrium_input`); the message starts with ``reference:``.
+
+    Attributes
+    ----------
+    closest_input : numpy.ndarray, shape (m,)
+        The input that comes closest (least ‖f̂(r*, u) − r*‖), e.g. to pass as a fixed ``u_ref``.
+    residual : float
+        ‖f̂(r*, u) − r*‖ at that input.
+    """
+
+    def __init__(self, message: str, closest_input, residual: float):
+        super().__init__(message)
+        self.closest_input = closest_input
+        self.residual = residual
+
+
 class NotFittedError(EtmpcError, ValueError, AttributeError):
     """A model was used before it was fitted (or before its first update).
 
@@ -99,6 +117,7 @@ __all__ = [
     "AssumptionWarning",
     "InvalidArgumentError",
     "InvalidTypeError",
+    "NoEquilibriumError",
     "NotFittedError",
     "ModelFormatError",
     "NumericalError",

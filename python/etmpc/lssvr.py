@@ -16,6 +16,7 @@ the MPC's ``compensator``; the MPC then uses their Jacobians to linearise f + g.
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Sequence
 
@@ -23,8 +24,17 @@ import numpy as np
 
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
-from ._expansion import ExpansionPredictor, FittedExpansion, flag, input_divisors, squeeze
-from .errors import EtmpcWarning, InvalidArgumentError, NotFittedError
+from ._expansion import (
+    ExpansionPredictor,
+    FittedExpansion,
+    check_path,
+    flag,
+    input_divisors,
+    read_json,
+    squeeze,
+    write_json,
+)
+from .errors import EtmpcError, EtmpcWarning, InvalidArgumentError, ModelFormatError, NotFittedError
 from .fixed_size import FixedSizeLSSVR
 
 __all__ = ["LSSVR", "OnlineLSSVR", "FixedSizeLSSVR"]  # FixedSizeLSSVR: its home is etmpc.fixed_size
@@ -265,33 +275,6 @@ class LSSVR(FittedExpansion):
         if "_fit" not in self.__dict__ and "model_" in self.__dict__:  # unpickled from before `_fit`
             return self.model_, self.single_output_
         return super()._fitted_pair()
-
-    def hessian(self, x, y) -> np.ndarray:
-        """The curvature Σⱼ yⱼ ∇²gⱼ(x) at one point: what the MPC's Newton QPs take of g (the
-        ``hessian`` of :class:`~etmpc.compensator.Compensator`).
-
-        Parameters
-        ----------
-        x : array_like, shape (d,)
-            The point (for a compensator, z = (x, u)).
-        y : array_like, shape (n_outputs,)
-            The weights, one per output (for the MPC, the dynamics multipliers).
-
-        Returns
-        -------
-        numpy.ndarray, shape (d, d)
-            Symmetric, in the original (unstandardised) units.
-
-        Examples
-        --------
-        >>> import numpy as np, etmpc
-        >>> g = etmpc.LSSVR(gamma=0.5).fit(np.linspace(-2, 2, 30)[:, None], np.sin(np.linspace(-2, 2, 30)))
-        >>> g.hessian([0.3], [1.0]).shape
-        (1, 1)
-        """
-        model = self._fitted()
-        w = to_float("y", y).reshape(-1)
-        return model.weighted_hessian(as_point("x", x), np.ascontiguousarray(w))
 
     def loo_residuals(self) -> np.ndarray:
         """The leave-one-out residuals yᵢ − ĝ₋ᵢ(xᵢ), in closed form from the fit's factor.
@@ -545,6 +528,98 @@ class OnlineLSSVR(ExpansionPredictor):
             X, Y = window
             self._core.extend(np.ascontiguousarray(X), np.ascontiguousarray(Y))
             self._single = single
+
+    _FILE_FORMAT = "etmpc.OnlineLSSVR"
+
+    def save(self, path) -> None:
+        """Writes the window (its parameters and samples) to a portable JSON file.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file to write, through a temporary file in the same folder (as
+            :meth:`LSSVR.save`). :meth:`load` refits the window from its samples: its predictions
+            equal the saved model's to rounding (about 1e-12 relative) and its update and
+            refactor counters start again, as after unpickling.
+
+        Examples
+        --------
+        >>> import numpy as np, etmpc, os, tempfile
+        >>> w = etmpc.OnlineLSSVR(window=20, c=1e4)
+        >>> w.extend(np.linspace(0, 3, 30)[:, None], np.sin(np.linspace(0, 3, 30)))
+        >>> path = os.path.join(tempfile.mkdtemp(), "window.json")
+        >>> w.save(path)
+        >>> back = etmpc.OnlineLSSVR.load(path)
+        >>> back.n_samples_, bool(np.allclose(back.predict([[1.5]]), w.predict([[1.5]]), rtol=1e-10))
+        (20, True)
+        """
+        params = {
+            "window": self.window,
+            "kernel": str(self.kernel),
+            "gamma": float(self.gamma),
+            "c": float(self.c),
+            "input_scale": input_divisors(self.input_scale),
+            "drift_tol": float(self.drift_tol),
+        }
+        empty = self._single is None
+        doc = {
+            "format": self._FILE_FORMAT,
+            "params": params,
+            "single_output": self._single,
+            "X": [] if empty else self._core.window_inputs().tolist(),
+            "Y": [] if empty else self._core.window_targets().tolist(),
+        }
+        write_json(path, doc)
+
+    @classmethod
+    def load(cls, path) -> OnlineLSSVR:
+        """Reads a window written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The file.
+
+        Returns
+        -------
+        OnlineLSSVR
+            The window with the saved parameters, refitted from its samples.
+
+        Raises
+        ------
+        ModelFormatError
+            The file is not a saved OnlineLSSVR (not JSON, wrong or missing fields, parameters or
+            samples the constructor or :meth:`extend` refuses: the message names the field).
+        InvalidArgumentError
+            ``path`` is not a path, names a folder or a file that cannot be read.
+        """
+        path = check_path(path)
+        where = f"path: {os.fspath(path)!r}"
+        doc = read_json(path, "OnlineLSSVR")
+        if not isinstance(doc, dict) or doc.get("format") != cls._FILE_FORMAT:
+            raise ModelFormatError(f"{where} is not a saved etmpc OnlineLSSVR")
+        params, single = doc.get("params"), doc.get("single_output")
+        names = ("window", "kernel", "gamma", "c", "input_scale", "drift_tol")
+        if not isinstance(params, dict) or set(params) != set(names):
+            raise ModelFormatError(f"{where}: params must hold exactly {', '.join(names)}")
+        if single is not None and not isinstance(single, bool):
+            raise ModelFormatError(f"{where}: single_output must be true, false or null, got {single!r}")
+        try:
+            est = cls(**params)
+        except EtmpcError as exc:
+            raise ModelFormatError(f"{where}: params: {exc}") from None
+        X, Y = doc.get("X"), doc.get("Y")
+        if single is None:
+            if X != [] or Y != []:
+                raise ModelFormatError(f"{where}: an empty window (single_output null) must have X = Y = []")
+            return est
+        if not isinstance(X, list) or not isinstance(Y, list) or not 1 <= len(X) <= est.window:
+            raise ModelFormatError(f"{where}: X and Y must be lists of 1 … {est.window} rows (the window)")
+        try:
+            est.extend(X, np.asarray(Y, dtype=float)[:, 0] if single else Y)
+        except (EtmpcError, ValueError, TypeError, IndexError) as exc:
+            raise ModelFormatError(f"{where}: samples: {exc}") from None
+        return est
 
     def _check_fitted(self):
         if self._single is None:

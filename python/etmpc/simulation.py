@@ -191,7 +191,7 @@ class SimulationResult:
         from ._expansion import check_path, read_json
 
         path = check_path(path)
-        doc = read_json(path)
+        doc = read_json(path, "simulation result")
         where = f"path: {os.fspath(path)!r}"
         if not isinstance(doc, dict) or doc.get("format") != _RESULT_FORMAT:
             raise ModelFormatError(f"{where} is not a saved etmpc SimulationResult")

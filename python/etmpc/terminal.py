@@ -19,7 +19,7 @@ import numpy as np
 from ._arrays import real_vector
 from ._core import Unicycle
 from .compensator import check_protocol, predict_one
-from .errors import InvalidArgumentError
+from .errors import InvalidArgumentError, NoEquilibriumError
 
 __all__ = [
     "default_terminal_controller",
@@ -321,10 +321,12 @@ def equilibrium_input(
 
     Raises
     ------
+    NoEquilibriumError
+        No input in the box holds the model at r* (an :class:`~etmpc.InvalidArgumentError`; the
+        message gives the closest input found, its residual and the threshold, and says to pass
+        that input as a fixed ``u_ref``: it is the error's ``closest_input``).
     InvalidArgumentError
-        No input in the box holds the model at r* (the message gives the closest input found,
-        its residual and the threshold, and says to pass that input as a fixed ``u_ref``), or a
-        bad argument (named).
+        A bad argument (named).
 
     Notes
     -----
@@ -356,11 +358,13 @@ def equilibrium_input(
     u, res, r = _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol)
     threshold = equilibrium_threshold(r, compensator, tol, accuracy)
     if not np.linalg.norm(res) <= threshold:
-        raise InvalidArgumentError(
+        raise NoEquilibriumError(
             f"reference: no input in the box holds the model at {r.tolist()}; the closest found, u = {u.tolist()}, "
             f"leaves ‖f̂(r*, u) − r*‖ = {np.linalg.norm(res):.3g} (accepted up to {threshold:.3g}, see "
-            f"equilibrium_threshold); pass a fixed u_ref={np.round(u, 6).tolist()} (that input) to track r* with it, "
-            "or choose a reference the model can hold"
+            f"equilibrium_threshold); pass a fixed u_ref={np.round(u, 6).tolist()} (that input, also the error's "
+            "closest_input) to track r* with it, or choose a reference the model can hold",
+            closest_input=u.copy(),
+            residual=float(np.linalg.norm(res)),
         )
     return u
 

@@ -160,49 +160,48 @@ impl<'a> Expansion<'a> {
         Ok(out)
     }
 
-    /// What the derivatives at z need, from one kernel row: the kernel values, their squared
-    /// distances, and the differences s(z) − cᵢ feature-major (`d × l`).
-    fn point_terms(&self, z: &[f64]) -> PointTerms {
-        let (d, l) = (self.dim(), self.n_centers());
-        let mut zs = vec![0.0; d];
-        self.scaling.apply(z, &mut zs);
-        let mut sq = vec![0.0; l];
-        simd::sq_dists(&zs, self.centers, &mut sq);
-        let mut k = sq.clone();
-        simd::kernel_in_place(self.kernel, &mut k);
-        let mut diff = vec![0.0; d * l];
-        for (a, row) in diff.chunks_exact_mut(l.max(1)).enumerate().take(d) {
-            for ((t, c), kv) in row.iter_mut().zip(self.centers.feature(a)).zip(&k) {
-                // A center whose kernel value underflowed to 0 adds nothing, even where the point
-                // is so far out that the difference overflows (0·∞ would be NaN).
-                *t = if *kv == 0.0 { 0.0 } else { zs[a] - c };
-            }
-        }
-        PointTerms { sq, k, diff }
-    }
-
     /// ∂g/∂z at one point, row-major `m × d` (chain rule through the input scaling).
     pub fn jacobian(&self, z: &[f64]) -> Result<Vec<f64>> {
-        self.check_point("x", z)?;
-        Ok(self.jacobian_from(&self.point_terms(z)))
+        Ok(self.derivatives(z, None)?.0)
     }
 
     /// Σⱼ yⱼ ∇²gⱼ(z), row-major d × d: the curvature of yᵀg for a second-order model.
     pub fn weighted_hessian(&self, z: &[f64], y: &[f64]) -> Result<Vec<f64>> {
-        self.check_point("x", z)?;
-        self.check_weights(y)?;
-        Ok(self.weighted_hessian_from(&self.point_terms(z), y))
+        let (_, h) = self.derivatives(z, Some(y))?;
+        Ok(h.expect("weights were given"))
     }
 
-    /// The Jacobian and, given weights y, Σⱼ yⱼ ∇²gⱼ at one point from one kernel row (what a
-    /// second-order model needs per stage; as [`Self::jacobian`] and [`Self::weighted_hessian`]).
+    /// The Jacobian and, given weights y, Σⱼ yⱼ ∇²gⱼ at one point from one pass over the centres
+    /// (what a second-order model needs per stage; as [`Self::jacobian`] and
+    /// [`Self::weighted_hessian`]). In scaled coordinates a = s(z), with vᵢ = a − cᵢ,
+    /// ∂gⱼ/∂aₖ = Σᵢ gᵢ αᵢⱼ vᵢₖ and ∇² yᵀg = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), wᵢ = Σⱼ yⱼ αᵢⱼ
+    /// ([`simd::derivative_sums`]); the scaling divides entry (a, b) by scaleₐ·scale_b.
     pub fn derivatives(&self, z: &[f64], y: Option<&[f64]>) -> Result<(Vec<f64>, Option<Vec<f64>>)> {
         self.check_point("x", z)?;
         if let Some(y) = y {
             self.check_weights(y)?;
         }
-        let terms = self.point_terms(z);
-        Ok((self.jacobian_from(&terms), y.map(|y| self.weighted_hessian_from(&terms, y))))
+        let (d, m) = (self.dim(), self.n_outputs());
+        let mut zs = vec![0.0; d];
+        self.scaling.apply(z, &mut zs);
+        let (mut jac, mut h) = (vec![0.0; m * d], vec![0.0; if y.is_some() { d * d } else { 0 }]);
+        let diag = simd::derivative_sums(self.kernel, &zs, self.centers, self.alpha_t, y, &mut jac, &mut h);
+        let scale = &self.scaling.scale;
+        for row in jac.chunks_exact_mut(d.max(1)) {
+            row.iter_mut().zip(scale).for_each(|(v, s)| *v /= s);
+        }
+        if y.is_none() {
+            return Ok((jac, None));
+        }
+        for a in 0..d {
+            h[a * d + a] += diag;
+            for b in 0..=a {
+                let val = h[a * d + b] / (scale[a] * scale[b]);
+                h[a * d + b] = val;
+                h[b * d + a] = val;
+            }
+        }
+        Ok((jac, Some(h)))
     }
 
     fn check_weights(&self, y: &[f64]) -> Result<()> {
@@ -213,74 +212,11 @@ impl<'a> Expansion<'a> {
         Ok(())
     }
 
-    fn jacobian_from(&self, t: &PointTerms) -> Vec<f64> {
-        let (d, m, l) = (self.dim(), self.n_outputs(), self.n_centers());
-        // ∇ₐk(a, cᵢ) = coefᵢ (a − cᵢ), so ∂gⱼ/∂aₖ = Σᵢ coefᵢ αᵢⱼ (aₖ − cᵢₖ): one dot product.
-        let coef: Vec<f64> = t.sq.iter().zip(&t.k).map(|(q, kv)| self.kernel.grad_coef(*q, *kv)).collect();
-        let mut jac = vec![0.0; m * d];
-        let mut w = vec![0.0; l];
-        for j in 0..m {
-            w.iter_mut().zip(&coef).zip(&self.alpha_t[j * l..(j + 1) * l]).for_each(|((wi, s), a)| *wi = s * a);
-            for kf in 0..d {
-                jac[j * d + kf] = simd::dot(&w, t.feature_diff(kf, l)) / self.scaling.scale[kf];
-            }
-        }
-        jac
-    }
-
-    fn weighted_hessian_from(&self, t: &PointTerms, y: &[f64]) -> Vec<f64> {
-        let (d, l) = (self.dim(), self.n_centers());
-        // wᵢ = Σⱼ yⱼ αᵢⱼ; in scaled coordinates ∇² = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), vᵢ = z − cᵢ:
-        // entry (a, b) is a dot product over the centers of (w∘o∘v_a) and v_b.
-        let mut w = vec![0.0; l];
-        for (j, &yj) in y.iter().enumerate() {
-            w.iter_mut().zip(&self.alpha_t[j * l..(j + 1) * l]).for_each(|(wi, a)| *wi += yj * a);
-        }
-        let mut diag = 0.0;
-        let mut wo = vec![0.0; l];
-        for i in 0..l {
-            let (o, s) = self.kernel.hess_coefs(t.sq[i], t.k[i]);
-            diag += w[i] * s;
-            wo[i] = w[i] * o;
-        }
-        let mut h = vec![0.0; d * d];
-        let mut weighted = vec![0.0; l];
-        for a in 0..d {
-            weighted.iter_mut().zip(&wo).zip(t.feature_diff(a, l)).for_each(|((x, c), va)| *x = c * va);
-            for b in 0..=a {
-                h[a * d + b] = simd::dot(&weighted, t.feature_diff(b, l));
-            }
-        }
-        for a in 0..d {
-            h[a * d + a] += diag;
-            for b in 0..=a {
-                let val = h[a * d + b] / (self.scaling.scale[a] * self.scaling.scale[b]);
-                h[a * d + b] = val;
-                h[b * d + a] = val;
-            }
-        }
-        h
-    }
-
     /// An upper bound on ‖g(a) − g(b)‖₂ / ‖a − b‖₂ over all a ≠ b:
     /// |gⱼ(a) − gⱼ(b)| ≤ Σᵢ|αᵢⱼ| L_k ‖s(a) − s(b)‖ and ‖s(a) − s(b)‖ ≤ ‖a − b‖ / minₖ scaleₖ.
     pub fn lipschitz_bound(&self) -> f64 {
         let l = self.n_centers().max(1);
         let norm = self.alpha_t.chunks_exact(l).map(|a| a.iter().map(|v| v.abs()).sum::<f64>().powi(2)).sum::<f64>().sqrt();
         self.kernel.lipschitz() * norm / self.scaling.min_scale()
-    }
-}
-
-/// The terms of one point's derivatives (see [`Expansion::point_terms`]).
-struct PointTerms {
-    sq: Vec<f64>,
-    k: Vec<f64>,
-    /// s(z)ₐ − cᵢₐ at `a * l + i`, 0 where kᵢ = 0.
-    diff: Vec<f64>,
-}
-
-impl PointTerms {
-    fn feature_diff(&self, a: usize, l: usize) -> &[f64] {
-        &self.diff[a * l..(a + 1) * l]
     }
 }

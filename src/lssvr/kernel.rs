@@ -57,32 +57,38 @@ impl Kernel {
     /// For the Laplacian kernel at a = b (where it has a kink) the zero subgradient is used.
     #[inline(always)]
     pub fn grad_coef(&self, sq: f64, k: f64) -> f64 {
-        match *self {
-            Self::Rbf { gamma } => -2.0 * gamma * k,
-            Self::Laplacian { gamma } => {
-                if sq > 0.0 {
-                    -gamma * k / sq.sqrt()
-                } else {
-                    0.0
-                }
-            }
-        }
+        self.coefs_of(sq, k).0
     }
 
     /// The scalars (o, s) with ∇²_a k(a, b) = o · (a − b)(a − b)ᵀ + s · I, given ‖a − b‖² and k.
-    /// Gaussian: k (4γ² vvᵀ − 2γ I); Laplacian: k ((γ²/r² + γ/r³) vvᵀ − (γ/r) I), 0 at r = 0.
     #[inline(always)]
     pub fn hess_coefs(&self, sq: f64, k: f64) -> (f64, f64) {
+        let (_, o, s) = self.coefs_of(sq, k);
+        (o, s)
+    }
+
+    #[inline(always)]
+    fn coefs_of(&self, sq: f64, k: f64) -> (f64, f64, f64) {
         match *self {
-            Self::Rbf { gamma } => (4.0 * gamma * gamma * k, -2.0 * gamma * k),
-            Self::Laplacian { gamma } => {
-                if sq > 0.0 {
-                    let r = sq.sqrt();
-                    (k * (gamma * gamma / sq + gamma / (sq * r)), -gamma * k / r)
-                } else {
-                    (0.0, 0.0)
-                }
-            }
+            Self::Rbf { gamma } => Self::coefs::<false>(gamma, sq, k),
+            Self::Laplacian { gamma } => Self::coefs::<true>(gamma, sq, k),
+        }
+    }
+
+    /// The derivative coefficients (gradient s, Hessian o and s) of the Gaussian kernel
+    /// (`LAPLACIAN` false) or the Laplacian of width γ, given ‖a − b‖² and k, written branch-free
+    /// so that loops over centres vectorise. Gaussian: ∇k = −2γk v, ∇²k = k (4γ² vvᵀ − 2γ I);
+    /// Laplacian: ∇k = −(γk/r) v, ∇²k = k ((γ²/r² + γ/r³) vvᵀ − (γ/r) I), all 0 at r = 0.
+    #[inline(always)]
+    pub(crate) fn coefs<const LAPLACIAN: bool>(gamma: f64, sq: f64, k: f64) -> (f64, f64, f64) {
+        if LAPLACIAN {
+            let r = sq.sqrt();
+            let inv_r = if sq > 0.0 { 1.0 / r } else { 0.0 };
+            let grad = -gamma * k * inv_r;
+            (grad, k * gamma * inv_r * inv_r * (gamma + inv_r), grad)
+        } else {
+            let grad = -2.0 * gamma * k;
+            (grad, 4.0 * gamma * gamma * k, grad)
         }
     }
 

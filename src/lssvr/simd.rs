@@ -65,6 +65,127 @@ fn kernel_loop<const FMA: bool>(kernel: Kernel, buf: &mut [f64]) {
     }
 }
 
+/// Centres per block of [`derivative_sums`]: the block's rows (d differences, m coefficients
+/// and five scratch rows) stay in L1 for the d(d + 1)/2 + m·d dot products over them.
+const BLOCK: usize = 64;
+
+/// The sums behind an expansion's Jacobian and weighted Hessian at one scaled point `zs`, with
+/// vᵢ = zs − cᵢ, kᵢ = k(zs, cᵢ) and gᵢ, (oᵢ, sᵢ) the kernel's [`Kernel::grad_coef`] and
+/// [`Kernel::hess_coefs`]: `jac[j·d + a] = Σᵢ gᵢ αⱼᵢ vᵢₐ` (`alpha_t` output-major m × l) and,
+/// given weights y (m) with wᵢ = Σⱼ yⱼ αⱼᵢ, `hess[a·d + b] = Σᵢ wᵢ oᵢ vᵢₐ vᵢ_b` for b ≤ a, returning
+/// Σᵢ wᵢ sᵢ (0 without weights). One pass over the centres in blocks of [`BLOCK`], so that every
+/// loop runs in this target's vector width; a centre whose kᵢ underflowed to 0 adds nothing,
+/// even where its difference overflowed (0·∞ would be NaN).
+#[multiversion(targets("x86_64+avx512f+avx512vl+avx2+fma+avx", "x86_64+avx2+fma+avx", "aarch64+neon"))]
+pub fn derivative_sums<'a>(
+    kernel: Kernel,
+    zs: &[f64],
+    centers: Centers<'a>,
+    alpha_t: &[f64],
+    y: Option<&[f64]>,
+    jac: &mut [f64],
+    hess: &mut [f64],
+) -> f64 {
+    let fma = selected_target!().supports_feature_str("fma");
+    match (kernel, fma) {
+        (Kernel::Rbf { .. }, true) => derivative_blocks::<true, false>(kernel, zs, centers, alpha_t, y, jac, hess),
+        (Kernel::Rbf { .. }, false) => derivative_blocks::<false, false>(kernel, zs, centers, alpha_t, y, jac, hess),
+        (Kernel::Laplacian { .. }, true) => derivative_blocks::<true, true>(kernel, zs, centers, alpha_t, y, jac, hess),
+        (Kernel::Laplacian { .. }, false) => derivative_blocks::<false, true>(kernel, zs, centers, alpha_t, y, jac, hess),
+    }
+}
+
+/// Eight partial sums of a dot product, reduced once after the last block.
+type Lanes = [f64; 8];
+
+#[inline(always)]
+fn derivative_blocks<const FMA: bool, const LAPLACIAN: bool>(
+    kernel: Kernel,
+    zs: &[f64],
+    centers: Centers<'_>,
+    alpha_t: &[f64],
+    y: Option<&[f64]>,
+    jac: &mut [f64],
+    hess: &mut [f64],
+) -> f64 {
+    let (d, l, gamma) = (zs.len(), centers.len, kernel.gamma());
+    let m = jac.len() / d.max(1);
+    // Padding past the last centre has v = 0 and α = 0: it adds nothing to any sum.
+    let mut v = vec![0.0; d * BLOCK];
+    let mut a = vec![0.0; m * BLOCK];
+    let (mut jac_lanes, mut hess_lanes) = (vec![[0.0; 8]; m * d], vec![[0.0; 8]; d * d]);
+    let (mut q, mut g, mut t) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+    let (mut wo, mut ws) = ([0.0; BLOCK], [0.0; 8]);
+    for start in (0..l).step_by(BLOCK) {
+        let len = BLOCK.min(l - start);
+        q.fill(0.0);
+        for (f, vf) in v.chunks_exact_mut(BLOCK).enumerate() {
+            for (o, c) in vf.iter_mut().zip(&centers.feature(f)[start..start + len]) {
+                *o = zs[f] - c;
+            }
+            vf[len..].fill(0.0);
+            for (qi, vi) in q.iter_mut().zip(vf.iter()) {
+                *qi = madd::<FMA>(*vi, *vi, *qi);
+            }
+        }
+        for (j, aj) in a.chunks_exact_mut(BLOCK).enumerate() {
+            aj[..len].copy_from_slice(&alpha_t[j * l + start..j * l + start + len]);
+            aj[len..].fill(0.0);
+        }
+        // t ← k, then g ← the gradient coefficients and wo ← (o, s) of the Hessian's.
+        t.copy_from_slice(&q);
+        kernel_loop::<FMA>(kernel, &mut t);
+        if t.contains(&0.0) {
+            for vf in v.chunks_exact_mut(BLOCK) {
+                vf.iter_mut().zip(&t).for_each(|(vi, kv)| *vi = if *kv == 0.0 { 0.0 } else { *vi });
+            }
+        }
+        let mut s_coef = [0.0; BLOCK];
+        for i in 0..BLOCK {
+            let (gi, oi, si) = Kernel::coefs::<LAPLACIAN>(gamma, q[i], t[i]);
+            g[i] = gi;
+            wo[i] = oi;
+            s_coef[i] = si;
+        }
+        for (j, aj) in a.chunks_exact(BLOCK).enumerate() {
+            t.iter_mut().zip(&g).zip(aj).for_each(|((ti, gi), ai)| *ti = gi * ai);
+            for (f, vf) in v.chunks_exact(BLOCK).enumerate() {
+                dot_lanes::<FMA>(&t, vf, &mut jac_lanes[j * d + f]);
+            }
+        }
+        let Some(y) = y else { continue };
+        t.fill(0.0);
+        for (aj, yj) in a.chunks_exact(BLOCK).zip(y) {
+            t.iter_mut().zip(aj).for_each(|(ti, ai)| *ti = madd::<FMA>(*yj, *ai, *ti));
+        }
+        dot_lanes::<FMA>(&t, &s_coef, &mut ws);
+        wo.iter_mut().zip(&t).for_each(|(o, w)| *o *= w);
+        for (ra, va) in v.chunks_exact(BLOCK).enumerate() {
+            t.iter_mut().zip(&wo).zip(va).for_each(|((ti, w), x)| *ti = w * x);
+            for (rb, vb) in v.chunks_exact(BLOCK).enumerate().take(ra + 1) {
+                dot_lanes::<FMA>(&t, vb, &mut hess_lanes[ra * d + rb]);
+            }
+        }
+    }
+    jac.iter_mut().zip(&jac_lanes).for_each(|(o, s)| *o = s.iter().sum());
+    hess.iter_mut().zip(&hess_lanes).for_each(|(o, s)| *o = s.iter().sum());
+    if y.is_some() {
+        ws.iter().sum()
+    } else {
+        0.0
+    }
+}
+
+/// Adds aᵢbᵢ over one block into eight lanes (so that it vectorises).
+#[inline(always)]
+fn dot_lanes<const FMA: bool>(a: &[f64; BLOCK], b: &[f64], acc: &mut Lanes) {
+    for (x, y) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for u in 0..8 {
+            acc[u] = madd::<FMA>(x[u], y[u], acc[u]);
+        }
+    }
+}
+
 /// a·b + c, fused where the target has FMA (a software fma would be far slower).
 #[inline(always)]
 fn madd<const FMA: bool>(a: f64, b: f64, c: f64) -> f64 {
@@ -241,6 +362,77 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The derivative sums against their definition summed centre by centre (libm's exp, the
+    /// kernels' derivatives written out), across block edges, for both kernels, with a centre at
+    /// the point itself (the Laplacian's kink) and one so far away that its kernel value is 0.
+    #[test]
+    fn derivative_sums_match_the_sums_centre_by_centre() {
+        let (d, m) = (3, 2);
+        let y = [0.7, -1.3];
+        for l in [1, 63, 64, 65, 130] {
+            let mut data = vec![0.0; d * l];
+            for (i, x) in data.iter_mut().enumerate() {
+                *x = ((i * 7919) % 97) as f64 / 48.5 - 1.0;
+            }
+            let zs = [0.3, -0.2, 0.5];
+            for (k, z) in zs.iter().enumerate() {
+                data[k * l] = *z; // centre 0 at the point
+            }
+            if l > 1 {
+                data[1] = 1e200; // centre 1 far out: k = 0, v would overflow
+            }
+            let centers = Centers { data: &data, stride: l, start: 0, len: l, dim: d };
+            let alpha: Vec<f64> = (0..m * l).map(|i| ((i * 31) % 17) as f64 / 8.0 - 1.0).collect();
+            for (kernel, lap) in [(Kernel::Rbf { gamma: 0.8 }, false), (Kernel::Laplacian { gamma: 0.6 }, true)] {
+                let gamma = kernel.gamma();
+                let (mut jac_ref, mut hess_ref, mut diag_ref) = (vec![0.0; m * d], vec![0.0; d * d], 0.0);
+                for i in 0..l {
+                    let v: Vec<f64> = (0..d).map(|k| zs[k] - data[k * l + i]).collect();
+                    let q: f64 = v.iter().map(|x| x * x).sum();
+                    let r = q.sqrt();
+                    let kv = if lap { (-gamma * r).exp() } else { (-gamma * q).exp() };
+                    if kv == 0.0 {
+                        continue;
+                    }
+                    let (g, o, s) = match (lap, r > 0.0) {
+                        (false, _) => (-2.0 * gamma * kv, 4.0 * gamma * gamma * kv, -2.0 * gamma * kv),
+                        (true, true) => (-gamma * kv / r, kv * (gamma * gamma / q + gamma / (q * r)), -gamma * kv / r),
+                        (true, false) => (0.0, 0.0, 0.0),
+                    };
+                    let w: f64 = (0..m).map(|j| y[j] * alpha[j * l + i]).sum();
+                    for j in 0..m {
+                        for k in 0..d {
+                            jac_ref[j * d + k] += g * alpha[j * l + i] * v[k];
+                        }
+                    }
+                    for a in 0..d {
+                        for b in 0..=a {
+                            hess_ref[a * d + b] += w * o * v[a] * v[b];
+                        }
+                    }
+                    diag_ref += w * s;
+                }
+                let (mut jac, mut hess) = (vec![0.0; m * d], vec![0.0; d * d]);
+                let diag = derivative_sums(kernel, &zs, centers, &alpha, Some(&y), &mut jac, &mut hess);
+                let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
+                assert!(close(diag, diag_ref), "{kernel:?} l = {l}: {diag} vs {diag_ref}");
+                for (i, (a, b)) in jac.iter().zip(&jac_ref).enumerate() {
+                    assert!(close(*a, *b), "{kernel:?} l = {l}, jac[{i}]: {a} vs {b}");
+                }
+                for a in 0..d {
+                    for b in 0..=a {
+                        let (h, r) = (hess[a * d + b], hess_ref[a * d + b]);
+                        assert!(close(h, r), "{kernel:?} l = {l}, hess[{a}, {b}]: {h} vs {r}");
+                    }
+                }
+                // Without weights: the same Jacobian, no curvature.
+                let mut jac_only = vec![0.0; m * d];
+                assert_eq!(derivative_sums(kernel, &zs, centers, &alpha, None, &mut jac_only, &mut []), 0.0);
+                assert_eq!(jac_only, jac);
+            }
+        }
+    }
 
     #[test]
     fn exp_matches_libm_to_a_few_ulp() {

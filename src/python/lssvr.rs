@@ -231,6 +231,18 @@ impl PyOnline {
         Ok(matrix(py, jac, e.n_outputs(), e.dim()))
     }
 
+    fn weighted_hessian<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let model = self.read();
+        let e = model.expansion().map_err(to_py)?;
+        let h = e.weighted_hessian(&values1(&x), &values1(&y)).map_err(to_py)?;
+        Ok(matrix(py, h, e.dim(), e.dim()))
+    }
+
     fn loo_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let (r, n, m) = py
             .detach(|| {
@@ -360,6 +372,18 @@ impl PyFixedSize {
         let model = self.read();
         let jac = model.jacobian(&values1(&x)).map_err(to_py)?;
         Ok(matrix(py, jac, model.n_outputs(), model.n_features()))
+    }
+
+    fn weighted_hessian<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let model = self.read();
+        let h = model.expansion().weighted_hessian(&values1(&x), &values1(&y)).map_err(to_py)?;
+        let d = model.n_features();
+        Ok(matrix(py, h, d, d))
     }
 
     fn lipschitz_bound(&self) -> f64 {
