@@ -135,3 +135,31 @@ def test_a_bound_as_large_as_the_box_distance_warns_that_the_margin_is_void():
             warnings.simplefilter("always")
             etmpc.simulate(s.plant, ctrl, s.x0, s.steps, s.ref)
         assert not [w for w in caught if "allows no prediction error" in str(w.message)], options
+
+
+def test_solves_forced_by_a_void_margin_on_the_way_warn_once_at_the_tenth():
+    """A new user's quadruple tank: the nominal model settled at an offset whose next planned
+    state lay within the bound of the box's face, so "margin" allowed no error and the rule
+    solved at every step, whatever κ, without a word (the start's warning looks at r* only).
+    The warning's step is recomputed from the run's records; the negative control is a bound
+    below every distance the plan comes to."""
+    from etmpc.safety import VOID_MARGIN_SOLVES
+
+    s = kappa_systems.pendulum(steps=40)
+    c = s.constants()
+
+    def run(bound):
+        ctrl = etmpc.EventTriggeredMPC(s.mpc, c.paper_trigger(0.5, bound), constants=c)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = etmpc.simulate(s.plant, ctrl, s.x0, s.steps, s.ref)
+        return res, [w for w in caught if "times because the plan's next state lies within" in str(w.message)]
+
+    res, void = run(1.5 * c.box_distance)
+    assert len(void) == 1 and issubclass(void[0].category, etmpc.errors.EtmpcWarning)
+    assert void[0].filename == __file__
+    forced = np.flatnonzero((res.trigger_rules == "bound_exceeded") & (res.safety_threshold == 0.0))
+    assert len(forced) >= VOID_MARGIN_SOLVES
+    assert f"at step {forced[VOID_MARGIN_SOLVES - 1]})" in str(void[0].message)
+    res, void = run(0.05 * c.box_distance)
+    assert not void and not np.any((res.trigger_rules == "bound_exceeded") & (res.safety_threshold == 0.0))

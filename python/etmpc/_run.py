@@ -55,6 +55,9 @@ class Run:
     u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_ref_equilibrium: bool = False
     warned_equilibrium: bool = False
+    void_margin_solves: int = 0
+    """Safety solves whose "margin" allowed no error (the plan's next state within the bound of
+    the box's face); SafetyRule warns once when they reach VOID_MARGIN_SOLVES."""
     u_refs: list = field(default_factory=list)
     allowed: list = field(default_factory=list)
     violations: dict = field(default_factory=dict)

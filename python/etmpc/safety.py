@@ -20,9 +20,14 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from .errors import AssumptionWarning, InvalidArgumentError
+from .errors import AssumptionWarning, EtmpcWarning, InvalidArgumentError
 
 __all__ = ["SafetyDecision", "SafetyRule", "AssumptionChecks"]
+
+VOID_MARGIN_SOLVES = 10
+"""Safety solves in one run with "margin" allowing no error before the rule warns that it solves
+at every step there: one or two happen where a plan passes close to a face on its way, ten mean
+the state stays within the bound of the face (e.g. a nominal model settled at an offset)."""
 
 SAFETY_THRESHOLDS = ("auto", "margin", "measured", "radii", "linear")
 """The ``safety_threshold`` names; "auto" resolves to "margin" where the controller has constants
@@ -157,10 +162,37 @@ class SafetyRule:
         if not self.on:
             return None
         planned = run.prediction(run.since + 1) if run.plan is not None else None
-        return self.core.check(
+        decision = self.core.check(
             x, run.reference, e, run.since, planned, run.model_error, run.assumed_bound, run.error_sum,
             math.nan if bound is None else float(bound), quiet,
         )  # fmt: skip
+        if decision is not None and decision.rule == "bound_exceeded" and decision.rhs == 0.0:
+            self._count_void_margin(run, planned, bound)
+        return decision
+
+    def _count_void_margin(self, run, planned, bound) -> None:
+        """Counts a solve forced because "margin" allowed no error, and warns once per run at the
+        VOID_MARGIN_SOLVES-th, naming the face the plan's next state is within the bound of."""
+        if self.threshold != "margin" or planned is None or bound is None:
+            return
+        run.void_margin_solves += 1
+        if run.void_margin_solves != VOID_MARGIN_SOLVES:
+            return
+        lo, hi = self.box
+        gaps = np.concatenate([planned - lo, hi - planned])
+        face = int(np.argmin(gaps))
+        i, side = face % len(lo), ("x_min" if face < len(lo) else "x_max")
+        warnings.warn(
+            f"safety_threshold='margin': the safety rule has now solved {VOID_MARGIN_SOLVES} times because the "
+            f"plan's next state lies within the bound in force ({float(bound):.4g}) of the safety box's face "
+            f"x[{i}] = {side}[{i}] = {(lo if side == 'x_min' else hi)[i]:.4g} (distance {gaps[face]:.4g}, at step "
+            f"{len(run.states) - 1}), where (m − bound)/L_f̂ allows no prediction error: it solves at every step while "
+            "the state stays there, whatever κ, and a re-solve does not move it away if it is where the MPC "
+            "settles (e.g. a nominal model's offset). Pass a wider safety_box, a smaller bound (a learner's ε), or "
+            "safety_threshold='measured'",
+            EtmpcWarning,
+            stacklevel=6,  # the caller of simulate
+        )
 
     def allowed_error(self, run, bound) -> float:
         """The prediction error the rule allows j = run.since steps after a solve: by "margin",
