@@ -694,6 +694,33 @@ def test_the_time_axis_says_what_it_counts_the_sample_time_or_the_step():
     plt.close("all")
 
 
+def test_every_panel_has_a_y_label_and_the_time_unit_when_given():
+    # A researcher's figures went to a paper without y labels; a trial's x axis read "t (dt = 5)".
+    s = paper.Setting(steps=12)
+    res = paper.run_one("lssvr_etmpc", s, paper.constants_for(s, kappa=5.709e-5))
+    fig = res.plot(input_names=["v", "omega"], time_unit="s")
+    labels = [a.get_ylabel() for a in fig.axes]
+    assert labels == ["state", "input", "solve", "rule side (symlog)", "‖x − x̂‖", "d, g"]
+    assert {a.get_xlabel() for a in fig.axes} == {"t [s] (dt = 0.2 s)"}
+    assert etmpc.plot.compare([res], time_unit="s").axes[-1].get_xlabel() == "t [s] (dt = 0.2 s)"
+    # one state per panel: each panel names its state
+    many = etmpc.plot.plot_result(
+        dataclasses.replace(res, states=res.states * [1, 100, 1]), state_names=["x", "y", "z"]
+    )
+    assert [a.get_ylabel() for a in many.axes[:3]] == ["x", "y", "z"]
+    # the symlog panel labels a few ticks, not one per decade on both sides of 0
+    sides = res.trigger_sides.copy()
+    have = np.flatnonzero(np.isfinite(sides[:, 0]))
+    sides[have[0], 0], sides[have[1], 0] = -1e3, 1e-12
+    ax = dataclasses.replace(res, trigger_sides=sides).plot().axes[3]
+    lo, hi = ax.get_ylim()
+    shown = [t for t in ax.get_yticks() if lo <= t <= hi]
+    assert 3 <= len(shown) <= etmpc.plot.MAX_SYMLOG_TICKS and 0.0 in shown
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
 def test_the_result_plot_draws_the_rule_sides_of_a_paper_trigger():
     # A run whose rules have sides: the panel draws them, left and right, at every step with one.
     s = paper.Setting(steps=12)
@@ -977,6 +1004,11 @@ def test_equilibrium_input_holds_the_model_and_the_learned_model_at_the_referenc
         etmpc.equilibrium_input(model, [1.4, 0.0], u_min=[-5], u_max=[5])
     # the closest input is the largest torque, and its residual is the model's own at it
     assert isinstance(raised.value, etmpc.InvalidArgumentError)
+    import pickle  # a worker process's error reaches its caller whole
+
+    copy = pickle.loads(pickle.dumps(raised.value))
+    assert str(copy) == str(raised.value) and copy.residual == raised.value.residual
+    np.testing.assert_array_equal(copy.closest_input, raised.value.closest_input)
     np.testing.assert_allclose(raised.value.closest_input, [5.0], rtol=1e-9)
     r = np.array([1.4, 0.0])
     assert raised.value.residual == pytest.approx(np.linalg.norm(model.f(r, [5.0]) - r), rel=1e-9)

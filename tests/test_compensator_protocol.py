@@ -403,7 +403,7 @@ def test_lssvr_hessian_is_the_finite_differences_of_its_jacobian(lssvr):
         H = lssvr.hessian(z, y)
         np.testing.assert_allclose(H, fd, atol=1e-6 * max(1.0, np.abs(H).max()))
         np.testing.assert_array_equal(H, H.T)
-    with pytest.raises(etmpc.InvalidArgumentError, match="^y: expected 3 weights"):
+    with pytest.raises(etmpc.InvalidArgumentError, match="^y: needs 3 finite weights"):
         lssvr.hessian(z, [1.0, 2.0])
 
 

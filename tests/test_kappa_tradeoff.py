@@ -72,7 +72,9 @@ def test_each_controller_runs_with_its_own_u_ref_when_given_by_name():
     # the periodic controller's cost does change with its u_ref (the test has teeth)
     same = etmpc.kappa_tradeoff(PLANT, make, [1e-5], STARTS[:1], 15, [0, 0], u_ref=[0.0])
     assert same.points["periodic"][0]["closed_loop_cost"] != t.points["periodic"][0]["closed_loop_cost"]
-    with pytest.raises(etmpc.InvalidArgumentError, match="^u_ref: names \\['learned'\\]"):
+    with pytest.raises(
+        etmpc.InvalidArgumentError, match="^u_ref: names 'learned', which .* \\(it returns 'nominal', 'periodic'\\)"
+    ):
         etmpc.kappa_tradeoff(PLANT, make, [1e-5], STARTS[:1], 5, [0, 0], u_ref={"learned": "equilibrium"})
 
 

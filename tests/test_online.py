@@ -227,10 +227,11 @@ def test_a_tuned_window_warns_when_the_best_value_is_at_the_grids_edge_and_not_i
     with pytest.warns(etmpc.errors.EtmpcWarning) as record:
         w = etmpc.OnlineLSSVR.tune(Z, D, gammas, [1e2, 1e4, 1e8], window=50)
     assert (w.gamma, w.c) == (0.3, 1e8)
-    assert [str(r.message) for r in record] == [
+    (message,) = [str(r.message) for r in record]
+    assert message.startswith(
         "OnlineLSSVR.tune: the best c = 1e+08 is the largest value of cs, the grid's edge; "
-        "the leave-one-out error may be lower beyond it: extend cs above 1e+08"
-    ]
+        "the leave-one-out error may be lower beyond it: extend cs above 1e+08 (there it is "
+    )
     assert record[0].filename == __file__
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -314,7 +315,12 @@ def test_a_damaged_window_file_is_refused_by_the_field_it_gets_wrong(tmp_path):
         "gamma": ({**good, "params": {**good["params"], "gamma": -1.0}}, "params: gamma"),
         "single": ({**good, "single_output": "yes"}, "single_output"),
         "rows": ({**good, "X": good["X"] + good["X"]}, "1 … 10 rows"),
-        "nan": ({**good, "X": [["nan"]] + good["X"][1:]}, "samples:"),
+        "string": ({**good, "X": [["0.5"]] + good["X"][1:]}, "X must be rows \\(lists\\) of numbers"),
+        "bool": ({**good, "Y": [[True]] + good["Y"][1:]}, "Y must be rows"),
+        "null gamma": ({**good, "params": {**good["params"], "gamma": None}}, "params: gamma: must be a real"),
+        "string c": ({**good, "params": {**good["params"], "c": "1"}}, "params: c: must be a real"),
+        "scale": ({**good, "params": {**good["params"], "input_scale": "1"}}, "params: input_scale"),
+        "kind": ({**good, "Y": [[1.0, 2.0]] * len(good["Y"])}, "each row of Y must hold one target"),
         "pairing": ({**good, "Y": good["Y"][:-1]}, "samples:"),
     }
     for name, (doc, message) in cases.items():
@@ -324,6 +330,13 @@ def test_a_damaged_window_file_is_refused_by_the_field_it_gets_wrong(tmp_path):
     path.write_text("not json")
     with pytest.raises(etmpc.errors.ModelFormatError, match="not a saved etmpc OnlineLSSVR"):
         etmpc.OnlineLSSVR.load(path)
+
+
+def test_bad_parameters_are_named_by_the_constructor():
+    for kwargs, name in (({"gamma": None}, "gamma"), ({"c": "1"}, "c"), ({"drift_tol": True}, "drift_tol"),
+                         ({"input_scale": ["a"]}, "input_scale")):  # fmt: skip
+        with pytest.raises(etmpc.InvalidArgumentError, match=f"^{name}:"):
+            etmpc.OnlineLSSVR(**kwargs)
 
 
 def test_the_window_and_the_fixed_size_model_give_the_batch_models_hessian(rng):
@@ -340,5 +353,6 @@ def test_the_window_and_the_fixed_size_model_give_the_batch_models_hessian(rng):
     fd = np.column_stack([(y @ fs.jacobian(z + eps * e) - y @ fs.jacobian(z - eps * e)) / (2 * eps) for e in np.eye(3)])
     np.testing.assert_allclose(h, fd, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(h, h.T, rtol=0, atol=0)
-    with pytest.raises(etmpc.errors.InvalidArgumentError, match="y"):
-        w.hessian(z, [1.0])
+    for y_bad in ([1.0], None, [np.nan, 1.0], [[0.7, -1.3]], [True, False]):
+        with pytest.raises(etmpc.errors.InvalidArgumentError, match="^y:"):
+            w.hessian(z, y_bad)

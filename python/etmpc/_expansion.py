@@ -18,7 +18,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from ._arrays import as_matrix, as_point, to_float
+from ._arrays import as_matrix, as_point, finite_vector
 from ._estimator import RegressorBase
 from .errors import InvalidArgumentError, InvalidTypeError, ModelFormatError, NotFittedError
 
@@ -194,8 +194,11 @@ class ExpansionPredictor:
         >>> g.hessian([0.3], [1.0]).shape
         (1, 1)
         """
-        w = to_float("y", y).reshape(-1)
-        return self._fitted().weighted_hessian(as_point("x", x), np.ascontiguousarray(w))
+        model = self._fitted()
+        if np.ndim(y) != 1:
+            raise InvalidArgumentError(f"y: needs {model.n_outputs} weights (a 1-D array), got shape {np.shape(y)}")
+        w = finite_vector("y", y, model.n_outputs, "weights, one per output")
+        return model.weighted_hessian(as_point("x", x), np.ascontiguousarray(w))
 
     def lipschitz_bound(self) -> float:
         """A global upper bound L_g on ‖g(a) − g(b)‖ / ‖a − b‖ over all a ≠ b.

@@ -638,7 +638,8 @@ def kappa_tradeoff(plant, make_controllers, kappas, x0s, steps: int, reference, 
         unknown = set(u_ref) - set(made)
         if unknown:
             raise InvalidArgumentError(
-                f"u_ref: names {sorted(map(str, unknown))} that make_controllers does not return"
+                f"u_ref: names {', '.join(sorted(map(repr, unknown)))}, which make_controllers does not return "
+                f"(it returns {', '.join(sorted(map(repr, made)))})"
             )
         return u_ref.get(name)
 

@@ -58,6 +58,11 @@ class NoEquilibriumError(InvalidArgumentError):
         self.closest_input = closest_input
         self.residual = residual
 
+    def __reduce__(self):
+        # rebuilt from all three (the default passes only the message): a worker process's error
+        # reaches its caller whole
+        return type(self), (str(self), self.closest_input, self.residual)
+
 
 class NotFittedError(EtmpcError, ValueError, AttributeError):
     """A model was used before it was fitted (or before its first update).

@@ -16,6 +16,7 @@ the MPC's ``compensator``; the MPC then uses their Jacobians to linearise f + g.
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from collections.abc import Sequence
@@ -23,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import _core
-from ._arrays import as_matrix, as_point, as_targets, to_float
+from ._arrays import as_matrix, as_point, as_targets, real_vector, to_float
 from ._expansion import (
     ExpansionPredictor,
     FittedExpansion,
@@ -31,6 +32,7 @@ from ._expansion import (
     flag,
     input_divisors,
     read_json,
+    real,
     squeeze,
     write_json,
 )
@@ -42,19 +44,41 @@ __all__ = ["LSSVR", "OnlineLSSVR", "FixedSizeLSSVR"]  # FixedSizeLSSVR: its home
 _BATCH, _WINDOW = _core.defaults()["lssvr"], _core.defaults()["online_lssvr"]
 
 
+def _is_number(value) -> bool:
+    """A JSON number (not a boolean, a string or null)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _warn_at_grid_edge(caller: str, results: dict, gamma: float, c: float) -> None:
     """An :class:`~etmpc.errors.EtmpcWarning` for each of gamma and c that the grid's least
     leave-one-out error put at the smallest or largest value of its axis (an axis of one value
-    is not searched and not warned about): the best may lie beyond the grid."""
-    for name, axis, value in (("gamma", "gammas", gamma), ("c", "cs", c)):
-        grid = results[axis]
+    is not searched and not warned about): the best may lie beyond the grid. It says how much the
+    last step along that axis gained, and for c at the top that noise-free data gain with c until
+    rounding stops them (a new user extended cs to 1e12 and was still warned)."""
+    scores = np.asarray(results["loo_mse"], dtype=float)
+    best_at = np.unravel_index(np.argmin(scores), scores.shape)
+    for axis_index, (name, axis, value) in enumerate((("gamma", "gammas", gamma), ("c", "cs", c))):
+        grid = np.asarray(results[axis], dtype=float)
         lo, hi = float(np.min(grid)), float(np.max(grid))
         if lo == hi or value not in (lo, hi):
             continue
         side, beyond = ("largest", "above") if value == hi else ("smallest", "below")
+        # the same row or column of the grid, at the axis' value next to the edge
+        along = scores[:, best_at[1]] if axis_index == 0 else scores[best_at[0], :]
+        order = np.argsort(grid)
+        inner = order[-2] if value == hi else order[1]
+        best = float(along[best_at[axis_index]])
+        ratio = float(along[inner]) / best if best > 0 else math.inf
+        hint = (
+            "; on noise-free data it falls with c until rounding stops it: stop extending where a held-out "
+            "error no longer improves"
+            if name == "c" and value == hi
+            else ""
+        )
         warnings.warn(
             f"{caller}: the best {name} = {value:g} is the {side} value of {axis}, the grid's edge; "
-            f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g}",
+            f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g} (there it is "
+            f"{ratio:.3g}× lower than at {name} = {grid[inner]:g}){hint}",
             EtmpcWarning,
             stacklevel=3,
         )
@@ -478,6 +502,12 @@ class OnlineLSSVR(ExpansionPredictor):
         ------
         InvalidArgumentError
             A bad row (the error names it); the model is then exactly as before.
+
+        Warns
+        -----
+        etmpc.errors.EtmpcWarning
+            More rows than the window holds: the first ones are dropped at once (a new user's
+            400 samples into the default window of 200 halved what it learned from).
         """
         X = as_matrix("X", X)
         Y_arr = to_float("Y", Y)
@@ -486,6 +516,13 @@ class OnlineLSSVR(ExpansionPredictor):
         single = self._target_kind("Y", Y_arr.ndim == 1)
         self._core.extend(X, np.ascontiguousarray(Y_arr.reshape(X.shape[0], -1)))
         self._single = single
+        if X.shape[0] > self.window:
+            warnings.warn(
+                f"OnlineLSSVR.extend: {X.shape[0]} rows into a window of {self.window}: it keeps the last "
+                f"{self.window} (pass window={X.shape[0]} to learn from all, or an LSSVR or FixedSizeLSSVR fit)",
+                EtmpcWarning,
+                stacklevel=2,
+            )
 
     def _target_kind(self, name: str, single: bool) -> bool:
         """``single`` (scalar targets), refused if it is not the kind this model started with."""
@@ -500,10 +537,11 @@ class OnlineLSSVR(ExpansionPredictor):
 
         ``EventTriggeredMPC.reset`` calls it before giving the learner its pre-training again.
         """
-        scale = input_divisors(self.input_scale)
+        scale = None if self.input_scale is None else real_vector("input_scale", self.input_scale).tolist()
         self._core = _core.OnlineLssvrModel(
-            self.window, str(self.kernel), float(self.gamma), float(self.c), scale, float(self.drift_tol)
-        )
+            self.window, str(self.kernel), real("gamma", self.gamma), real("c", self.c), scale,
+            real("drift_tol", self.drift_tol),
+        )  # fmt: skip
         self._single = None
 
     def refit(self) -> None:
@@ -615,6 +653,11 @@ class OnlineLSSVR(ExpansionPredictor):
             return est
         if not isinstance(X, list) or not isinstance(Y, list) or not 1 <= len(X) <= est.window:
             raise ModelFormatError(f"{where}: X and Y must be lists of 1 … {est.window} rows (the window)")
+        for name, rows in (("X", X), ("Y", Y)):
+            if not all(isinstance(r, list) and all(_is_number(v) for v in r) for r in rows):
+                raise ModelFormatError(f"{where}: {name} must be rows (lists) of numbers")
+        if single and any(len(r) != 1 for r in Y):
+            raise ModelFormatError(f"{where}: single_output is true, so each row of Y must hold one target")
         try:
             est.extend(X, np.asarray(Y, dtype=float)[:, 0] if single else Y)
         except (EtmpcError, ValueError, TypeError, IndexError) as exc:

@@ -60,7 +60,7 @@ def _series(result, values, prefix, names):
     return result.time[: len(values)], _names(prefix, values.shape[1], names)
 
 
-def states(ax, result, names=None, which=None):
+def states(ax, result, names=None, which=None, time_unit=None):
     """The states against the reference (dotted), over time.
 
     Parameters
@@ -69,6 +69,8 @@ def states(ax, result, names=None, which=None):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     names : sequence of str, optional
         n labels (default x0, x1, …).
     which : sequence of int, optional
@@ -78,11 +80,12 @@ def states(ax, result, names=None, which=None):
     for i in range(len(names)) if which is None else which:
         (line,) = ax.plot(t, result.states[:, i], label=names[i])
         ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
-    ax.set(xlabel=_time_label(result), title=f"states, {result.name} (dotted: reference)")
+    ylabel = names[which[0]] if which is not None and len(which) == 1 else "state"
+    ax.set(xlabel=_time_label(result, time_unit), ylabel=ylabel, title=f"states, {result.name} (dotted: reference)")
     ax.legend(fontsize=8)
 
 
-def inputs(ax, result, names=None):
+def inputs(ax, result, names=None, time_unit=None):
     """The applied inputs, held over each sample, with their bounds (dashed).
 
     Parameters
@@ -91,6 +94,8 @@ def inputs(ax, result, names=None):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     names : sequence of str, optional
         m labels (default u0, u1, …).
     """
@@ -100,11 +105,15 @@ def inputs(ax, result, names=None):
         for b in (result.u_min, result.u_max):
             if b is not None and np.isfinite(b[i]):
                 ax.axhline(b[i], color=line.get_color(), ls="--", lw=0.8)
-    ax.set(xlabel=_time_label(result), title=f"inputs, {result.name} (dashed: bounds)")
+    ax.set(
+        xlabel=_time_label(result, time_unit),
+        ylabel=names[0] if len(names) == 1 else "input",
+        title=f"inputs, {result.name} (dashed: bounds)",
+    )
     ax.legend(fontsize=8)
 
 
-def triggers(ax, result):
+def triggers(ax, result, time_unit=None):
     """The steps where the optimal control problem was solved, coloured by the rule that decided
     (:data:`RULE_COLOURS`), with each rule's count in the legend; the steps a trigger spent in its
     quiet region near r* (rule "quiet") are shaded.
@@ -115,6 +124,8 @@ def triggers(ax, result):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     """
     k = np.arange(len(result.triggered))
     t = result.time[: len(k)]
@@ -136,7 +147,8 @@ def triggers(ax, result):
             label=f"{rule} ({int(sel.sum())})",
         )
     ax.set(
-        xlabel=_time_label(result),
+        xlabel=_time_label(result, time_unit),
+        ylabel="solve",
         xlim=_span(result),
         yticks=[],
         ylim=(0, 1.4),
@@ -145,7 +157,7 @@ def triggers(ax, result):
     ax.legend(fontsize=7, ncol=2)
 
 
-def rule_sides(ax, result):
+def rule_sides(ax, result, time_unit=None):
     """The two sides of the rule that decided each step (``result.trigger_sides``), on a
     symmetric log scale: the left side (solid) and the right side (dashed); a step whose left
     side passes its right side solved. Each left-side marker has its rule's colour
@@ -166,6 +178,8 @@ def rule_sides(ax, result):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     """
     sides = np.asarray(result.trigger_sides, dtype=float)
     t = result.time[: len(sides)]
@@ -184,12 +198,13 @@ def rule_sides(ax, result):
                 label="left side < 0 (the rule holds)", gid="lhs:negative")  # fmt: skip
     magnitudes = np.abs(sides[np.isfinite(sides) & (sides != 0)])
     ax.set_yscale("symlog", linthresh=float(magnitudes.min()) if magnitudes.size else 1.0, linscale=0.3)
+    _thin_ticks(ax)
     title = f"rule sides, {result.name}: a solve where left > right"
-    ax.set(xlabel=_time_label(result), xlim=_span(result), title=title)
+    ax.set(xlabel=_time_label(result, time_unit), ylabel="rule side (symlog)", xlim=_span(result), title=title)
     ax.legend(fontsize=7, ncol=2)
 
 
-def prediction_error(ax, result):
+def prediction_error(ax, result, time_unit=None):
     """The measured prediction error e(k|s) = ‖x_k − x̂(k|s)‖, the disturbance bound in force (ε or
     γ, dashed) and the error the safety rule allows (dotted), on a log scale.
 
@@ -205,6 +220,8 @@ def prediction_error(ax, result):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     """
     t = result.time[: len(result.prediction_errors)]
     # An exact prediction (e = 0, as at a solve) has no place on a log scale: left out.
@@ -217,14 +234,15 @@ def prediction_error(ax, result):
         shown = np.where(allowed > 0, allowed, np.nan)[: len(t)]
         ax.semilogy(t, shown, color="C3", ls=":", lw=1, label="safety rule's threshold", gid="threshold")
     ax.set(
-        xlabel=_time_label(result),
+        xlabel=_time_label(result, time_unit),
+        ylabel="‖x − x̂‖",
         xlim=_span(result),
         title=f"prediction error, {result.name}: multi-step e(k|s) against the one-step bound",
     )
     ax.legend(fontsize=8)
 
 
-def disturbance(ax, result, names=None):
+def disturbance(ax, result, names=None, time_unit=None):
     """Each component of the true disturbance d_k = x_(k+1) − f(x_k, u_k) against the learner's
     prediction g(x_k, u_k) before its update (dashed).
 
@@ -234,6 +252,8 @@ def disturbance(ax, result, names=None):
         The axis to draw into.
     result : SimulationResult
         The run.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axis' label.
     names : sequence of str, optional
         n labels (default d0, d1, …).
     """
@@ -241,15 +261,45 @@ def disturbance(ax, result, names=None):
     for i in range(len(names)):
         (line,) = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
-    ax.set(xlabel=_time_label(result), title=f"disturbance and its prediction, {result.name}")
+    ax.set(xlabel=_time_label(result, time_unit), ylabel="d, g", title=f"disturbance and its prediction, {result.name}")
     ax.legend(fontsize=7, ncol=2)
 
 
-def _time_label(result):
-    """The time axis' label: the time t = k·dt with the sample time (in the system's time unit,
-    which etmpc does not know) where the system has one, else the step k."""
+def _time_label(result, time_unit=None):
+    """The time axis' label: the time t = k·dt with the sample time where the system has one (in
+    ``time_unit`` where given: etmpc does not know the system's), else the step k."""
     dt = getattr(result, "dt", None)
-    return "step k" if dt is None else f"t (dt = {dt:g})"
+    if dt is None:
+        return "step k"
+    return f"t (dt = {dt:g})" if time_unit is None else f"t [{time_unit}] (dt = {dt:g} {time_unit})"
+
+
+MAX_SYMLOG_TICKS = 9
+"""Most labelled ticks on a symlog axis: one per decade on both sides of 0 piles labels up."""
+
+
+def _thin_ticks(ax) -> None:
+    """Has the y axis label at most MAX_SYMLOG_TICKS of its locator's ticks in view (0 and both
+    ends among them), whatever the limits the figure ends with."""
+    from matplotlib.ticker import Locator, NullLocator
+
+    inner = ax.yaxis.get_major_locator()
+
+    class Thinned(Locator):
+        def __call__(self):
+            lo, hi = sorted(self.axis.get_view_interval())
+            ticks = [float(t) for t in inner() if lo <= t <= hi]
+            if len(ticks) <= MAX_SYMLOG_TICKS:
+                return ticks
+            step = -(-len(ticks) // (MAX_SYMLOG_TICKS - 2))
+            kept = set(ticks[::step]) | {ticks[0], ticks[-1]} | ({0.0} if 0.0 in ticks else set())
+            return sorted(kept)
+
+        def tick_values(self, vmin, vmax):
+            return inner.tick_values(vmin, vmax)
+
+    ax.yaxis.set_major_locator(Thinned())
+    ax.yaxis.set_minor_locator(NullLocator())
 
 
 def _span(result):
@@ -291,7 +341,7 @@ def _pyplot(path):
     return plt
 
 
-def plot_result(result, path=None, state_names=None, input_names=None):
+def plot_result(result, path=None, state_names=None, input_names=None, time_unit=None):
     """One run on one figure: states, inputs, solves with their rules, the rules' two sides,
     prediction error against its bound and, where a learner ran, the disturbance against its
     prediction.
@@ -308,6 +358,8 @@ def plot_result(result, path=None, state_names=None, input_names=None):
         n labels.
     input_names : sequence of str, optional
         m labels.
+    time_unit : str, optional
+        The unit of the system's ``dt`` (e.g. "s"), for the time axes' labels.
 
     Returns
     -------
@@ -327,13 +379,13 @@ def plot_result(result, path=None, state_names=None, input_names=None):
     heights = [1.6 if rows > 1 else 2.6] * rows + [2.6] * (panels - rows)
     fig, ax = plt.subplots(panels, 1, figsize=(9, sum(heights)), constrained_layout=True, height_ratios=heights)
     for i in range(rows):
-        states(ax[i], result, names, which=[i] if rows > 1 else None)
-    inputs(ax[rows], result, input_names)
-    triggers(ax[rows + 1], result)
-    rule_sides(ax[rows + 2], result)
-    prediction_error(ax[rows + 3], result)
+        states(ax[i], result, names, which=[i] if rows > 1 else None, time_unit=time_unit)
+    inputs(ax[rows], result, input_names, time_unit=time_unit)
+    triggers(ax[rows + 1], result, time_unit=time_unit)
+    rule_sides(ax[rows + 2], result, time_unit=time_unit)
+    prediction_error(ax[rows + 3], result, time_unit=time_unit)
     if learned:
-        disturbance(ax[rows + 4], result, [f"d({name})" for name in names])
+        disturbance(ax[rows + 4], result, [f"d({name})" for name in names], time_unit=time_unit)
     return _finish(fig, plt, path)
 
 
@@ -345,7 +397,7 @@ def _different_scales(values) -> bool:
     return size.size > 1 and bool(size.max() > 20 * size.min())
 
 
-def compare(results, path=None, state_names=None, input_names=None):
+def compare(results, path=None, state_names=None, input_names=None, time_unit=None):
     """Several runs overlaid: each state, each input and the cumulative number of solves, with
     each run's solves and closed-loop cost in the legend.
 
@@ -360,6 +412,8 @@ def compare(results, path=None, state_names=None, input_names=None):
         n labels.
     input_names : sequence of str, optional
         m labels.
+    time_unit : str, optional
+        The unit of the runs' ``dt`` (e.g. "s"), for the time axis' label.
 
     Returns
     -------
@@ -403,7 +457,7 @@ def compare(results, path=None, state_names=None, input_names=None):
         ax[i].set(ylabel=xs[i])
     for i in range(m):
         ax[n + i].set(ylabel=us[i])
-    labels = {_time_label(r) for r in results}
+    labels = {_time_label(r, time_unit) for r in results}
     # runs of other sample times share the axis in their own times: no one dt describes it
     ax[-1].set(ylabel="solves", xlabel=labels.pop() if len(labels) == 1 else "t (each run's own dt)")
     ax[0].legend(fontsize=8)

@@ -210,7 +210,7 @@ class SimulationResult:
             raise ModelFormatError(f"{where}: {exc}") from None
         return cls(**values)
 
-    def plot(self, path=None, state_names=None, input_names=None):
+    def plot(self, path=None, state_names=None, input_names=None, time_unit=None):
         """The run on one figure (see :func:`etmpc.plot.plot_result`).
 
         Parameters
@@ -221,6 +221,8 @@ class SimulationResult:
             n labels (default x0, x1, …).
         input_names : sequence of str, optional
             m labels (default u0, u1, …).
+        time_unit : str, optional
+            The unit of the system's ``dt`` (e.g. "s"), for the time axes' labels.
 
         Returns
         -------
@@ -229,7 +231,7 @@ class SimulationResult:
         """
         from .plot import plot_result
 
-        return plot_result(self, path, state_names, input_names)
+        return plot_result(self, path, state_names, input_names, time_unit)
 
     def closed_loop_cost(self) -> float:
         """The MPC's own cost along the run.
