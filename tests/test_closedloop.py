@@ -1040,6 +1040,81 @@ def test_a_learned_model_holds_a_steady_state_of_the_plant_to_its_own_accuracy()
     assert etmpc.terminal.equilibrium_threshold(ref) == pytest.approx(1.5e-6)  # no compensator: the search's own
 
 
+def test_a_least_squares_equilibrium_is_found_in_few_evaluations_and_is_scipys(monkeypatch):
+    # A learned model with noise holds no input exactly: Gauss–Newton then converges only linearly,
+    # and a trial's quadrotor spent 45 model evaluations per search creeping in the seventh digit.
+    from scipy.optimize import least_squares
+
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    Z, D = _actuator_mismatch_data(model, plant, n=200)
+    g = etmpc.OnlineLSSVR(window=200, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+    g.extend(Z, D + 1e-4 * np.random.default_rng(1).standard_normal(D.shape))
+    calls = []
+
+    class Counted(_Pendulum):
+        def f(self, x, u):
+            calls.append(1)
+            return super().f(x, u)
+
+    ref = np.array([0.5, 0.3])  # a turning pendulum: no input holds it, a least-squares one exists
+
+    def search():
+        calls.clear()
+        u, res, _ = etmpc.terminal._equilibrium_search(Counted(), ref, g, [-10], [10], [0.0], 1e-10, restarts=False)
+        return u, res, len(calls)
+
+    u, res, evaluations = search()
+
+    def residual(v):
+        return model.f(ref, v) + g.predict_one(np.r_[ref, v]) - ref
+
+    oracle = least_squares(residual, [0.0], bounds=([-10], [10]), xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    assert u == pytest.approx(oracle.x, rel=1e-6)
+    assert np.linalg.norm(res) <= np.linalg.norm(oracle.fun) * (1 + 1e-9)
+    assert evaluations <= 6
+    # the negative control: without the stop on a negligible predicted gain it keeps creeping
+    monkeypatch.setattr(etmpc.terminal, "STATIONARY_GAIN", 0.0)
+    assert search()[2] > evaluations
+
+
+def test_the_learners_accuracy_is_recomputed_every_few_updates_not_at_every_recentring(monkeypatch):
+    # A window's leave-one-out residuals cost O(W³): at every solve they took half of a trial
+    # quadrotor's step with u_ref="equilibrium".
+    from etmpc.terminal import EQUILIBRIUM_ACCURACY_REFRESH
+
+    model, plant = _Pendulum(), _Pendulum(gain=0.8)
+    r = np.array([0.5, 0.3])  # held by no input: every re-centring needs the accuracy
+
+    def run():
+        mpc = etmpc.MPC(model, horizon=10, Q=np.diag([10.0, 1.0]), R=[[0.1]], P=np.diag([100.0, 10.0]),
+                        u_min=[-10], u_max=[10], x_min=[-3, -10], x_max=[3, 10])  # fmt: skip
+        learner = etmpc.OnlineLSSVR(window=100, gamma=0.5, c=1e4, input_scale=[1, 2, 10])
+        ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=1), learner=learner,
+                                       pretrain=_actuator_mismatch_data(model, plant, n=100))  # fmt: skip
+        counted = []
+        loo = learner.loo_residuals
+
+        def counting():
+            counted.append(loo())
+            return counted[-1]
+
+        learner.loo_residuals = counting
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            etmpc.simulate(plant, ctrl, [0.0, 0.0], 60, r, u_ref="equilibrium")
+        cached = ctrl._accuracy_cache
+        assert cached[0] is learner and 0 <= learner.n_updates_ - cached[1] < EQUILIBRIUM_ACCURACY_REFRESH
+        return counted, cached
+
+    counted, cached = run()
+    assert 1 <= len(counted) <= 60 // EQUILIBRIUM_ACCURACY_REFRESH + 2
+    # what it keeps is the largest norm of the residuals it last computed
+    assert cached[2] == float(np.max(np.linalg.norm(counted[-1], axis=1))) > 0
+    # the negative control: refreshed at every update it is recomputed at nearly every step
+    monkeypatch.setattr(etmpc.controller, "EQUILIBRIUM_ACCURACY_REFRESH", 1)
+    assert len(run()[0]) >= 50
+
+
 def test_a_learned_equilibrium_input_tracks_a_held_set_point_without_offset():
     # θ* = 0.5 needs a holding torque, and the plant's actuator is 20 % weaker than the model's.
     # With u_ref = 0 the cost pulls the torque to zero (offset 0.26 rad); centred on the model's

@@ -28,7 +28,13 @@ from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Status
 from .safety import AssumptionChecks, SafetyDecision, SafetyRule
 from .simulation import SimulationResult
-from .terminal import _least_squares_equilibrium, default_terminal_controller, equilibrium_input
+from .terminal import (
+    EQUILIBRIUM_ACCURACY_REFRESH,
+    _least_squares_equilibrium,
+    compensator_accuracy,
+    default_terminal_controller,
+    equilibrium_input,
+)
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
 
@@ -268,6 +274,7 @@ class EventTriggeredMPC:
             learner.extend(Z, D)
             pretrain = (Z, D)
         self._pretrain = pretrain
+        self._accuracy_cache: tuple | None = None  # (g, its update count, its accuracy)
         self._recorded_constants = _resolved(constants, trigger)
         self._assumptions = AssumptionChecks(constants, trigger, self._safety)
         self._run: Run | None = None
@@ -419,6 +426,7 @@ class EventTriggeredMPC:
             self.learner.clear()
             if self._pretrain is not None:
                 self.learner.extend(*self._pretrain)
+        self._accuracy_cache = None
         warned = False
         if equilibrium and learned_model:
             # of the model the first solve predicts with (f alone while a learner has no data)
@@ -467,8 +475,24 @@ class EventTriggeredMPC:
         """The least-squares equilibrium (`terminal._least_squares_equilibrium`) of the MPC's model and box, to the
         learner's own accuracy."""
         mpc = self.mpc
-        accuracy = self._learner_data_error(loo=False) if learner is self.learner else None
-        return _least_squares_equilibrium(mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, accuracy)
+        return _least_squares_equilibrium(
+            mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, lambda: self._equilibrium_accuracy(learner)
+        )
+
+    def _equilibrium_accuracy(self, learner) -> float | None:
+        """g's error on its data for the equilibrium threshold: its leave-one-out residuals' largest
+        norm (`terminal.compensator_accuracy`), else, for the learner, its residuals' on the
+        pre-training; kept for EQUILIBRIUM_ACCURACY_REFRESH updates of g, since a window's
+        leave-one-out residuals cost O(W³) and re-centring happens at every solve."""
+        count = int(getattr(learner, "n_updates_", getattr(learner, "n_samples_", 0)))
+        cached = self._accuracy_cache
+        if cached is not None and cached[0] is learner and 0 <= count - cached[1] < EQUILIBRIUM_ACCURACY_REFRESH:
+            return cached[2]
+        value = compensator_accuracy(learner)
+        if value is None and learner is self.learner:
+            value = self._learner_data_error(loo=False)
+        self._accuracy_cache = (learner, count, value)
+        return value
 
     @property
     def last_decision(self):

@@ -27,7 +27,9 @@ __all__ = [
     "unicycle_terminal_controller",
     "equilibrium_input",
     "equilibrium_threshold",
+    "compensator_accuracy",
     "EQUILIBRIUM_TOLERANCE",
+    "EQUILIBRIUM_ACCURACY_REFRESH",
 ]
 
 
@@ -371,12 +373,16 @@ def equilibrium_input(
 
 def _least_squares_equilibrium(system, reference, learner, u_min, u_max, u0, accuracy) -> tuple[np.ndarray, str]:
     """The input that holds a learned model f + g at r* best, and what to warn where that is not
-    within the model's accuracy (:func:`equilibrium_threshold`; "" where it is): from ``u0``
+    within the model's accuracy (:func:`equilibrium_threshold`, with ``accuracy`` a number, None,
+    or a function giving one, called only where the input found is no exact equilibrium; "" where
+    it is): from ``u0``
     first (the last solve's input), then, only where that misses, restarted over the box (each
     search costs tens of model evaluations); from the box's points at once where u0 is None."""
     args = (system, reference, learner, u_min, u_max, u0, 1e-10)
     u, res, r = _equilibrium_search(*args, restarts=u0 is None)
-    threshold = equilibrium_threshold(r, learner, accuracy=accuracy)
+    if np.linalg.norm(res) <= equilibrium_threshold(r):  # an exact equilibrium: g's accuracy not needed
+        return u, ""
+    threshold = equilibrium_threshold(r, learner, accuracy=accuracy() if callable(accuracy) else accuracy)
     if np.linalg.norm(res) > threshold and u0 is not None:
         u, res, r = _equilibrium_search(*args)
     if not np.linalg.norm(res) > threshold:
@@ -412,9 +418,10 @@ def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10, accur
     tol : float, default 1e-10
         The search's tolerance (:func:`equilibrium_input`).
     accuracy : float, optional
-        g's error on its data where it has no leave-one-out residuals: a
-        :class:`~etmpc.FixedSizeLSSVR` keeps no samples, and :class:`~etmpc.EventTriggeredMPC`
-        passes the largest residual norm on its pre-training (as for its initial ε).
+        g's error on its data, in place of its leave-one-out residuals' largest norm
+        (:func:`compensator_accuracy`): a :class:`~etmpc.FixedSizeLSSVR` keeps no samples, and
+        :class:`~etmpc.EventTriggeredMPC` passes the largest residual norm on its pre-training
+        there (as for its initial ε), and otherwise the leave-one-out value it last computed.
 
     Returns
     -------
@@ -428,20 +435,31 @@ def equilibrium_threshold(reference, compensator=None, tol: float = 1e-10, accur
     """
     r = np.asarray(reference, dtype=float).reshape(-1)
     base = max(float(tol), EQUILIBRIUM_TOLERANCE) * (1.0 + float(np.linalg.norm(r)))
-    loo = getattr(compensator, "loo_residuals", None)
-    if compensator is not None and not callable(loo) and accuracy is not None:
-        if not (isinstance(accuracy, (int, float, np.integer, np.floating)) and 0 <= accuracy < math.inf):
+    if compensator is None:
+        return base
+    if accuracy is not None:
+        if isinstance(accuracy, bool) or not (
+            isinstance(accuracy, (int, float, np.integer, np.floating)) and 0 <= accuracy < math.inf
+        ):
             raise InvalidArgumentError(f"accuracy: must be a finite number >= 0, got {accuracy!r}")
         return base + float(accuracy)
+    return base + (compensator_accuracy(compensator) or 0.0)
+
+
+def compensator_accuracy(compensator) -> float | None:
+    """The largest norm of the compensator's leave-one-out residuals (``loo_residuals()``, as the
+    LSSVRs give them), or None where it has none (no such method, not fitted, fewer than two
+    samples, or non-finite residuals). For a window of W samples it costs O(W³)."""
+    loo = getattr(compensator, "loo_residuals", None)
     if compensator is None or not callable(loo) or getattr(compensator, "n_samples_", 2) < 2:
-        return base
+        return None
     try:
         res = np.asarray(loo(), dtype=float)
     except (AttributeError, RuntimeError, ValueError):  # not fitted: no accuracy to add
-        return base
+        return None
     if res.size == 0 or not np.all(np.isfinite(res)):
-        return base
-    return base + float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
+        return None
+    return float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
 
 
 def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, nu=None, restarts=True):
@@ -509,9 +527,14 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
             if not (np.all(np.isfinite(Bu)) and np.all(np.isfinite(res))):
                 break
             du = np.linalg.lstsq(Bu, -res, rcond=None)[0]
-            # a least-squares point (no exact equilibrium) leaves no step: backtracking to
-            # t = 1e-8 would only evaluate the model ~27 more times
-            if np.linalg.norm(np.clip(u + du, lo, hi) - u) <= STATIONARY_STEP * (1.0 + np.linalg.norm(u)):
+            # a least-squares point (no exact equilibrium) leaves no step, or one whose predicted
+            # gain is below rounding: backtracking to t = 1e-8 would only evaluate the model ~27
+            # more times (a trial's quadrotor: 69 evaluations per search, all but a few there)
+            step = np.clip(u + du, lo, hi) - u
+            gain = float(res @ res - np.sum((res + Bu @ step) ** 2))
+            if np.linalg.norm(step) <= STATIONARY_STEP * (1.0 + np.linalg.norm(u)) or gain <= STATIONARY_GAIN * (
+                res @ res
+            ):
                 break
             t, improved = 1.0, False
             while t > 1e-8:
@@ -544,6 +567,21 @@ def _equilibrium_search(system, reference, compensator, u_min, u_max, u0, tol, n
 STATIONARY_STEP = 1e-12
 """The equilibrium search stops where its Gauss–Newton step (clipped to the box) is below this
 fraction of 1 + ‖u‖: a least-squares input, where the model holds none exactly."""
+
+STATIONARY_GAIN = 1e-6
+"""... or where the step's predicted decrease of ‖f̂(r*, u) − r*‖² (the linearised model's) is
+below this fraction of it (‖f̂(r*, u) − r*‖ would fall by less than 5·10⁻⁷ of itself): the
+Gauss–Newton search converges only linearly to a least-squares input, and a trial's quadrotor
+(two thrusts, six states, a learned g) took 45 model evaluations per search creeping in the
+seventh digit, in 3·10⁻⁹ steps of u. Towards an exact equilibrium the predicted decrease is
+nearly all of it, so this never stops that search early."""
+
+
+EQUILIBRIUM_ACCURACY_REFRESH = 25
+"""Updates of a learner after which :class:`~etmpc.EventTriggeredMPC` recomputes its accuracy for
+the equilibrium threshold (:func:`compensator_accuracy`), instead of at every re-centring: for a
+window of 600 the leave-one-out residuals cost 7–15 ms, half of a trial quadrotor's step with
+u_ref="equilibrium", and their largest norm moves little over a few dozen samples."""
 
 
 def _input_count(system, u_min, u_max, u0, nu) -> int:
