@@ -194,3 +194,23 @@ def test_a_learned_bound_passed_before_any_measured_error_names_the_initial_eps_
     (m,) = [m for m in found if "one-step error" in m]
     assert ctrl.assumption_violations["bound"] == 1 and "estimated from the errors measured so far" in m
     assert "before any error was measured" not in m
+
+
+def test_a_state_just_outside_the_box_is_not_printed_as_its_bound():
+    # A trial's quadrotor read "x[5] = 6 outside [-6, 6]" for θ̇ = 6.0000358.
+    from types import SimpleNamespace
+
+    from etmpc.safety import AssumptionChecks, SafetyRule
+
+    box = (np.array([-1.0, -6.0]), np.array([1.0, 6.0]))
+    consts = SimpleNamespace(x_min=box[0], x_max=box[1], lfhat=1.0, w=2.0, kappa_rel=1e-2)
+    rule = SafetyRule(on=True, box=box, threshold="measured", constants=consts, horizon=5)
+    checks = AssumptionChecks(consts, SimpleNamespace(bound=0.1), rule)
+    for x, shown in (
+        ([0.0, 6.0000358], "x[1] = 6.0000358 outside [-6, 6]"),
+        ([0.0, 7.5], "x[1] = 7.5 outside [-6, 6]"),
+    ):
+        run = SimpleNamespace(violations={}, states=[np.zeros(2)])
+        with pytest.warns(AssumptionWarning) as record:
+            checks.check_box(run, np.array(x))
+        assert shown in str(record[0].message) and run.violations == {"box": 0}

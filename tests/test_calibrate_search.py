@@ -63,6 +63,35 @@ def test_a_count_that_falls_by_a_few_solves_before_a_jump_is_not_monotone():
     assert n == 6 and "not monotone in κ (6 solves at κ" in str(w.message) and "but 2 at the larger κ" in str(w.message)
 
 
+def test_a_kappa_whose_count_costs_far_more_than_the_cheapest_trial_says_so():
+    """A new user's quadrotor: the nominal controller's calibrated κ met its count at 1.99× the
+    periodic MPC's cost, silently. Here a plant with half the model's input gain, and no terminal
+    feedback once a plan is spent: one solve in 40 steps costs 2.2× a solve per step. The
+    warning's ratio is recomputed from the runs; the negative control is a target whose run costs
+    about what the cheapest does."""
+    plant = etmpc.LinearSystem([[1.0, 0.1], [0.0, 1.0]], [0.0025, 0.05])
+
+    def make_every(every_of_kappa):
+        def make(kappa):
+            trigger = etmpc.PeriodicTrigger(every=every_of_kappa(kappa))
+            return etmpc.EventTriggeredMPC(MPC, trigger, safety=False, terminal_controller=lambda x: np.zeros(1))
+
+        return make
+
+    x0 = [1.0, 0.5]
+    make = make_every(lambda k: 1 if k < 1e-5 else 40)  # a solve per step below 1e-5, then one in 40
+    with pytest.warns(CalibrationWarning) as caught:
+        kappa, n = etmpc.calibrate_kappa(make, plant, x0, 40, [0, 0], target=1, full_output=True)
+    (w,) = [w for w in caught if "that of the cheapest trial" in str(w.message)]
+    cost = {k: etmpc.simulate(plant, make(k), x0, 40, [0, 0]).closed_loop_cost() for k in (kappa, 1e-30)}
+    assert n == 1 and cost[kappa] > 1.5 * cost[1e-30]
+    assert f"{cost[kappa] / cost[1e-30]:.3g}× that of the cheapest trial" in str(w.message)
+    # the negative control: every second step costs about what every step does
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CalibrationWarning)
+        etmpc.calibrate_kappa(make_every(lambda k: 1 if k < 1e-5 else 2), plant, x0, 40, [0, 0], target=20)
+
+
 def lost_below(threshold, every_lost=8, box_lost=1e-9):
     """Periodic controllers whose runs below κ = ``threshold`` end outside their safety box (a box
     of ±``box_lost`` around r* that a run from (1, 0) does not reach in 40 steps: the plant lost,

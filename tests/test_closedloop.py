@@ -708,6 +708,21 @@ def test_every_panel_has_a_y_label_and_the_time_unit_when_given():
         dataclasses.replace(res, states=res.states * [1, 100, 1]), state_names=["x", "y", "z"]
     )
     assert [a.get_ylabel() for a in many.axes[:3]] == ["x", "y", "z"]
+    # more than MAX_STATES_PER_PANEL states of one scale: a panel each too (a trial's quadrotor)
+    tiled = {k: np.tile(getattr(res, k), 2) for k in ("states", "reference", "disturbance", "disturbance_predicted")}
+    six = dataclasses.replace(res, **tiled)
+    assert len(etmpc.plot.plot_result(six).axes) == 6 + 5
+    # legends beside their panels, covering no data
+    for a in fig.axes:
+        fig.canvas.draw()
+        box, frame = a.get_legend().get_window_extent(), a.get_window_extent()
+        assert box.x0 >= frame.x1, a.get_title()
+    # a safety threshold of 0 (no place on the log scale) is marked along the panel's bottom
+    assert "threshold:zero" not in [ln.get_gid() for ln in fig.axes[4].get_lines()]  # none in this run
+    threshold = res.safety_threshold.copy()
+    threshold[[2, 5]] = 0.0
+    x, _ = by_gid(dataclasses.replace(res, safety_threshold=threshold).plot().axes[4], "threshold:zero")
+    np.testing.assert_array_equal(x, res.time[[2, 5]])
     # the symlog panel labels a few ticks, not one per decade on both sides of 0
     sides = res.trigger_sides.copy()
     have = np.flatnonzero(np.isfinite(sides[:, 0]))

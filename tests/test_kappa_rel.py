@@ -152,6 +152,9 @@ def test_the_default_solves_within_twice_the_calibrated_count_and_the_old_defaul
     s = systems[name]
     with warnings.catch_warnings():
         warnings.simplefilter("error", etmpc.errors.CalibrationWarning)  # the target is met
+        # (what the count costs is said apart: the nominal pendulum's calibrated run costs 3.9× its
+        # cheapest trial's; tests/test_calibrate_search.py tests that warning)
+        warnings.filterwarnings("ignore", "calibrate_kappa: the run of κ", etmpc.errors.CalibrationWarning)
         kappa, calibrated = etmpc.calibrate_kappa(
             lambda k: s.controller(kind, kappa=k), s.plant, s.x0, s.steps, s.ref, target=0.25, full_output=True
         )

@@ -108,6 +108,11 @@ def test_the_plot_draws_each_front(tmp_path):
         xs, ys = lines[f"{name} (front)"].get_data()
         np.testing.assert_array_equal(xs, [p["triggers"] for p in front])
         np.testing.assert_array_equal(ys, [p["closed_loop_cost"] for p in front])
+        # a front of one point (the periodic controller's) is drawn as a marker
+        assert (lines[f"{name} (front)"].get_marker() == "o") == (len(front) == 1)
+    # every point carries its κ
+    labels = sorted(t.get_text() for t in ax.texts)
+    assert labels == sorted(f"{p['kappa']:.0e}" for pts in t.points.values() for p in pts)
     t.plot(tmp_path / "t.png")
     assert (tmp_path / "t.png").stat().st_size > 0
 

@@ -204,11 +204,11 @@ def test_tune_warns_when_the_best_value_is_at_the_grids_edge_and_not_inside():
     (message,) = [str(w.message) for w in record]
     assert message.startswith(
         "LSSVR.tune: the best c = 1e+08 is the largest value of cs, the grid's edge; "
-        "the leave-one-out error may be lower beyond it: extend cs above 1e+08 (there it is "
+        "the leave-one-out error may be lower beyond it: extend cs above 1e+08 (at c = 1e+08 it is "
     )
     # the gain of the last step, recomputed from the grid: γ = 0.3's row, c = 1e4 against 1e8
     mse = best.tune_results_["loo_mse"]
-    assert f"{mse[1, 1] / mse[1, 2]:.3g}× lower than at c = 10000)" in message
+    assert f"{mse[1, 1] / mse[1, 2]:.3g}× lower than at 10000)" in message
     assert "on noise-free data it falls with c" in message
     assert record[0].filename == __file__  # the caller's line
     # noisy targets: both inside, no warning; nor for an axis of one value

@@ -230,7 +230,7 @@ def test_a_tuned_window_warns_when_the_best_value_is_at_the_grids_edge_and_not_i
     (message,) = [str(r.message) for r in record]
     assert message.startswith(
         "OnlineLSSVR.tune: the best c = 1e+08 is the largest value of cs, the grid's edge; "
-        "the leave-one-out error may be lower beyond it: extend cs above 1e+08 (there it is "
+        "the leave-one-out error may be lower beyond it: extend cs above 1e+08 (at c = 1e+08 it is "
     )
     assert record[0].filename == __file__
     with warnings.catch_warnings():
@@ -327,6 +327,12 @@ def test_a_damaged_window_file_is_refused_by_the_field_it_gets_wrong(tmp_path):
         path.write_text(json.dumps(doc))
         with pytest.raises(etmpc.errors.ModelFormatError, match=message), _case(name):
             etmpc.OnlineLSSVR.load(path)
+    etmpc.LSSVR(c=1e3).fit(np.linspace(0, 1, 12)[:, None], np.linspace(0, 1, 12)).save(path)
+    with pytest.raises(etmpc.errors.ModelFormatError, match=r"holds an etmpc.LSSVR: load it with etmpc.LSSVR.load"):
+        etmpc.OnlineLSSVR.load(path)
+    w.save(path)
+    with pytest.raises(etmpc.errors.ModelFormatError, match=r"holds an etmpc.OnlineLSSVR: load it with"):
+        etmpc.LSSVR.load(path)
     path.write_text("not json")
     with pytest.raises(etmpc.errors.ModelFormatError, match="not a saved etmpc OnlineLSSVR"):
         etmpc.OnlineLSSVR.load(path)

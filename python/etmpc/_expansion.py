@@ -93,6 +93,14 @@ def read_json(path, kind: str = "model"):
         raise InvalidArgumentError(f"path: cannot read {os.fspath(path)!r} ({exc.strerror or exc})") from None
 
 
+def saved_as(doc) -> str:
+    """Where a file holds another etmpc model, what to load it with (else "")."""
+    kind = doc.get("format") if isinstance(doc, dict) else None
+    if isinstance(kind, str) and kind.startswith("etmpc.") and kind[6:].isidentifier():
+        return f" (it holds an {kind}: load it with {kind}.load)"
+    return ""
+
+
 def check_features(X, model, owner: str) -> np.ndarray:
     """X as a float matrix with the fitted model's number of features (sklearn's message)."""
     X = as_matrix("X", X)
@@ -287,7 +295,7 @@ class FittedExpansion(ExpansionPredictor, RegressorBase):
         doc = read_json(path)
         kind = cls._FILE_FORMAT.removeprefix("etmpc.")
         if not isinstance(doc, dict) or doc.get("format") != cls._FILE_FORMAT or "model" not in doc:
-            raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc {kind} model")
+            raise ModelFormatError(f"path: {os.fspath(path)!r} is not a saved etmpc {kind} model{saved_as(doc)}")
         single = doc.get("single_output", False)
         if not isinstance(single, bool):
             raise ModelFormatError(f"path: {os.fspath(path)!r}: single_output must be true or false, got {single!r}")

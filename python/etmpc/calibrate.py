@@ -161,7 +161,10 @@ def calibrate_kappa(
         given = given[np.isfinite(given) & (given > 0)]
         running = float(np.median(given)) if given.size else math.nan
         lost = _lost(res.states[-1], ctrl) or len(res.triggered) < steps
-        t = _Trial(10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running, lost)
+        cost = float(res.closed_loop_cost()) if len(res.triggered) else math.nan
+        t = _Trial(
+            10**log10_kappa, log10_kappa, int(res.triggered.sum()), _rule_counts(res), broken, running, lost, cost
+        )
         trials.append(t)
         return t
 
@@ -213,7 +216,33 @@ def calibrate_kappa(
     best = min(reversed(kept), key=lambda t: abs(t.count - target))
     if not done(best) or best.lost:
         warnings.warn(_calibration_failure(kept, target, jump, trials), CalibrationWarning, stacklevel=2)
+    costly = _costly(best, kept)
+    if costly:
+        warnings.warn(costly, CalibrationWarning, stacklevel=2)
     return (best.kappa, best.count) if full_output else best.kappa
+
+
+CALIBRATION_COST_EXCESS = 0.5
+"""calibrate_kappa warns where the κ it returns gave a run costing more than this fraction above
+the cheapest trial that kept the plant: the count target was met by letting the plant drift (a
+trial's quadrotor: its nominal controller's calibrated run cost 1.99× its periodic MPC's)."""
+
+
+def _costly(best: _Trial, kept: list) -> str:
+    """Why the returned κ's run costs much more than the cheapest trial's, or ""."""
+    costs = [t for t in kept if math.isfinite(t.cost) and not t.lost]
+    if not costs or not math.isfinite(best.cost):
+        return ""
+    cheapest = min(costs, key=lambda t: t.cost)
+    if not best.cost > (1 + CALIBRATION_COST_EXCESS) * cheapest.cost > 0:
+        return ""
+    return (
+        f"calibrate_kappa: the run of κ = {best.kappa:.3g} ({best.count} solves) cost {best.cost:.4g}, "
+        f"{best.cost / cheapest.cost:.3g}× that of the cheapest trial (κ = {cheapest.kappa:.3g}, {cheapest.count} "
+        "solves): its count was reached by letting the plant drift on stale plans (a quiet region or bound too "
+        "large for this plant, e.g. γ = max‖d‖ against a small box); check the run's cost against a periodic "
+        "MPC's, and raise the target or give a tighter bound (a learner's ε)"
+    )
 
 
 def _lost(x_end, ctrl) -> bool:
@@ -277,6 +306,8 @@ class _Trial:
     """The median bound the run gave its trigger (γ, or the learner's running ε)."""
     lost: bool = False
     """The run ended outside the controller's safety box (or not finite)."""
+    cost: float = math.nan
+    """The run's closed-loop cost (SimulationResult.closed_loop_cost)."""
 
 
 @dataclass(frozen=True)
@@ -502,7 +533,8 @@ class Tradeoff:
         }
 
     def plot(self, path=None):
-        """The points and fronts of every controller: mean solves against mean closed-loop cost.
+        """The points and fronts of every controller: mean solves against mean closed-loop cost,
+        each point labelled with its κ.
 
         Parameters
         ----------
@@ -516,10 +548,15 @@ class Tradeoff:
         fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
         for i, (name, pts) in enumerate(self.points.items()):
             ok = [p for p in pts if math.isfinite(p["closed_loop_cost"])]
-            ax.scatter([p["triggers"] for p in ok], [p["closed_loop_cost"] for p in ok], s=12, color=f"C{i}", alpha=0.5)
+            ax.scatter([p["triggers"] for p in ok], [p["closed_loop_cost"] for p in ok], s=12, color=f"C{i}", alpha=0.5,
+                       gid=f"points:{name}")  # fmt: skip
+            for p in ok:  # each point's κ, so that a reader can pick one off the figure
+                ax.annotate(f"{p['kappa']:.0e}", (p["triggers"], p["closed_loop_cost"]), fontsize=6, color=f"C{i}",
+                            xytext=(3, 3), textcoords="offset points")  # fmt: skip
             fr = self.fronts[name]
+            # a front of one point is a marker (a step line through one point draws nothing)
             ax.step([p["triggers"] for p in fr], [p["closed_loop_cost"] for p in fr], where="post", color=f"C{i}",
-                    label=f"{name} (front)")  # fmt: skip
+                    marker="o" if len(fr) == 1 else None, label=f"{name} (front)", gid=f"front:{name}")  # fmt: skip
         ax.set(xlabel=f"solves in {self.steps} steps (mean over starts)", ylabel="closed-loop cost (mean)")
         ax.set_title("closed-loop cost against solves over κ")
         ax.legend(fontsize=8)

@@ -33,6 +33,7 @@ from ._expansion import (
     input_divisors,
     read_json,
     real,
+    saved_as,
     squeeze,
     write_json,
 )
@@ -77,8 +78,8 @@ def _warn_at_grid_edge(caller: str, results: dict, gamma: float, c: float) -> No
         )
         warnings.warn(
             f"{caller}: the best {name} = {value:g} is the {side} value of {axis}, the grid's edge; "
-            f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g} (there it is "
-            f"{ratio:.3g}× lower than at {name} = {grid[inner]:g}){hint}",
+            f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g} (at {name} = "
+            f"{value:g} it is {ratio:.3g}× lower than at {grid[inner]:g}){hint}",
             EtmpcWarning,
             stacklevel=3,
         )
@@ -635,7 +636,7 @@ class OnlineLSSVR(ExpansionPredictor):
         where = f"path: {os.fspath(path)!r}"
         doc = read_json(path, "OnlineLSSVR")
         if not isinstance(doc, dict) or doc.get("format") != cls._FILE_FORMAT:
-            raise ModelFormatError(f"{where} is not a saved etmpc OnlineLSSVR")
+            raise ModelFormatError(f"{where} is not a saved etmpc OnlineLSSVR{saved_as(doc)}")
         params, single = doc.get("params"), doc.get("single_output")
         names = ("window", "kernel", "gamma", "c", "input_scale", "drift_tol")
         if not isinstance(params, dict) or set(params) != set(names):

@@ -82,7 +82,7 @@ def states(ax, result, names=None, which=None, time_unit=None):
         ax.axhline(result.reference[i], color=line.get_color(), ls=":", lw=1)
     ylabel = names[which[0]] if which is not None and len(which) == 1 else "state"
     ax.set(xlabel=_time_label(result, time_unit), ylabel=ylabel, title=f"states, {result.name} (dotted: reference)")
-    ax.legend(fontsize=8)
+    _legend(ax)
 
 
 def inputs(ax, result, names=None, time_unit=None):
@@ -110,7 +110,7 @@ def inputs(ax, result, names=None, time_unit=None):
         ylabel=names[0] if len(names) == 1 else "input",
         title=f"inputs, {result.name} (dashed: bounds)",
     )
-    ax.legend(fontsize=8)
+    _legend(ax)
 
 
 def triggers(ax, result, time_unit=None):
@@ -154,7 +154,7 @@ def triggers(ax, result, time_unit=None):
         ylim=(0, 1.4),
         title=f"solves, {result.name}: {int(result.triggered.sum())} of {len(k)}",
     )
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax)
 
 
 def rule_sides(ax, result, time_unit=None):
@@ -201,7 +201,7 @@ def rule_sides(ax, result, time_unit=None):
     _thin_ticks(ax)
     title = f"rule sides, {result.name}: a solve where left > right"
     ax.set(xlabel=_time_label(result, time_unit), ylabel="rule side (symlog)", xlim=_span(result), title=title)
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax)
 
 
 def prediction_error(ax, result, time_unit=None):
@@ -233,13 +233,18 @@ def prediction_error(ax, result, time_unit=None):
     if allowed is not None and np.any(np.isfinite(allowed) & (allowed > 0)):
         shown = np.where(allowed > 0, allowed, np.nan)[: len(t)]
         ax.semilogy(t, shown, color="C3", ls=":", lw=1, label="safety rule's threshold", gid="threshold")
+    if allowed is not None and np.any(allowed[: len(t)] == 0):
+        # a threshold of 0 has no place on a log scale: marked along the axis' bottom edge
+        zero = allowed[: len(t)] == 0
+        ax.plot(t[zero], np.full(int(zero.sum()), 0.02), "|", color="C3", ms=6, transform=ax.get_xaxis_transform(),
+                label="safety threshold 0 (no error allowed)", gid="threshold:zero")  # fmt: skip
     ax.set(
         xlabel=_time_label(result, time_unit),
         ylabel="‖x − x̂‖",
         xlim=_span(result),
         title=f"prediction error, {result.name}: multi-step e(k|s) against the one-step bound",
     )
-    ax.legend(fontsize=8)
+    _legend(ax)
 
 
 def disturbance(ax, result, names=None, time_unit=None):
@@ -262,7 +267,13 @@ def disturbance(ax, result, names=None, time_unit=None):
         (line,) = ax.plot(t, result.disturbance[:, i], lw=2, label=f"true {names[i]}")
         ax.plot(t, result.disturbance_predicted[:, i], "--", color=line.get_color(), label=f"predicted {names[i]}")
     ax.set(xlabel=_time_label(result, time_unit), ylabel="d, g", title=f"disturbance and its prediction, {result.name}")
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax)
+
+
+def _legend(ax) -> None:
+    """The panel's legend beside it, right of the axes, so that it covers no data (the figure's
+    constrained layout narrows the axes to make room)."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _time_label(result, time_unit=None):
@@ -306,6 +317,10 @@ def _span(result):
     """The run's time axis, from its first to its last state."""
     return float(result.time[0]), float(result.time[len(result.states) - 1])
 
+
+MAX_STATES_PER_PANEL = 4
+"""More states than this get a panel each in :func:`plot_result` (six states of mixed units on one
+axis were unreadable), as do states whose magnitudes differ by more than 20×."""
 
 #: Line styles that tell overlaid runs apart where their lines coincide.
 _STYLES = ("-", "--", "-.", ":")
@@ -365,8 +380,9 @@ def plot_result(result, path=None, state_names=None, input_names=None, time_unit
     -------
     matplotlib.figure.Figure or None
         The figure when no ``path`` is given: the states (one panel, or one per state where
-        their magnitudes differ by more than 20×), inputs, solves, rule sides, prediction error
-        and, after learning, the disturbance.
+        there are more than :data:`MAX_STATES_PER_PANEL` or their magnitudes differ by more than
+        20×), inputs, solves, rule sides, prediction error and, after learning, the disturbance;
+        each panel's legend beside it.
     """
     _check_path(path)
     n = result.states.shape[1]
@@ -374,7 +390,8 @@ def plot_result(result, path=None, state_names=None, input_names=None, time_unit
     _names("u", result.inputs.shape[1], input_names)  # checked before a figure exists
     plt = _pyplot(path)
     learned = bool(np.any(result.disturbance_predicted != 0))
-    rows = n if _different_scales(np.vstack([result.states, result.reference])) else 1
+    many = n > MAX_STATES_PER_PANEL
+    rows = n if many or _different_scales(np.vstack([result.states, result.reference])) else 1
     panels = rows + (5 if learned else 4)
     heights = [1.6 if rows > 1 else 2.6] * rows + [2.6] * (panels - rows)
     fig, ax = plt.subplots(panels, 1, figsize=(9, sum(heights)), constrained_layout=True, height_ratios=heights)

@@ -150,8 +150,9 @@ class SafetyRule:
             "from r* to the safety box's nearest face, so the margin (m − bound)/L_f̂ allows no prediction error "
             "near r* and the safety rule solves at every step outside the quiet region (a periodic MPC there). "
             "The bound counts along every state's axis, the distance along the narrowest: pass a smaller bound "
-            "(a learner's ε), a wider safety_box, safety_threshold='measured', or write the model in states "
-            "scaled to the box (each divided by its half-width) so that both are measured alike"
+            "(a learner's ε), a wider safety_box, or write the model in states scaled to the box (each divided by "
+            "its half-width) so that both are measured alike; safety_threshold='measured' checks the drift from "
+            "the plan instead of the box's margin (a plant may sag far on a stale plan under it: check the run)"
         )
 
     def check(self, run, x, e: float, quiet: bool, bound):
@@ -188,8 +189,9 @@ class SafetyRule:
             f"x[{i}] = {side}[{i}] = {(lo if side == 'x_min' else hi)[i]:.4g} (distance {gaps[face]:.4g}, at step "
             f"{len(run.states) - 1}), where (m − bound)/L_f̂ allows no prediction error: it solves at every step while "
             "the state stays there, whatever κ, and a re-solve does not move it away if it is where the MPC "
-            "settles (e.g. a nominal model's offset). Pass a wider safety_box, a smaller bound (a learner's ε), or "
-            "safety_threshold='measured'",
+            "settles (e.g. a nominal model's offset). Pass a smaller bound (a learner's ε) or a wider safety_box; "
+            "safety_threshold='measured' stops these solves too, but it checks the drift from the plan, not the "
+            "box: a plant may sag far on a stale plan under it (check the run)",
             EtmpcWarning,
             stacklevel=6,  # the caller of simulate
         )
@@ -278,9 +280,13 @@ class AssumptionChecks:
         k = len(run.states) - 1
         run.violations["box"] = k
         i = int(np.argmax(outside)) % len(x)
+        # four digits, unless they would print a value just outside as a bound (6 outside [-6, 6])
+        digits = 4 if f"{x[i]:.4g}" not in (f"{lo[i]:.4g}", f"{hi[i]:.4g}") else 10
+        value, low, high = (f"{v:.{digits}g}" for v in (x[i], lo[i], hi[i]))
         warnings.warn(
             f"assumption failed at step {k}: the state is outside the box the constants were computed over (x[{i}] = "
-            f"{x[i]:.4g} outside [{lo[i]:.4g}, {hi[i]:.4g}]); L_f, L_V, L_c and so the rules (19)–(21) and the quiet "
+            f"{value} outside [{low}, {high}], by {float(np.max(outside)):.3g}); L_f, L_V, L_c and so "
+            "the rules (19)–(21) and the quiet "
             "region hold only inside it"
             + (
                 " (the safety rule solves while the state is outside: rule 'left_box')"
