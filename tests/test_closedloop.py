@@ -343,6 +343,15 @@ def test_closed_loop_cost_is_the_mpcs_own_cost_along_the_run():
     hand += e[-1] @ np.eye(3) @ e[-1]
     assert res.summary()["closed_loop_cost"] == pytest.approx(hand, rel=1e-12)
     assert res.summary()["tracking_cost"] == pytest.approx(float(np.sum(e**2)), rel=1e-12)
+    # centred on another input (a trial compared runs whose u_ref differed): by hand as well
+    u0 = np.array([0.3, -0.1])
+    shifted = sum((res.inputs[k] - u0) @ (0.5 * np.eye(2)) @ (res.inputs[k] - u0) for k in range(s.steps))
+    moved = hand - sum(res.inputs[k] @ (0.5 * np.eye(2)) @ res.inputs[k] for k in range(s.steps)) + shifted
+    assert res.closed_loop_cost(u_ref=u0) == pytest.approx(moved, rel=1e-12)
+    assert res.closed_loop_cost(u_ref=np.zeros(2)) == pytest.approx(hand, rel=1e-12)
+    for bad in ([0.3], [np.nan, 0.0]):
+        with pytest.raises(etmpc.InvalidArgumentError, match="^u_ref:"):
+            res.closed_loop_cost(u_ref=bad)
 
 
 def runaway(safety):

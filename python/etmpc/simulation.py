@@ -233,8 +233,15 @@ class SimulationResult:
 
         return plot_result(self, path, state_names, input_names, time_unit)
 
-    def closed_loop_cost(self) -> float:
+    def closed_loop_cost(self, u_ref=None) -> float:
         """The MPC's own cost along the run.
+
+        Parameters
+        ----------
+        u_ref : array_like of shape (m,), optional
+            The input the cost is centred on, in place of the run's own (``self.u_ref``, per
+            step). Runs whose controllers held r* with different inputs (a nominal model's
+            equilibrium against a learned one's) compare only on one: pass the plant's.
 
         Returns
         -------
@@ -245,13 +252,17 @@ class SimulationResult:
         Raises
         ------
         InvalidArgumentError
-            A result made without the weights.
+            A result made without the weights, or a ``u_ref`` of the wrong length or not finite.
         """
         if self.Q is None:
             raise InvalidArgumentError("closed_loop_cost: this result has no weights (Q, R, P)")
         err = self.states - self.reference
         steps = len(self.inputs)
-        du = self.inputs - (0.0 if self.u_ref is None else self.u_ref)
+        if u_ref is not None:
+            centre = finite_vector("u_ref", u_ref, self.inputs.shape[1], "inputs")
+        else:
+            centre = 0.0 if self.u_ref is None else self.u_ref
+        du = self.inputs - centre
         stage = sum(err[k] @ self.Q @ err[k] + du[k] @ self.R @ du[k] for k in range(steps))
         # the terminal weight only on a final state after the last input (a partial run has none)
         terminal = err[steps] @ self.P @ err[steps] if len(self.states) > steps else 0.0
