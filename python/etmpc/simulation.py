@@ -259,10 +259,9 @@ class SimulationResult:
         err = self.states - self.reference
         steps = len(self.inputs)
         if u_ref is not None:
-            centre = finite_vector("u_ref", u_ref, self.inputs.shape[1], "inputs")
+            du = self.inputs - finite_vector("u_ref", u_ref, self.inputs.shape[1], "inputs")
         else:
-            centre = 0.0 if self.u_ref is None else self.u_ref
-        du = self.inputs - centre
+            du = self.inputs - (0.0 if self.u_ref is None else self.u_ref)
         stage = sum(err[k] @ self.Q @ err[k] + du[k] @ self.R @ du[k] for k in range(steps))
         # the terminal weight only on a final state after the last input (a partial run has none)
         terminal = err[steps] @ self.P @ err[steps] if len(self.states) > steps else 0.0

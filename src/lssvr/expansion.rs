@@ -175,7 +175,7 @@ impl<'a> Expansion<'a> {
     /// (what a second-order model needs per stage; as [`Self::jacobian`] and
     /// [`Self::weighted_hessian`]). In scaled coordinates a = s(z), with vᵢ = a − cᵢ,
     /// ∂gⱼ/∂aₖ = Σᵢ gᵢ αᵢⱼ vᵢₖ and ∇² yᵀg = Σᵢ wᵢ (oᵢ vᵢvᵢᵀ + sᵢ I), wᵢ = Σⱼ yⱼ αᵢⱼ
-    /// ([`simd::derivative_sums`]); the scaling divides entry (a, b) by scaleₐ·scale_b.
+    /// (`simd::derivative_sums`); the scaling divides entry (a, b) by scaleₐ·scale_b.
     pub fn derivatives(&self, z: &[f64], y: Option<&[f64]>) -> Result<(Vec<f64>, Option<Vec<f64>>)> {
         self.check_point("x", z)?;
         if let Some(y) = y {

@@ -95,6 +95,10 @@ pub fn derivative_sums<'a>(
     }
 }
 
+/// Outputs up to which [`derivative_sums`] skips those without weight on a block (on the stack;
+/// wider models sum every output).
+const MAX_SKIPPED_OUTPUTS: usize = 16;
+
 /// Eight partial sums of a dot product, reduced once after the last block.
 type Lanes = [f64; 8];
 
@@ -147,15 +151,28 @@ fn derivative_blocks<const FMA: bool, const LAPLACIAN: bool>(
             wo[i] = oi;
             s_coef[i] = si;
         }
-        for (j, aj) in a.chunks_exact(BLOCK).enumerate() {
+        // An output without weight on this block's centres adds nothing (a disturbance that acts
+        // on some states only: the paper's g has two of its three outputs 0).
+        let mut weighted = [true; MAX_SKIPPED_OUTPUTS];
+        if m <= MAX_SKIPPED_OUTPUTS {
+            for (w, aj) in weighted.iter_mut().zip(a.chunks_exact(BLOCK)) {
+                *w = aj.iter().any(|v| *v != 0.0);
+            }
+        }
+        let weighted = &weighted[..m.min(MAX_SKIPPED_OUTPUTS)];
+        let weighted = |j: usize| weighted.get(j).copied().unwrap_or(true);
+        for (j, aj) in a.chunks_exact(BLOCK).enumerate().filter(|(j, _)| weighted(*j)) {
             t.iter_mut().zip(&g).zip(aj).for_each(|((ti, gi), ai)| *ti = gi * ai);
             for (f, vf) in v.chunks_exact(BLOCK).enumerate() {
                 dot_lanes::<FMA>(&t, vf, &mut jac_lanes[j * d + f]);
             }
         }
         let Some(y) = y else { continue };
+        if !(0..m).any(weighted) {
+            continue;
+        }
         t.fill(0.0);
-        for (aj, yj) in a.chunks_exact(BLOCK).zip(y) {
+        for (_, (aj, yj)) in a.chunks_exact(BLOCK).zip(y).enumerate().filter(|(j, _)| weighted(*j)) {
             t.iter_mut().zip(aj).for_each(|(ti, ai)| *ti = madd::<FMA>(*yj, *ai, *ti));
         }
         dot_lanes::<FMA>(&t, &s_coef, &mut ws);
@@ -383,7 +400,12 @@ mod tests {
                 data[1] = 1e200; // centre 1 far out: k = 0, v would overflow
             }
             let centers = Centers { data: &data, stride: l, start: 0, len: l, dim: d };
-            let alpha: Vec<f64> = (0..m * l).map(|i| ((i * 31) % 17) as f64 / 8.0 - 1.0).collect();
+            let mut alpha: Vec<f64> = (0..m * l).map(|i| ((i * 31) % 17) as f64 / 8.0 - 1.0).collect();
+            if l == 130 {
+                alpha[l..].fill(0.0); // an output without weight (skipped, and still exact)
+                alpha[l + 100] = 0.5; // … but for one centre of the last full block
+                alpha[128..130].fill(0.0); // and the last block without weight at all
+            }
             for (kernel, lap) in [(Kernel::Rbf { gamma: 0.8 }, false), (Kernel::Laplacian { gamma: 0.6 }, true)] {
                 let gamma = kernel.gamma();
                 let (mut jac_ref, mut hess_ref, mut diag_ref) = (vec![0.0; m * d], vec![0.0; d * d], 0.0);
