@@ -183,7 +183,8 @@ def test_a_learned_bound_passed_before_any_measured_error_names_the_initial_eps_
     loo = float(np.max(np.linalg.norm(g.loo_residuals(), axis=1)))
     assert res.eps[0] == pytest.approx(1.5 * loo, rel=1e-12)
     assert f"exceeds {1.5 * loo:.4g} = ε" in m and "before any error was measured" in m
-    assert f"eps_safety 1.5 × the largest leave-one-out residual of the learner on its pre-training ({loo:.4g})" in m
+    held = f"the {len(s.Z)} samples it holds"
+    assert f"eps_safety 1.5 × the largest leave-one-out residual of the learner on {held} ({loo:.4g})" in m
     assert "measured so far" not in m
     lo, hi = s.Z[:, 0].min(), s.Z[:, 0].max()
     assert f"z[0] = {s.x0[0]:.4g}, the samples' range [{lo:.4g}, {hi:.4g}]" in m

@@ -1558,6 +1558,14 @@ def test_a_schedule_of_set_points_keeps_what_the_learner_learned_when_asked():
     assert res.u_ref[0, 0] < -0.15
     again = etmpc.simulate(plant, ctrl, x, 30, [1.0, 0.0], u_ref="equilibrium")
     assert learner.n_samples_ == 90 and again.u_ref[0, 0] == pytest.approx(0.0, abs=1e-6)
+    # one controller per set point sharing the learner (what the docs show for constants per
+    # reference): a new user's pre-training was added again by each controller built
+    for r in ([-1.0, 0.0], [1.0, 0.0]):
+        shared = etmpc.EventTriggeredMPC(
+            mpc, etmpc.PeriodicTrigger(every=5), learner=learner, pretrain=(Z, np.zeros((60, 2)))
+        )
+        etmpc.simulate(plant, shared, x, 30, r, u_ref="equilibrium", keep_learned=True)
+    assert learner.n_samples_ == 150
 
 
 def test_a_saved_run_loads_bit_for_bit_and_a_file_that_is_not_one_is_named(tmp_path):
@@ -1705,3 +1713,27 @@ def test_faults_found_by_probing_the_set_point_and_saving_apis_stay_fixed():
     with pytest.warns(etmpc.errors.CalibrationWarning, match="every trial run ended outside"):
         etmpc.calibrate_kappa(lambda k: etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=2), safety=False),
                               diverging, [1.0, 0.0], 20, [0, 0], target=5, iters=3)  # fmt: skip
+
+
+def test_a_failed_solve_is_said_once_per_run_and_counted():
+    # A new user's CSTR counted 23–168 failed solves per segment, seen only in summary().
+    A, B = np.array([[1.0, 0.1], [0.0, 1.0]]), np.array([[0.005], [0.1]])
+    tight = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=3, Q=np.eye(2), R=[[0.1]], P=np.eye(2),
+                      u_min=[-0.1], u_max=[0.1], terminal_alpha=1e-6)  # fmt: skip
+    ctrl = etmpc.EventTriggeredMPC(tight, etmpc.PeriodicTrigger(every=1))
+    for _ in range(2):  # and again in the next run
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = etmpc.simulate(etmpc.LinearSystem(A, B), ctrl, [2.0, 0.0], 6, [0, 0])
+        failed = [s for s in res.solve_status if s is not None and not s.success]
+        said = [w for w in caught if "the MPC's solve ended with status" in str(w.message)]
+        assert len(failed) == res.summary()["qp_failures"] >= 2 and len(said) == 1
+        assert f"status '{failed[0].value}'" in str(said[0].message) and said[0].filename == __file__
+    # the negative control: a reachable goal, no failure and no word
+    easy = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = etmpc.simulate(
+            etmpc.LinearSystem(A, B), etmpc.EventTriggeredMPC(easy, etmpc.PeriodicTrigger()), [1.0, 0.0], 6, [0, 0]
+        )
+    assert res.summary()["qp_failures"] == 0 and not [w for w in caught if "solve ended" in str(w.message)]

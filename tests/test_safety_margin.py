@@ -163,3 +163,33 @@ def test_solves_forced_by_a_void_margin_on_the_way_warn_once_at_the_tenth():
     assert f"at step {forced[VOID_MARGIN_SOLVES - 1]})" in str(void[0].message)
     res, void = run(0.05 * c.box_distance)
     assert not void and not np.any((res.trigger_rules == "bound_exceeded") & (res.safety_threshold == 0.0))
+
+
+def test_safety_solves_at_twenty_consecutive_steps_warn_once_that_the_controller_is_periodic():
+    """A new user's CSTR: L_f̂ = 1300 made the margin 2·10⁻⁴ against errors of 10⁻², and the
+    learned controller solved at every step of 3200 by the safety rule, without a word. The
+    warning's step is recomputed from the run; the negative control is the example's own run."""
+    from etmpc.safety import SAFETY_STREAK
+
+    s = kappa_systems.pendulum(steps=40)
+    c = s.constants()
+
+    def run(bound, constants=c, **options):
+        trigger = constants.paper_trigger(0.5, bound)
+        ctrl = etmpc.EventTriggeredMPC(s.mpc, trigger, constants=constants, **options)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = etmpc.simulate(s.plant, ctrl, s.x0, s.steps, s.ref)
+        return res, [w for w in caught if "has forced a solve at each of the last" in str(w.message)]
+
+    quiet_rules = c.with_kappa(1e-30)  # the paper's rules never fire: only the safety rule solves
+    res, streak = run(1e-9, safety_threshold="linear", constants=quiet_rules)  # every error passes 1e-9
+    assert len(streak) == 1 and issubclass(streak[0].category, etmpc.errors.EtmpcWarning)
+    assert streak[0].filename == __file__
+    safety = res.trigger_rules == "bound_exceeded"
+    run_ends = [k for k in range(SAFETY_STREAK, len(safety)) if safety[k - SAFETY_STREAK + 1 : k + 1].all()]
+    assert f"(the latest at step {run_ends[0]})" in str(streak[0].message)
+    assert "one-step error" in str(streak[0].message) and "passes the bound the rules assume" in str(streak[0].message)
+    # the negative control: the example's nominal controller, its safety solves spread out
+    res, streak = run(s.gamma)
+    assert not streak and res.triggered.sum() < len(res.triggered)

@@ -55,6 +55,8 @@ class Run:
     u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_ref_equilibrium: bool = False
     warned_equilibrium: bool = False
+    safety_streak: int = 0
+    """Safety solves at consecutive steps (SafetyRule warns once at SAFETY_STREAK)."""
     void_margin_solves: int = 0
     """Safety solves whose "margin" allowed no error (the plan's next state within the bound of
     the box's face); SafetyRule warns once when they reach VOID_MARGIN_SOLVES."""

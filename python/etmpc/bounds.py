@@ -59,6 +59,7 @@ import numpy as np
 
 from . import _core
 from ._arrays import check_count, float_list, real_vector
+from ._warn import user_stacklevel
 from .errors import EtmpcWarning, InvalidArgumentError
 from .lipschitz import (
     cost_alpha_w,
@@ -304,7 +305,7 @@ class Constants:
                     "constants hold on and turns void, so the rules fire at nearly every step at rest, on the model's "
                     "own error; ν < 1 gives a quiet region (the default is DEFAULT_KAPPA_REL = 1e-3)",
                     EtmpcWarning,
-                    stacklevel=3,
+                    stacklevel=user_stacklevel(),
                 )
         elif self.kappa_rel is not None:
             raise InvalidArgumentError(

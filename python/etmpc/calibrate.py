@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from ._arrays import check_count
-from .errors import AssumptionWarning, CalibrationWarning, InvalidArgumentError
+from ._warn import user_stacklevel
+from .errors import CalibrationWarning, EtmpcWarning, InvalidArgumentError
 from .simulation import SimulationError, simulate
 
 __all__ = ["Tradeoff", "calibrate_kappa", "front", "kappa_tradeoff"]
@@ -148,8 +149,8 @@ def calibrate_kappa(
 
     def trial(log10_kappa: float) -> _Trial:
         ctrl = make_controller(10**log10_kappa)
-        with warnings.catch_warnings():  # a trial's broken assumptions are reported with its count
-            warnings.simplefilter("ignore", AssumptionWarning)
+        with warnings.catch_warnings():  # a trial's broken assumptions and failed solves: reported with its count
+            warnings.simplefilter("ignore", EtmpcWarning)
             try:
                 res = simulate(plant, ctrl, x0, steps, reference, u_ref=u_ref)
             except SimulationError as exc:
@@ -215,10 +216,12 @@ def calibrate_kappa(
     kept = [t for t in trials if not t.lost] or trials
     best = min(reversed(kept), key=lambda t: abs(t.count - target))
     if not done(best) or best.lost:
-        warnings.warn(_calibration_failure(kept, target, jump, trials), CalibrationWarning, stacklevel=2)
+        warnings.warn(
+            _calibration_failure(kept, target, jump, trials), CalibrationWarning, stacklevel=user_stacklevel()
+        )
     costly = _costly(best, kept)
     if costly:
-        warnings.warn(costly, CalibrationWarning, stacklevel=2)
+        warnings.warn(costly, CalibrationWarning, stacklevel=user_stacklevel())
     return (best.kappa, best.count) if full_output else best.kappa
 
 

@@ -45,6 +45,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ._warn import user_stacklevel
 from .errors import EtmpcWarning, InvalidArgumentError
 
 __all__ = ["Compensator", "CompensatedSystem", "compensated", "check_protocol", "check_learner", "predict_one"]
@@ -170,7 +171,7 @@ def check_jacobian_once(g, z) -> None:
             "SQP converge to a wrong plan or stop at max_iter (a sign, or a scale such as a GaussianProcessRegressor's "
             "normalize_y=True)",
             EtmpcWarning,
-            stacklevel=3,
+            stacklevel=user_stacklevel(),
         )
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from ._arrays import check_finite, finite_vector, real_vector
 from ._run import Run
+from ._warn import user_stacklevel
 from .bounds import _check_pairing, _checked_decision
 from .compensator import check_learner, predict_one
 from .errors import ConcurrentUseError, EtmpcWarning, InvalidArgumentError
@@ -102,7 +103,9 @@ class EventTriggeredMPC:
         skipped, and recorded, where a tightened box would be empty).
     pretrain : (Z, D), optional
         Samples of z = (x, u) (l, n + m) and d = x⁺ − f(x, u) (l, n) given to the learner before
-        each run.
+        each run (at construction where the learner is empty; a learner shared by the
+        controllers of a schedule keeps what it holds, and ``reset(keep_learned=True)`` does not
+        add them again).
     constants : Constants, optional
         The constants of the analysis: used for the tightening, by the safety rule (the radii
         of (12)), and recorded in the results.
@@ -271,7 +274,11 @@ class EventTriggeredMPC:
                 )
             check_finite("pretrain: Z", Z)
             check_finite("pretrain: D", D)
-            learner.extend(Z, D)
+            # a learner that already holds samples (shared with the controller of the schedule's
+            # last set point, for keep_learned) keeps them: adding the pre-training again
+            # counted it twice; reset(keep_learned=False) starts it from the pre-training
+            if learner.n_samples_ == 0:
+                learner.extend(Z, D)
             pretrain = (Z, D)
         self._pretrain = pretrain
         self._accuracy_cache: tuple | None = None  # (g, its update count, its accuracy)
@@ -320,11 +327,12 @@ class EventTriggeredMPC:
         error = self._learner_data_error(loo=True)
         if error is None:
             return float(getattr(self.trigger, "bound", 0.0)), "the trigger's own bound (the learner had no data yet)"
-        kind = "leave-one-out residual" if hasattr(self.learner, "loo_residuals") else "residual"
-        source = (
-            f"eps_safety {self.eps_safety:g} × the largest {kind} of the learner on its pre-training ({error:.4g}), "
-            "which holds near those samples"
-        )
+        on = (
+            f"leave-one-out residual of the learner on the {self.learner.n_samples_} samples it holds"
+            if hasattr(self.learner, "loo_residuals")
+            else "residual of the learner on its pre-training"
+        )  # after a schedule (keep_learned) a window holds the loop's samples, not the pre-training
+        source = f"eps_safety {self.eps_safety:g} × the largest {on} ({error:.4g}), which holds near those samples"
         return float(self.eps_safety * error), source
 
     def _outside_pretraining(self, z) -> str:
@@ -432,7 +440,7 @@ class EventTriggeredMPC:
             # of the model the first solve predicts with (f alone while a learner has no data)
             ur, missed = self._least_squares_equilibrium(ref, self._compensator(), None)
             if missed:
-                warnings.warn(missed, RuntimeWarning, stacklevel=4)
+                warnings.warn(missed, RuntimeWarning, stacklevel=user_stacklevel())
                 warned = True
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
@@ -452,7 +460,7 @@ class EventTriggeredMPC:
         bound = self._run.eps if self.learner is not None else float(getattr(self.trigger, "bound", math.nan))
         void = self._safety.void_margin(ref, bound)
         if void is not None:
-            warnings.warn(void, EtmpcWarning, stacklevel=4)  # the caller of simulate
+            warnings.warn(void, EtmpcWarning, stacklevel=user_stacklevel())
 
     def _set_terminal_radius(self, run) -> None:
         """Gives the trigger the radius within which the run's h holds the state."""
@@ -467,7 +475,7 @@ class EventTriggeredMPC:
         u, missed = self._least_squares_equilibrium(run.reference, learner, run.u_ref)
         if missed and not run.warned_equilibrium:
             run.warned_equilibrium = True
-            warnings.warn(missed, RuntimeWarning, stacklevel=4)
+            warnings.warn(missed, RuntimeWarning, stacklevel=user_stacklevel())
         run.set_u_ref(u)
         self._set_terminal_radius(run)
 
@@ -672,6 +680,17 @@ class EventTriggeredMPC:
             solve_t, solve_it, solve_st = sol.solve_time, sol.iterations, sol.status
             if not sol.success:
                 run.qp_failures += 1
+                if run.qp_failures == 1:
+                    kept = sol.status == Status.QP_FAILED and run.plan is not None
+                    warnings.warn(
+                        f"step {len(run.states) - 1}: the MPC's solve ended with status {sol.status.value!r} "
+                        f"({sol.message}); "
+                        + ("the controller keeps the plan in force" if kept else "the controller uses its plan")
+                        + " (said once per run: SimulationResult.solve_status and summary()['qp_failures'] "
+                        "count them all)",
+                        EtmpcWarning,
+                        stacklevel=user_stacklevel(),
+                    )
             # A plan that misses its constraints (state box, terminal set) still starts from the
             # measured state and beats the stale one; a failed QP's plan is only the old guess.
             if sol.status != Status.QP_FAILED or run.plan is None:

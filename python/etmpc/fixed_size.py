@@ -14,6 +14,7 @@ import numpy as np
 from . import _core
 from ._arrays import as_matrix, as_point, as_targets, to_float
 from ._expansion import FittedExpansion, check_features, flag, input_divisors, real, squeeze
+from ._warn import user_stacklevel
 from .errors import EtmpcWarning, InvalidArgumentError
 
 __all__ = ["FixedSizeLSSVR"]
@@ -194,7 +195,9 @@ class FixedSizeLSSVR(FittedExpansion):
         self._fit_all(X, y)
         count = self.prototypes
         if isinstance(count, (int, np.integer)) and not isinstance(count, bool) and self.n_prototypes_ < count:
-            warnings.warn(self._fewer_prototypes(int(count), self.n_samples_), EtmpcWarning, stacklevel=2)
+            warnings.warn(
+                self._fewer_prototypes(int(count), self.n_samples_), EtmpcWarning, stacklevel=user_stacklevel()
+            )
         return self
 
     def _fewer_prototypes(self, asked: int, samples: int) -> str:

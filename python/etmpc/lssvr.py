@@ -37,6 +37,7 @@ from ._expansion import (
     squeeze,
     write_json,
 )
+from ._warn import user_stacklevel
 from .errors import EtmpcError, EtmpcWarning, InvalidArgumentError, ModelFormatError, NotFittedError
 from .fixed_size import FixedSizeLSSVR
 
@@ -81,7 +82,7 @@ def _warn_at_grid_edge(caller: str, results: dict, gamma: float, c: float) -> No
             f"the leave-one-out error may be lower beyond it: extend {axis} {beyond} {value:g} (at {name} = "
             f"{value:g} it is {ratio:.3g}× lower than at {grid[inner]:g}){hint}",
             EtmpcWarning,
-            stacklevel=3,
+            stacklevel=user_stacklevel(),
         )
 
 
@@ -522,7 +523,7 @@ class OnlineLSSVR(ExpansionPredictor):
                 f"OnlineLSSVR.extend: {X.shape[0]} rows into a window of {self.window}: it keeps the last "
                 f"{self.window} (pass window={X.shape[0]} to learn from all, or an LSSVR or FixedSizeLSSVR fit)",
                 EtmpcWarning,
-                stacklevel=2,
+                stacklevel=user_stacklevel(),
             )
 
     def _target_kind(self, name: str, single: bool) -> bool:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from ._warn import user_stacklevel
 from .errors import AssumptionWarning, EtmpcWarning, InvalidArgumentError
 
 __all__ = ["SafetyDecision", "SafetyRule", "AssumptionChecks"]
@@ -28,6 +29,11 @@ VOID_MARGIN_SOLVES = 10
 """Safety solves in one run with "margin" allowing no error before the rule warns that it solves
 at every step there: one or two happen where a plan passes close to a face on its way, ten mean
 the state stays within the bound of the face (e.g. a nominal model settled at an offset)."""
+
+SAFETY_STREAK = 20
+"""Safety solves at consecutive steps after which the rule warns once per run that the controller
+is a periodic MPC there: a transient on an unstable plant is renewed for a few steps, twenty in a
+row mean its threshold is below what the model's errors reach at every step."""
 
 SAFETY_THRESHOLDS = ("auto", "margin", "measured", "radii", "linear")
 """The ``safety_threshold`` names; "auto" resolves to "margin" where the controller has constants
@@ -123,7 +129,7 @@ class SafetyRule:
                 f"from j = {j} on it allows a prediction error over 1000·ε and the safety rule's error check "
                 "cannot fire there; safety_threshold='linear' checks it against j·ε",
                 RuntimeWarning,
-                stacklevel=4,
+                stacklevel=user_stacklevel(),
             )
 
     def encloses(self, lo, hi) -> bool:
@@ -169,7 +175,44 @@ class SafetyRule:
         )  # fmt: skip
         if decision is not None and decision.rule == "bound_exceeded" and decision.rhs == 0.0:
             self._count_void_margin(run, planned, bound)
+        self._count_streak(run, decision)
         return decision
+
+    def _count_streak(self, run, decision) -> None:
+        """Counts the safety solves at consecutive steps, and warns once per run at the
+        SAFETY_STREAK-th that the controller is a periodic MPC there (unless the void margin has
+        said so): a new user's CSTR (L_f̂ = 1300 over a box 0.3 from r*) allowed 2·10⁻⁴ against
+        errors of 10⁻², and solved at every step of a 3200-step run without a word."""
+        forced = decision is not None and decision.rule == "bound_exceeded"
+        run.safety_streak = run.safety_streak + 1 if forced and run.since == 1 else int(forced)
+        if run.safety_streak != SAFETY_STREAK or run.void_margin_solves >= VOID_MARGIN_SOLVES:
+            return
+        lfhat = getattr(self.constants, "lfhat", None)
+        if decision.lhs == run.model_error and decision.rhs == run.assumed_bound:
+            why = (
+                f"the model's one-step error ({decision.lhs:.3g}) passes the bound the rules assume "
+                f"({decision.rhs:.3g}, γ or ε), so the controller is a periodic MPC while that lasts, whatever κ. "
+                "Give the trigger a bound the plant meets (γ = the largest ‖d‖ of your data) or a learner"
+            )
+        else:
+            slope = (
+                f"; the margin (m − bound)/L_f̂ is small with L_f̂ = {float(lfhat):.4g} (∂f̂/∂x over the constants' box)"
+                if self.threshold == "margin" and lfhat is not None
+                else ""
+            )
+            why = (
+                f"the prediction error ({decision.lhs:.3g}) passes the {decision.rhs:.3g} it allows{slope}, so the "
+                "controller is a periodic MPC while that lasts, whatever κ. States scaled to the box (each divided "
+                "by its half-width) or a smaller box where f's slope is steep make L_f̂ and the margin honest; "
+                "safety=False or safety_threshold='measured' stop these solves, but neither guards the box "
+                "(check the run)"
+            )
+        warnings.warn(
+            f"safety_threshold={self.threshold!r}: the safety rule has forced a solve at each of the last "
+            f"{SAFETY_STREAK} steps (the latest at step {len(run.states) - 1}): {why}",
+            EtmpcWarning,
+            stacklevel=user_stacklevel(),
+        )
 
     def _count_void_margin(self, run, planned, bound) -> None:
         """Counts a solve forced because "margin" allowed no error, and warns once per run at the
@@ -193,7 +236,7 @@ class SafetyRule:
             "safety_threshold='measured' stops these solves too, but it checks the drift from the plan, not the "
             "box: a plant may sag far on a stale plan under it (check the run)",
             EtmpcWarning,
-            stacklevel=6,  # the caller of simulate
+            stacklevel=user_stacklevel(),
         )
 
     def allowed_error(self, run, bound) -> float:
@@ -265,7 +308,7 @@ class AssumptionChecks:
             f"tracks {run.reference.tolist()}; L_V, L_c, the quiet region and the rules (19)–(21) hold around the "
             "former: compute them for this reference (Constants.compute(..., reference=...))",
             AssumptionWarning,
-            stacklevel=5,
+            stacklevel=user_stacklevel(),
         )
 
     def check_box(self, run, x) -> None:
@@ -294,7 +337,7 @@ class AssumptionChecks:
                 else "; the safety box is not that box, or the safety rule is off, so nothing forces a solve there"
             ),
             AssumptionWarning,
-            stacklevel=4,
+            stacklevel=user_stacklevel(),
         )
 
     def check_bound(self, run, model_error: float, learned: bool, source: str | None = None) -> None:
@@ -322,7 +365,7 @@ class AssumptionChecks:
                 else "; the safety rule is off (safety=False), so nothing forces a solve"
             ),
             AssumptionWarning,
-            stacklevel=5,
+            stacklevel=user_stacklevel(),
         )
 
     def check_decrease(self, run, trigger, x_err, e: float, decision) -> None:
@@ -358,5 +401,5 @@ class AssumptionChecks:
             + ") and the constants, scaled by κ, count its errors as harmless; a larger κ (calibrate_kappa, a "
             "larger kappa_rel) lets the rules see them (the safety rule does not act on this)",
             AssumptionWarning,
-            stacklevel=4,
+            stacklevel=user_stacklevel(),
         )

@@ -18,6 +18,7 @@ import numpy as np
 
 from ._arrays import real_vector
 from ._core import Unicycle
+from ._warn import user_stacklevel
 from .compensator import check_protocol, predict_one
 from .errors import InvalidArgumentError, NoEquilibriumError
 
@@ -270,7 +271,9 @@ def default_terminal_controller(system, Q, R, reference, u_ref, u_min, u_max):
         return lqr_terminal_controller(system, Q, R, reference, u_ref=u_ref, u_min=u_min, u_max=u_max)
     except InvalidArgumentError as exc:
         # e.g. a vehicle at rest: no linear feedback exists there; the plan rarely runs out
-        warnings.warn(f"{exc}; the terminal controller falls back to u_ref", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"{exc}; the terminal controller falls back to u_ref", RuntimeWarning, stacklevel=user_stacklevel()
+        )
         return lambda x: np.array(u_ref, dtype=float)
 
 
