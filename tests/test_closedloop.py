@@ -1729,6 +1729,15 @@ def test_a_failed_solve_is_said_once_per_run_and_counted():
         said = [w for w in caught if "the MPC's solve ended with status" in str(w.message)]
         assert len(failed) == res.summary()["qp_failures"] >= 2 and len(said) == 1
         assert f"status '{failed[0].value}'" in str(said[0].message) and said[0].filename == __file__
+    # stepped directly, not through simulate, the warning still names the caller's line
+    ctrl.reset([0, 0])
+    x = np.array([2.0, 0.0])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(4):
+            x = A @ x + B[:, 0] * ctrl.step(x)[0]
+    (said,) = [w for w in caught if "the MPC's solve ended with status" in str(w.message)]
+    assert said.filename == __file__
     # the negative control: a reachable goal, no failure and no word
     easy = etmpc.MPC(etmpc.LinearSystem(A, B), horizon=10, Q=np.eye(2), R=[[0.1]], P=np.eye(2), u_min=[-1], u_max=[1])
     with warnings.catch_warnings(record=True) as caught:
