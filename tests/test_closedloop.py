@@ -1746,3 +1746,38 @@ def test_a_failed_solve_is_said_once_per_run_and_counted():
             etmpc.LinearSystem(A, B), etmpc.EventTriggeredMPC(easy, etmpc.PeriodicTrigger()), [1.0, 0.0], 6, [0, 0]
         )
     assert res.summary()["qp_failures"] == 0 and not [w for w in caught if "solve ended" in str(w.message)]
+
+
+def test_a_window_that_has_forgotten_a_region_says_so_when_the_loop_returns_there():
+    """A new user's CSTR: a 300-sample window that had learned at one set point predicted 10–100×
+    worse than no compensator at the next, where the loop then oscillated, without a word. A
+    full window at rest holds one point; the next set point lies far outside it. The negative
+    controls: a window that still holds its pre-training, and a FixedSizeLSSVR (no window)."""
+    from etmpc.controller import WINDOW_COVERAGE_FLOOR
+
+    mpc, plant, Z = drifting_rate()
+
+    def schedule(learner):
+        ctrl = etmpc.EventTriggeredMPC(mpc, etmpc.PeriodicTrigger(every=5), learner=learner,
+                                       pretrain=(Z, np.zeros((60, 2))))  # fmt: skip
+        said, x = [], np.array([1.0, 0.0])
+        for r in ([1.0, 0.0], [-1.5, 0.0]):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                res = etmpc.simulate(plant, ctrl, x, 60, r, keep_learned=True)
+            said += [w for w in caught if "lies far outside the range of the learner's window" in str(w.message)]
+            x = res.states[-1]
+        return said, res
+
+    said, res = schedule(etmpc.OnlineLSSVR(window=20, gamma=0.5, c=1e4))
+    assert len(said) == 1 and said[0].filename == __file__
+    # recomputed from what it names: z[i] beyond the window's range by more than its extent
+    import re
+
+    found = re.search(r"z\[(\d)\] = (\S+) lies far outside the range of the learner's window \[(\S+), (\S+)\]",
+                      str(said[0].message))  # fmt: skip
+    i, (z, lo, hi) = int(found.group(1)), (float(v) for v in found.groups()[1:])
+    extent = max(hi - lo, WINDOW_COVERAGE_FLOOR * (Z[:, i].max() - Z[:, i].min()))
+    assert z < lo - extent or z > hi + extent
+    for learner in (etmpc.OnlineLSSVR(window=200, gamma=0.5, c=1e4), etmpc.FixedSizeLSSVR(prototypes=30, c=1e4)):
+        assert schedule(learner)[0] == []

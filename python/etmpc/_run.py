@@ -55,6 +55,8 @@ class Run:
     u_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))
     u_ref_equilibrium: bool = False
     warned_equilibrium: bool = False
+    warned_window: bool = False
+    """Whether the run has warned that a window learner extrapolates (once per run)."""
     safety_streak: int = 0
     """Safety solves at consecutive steps (SafetyRule warns once at SAFETY_STREAK)."""
     void_margin_solves: int = 0

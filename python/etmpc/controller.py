@@ -40,6 +40,12 @@ from .terminal import (
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
 
 
+WINDOW_COVERAGE_FLOOR = 0.1
+"""The fraction of the pre-training's range per feature below which a window's own range is not
+taken as its extent (a window at rest holds nearly one point): z must leave it by more than that
+for the controller to warn that the window extrapolates."""
+
+
 class EventTriggeredMPC:
     """An MPC that re-solves only when its trigger fires (or every step for a periodic one).
 
@@ -561,6 +567,7 @@ class EventTriggeredMPC:
         if not math.isfinite(model_error):
             raise InvalidArgumentError(f"x: {x} is too far from the model's prediction (its error overflows)")
         if learner is not None:  # first: a refused sample leaves the run as it was
+            self._check_window_coverage(run, z, learner)
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
@@ -575,6 +582,34 @@ class EventTriggeredMPC:
         run.dist_pred.append(g_k)
         run.states.append(x.copy())
         run.pending = False
+
+    def _check_window_coverage(self, run, z, learner) -> None:
+        """Warns once per run where z = (x, u) lies far outside the range of a full window's
+        samples (beyond it by more than that range, or than WINDOW_COVERAGE_FLOOR of the
+        pre-training's): the window has forgotten what left it and g extrapolates there (a new
+        user's CSTR: a window that had learned at 340 K predicted 10–100× worse than no
+        compensator at 360 K, and its loop oscillated between the input limits)."""
+        if run.warned_window or getattr(learner, "window", None) is None or learner.n_samples_ < learner.window:
+            return
+        held = np.asarray(learner.window_X_, dtype=float)
+        lo, hi = held.min(axis=0), held.max(axis=0)
+        width = hi - lo
+        if self._pretrain is not None:
+            Z = np.asarray(self._pretrain[0], dtype=float)
+            width = np.maximum(width, WINDOW_COVERAGE_FLOOR * (Z.max(axis=0) - Z.min(axis=0)))
+        beyond = np.maximum(lo - z, z - hi) - width
+        if not np.any(beyond > 0):
+            return
+        run.warned_window = True
+        i = int(np.argmax(beyond))
+        warnings.warn(
+            f"step {len(run.states) - 1}: z[{i}] = {z[i]:.4g} lies far outside the range of the learner's window "
+            f"[{lo[i]:.4g}, {hi[i]:.4g}] (its last {learner.window} samples; what left it is forgotten), so g "
+            "extrapolates there and the prediction model may be worse than f alone; a FixedSizeLSSVR keeps what it "
+            "learned, a larger window keeps more",
+            EtmpcWarning,
+            stacklevel=user_stacklevel(),
+        )
 
     def _compensator(self):
         """g of the prediction model: the learner once it has data, without a learner the MPC's
