@@ -687,6 +687,8 @@ class EventTriggeredMPC:
             decision = _checked_decision(trig.check(x_err, e), first=run.plan is None)
             if not decision.solve:
                 decision = self._safety.check(run, x, e, decision.rule == "quiet", bound) or decision
+            else:
+                run.safety_streak = 0  # the trigger's solve: not the safety rule's
             run.retry = decision  # until this step has acted
         solve_t, solve_it, solve_st = math.nan, 0, None
         if not decision.solve:

@@ -136,7 +136,7 @@ fn derivative_blocks<const FMA: bool, const LAPLACIAN: bool>(
             aj[..len].copy_from_slice(&alpha_t[j * l + start..j * l + start + len]);
             aj[len..].fill(0.0);
         }
-        // t ← k, then g ← the gradient coefficients and wo ← (o, s) of the Hessian's.
+        // t ← k; then the coefficients: g of the gradient, wo and s_coef (o, s) of the Hessian.
         t.copy_from_slice(&q);
         kernel_loop::<FMA>(kernel, &mut t);
         if t.contains(&0.0) {
