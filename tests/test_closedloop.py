@@ -1126,7 +1126,7 @@ def test_the_learners_accuracy_is_recomputed_every_few_updates_not_at_every_rece
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             etmpc.simulate(plant, ctrl, [0.0, 0.0], 60, r, u_ref="equilibrium")
-        cached = ctrl._accuracy_cache
+        cached = ctrl._data.accuracy_cache
         assert cached[0] is learner and 0 <= learner.n_updates_ - cached[1] < EQUILIBRIUM_ACCURACY_REFRESH
         return counted, cached
 
@@ -1135,7 +1135,7 @@ def test_the_learners_accuracy_is_recomputed_every_few_updates_not_at_every_rece
     # what it keeps is the largest norm of the residuals it last computed
     assert cached[2] == float(np.max(np.linalg.norm(counted[-1], axis=1))) > 0
     # the negative control: refreshed at every update it is recomputed at nearly every step
-    monkeypatch.setattr(etmpc.controller, "EQUILIBRIUM_ACCURACY_REFRESH", 1)
+    monkeypatch.setattr(etmpc._learning, "EQUILIBRIUM_ACCURACY_REFRESH", 1)
     assert len(run()[0]) >= 50
 
 

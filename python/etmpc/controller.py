@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ._arrays import check_finite, finite_vector, real_vector
+from ._arrays import finite_vector, real_vector
+from ._learning import WINDOW_COVERAGE_FLOOR, LearnerData  # noqa: F401 (the floor is documented here)
 from ._run import Run
 from ._warn import user_stacklevel
 from .bounds import _check_pairing, _checked_decision
@@ -29,21 +30,9 @@ from .lssvr import FixedSizeLSSVR, OnlineLSSVR
 from .mpc import Status
 from .safety import AssumptionChecks, SafetyDecision, SafetyRule
 from .simulation import SimulationResult
-from .terminal import (
-    EQUILIBRIUM_ACCURACY_REFRESH,
-    _least_squares_equilibrium,
-    compensator_accuracy,
-    default_terminal_controller,
-    equilibrium_input,
-)
+from .terminal import _least_squares_equilibrium, default_terminal_controller, equilibrium_input
 
 __all__ = ["EventTriggeredMPC", "SafetyDecision"]
-
-
-WINDOW_COVERAGE_FLOOR = 0.1
-"""The fraction of the pre-training's range per feature below which a window's own range is not
-taken as its extent (a window at rest holds nearly one point): z must leave it by more than that
-for the controller to warn that the window extrapolates."""
 
 
 class EventTriggeredMPC:
@@ -269,25 +258,7 @@ class EventTriggeredMPC:
             raise InvalidArgumentError(f"first_solve: must be 'cold' or 'multistart', got {first_solve!r}")
         self.first_solve = first_solve
         """How a run's first plan is found: "cold" or "multistart"."""
-        if pretrain is not None:
-            if learner is None:
-                raise InvalidArgumentError("pretrain: needs a learner")
-            Z, D = (np.asarray(a, dtype=float) for a in pretrain)
-            if Z.ndim != 2 or Z.shape[1] != mpc.nx + mpc.nu or D.shape != (Z.shape[0], mpc.nx):
-                raise InvalidArgumentError(
-                    f"pretrain: needs Z of shape (l, {mpc.nx + mpc.nu}) = (x, u) rows and D of shape "
-                    f"(l, {mpc.nx}), got {Z.shape} and {D.shape}"
-                )
-            check_finite("pretrain: Z", Z)
-            check_finite("pretrain: D", D)
-            # a learner that already holds samples (shared with the controller of the schedule's
-            # last set point, for keep_learned) keeps them: adding the pre-training again
-            # counted it twice; reset(keep_learned=False) starts it from the pre-training
-            if learner.n_samples_ == 0:
-                learner.extend(Z, D)
-            pretrain = (Z, D)
-        self._pretrain = pretrain
-        self._accuracy_cache: tuple | None = None  # (g, its update count, its accuracy)
+        self._data = LearnerData(learner, pretrain, mpc.nx, mpc.nu)
         self._recorded_constants = _resolved(constants, trigger)
         self._assumptions = AssumptionChecks(constants, trigger, self._safety)
         self._run: Run | None = None
@@ -324,53 +295,7 @@ class EventTriggeredMPC:
             residuals on the pre-training), or, without a learner (or data), the trigger's own
             ``bound`` (γ).
         """
-        return self._initial_eps()[0]
-
-    def _initial_eps(self) -> tuple[float, str]:
-        """:meth:`initial_eps` and where it came from, for the warning when the first measured
-        error passes it (no error has been measured then, so the usual "estimated from the
-        errors measured so far" would be wrong)."""
-        error = self._learner_data_error(loo=True)
-        if error is None:
-            return float(getattr(self.trigger, "bound", 0.0)), "the trigger's own bound (the learner had no data yet)"
-        on = (
-            f"leave-one-out residual of the learner on the {self.learner.n_samples_} samples it holds"
-            if hasattr(self.learner, "loo_residuals")
-            else "residual of the learner on its pre-training"
-        )  # after a schedule (keep_learned) a window holds the loop's samples, not the pre-training
-        source = f"eps_safety {self.eps_safety:g} × the largest {on} ({error:.4g}), which holds near those samples"
-        return float(self.eps_safety * error), source
-
-    def _outside_pretraining(self, z) -> str:
-        """Where z = (x, u) lies outside the range of the pre-training samples (the first entry
-        that does), or "": an error there is not what their residuals estimate."""
-        if self._pretrain is None:
-            return ""
-        Z = np.asarray(self._pretrain[0], dtype=float)
-        lo, hi = Z.min(axis=0), Z.max(axis=0)
-        outside = np.flatnonzero((z < lo) | (z > hi))
-        if outside.size == 0:
-            return ""
-        i = int(outside[0])
-        return f"; this z = (x, u) is outside them: z[{i}] = {z[i]:.4g}, the samples' range [{lo[i]:.4g}, {hi[i]:.4g}]"
-
-    def _learner_data_error(self, loo: bool) -> float | None:
-        """The largest norm of the learner's residuals on its data: its leave-one-out ones
-        (with ``loo``, where it has them), else those on its pre-training (a FixedSizeLSSVR keeps
-        no samples); None without a learner or data."""
-        learner = self.learner
-        if learner is None or learner.n_samples_ < 2:
-            return None
-        if hasattr(learner, "loo_residuals"):
-            if not loo:
-                return None
-            res = np.atleast_2d(learner.loo_residuals())
-        elif self._pretrain is not None:
-            Z, D = self._pretrain
-            res = D - np.asarray(learner.predict(Z)).reshape(D.shape)
-        else:
-            return None
-        return float(np.max(np.linalg.norm(res.reshape(res.shape[0], -1), axis=1)))
+        return self._data.initial_eps(self.eps_safety, self.trigger)[0]
 
     def reset(self, reference, u_ref=None, keep_learned: bool = False) -> None:
         """Starts a run towards ``reference``.
@@ -436,11 +361,7 @@ class EventTriggeredMPC:
             ur = equilibrium_input(mpc.system, ref, None, u_min=mpc.u_min, u_max=mpc.u_max)
         self._run = None  # no run in force until this one has started
         self.trigger.reset()
-        if self.learner is not None and not (keep_learned and self.learner.n_samples_ > 0):
-            self.learner.clear()
-            if self._pretrain is not None:
-                self.learner.extend(*self._pretrain)
-        self._accuracy_cache = None
+        self._data.start_run(keep_learned)
         warned = False
         if equilibrium and learned_model:
             # of the model the first solve predicts with (f alone while a learner has no data)
@@ -450,7 +371,7 @@ class EventTriggeredMPC:
                 warned = True
         if hasattr(self.trigger, "quiet_limit"):
             self.trigger.quiet_limit = self._safety.distance_inside(ref)
-        eps, eps_source = self._initial_eps()
+        eps, eps_source = self._data.initial_eps(self.eps_safety, self.trigger)
         self._run = Run(
             ref,
             self._h(ref, ur),
@@ -490,23 +411,8 @@ class EventTriggeredMPC:
         learner's own accuracy."""
         mpc = self.mpc
         return _least_squares_equilibrium(
-            mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, lambda: self._equilibrium_accuracy(learner)
+            mpc.system, reference, learner, mpc.u_min, mpc.u_max, u0, lambda: self._data.equilibrium_accuracy(learner)
         )
-
-    def _equilibrium_accuracy(self, learner) -> float | None:
-        """g's error on its data for the equilibrium threshold: its leave-one-out residuals' largest
-        norm (`terminal.compensator_accuracy`), else, for the learner, its residuals' on the
-        pre-training; kept for EQUILIBRIUM_ACCURACY_REFRESH updates of g, since a window's
-        leave-one-out residuals cost O(W³) and re-centring happens at every solve."""
-        count = int(getattr(learner, "n_updates_", getattr(learner, "n_samples_", 0)))
-        cached = self._accuracy_cache
-        if cached is not None and cached[0] is learner and 0 <= count - cached[1] < EQUILIBRIUM_ACCURACY_REFRESH:
-            return cached[2]
-        value = compensator_accuracy(learner)
-        if value is None and learner is self.learner:
-            value = self._learner_data_error(loo=False)
-        self._accuracy_cache = (learner, count, value)
-        return value
 
     @property
     def last_decision(self):
@@ -567,12 +473,12 @@ class EventTriggeredMPC:
         if not math.isfinite(model_error):
             raise InvalidArgumentError(f"x: {x} is too far from the model's prediction (its error overflows)")
         if learner is not None:  # first: a refused sample leaves the run as it was
-            self._check_window_coverage(run, z, learner)
+            self._data.check_window_coverage(run, z)
             learner.update(z, d_k)
         run.model_error = model_error
         run.assumed_bound = float(getattr(self.trigger, "bound", 0.0) or 0.0)
         # before any measured error (the first transition) ε is the initial one: say where it came from
-        source = run.eps_source + self._outside_pretraining(z) if learner is not None and not run.recent else None
+        source = run.eps_source + self._data.outside_pretraining(z) if learner is not None and not run.recent else None
         self._assumptions.check_bound(run, model_error, learned=learner is not None, source=source)
         run.recent.append(run.model_error)
         run.error_sum += run.model_error
@@ -582,34 +488,6 @@ class EventTriggeredMPC:
         run.dist_pred.append(g_k)
         run.states.append(x.copy())
         run.pending = False
-
-    def _check_window_coverage(self, run, z, learner) -> None:
-        """Warns once per run where z = (x, u) lies far outside the range of a full window's
-        samples (beyond it by more than that range, or than WINDOW_COVERAGE_FLOOR of the
-        pre-training's): the window has forgotten what left it and g extrapolates there (a new
-        user's CSTR: a window that had learned at 340 K predicted 10–100× worse than no
-        compensator at 360 K, and its loop oscillated between the input limits)."""
-        if run.warned_window or getattr(learner, "window", None) is None or learner.n_samples_ < learner.window:
-            return
-        held = np.asarray(learner.window_X_, dtype=float)
-        lo, hi = held.min(axis=0), held.max(axis=0)
-        width = hi - lo
-        if self._pretrain is not None:
-            Z = np.asarray(self._pretrain[0], dtype=float)
-            width = np.maximum(width, WINDOW_COVERAGE_FLOOR * (Z.max(axis=0) - Z.min(axis=0)))
-        beyond = np.maximum(lo - z, z - hi) - width
-        if not np.any(beyond > 0):
-            return
-        run.warned_window = True
-        i = int(np.argmax(beyond))
-        warnings.warn(
-            f"step {len(run.states) - 1}: z[{i}] = {z[i]:.4g} lies far outside the range of the learner's window "
-            f"[{lo[i]:.4g}, {hi[i]:.4g}] (its last {learner.window} samples; what left it is forgotten), so g "
-            "extrapolates there and the prediction model may be worse than f alone; a FixedSizeLSSVR keeps what it "
-            "learned, a larger window keeps more",
-            EtmpcWarning,
-            stacklevel=user_stacklevel(),
-        )
 
     def _compensator(self):
         """g of the prediction model: the learner once it has data, without a learner the MPC's
